@@ -1,0 +1,1 @@
+"""AIIP: application-independent image processing (pure core plus thin services)."""

@@ -1,0 +1,402 @@
+"""The blackboard client: typed put, get and subscribe over a Zenoh session.
+
+>>> with Blackboard(load_settings(), component="viewer") as board:      # doctest: +SKIP
+...     board.put(keys.telemetry("demo", "karma"), telemetry)
+...     latest = board.get(keys.telemetry("demo", "*"), Telemetry)
+...     with board.subscribe(keys.frame("demo", "*", "*"), Frame, Ring(4)) as frames:
+...         entry = frames.recv(timeout=1.0)
+
+Writers are checked before anything is sent (key in the key space, schema
+expected under the key, size limit); readers decode every sample into its
+model and count, log and report under ``errors/<component>`` whatever they
+refuse, then keep going.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from typing import Generic, TypeVar
+
+import zenoh
+
+from bbcs import codec, keys, qos
+from bbcs.delivery import Buffer, Callback, Delivery, Fifo, Ring
+from bbcs.errors import CodecError, InvalidKeyError, SchemaMismatch, SessionError
+from bbcs.messages import BY_SCHEMA, ErrorReport, Message
+from bbcs.rejections import Rejections
+from bbcs.settings import Mode, Settings, load_settings
+
+log = logging.getLogger(__name__)
+M = TypeVar("M", bound=Message)
+
+
+@dataclass(frozen=True)
+class Entry(Generic[M]):
+    """A message read from the blackboard, with its key and Zenoh timestamp."""
+
+    key: str
+    message: M
+    time_ns: int
+    """Zenoh timestamp of the sample (set by its writer), UTC ns; 0 if none."""
+
+
+def now_ns() -> int:
+    return time.time_ns()
+
+
+def timestamp_ns(sample: zenoh.Sample) -> int:
+    ts = sample.timestamp
+    return ts.get_time_as_ntp64().as_nanos() if ts is not None else 0
+
+
+def expected_model(key: keys.Key, what: str) -> type[Message] | None:
+    """The model expected under ``key`` (None: any, under ``truth/``)."""
+    if key.kind in (keys.KeyKind.GEOLOCATE, keys.KeyKind.ALIVE):
+        raise InvalidKeyError(str(key), f"no messages are {what} under {key.kind.value} keys")
+    return BY_SCHEMA[key.schema] if key.schema else None
+
+
+class Blackboard:
+    """A context manager around one Zenoh session joined to the key space.
+
+    ``component`` names this process in error reports and presence.
+    """
+
+    def __init__(
+        self,
+        settings: Settings | None = None,
+        *,
+        component: str = "client",
+        default_mode: Mode = "client",
+    ) -> None:
+        self.settings = settings or load_settings()
+        self.mission = self.settings.mission
+        self.component = keys.validate_segment(component, what="component")
+        self.rejections = Rejections(self.settings.error_report_interval_s)
+        self._default_mode = default_mode
+        self._session: zenoh.Session | None = None
+        self._key_cache: dict[str, keys.Key] = {}
+        self._closables: list = []
+        self._lock = threading.Lock()
+
+    # -- lifecycle ----------------------------------------------------------
+
+    def open(self) -> Blackboard:
+        config = self.settings.zenoh.to_config(default_mode=self._default_mode)
+        try:
+            self._session = zenoh.open(config)
+        except Exception as exc:  # zenoh.ZError
+            raise SessionError(f"cannot join the key space: {exc}") from exc
+        return self
+
+    def close(self) -> None:
+        with self._lock:
+            closables, self._closables = self._closables, []
+        for item in reversed(closables):
+            try:
+                item.close() if hasattr(item, "close") else item.undeclare()
+            except Exception:  # a half-closed session must still close
+                log.debug("closing %r failed", item, exc_info=True)
+        if self._session is not None:
+            self._session.close()
+            self._session = None
+
+    def __enter__(self) -> Blackboard:
+        return self.open() if self._session is None else self
+
+    def __exit__(self, *exc_info: object) -> None:
+        self.close()
+
+    @property
+    def session(self) -> zenoh.Session:
+        if self._session is None:
+            raise SessionError("the blackboard is not open (use it as a context manager)")
+        return self._session
+
+    def _own(self, item):
+        with self._lock:
+            self._closables.append(item)
+        return item
+
+    # -- keys -----------------------------------------------------------------
+
+    def parse_key(self, key: str) -> keys.Key:
+        """Parse a key, caching results (keys repeat on every sample)."""
+        parsed = self._key_cache.get(key)
+        if parsed is None:
+            parsed = keys.parse(key)
+            if len(self._key_cache) > 4096:
+                self._key_cache.clear()
+            self._key_cache[key] = parsed
+        return parsed
+
+    def _check_write(self, key: str, model: type[Message]) -> keys.Key:
+        parsed = self.parse_key(key)
+        expected = expected_model(parsed, "written")
+        if expected is not None and expected is not model:
+            raise SchemaMismatch(f"{key} takes {expected.schema_name} messages, not {model.schema_name}")
+        return parsed
+
+    # -- writing ------------------------------------------------------------
+
+    def encode_checked(self, key: str, message: Message) -> bytes:
+        """Check ``message`` may go under ``key`` and encode it within the size limit."""
+        self._check_write(key, type(message))
+        payload = codec.encode(message)
+        if len(payload) > self.settings.max_payload_bytes:
+            raise codec.PayloadTooLarge(
+                f"{message.schema_name} for {key} is {len(payload)} bytes, "
+                f"over the {self.settings.max_payload_bytes}-byte limit")
+        return payload
+
+    def put(self, key: str, message: Message) -> None:
+        """Write one message under ``key`` with its schema's delivery quality."""
+        payload = self.encode_checked(key, message)
+        quality = qos.for_schema(message.schema_name)
+        self.session.put(
+            key, payload,
+            encoding=codec.encoding_of(type(message)),
+            priority=quality.priority,
+            congestion_control=quality.congestion,
+            express=quality.express,
+            timestamp=self.session.new_timestamp(),
+        )
+
+    def publisher(self, key: str, model: type[M]) -> Publication[M]:
+        """A declared publisher for a stream of ``model`` messages under ``key``."""
+        return self._own(Publication(self, key, model))
+
+    # -- reading ------------------------------------------------------------
+
+    def decode_payload(self, key: str, payload: bytes, model: type[M] | None = None) -> M | None:
+        """Decode a payload read under ``key``, or count and report it and return None."""
+        try:
+            parsed = self.parse_key(key)
+            expected = expected_model(parsed, "read")
+            if model is not None and expected is not None and expected is not model:
+                raise SchemaMismatch(f"{key} carries {expected.schema_name}, not {model.schema_name}")
+            return codec.decode(payload, model or expected, max_bytes=self.settings.max_payload_bytes)
+        except (CodecError, InvalidKeyError) as exc:
+            self.reject(key, exc)
+            return None
+
+    def decode_sample(self, sample: zenoh.Sample, model: type[M] | None = None) -> Entry[M] | None:
+        """Decode a sample into an Entry, or count and report it and return None."""
+        key = str(sample.key_expr)
+        message = self.decode_payload(key, sample.payload.to_bytes(), model)
+        return None if message is None else Entry(key, message, timestamp_ns(sample))
+
+    def get(self, selector: str, model: type[M] | None = None, *, timeout: float = 5.0) -> list[Entry[M]]:
+        """Messages matching a selector: the latest per key, or a time range.
+
+        ``selector`` is a key expression, optionally with ``?_time=[a..b]``
+        (Zenoh time-range syntax) to read a store's history. One entry per
+        (key, timestamp) even when several stores answer; sorted by time.
+        """
+        keys.validate_selector(selector)
+        history = "_time=" in selector.partition("?")[2]
+        consolidation = zenoh.ConsolidationMode.NONE if history else zenoh.ConsolidationMode.LATEST
+        seen: dict[tuple[str, int], Entry[M]] = {}
+        for reply in self.session.get(selector, consolidation=consolidation, timeout=timeout):
+            if reply.ok is None:
+                log.warning("get %s: a replier failed: %s", selector, reply.err.payload.to_string())
+                continue
+            entry = self.decode_sample(reply.ok, model)
+            if entry is None:
+                continue
+            previous = seen.get((entry.key, entry.time_ns))
+            if previous is None:
+                seen[(entry.key, entry.time_ns)] = entry
+        entries = list(seen.values())
+        if not history:  # one answer per key: the newest
+            newest: dict[str, Entry[M]] = {}
+            for entry in entries:
+                if entry.key not in newest or entry.time_ns > newest[entry.key].time_ns:
+                    newest[entry.key] = entry
+            entries = list(newest.values())
+        return sorted(entries, key=lambda e: (e.time_ns, e.key))
+
+    def latest(self, key: str, model: type[M] | None = None, *, timeout: float = 5.0) -> Entry[M] | None:
+        """The newest stored message under one concrete key, or None."""
+        found = self.get(key, model, timeout=timeout)
+        return found[-1] if found else None
+
+    def subscribe(
+        self,
+        selector: str,
+        model: type[M] | None = None,
+        delivery: Delivery | None = None,
+    ) -> Subscription[M]:
+        """Subscribe to a key expression with an explicit delivery policy.
+
+        Default: :class:`Fifo` (nothing lost). Use :class:`Ring` for frames.
+        """
+        keys.validate_selector(selector)
+        return self._own(Subscription(self, selector, model, delivery or Fifo()))
+
+    # -- rejections -------------------------------------------------------------
+
+    def reject(self, key: str, error: CodecError | InvalidKeyError) -> None:
+        """Count, log and report refused input under ``errors/<component>``."""
+        kind = getattr(error, "kind", "invalid_key")
+        verdict = self.rejections.record(kind)
+        log.warning("%s refused input on %s: %s", self.component, key, str(error).splitlines()[0])
+        if not verdict.report or self._session is None:
+            return
+        report = ErrorReport(
+            stamp_ns=now_ns(), component=self.component, key=key[:512], kind=kind,
+            reason=str(error).splitlines()[0][:1024], count=verdict.count, suppressed=verdict.suppressed,
+        )
+        try:
+            self.put(keys.errors(self.mission, self.component), report)
+        except Exception:  # reporting must never take the reader down
+            log.exception("could not report a rejection")
+
+    # -- presence -------------------------------------------------------------
+
+    def declare_presence(self, role: str, name: str) -> zenoh.LivelinessToken:
+        """Announce this process as ``alive/<role>/<name>`` until it closes or dies."""
+        token = self.session.liveliness().declare_token(keys.alive(self.mission, role, name))
+        return self._own(token)
+
+    def presence(self, role: str = "*", *, timeout: float = 2.0) -> list[tuple[str, str]]:
+        """(role, name) of every live participant of this mission."""
+        found = set()
+        for reply in self.session.liveliness().get(keys.alive(self.mission, role, "*"), timeout=timeout):
+            if reply.ok is not None:
+                parsed = keys.parse(str(reply.ok.key_expr))
+                found.add((parsed.parts["role"], parsed.parts["name"]))
+        return sorted(found)
+
+    def watch_presence(self, callback: Callable[[str, str, bool], None], role: str = "*"):
+        """Call ``callback(role, name, alive)`` for every arrival and departure
+        (current participants are reported at once)."""
+        def on_change(sample: zenoh.Sample) -> None:
+            parsed = keys.parse(str(sample.key_expr))
+            callback(parsed.parts["role"], parsed.parts["name"], sample.kind == zenoh.SampleKind.PUT)
+        return self._own(self.session.liveliness().declare_subscriber(
+            keys.alive(self.mission, role, "*"), on_change, history=True))
+
+    def wait_for_presence(self, role: str, name: str, timeout: float = 10.0) -> bool:
+        """Block until ``alive/<role>/<name>`` appears; False on timeout."""
+        arrived = threading.Event()
+
+        def on_change(r: str, n: str, alive: bool) -> None:
+            if alive and r == role and n == name:
+                arrived.set()
+        watcher = self.watch_presence(on_change, role)
+        try:
+            return arrived.wait(timeout)
+        finally:
+            watcher.undeclare()
+            with self._lock:
+                if watcher in self._closables:
+                    self._closables.remove(watcher)
+
+
+class Publication(Generic[M]):
+    """A declared Zenoh publisher for one key and one message model."""
+
+    def __init__(self, board: Blackboard, key: str, model: type[M]) -> None:
+        board._check_write(key, model)
+        quality = qos.for_schema(model.schema_name)
+        self.key = key
+        self.model = model
+        self._board = board
+        self._publisher = board.session.declare_publisher(
+            key, encoding=codec.encoding_of(model), priority=quality.priority,
+            congestion_control=quality.congestion, express=quality.express)
+        self.sent = 0
+
+    def put(self, message: M) -> None:
+        if type(message) is not self.model:
+            raise SchemaMismatch(f"this publisher sends {self.model.schema_name}, not {message.schema_name}")
+        payload = codec.encode(message)
+        if len(payload) > self._board.settings.max_payload_bytes:
+            raise codec.PayloadTooLarge(f"{message.schema_name} for {self.key} is {len(payload)} bytes, "
+                                        f"over the {self._board.settings.max_payload_bytes}-byte limit")
+        self._publisher.put(payload, timestamp=self._board.session.new_timestamp())
+        self.sent += 1
+
+    @property
+    def has_subscribers(self) -> bool:
+        return self._publisher.matching_status.matching
+
+    def close(self) -> None:
+        self._publisher.undeclare()
+
+
+class Subscription(Generic[M]):
+    """Messages arriving under a key expression, delivered by a chosen policy.
+
+    ``received`` counts decoded messages, ``rejected`` refused ones and
+    ``dropped`` what a :class:`Ring` discarded unread.
+    """
+
+    def __init__(self, board: Blackboard, selector: str, model: type[M] | None, delivery: Delivery) -> None:
+        self.selector = selector
+        self.model = model
+        self.delivery = delivery
+        self.received = 0
+        self.rejected = 0
+        self._board = board
+        self._buffer: Buffer[zenoh.Sample] | None = None
+        if isinstance(delivery, Callback):
+            handler = self._on_sample_callback
+        else:
+            self._buffer = Buffer(delivery.capacity, drop_oldest=isinstance(delivery, Ring))
+            handler = self._buffer.push
+        self._subscriber = board.session.declare_subscriber(selector, handler)
+
+    @property
+    def dropped(self) -> int:
+        return self._buffer.dropped if self._buffer is not None else 0
+
+    def _decode(self, sample: zenoh.Sample) -> Entry[M] | None:
+        entry = self._board.decode_sample(sample, self.model)
+        if entry is None:
+            self.rejected += 1
+        else:
+            self.received += 1
+        return entry
+
+    def _on_sample_callback(self, sample: zenoh.Sample) -> None:
+        entry = self._decode(sample)
+        if entry is not None:
+            try:
+                self.delivery.fn(entry)
+            except Exception:
+                log.exception("subscriber callback for %s raised; the subscription goes on", self.selector)
+
+    def recv(self, timeout: float | None = None) -> Entry[M] | None:
+        """The next valid message, waiting up to ``timeout`` s; None on timeout or close."""
+        if self._buffer is None:
+            raise TypeError("recv() needs a Fifo or Ring delivery, not a Callback")
+        deadline = None if timeout is None else time.monotonic() + timeout
+        while True:
+            remaining = None if deadline is None else max(0.0, deadline - time.monotonic())
+            sample = self._buffer.pop(remaining)
+            if sample is None:
+                return None
+            entry = self._decode(sample)
+            if entry is not None:
+                return entry
+
+    def __iter__(self) -> Iterator[Entry[M]]:
+        while (entry := self.recv()) is not None:
+            yield entry
+
+    def close(self) -> None:
+        if self._buffer is not None:
+            self._buffer.close()
+        self._subscriber.undeclare()
+
+    def __enter__(self) -> Subscription[M]:
+        return self
+
+    def __exit__(self, *exc_info: object) -> None:
+        self.close()

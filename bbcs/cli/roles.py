@@ -1,0 +1,72 @@
+"""`comets router` and `comets store`: the blackboard's own roles."""
+
+from __future__ import annotations
+
+import logging
+import signal
+import threading
+from pathlib import Path
+from typing import Annotated, Optional
+
+import typer
+
+from bbcs.board import Blackboard
+from bbcs.cli import options
+from bbcs.errors import BlackboardError
+from bbcs.router import Router
+from bbcs.store import Store
+
+log = logging.getLogger(__name__)
+
+
+def wait_for_stop_signal() -> None:
+    """Block until SIGINT or SIGTERM."""
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    stop.wait()
+
+
+def router(
+    connect: options.Connect = None,
+    listen: options.Listen = None,
+    mode: options.Mode = None,
+    config: options.Config = None,
+    mission: options.Mission = None,
+    name: Annotated[str, typer.Option(help="Name of this router in presence.")] = "router",
+) -> None:
+    """Run an embedded Zenoh router (default: listen on tcp/127.0.0.1:7447)."""
+    settings = options.settings(mission=mission, connect=connect, listen=listen, mode=mode or "router",
+                                config=config)
+    try:
+        with Router(settings, name=name) as hub:
+            typer.echo(f"router {name} listening on {', '.join(hub.endpoints)} (Ctrl-C to stop)", err=True)
+            wait_for_stop_signal()
+    except BlackboardError as exc:
+        raise options.fail(str(exc)) from None
+
+
+def store(
+    data: Annotated[Optional[Path], typer.Option("--data", help="Directory of the store's database.")] = None,
+    name: Annotated[str, typer.Option(help="Name of this store (several may run).")] = "store",
+    history: Annotated[int, typer.Option(help="Samples kept per key.", min=1)] = 1000,
+    frame_history: Annotated[int, typer.Option(help="Samples kept per image key.", min=1)] = 50,
+    fsync: Annotated[bool, typer.Option(help="Commit with fsync: survives power loss, slower.")] = False,
+    connect: options.Connect = None,
+    listen: options.Listen = None,
+    mode: options.Mode = None,
+    config: options.Config = None,
+    mission: options.Mission = None,
+) -> None:
+    """Run a store: the blackboard's memory, answering get for any selector."""
+    settings = options.settings(mission=mission, connect=connect, listen=listen, mode=mode, config=config,
+                                data_dir=data)
+    try:
+        with Blackboard(settings, component=name) as board, \
+                Store(board, settings.data_dir, name=name, history=history,
+                      bulky_history=frame_history, fsync=fsync) as memory:
+            typer.echo(f"store {name}: {len(memory.db.known_keys())} keys in {memory.db.path} (Ctrl-C to stop)",
+                       err=True)
+            wait_for_stop_signal()
+    except BlackboardError as exc:
+        raise options.fail(str(exc)) from None

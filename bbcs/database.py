@@ -1,0 +1,157 @@
+"""The store's on-disk memory: an SQLite database in WAL mode.
+
+One table of samples (key, Zenoh timestamp, encoding, payload), indexed by
+key and time. Writes arrive in batches, one transaction each. With
+``synchronous=NORMAL`` a committed batch survives the death of the process
+(``kill -9``); with ``fsync=True`` (``synchronous=FULL``) it also survives
+a power loss. History is bounded per key, with a separate bound for bulky
+payloads (images).
+"""
+
+from __future__ import annotations
+
+import sqlite3
+import threading
+from collections.abc import Iterable
+from dataclasses import dataclass
+from pathlib import Path
+
+from bbcs.errors import StoreError
+
+SCHEMA_VERSION = 1
+
+
+@dataclass(frozen=True)
+class StoredSample:
+    key: str
+    time_ns: int
+    ts_id: bytes
+    encoding: str
+    payload: bytes
+    bulky: bool = False
+    deleted: bool = False
+
+
+_COLUMNS = "key, time_ns, ts_id, encoding, payload, bulky, deleted"
+
+
+def _row(row: tuple) -> StoredSample:
+    key, time_ns, ts_id, encoding, payload, bulky, deleted = row
+    return StoredSample(key, time_ns, bytes(ts_id), encoding, bytes(payload), bool(bulky), bool(deleted))
+
+
+class Database:
+    """Samples on disk, safe to use from several threads."""
+
+    def __init__(self, path: Path, *, history: int = 1000, bulky_history: int = 50, fsync: bool = False) -> None:
+        if history < 1 or bulky_history < 1:
+            raise ValueError("history bounds must be at least 1")
+        self.path = Path(path)
+        self.history = history
+        self.bulky_history = bulky_history
+        self.fsync = fsync
+        self._conn: sqlite3.Connection | None = None
+        self._counts: dict[str, int] = {}
+        self._lock = threading.Lock()
+
+    def open(self) -> Database:
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            conn = sqlite3.connect(self.path, check_same_thread=False, isolation_level=None)
+            conn.execute("PRAGMA journal_mode=WAL")
+            conn.execute(f"PRAGMA synchronous={'FULL' if self.fsync else 'NORMAL'}")
+            conn.execute(
+                "CREATE TABLE IF NOT EXISTS samples (seq INTEGER PRIMARY KEY AUTOINCREMENT,"
+                " key TEXT NOT NULL, time_ns INTEGER NOT NULL, ts_id BLOB NOT NULL,"
+                " encoding TEXT NOT NULL, payload BLOB NOT NULL,"
+                " bulky INTEGER NOT NULL DEFAULT 0, deleted INTEGER NOT NULL DEFAULT 0)")
+            conn.execute("CREATE INDEX IF NOT EXISTS samples_key_time ON samples (key, time_ns)")
+            conn.execute("CREATE TABLE IF NOT EXISTS meta (name TEXT PRIMARY KEY, value TEXT NOT NULL)")
+            conn.execute("INSERT OR IGNORE INTO meta VALUES ('schema_version', ?)", (str(SCHEMA_VERSION),))
+            version = int(conn.execute("SELECT value FROM meta WHERE name='schema_version'").fetchone()[0])
+            if version != SCHEMA_VERSION:
+                raise StoreError(f"{self.path}: database schema {version}, this store reads {SCHEMA_VERSION}")
+            self._counts = dict(conn.execute("SELECT key, count(*) FROM samples GROUP BY key"))
+        except sqlite3.Error as exc:
+            raise StoreError(f"cannot open the store database {self.path}: {exc}") from exc
+        self._conn = conn
+        return self
+
+    def close(self) -> None:
+        with self._lock:
+            if self._conn is not None:
+                self._conn.close()
+                self._conn = None
+
+    def __enter__(self) -> Database:
+        return self.open()
+
+    def __exit__(self, *exc_info: object) -> None:
+        self.close()
+
+    @property
+    def conn(self) -> sqlite3.Connection:
+        if self._conn is None:
+            raise StoreError("the store database is closed")
+        return self._conn
+
+    def append(self, samples: Iterable[StoredSample]) -> int:
+        """Write samples in one transaction, then trim histories; return how many."""
+        rows = [(s.key, s.time_ns, s.ts_id, s.encoding, s.payload, int(s.bulky), int(s.deleted)) for s in samples]
+        if not rows:
+            return 0
+        with self._lock:
+            conn = self.conn
+            try:
+                conn.execute("BEGIN")
+                conn.executemany(f"INSERT INTO samples ({_COLUMNS}) VALUES (?, ?, ?, ?, ?, ?, ?)", rows)
+                touched: dict[str, bool] = {}
+                for key, *_, bulky, _deleted in rows:
+                    self._counts[key] = self._counts.get(key, 0) + 1
+                    touched[key] = bool(bulky)
+                for key, bulky in touched.items():
+                    self._trim(conn, key, self.bulky_history if bulky else self.history)
+                conn.execute("COMMIT")
+            except sqlite3.Error as exc:
+                conn.execute("ROLLBACK")
+                self._counts = dict(conn.execute("SELECT key, count(*) FROM samples GROUP BY key"))
+                raise StoreError(f"cannot write to {self.path}: {exc}") from exc
+        return len(rows)
+
+    def _trim(self, conn: sqlite3.Connection, key: str, bound: int) -> None:
+        """Delete the oldest samples of a key once it is 10 % over its bound."""
+        count = self._counts[key]
+        if count <= bound + max(1, bound // 10):
+            return
+        excess = count - bound
+        conn.execute(
+            "DELETE FROM samples WHERE seq IN"
+            " (SELECT seq FROM samples WHERE key = ? ORDER BY time_ns, seq LIMIT ?)", (key, excess))
+        self._counts[key] = bound
+
+    def latest(self) -> dict[str, StoredSample]:
+        """The newest sample of every key that is not deleted."""
+        with self._lock:
+            rows = self.conn.execute(
+                f"SELECT {_COLUMNS} FROM (SELECT *, ROW_NUMBER() OVER"
+                " (PARTITION BY key ORDER BY time_ns DESC, seq DESC) AS rank FROM samples) WHERE rank = 1").fetchall()
+        return {s.key: s for s in map(_row, rows) if not s.deleted}
+
+    def history_of(self, keys: Iterable[str], low_ns: int, high_ns: int) -> list[StoredSample]:
+        """Samples of the given keys with low_ns <= time <= high_ns, oldest first."""
+        out: list[StoredSample] = []
+        with self._lock:
+            for key in keys:
+                rows = self.conn.execute(
+                    f"SELECT {_COLUMNS} FROM samples WHERE key = ? AND time_ns BETWEEN ? AND ? AND deleted = 0"
+                    " ORDER BY time_ns, seq", (key, low_ns, high_ns)).fetchall()
+                out.extend(map(_row, rows))
+        return out
+
+    def known_keys(self) -> list[str]:
+        """Every key with samples on disk (deleted ones included)."""
+        with self._lock:
+            return list(self._counts)
+
+    def count(self) -> int:
+        return sum(self._counts.values())

@@ -1,0 +1,467 @@
+"""Message models of the blackboard (pydantic v2), one per key-space row.
+
+Conventions (see ``docs/keyspace.md``):
+
+- ``stamp_ns``: UTC nanoseconds at the source (exposure time for frames).
+- Local metric frame: ENU metres from the scenario origin (``*_enu_m``);
+  geodetic WGS84 as ``lat_deg``/``lon_deg``, ellipsoidal height ``alt_m``.
+- Attitude: ``roll_deg``, ``pitch_deg``, ``yaw_deg``; yaw is the heading,
+  clockwise from north.
+- Pixels: x right, y down, origin at the centre of the top-left pixel.
+  Homographies are named by direction: ``H_ref_from_cur`` maps current
+  pixels onto reference pixels.
+
+Each model has a ``schema_name`` and ``schema_version``; a payload carries
+both (``_schema``, ``_v``). A change that adds or renames fields bumps the
+version and adds an entry to the model's ``migrations`` so that older
+payloads still decode.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from enum import StrEnum
+from typing import Annotated, Any, ClassVar
+
+from pydantic import BaseModel, ConfigDict, Field, StringConstraints, model_validator
+
+from bbcs.arrays import Covariance, Covariances2, Matrix3, Points2, Points3, no_points
+
+FiniteFloat = Annotated[float, Field(allow_inf_nan=False)]
+NonNegFloat = Annotated[float, Field(ge=0, allow_inf_nan=False)]
+PositiveFloat = Annotated[float, Field(gt=0, allow_inf_nan=False)]
+Fraction = Annotated[float, Field(ge=0, le=1, allow_inf_nan=False)]
+StampNs = Annotated[int, Field(ge=0, description="UTC nanoseconds since the Unix epoch")]
+Segment = Annotated[str, StringConstraints(pattern=r"^[a-z0-9_-]+$")]
+Vec2 = tuple[FiniteFloat, FiniteFloat]
+Vec3 = tuple[FiniteFloat, FiniteFloat, FiniteFloat]
+Latitude = Annotated[float, Field(ge=-90, le=90, allow_inf_nan=False)]
+Longitude = Annotated[float, Field(ge=-180, le=180, allow_inf_nan=False)]
+PixelBox = tuple[FiniteFloat, FiniteFloat, NonNegFloat, NonNegFloat]
+"""(x, y, width, height) in pixels; (x, y) is the top-left corner."""
+
+JPEG_MAGIC = b"\xff\xd8\xff"
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+
+
+class Message(BaseModel):
+    """Base of every blackboard message."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True, arbitrary_types_allowed=True,
+                              ser_json_bytes="base64", val_json_bytes="base64")
+
+    schema_name: ClassVar[str]
+    schema_version: ClassVar[int] = 1
+    migrations: ClassVar[dict[int, Callable[[dict[str, Any]], dict[str, Any]]]] = {}
+    """``{old_version: fn}``: fn turns a payload of old_version into old_version + 1."""
+
+    stamp_ns: StampNs
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        cls.schema_name = cls.__name__
+
+
+class ImageEncoding(StrEnum):
+    JPEG = "jpeg"
+    PNG = "png"
+
+
+class Channel(StrEnum):
+    VISUAL = "visual"
+    IR = "ir"
+
+
+def _check_image(data: bytes, encoding: ImageEncoding) -> None:
+    if not data:
+        raise ValueError("image data is empty")
+    magic = JPEG_MAGIC if encoding is ImageEncoding.JPEG else PNG_MAGIC
+    if not data.startswith(magic):
+        raise ValueError(f"image data does not start like a {encoding.value.upper()} file")
+
+
+class EncodedImage(Message):
+    """Fields shared by every message that carries an encoded image."""
+
+    width_px: Annotated[int, Field(gt=0)]
+    height_px: Annotated[int, Field(gt=0)]
+    encoding: ImageEncoding
+    data: bytes = Field(repr=False)
+
+    @model_validator(mode="after")
+    def _image_header(self) -> EncodedImage:
+        _check_image(self.data, self.encoding)
+        return self
+
+
+# -- vehicles and sensors -----------------------------------------------------
+
+class GpsFix(StrEnum):
+    NONE = "none"
+    FIX_2D = "2d"
+    FIX_3D = "3d"
+    RTK = "rtk"
+
+
+class Telemetry(Message):
+    """Pose and velocity of a UAV with their covariance, stamped at the source.
+
+    ``pose_cov_m_deg`` is 6×6 over (east_m, north_m, up_m, roll_deg,
+    pitch_deg, yaw_deg); ``velocity_cov_mps`` is 3×3 over the ENU velocity.
+    """
+
+    uav: Segment
+    position_enu_m: Vec3
+    lat_deg: Latitude
+    lon_deg: Longitude
+    alt_m: FiniteFloat
+    roll_deg: FiniteFloat
+    pitch_deg: FiniteFloat
+    yaw_deg: FiniteFloat
+    velocity_enu_mps: Vec3
+    pose_cov_m_deg: Covariance(6)
+    velocity_cov_mps: Covariance(3)
+    gps_fix: GpsFix = GpsFix.FIX_3D
+    gps_satellites: Annotated[int, Field(ge=0)] = 0
+    gps_hdop: NonNegFloat = 0.0
+    imu_ok: bool = True
+
+
+class UavKind(StrEnum):
+    AIRSHIP = "airship"
+    HELICOPTER = "helicopter"
+    TELEOPERATED = "teleoperated"
+
+
+class UavMode(StrEnum):
+    IDLE = "idle"
+    MISSION = "mission"
+    HOLD = "hold"
+    GOTO = "goto"
+    RETURNING = "returning"
+    MANUAL = "manual"
+    REPLAY = "replay"
+
+
+class UavState(Message):
+    """Kind, capabilities and mode of a UAV."""
+
+    uav: Segment
+    kind: UavKind
+    mode: UavMode
+    capabilities: list[str] = Field(default_factory=list)
+    cameras: list[Segment] = Field(default_factory=list)
+    battery_fraction: Fraction = 1.0
+
+
+class CameraInfo(Message):
+    """Intrinsics (OpenCV convention), distortion, mount and gimbal state.
+
+    ``mount_rpy_deg`` is the camera's fixed rotation on the body before the
+    gimbal; ``pan_deg``/``tilt_deg`` are the gimbal's current angles (tilt
+    negative looks down).
+    """
+
+    uav: Segment
+    camera: Segment
+    channel: Channel
+    width_px: Annotated[int, Field(gt=0)]
+    height_px: Annotated[int, Field(gt=0)]
+    camera_matrix_px: Matrix3
+    distortion: list[FiniteFloat] = Field(default_factory=list, max_length=14)
+    mount_rpy_deg: Vec3 = (0.0, 0.0, 0.0)
+    pan_deg: FiniteFloat = 0.0
+    tilt_deg: FiniteFloat = 0.0
+    has_pan_tilt: bool = False
+    pan_limits_deg: Vec2 = (0.0, 0.0)
+    tilt_limits_deg: Vec2 = (0.0, 0.0)
+    max_rate_dps: NonNegFloat = 0.0
+
+    @model_validator(mode="after")
+    def _intrinsics(self) -> CameraInfo:
+        k = self.camera_matrix_px
+        if k[0][0] <= 0 or k[1][1] <= 0:
+            raise ValueError("camera_matrix_px: focal lengths fx, fy must be positive")
+        if k[2] != (0.0, 0.0, 1.0):
+            raise ValueError("camera_matrix_px: last row must be (0, 0, 1)")
+        return self
+
+
+class Frame(EncodedImage):
+    """One encoded image of a camera, stamped at exposure.
+
+    Infrared frames are 16-bit PNG whose counts map to kelvin as
+    ``T_K = count * ir_scale_k_per_count + ir_offset_k``.
+    """
+
+    uav: Segment
+    camera: Segment
+    channel: Channel
+    seq: Annotated[int, Field(ge=0)]
+    ir_scale_k_per_count: PositiveFloat = 0.1
+    ir_offset_k: FiniteFloat = 0.0
+
+
+class CommandVerb(StrEnum):
+    GIMBAL = "gimbal"
+    GOTO = "goto"
+    LOOK_AT = "look_at"
+    HOLD = "hold"
+    RETURN = "return"
+    TRACK = "track"
+
+
+_VERB_NEEDS = {
+    CommandVerb.GIMBAL: ("pan_deg", "tilt_deg"),
+    CommandVerb.GOTO: ("target_enu_m",),
+    CommandVerb.LOOK_AT: ("target_enu_m",),
+    CommandVerb.TRACK: ("template_png",),
+}
+
+
+class Command(Message):
+    """A request to a UAV (or to a service acting for it)."""
+
+    uav: Segment
+    verb: CommandVerb
+    command_id: Annotated[str, Field(min_length=1, max_length=64)]
+    issuer: Segment
+    camera: Segment | None = None
+    pan_deg: FiniteFloat | None = None
+    tilt_deg: FiniteFloat | None = None
+    target_enu_m: Vec3 | None = None
+    speed_mps: PositiveFloat | None = None
+    template_png: bytes | None = Field(default=None, repr=False)
+
+    @model_validator(mode="after")
+    def _arguments(self) -> Command:
+        missing = [f for f in _VERB_NEEDS.get(self.verb, ()) if getattr(self, f) is None]
+        if missing:
+            raise ValueError(f"command {self.verb.value!r} needs {', '.join(missing)}")
+        if self.template_png is not None:
+            _check_image(self.template_png, ImageEncoding.PNG)
+        return self
+
+
+# -- AIIP results ------------------------------------------------------------
+
+class FrameMotion(Message):
+    """Motion of one frame: homographies to the previous and reference frames.
+
+    ``status`` is ``"ok"`` or the reason the estimate failed (then the
+    homographies are None).
+    """
+
+    uav: Segment
+    camera: Segment
+    seq: Annotated[int, Field(ge=0)]
+    ref_seq: Annotated[int, Field(ge=0)]
+    status: str = "ok"
+    H_prev_from_cur: Matrix3 | None = None
+    H_ref_from_cur: Matrix3 | None = None
+    inliers_px: Points2 = Field(default_factory=lambda: no_points(2))
+    outliers_px: Points2 = Field(default_factory=lambda: no_points(2))
+    residual_px: NonNegFloat = 0.0
+    elapsed_ms: NonNegFloat = 0.0
+
+
+class StabilisedFrame(EncodedImage):
+    """A frame warped onto its reference, optionally downscaled by ``scale``."""
+
+    uav: Segment
+    camera: Segment
+    seq: Annotated[int, Field(ge=0)]
+    ref_seq: Annotated[int, Field(ge=0)]
+    H_ref_from_cur: Matrix3
+    scale: Annotated[float, Field(gt=0, le=1)] = 1.0
+
+
+class TrackState(StrEnum):
+    FOUND = "found"
+    COASTING = "coasting"
+    LOST = "lost"
+
+
+class Track(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True, arbitrary_types_allowed=True)
+
+    track_id: Annotated[int, Field(ge=0)]
+    box_px: PixelBox
+    centre_px: Vec2
+    score: FiniteFloat
+    state: TrackState
+    ground_enu_m: Vec3 | None = None
+    ground_cov_m2: Covariance(2) | None = None
+
+
+class TrackSet(Message):
+    uav: Segment
+    camera: Segment
+    seq: Annotated[int, Field(ge=0)]
+    tracks: list[Track] = Field(default_factory=list)
+
+
+class GeoReference(Message):
+    """Image-to-ground homography of one frame and its covariance.
+
+    ``H_ground_from_image`` maps pixel (x, y, 1) to ground (east_m, north_m,
+    1) on the plane ``up = ground_up_m``; ``h_cov`` is the 9×9 covariance of
+    its row-major entries (normalised so that H[2, 2] = 1).
+    """
+
+    uav: Segment
+    camera: Segment
+    seq: Annotated[int, Field(ge=0)]
+    H_ground_from_image: Matrix3
+    h_cov: Covariance(9)
+    ground_up_m: FiniteFloat = 0.0
+    source: str = "telemetry"
+
+
+class FireObservation(Message):
+    """Fire seen in one frame: mask, front base and flame tops, geo-located."""
+
+    uav: Segment
+    camera: Segment
+    seq: Annotated[int, Field(ge=0)]
+    channel: Channel
+    threshold: FiniteFloat
+    fire_area_px: Annotated[int, Field(ge=0)]
+    mask_png: bytes | None = Field(default=None, repr=False)
+    base_px: Points2 = Field(default_factory=lambda: no_points(2))
+    top_px: Points2 = Field(default_factory=lambda: no_points(2))
+    base_enu_m: Points3 = Field(default_factory=lambda: no_points(3))
+    base_cov_m2: Covariances2 = Field(default_factory=lambda: no_points(2, 2))
+
+    @model_validator(mode="after")
+    def _consistent(self) -> FireObservation:
+        if len(self.base_enu_m) != len(self.base_cov_m2):
+            raise ValueError("base_enu_m and base_cov_m2 must have one row per point")
+        if self.mask_png is not None:
+            _check_image(self.mask_png, ImageEncoding.PNG)
+        return self
+
+
+# -- ground segment ----------------------------------------------------------
+
+class AlarmState(StrEnum):
+    DETECTED = "detected"
+    CONFIRMING = "confirming"
+    CONFIRMED = "confirmed"
+    REJECTED = "rejected"
+
+
+class Alarm(Message):
+    alarm_id: Segment
+    state: AlarmState
+    position_enu_m: Vec3
+    lat_deg: Latitude
+    lon_deg: Longitude
+    cov_m2: Covariance(2)
+    uavs: list[Segment] = Field(default_factory=list)
+    frames: list[str] = Field(default_factory=list)
+    first_detected_ns: StampNs
+    reason: str = ""
+
+
+class Estimate(BaseModel):
+    """A value with its 1-σ uncertainty."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    value: FiniteFloat
+    sigma: NonNegFloat
+
+
+class FireFront(Message):
+    """Fused fire front at ``stamp_ns``.
+
+    ``front_lonlat_deg`` is a list of polylines, ``burnt_lonlat_deg`` the
+    burnt polygon's exterior ring, both (lon, lat) in WGS84 (GeoJSON order).
+    """
+
+    front_lonlat_deg: list[Points2]
+    burnt_lonlat_deg: Points2
+    rate_of_spread_mps: Estimate
+    flame_length_m: Estimate
+    flame_height_m: Estimate
+    base_width_m: Estimate
+    uavs: list[Segment] = Field(default_factory=list)
+
+
+class TerrainMap(EncodedImage):
+    """Geo-referenced mosaic: pixel (0, 0) is at (east_min_m, north_max_m)."""
+
+    east_min_m: FiniteFloat
+    north_min_m: FiniteFloat
+    resolution_m_per_px: PositiveFloat
+
+    @property
+    def extent_m(self) -> tuple[float, float, float, float]:
+        """(east_min, north_min, east_max, north_max) in metres."""
+        return (
+            self.east_min_m,
+            self.north_min_m,
+            self.east_min_m + self.width_px * self.resolution_m_per_px,
+            self.north_min_m + self.height_px * self.resolution_m_per_px,
+        )
+
+
+class Task(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    uav: Segment
+    role: str
+    waypoints_enu_m: list[Vec3] = Field(default_factory=list)
+    look_at_enu_m: Vec3 | None = None
+    instructions: str = ""
+
+
+class MissionPlan(Message):
+    mission: Segment
+    tasks: list[Task] = Field(default_factory=list)
+
+
+class MissionState(StrEnum):
+    PLANNING = "planning"
+    RUNNING = "running"
+    PAUSED = "paused"
+    DONE = "done"
+    ABORTED = "aborted"
+
+
+class MissionStatus(Message):
+    mission: Segment
+    state: MissionState
+    uavs_alive: list[Segment] = Field(default_factory=list)
+    message: str = ""
+
+
+class ErrorReport(Message):
+    """A rejected input: where it came from, what was wrong, how many so far."""
+
+    component: Segment
+    key: str
+    kind: str
+    reason: str
+    count: Annotated[int, Field(ge=1)] = 1
+    suppressed: Annotated[int, Field(ge=0)] = 0
+
+
+class StoreStats(Message):
+    """What a store holds and has made durable."""
+
+    name: Segment
+    keys: Annotated[int, Field(ge=0)]
+    accepted: Annotated[int, Field(ge=0)]
+    durable: Annotated[int, Field(ge=0)]
+    rejected: Annotated[int, Field(ge=0)]
+    samples_on_disk: Annotated[int, Field(ge=0)]
+
+
+ALL_MESSAGES: tuple[type[Message], ...] = (
+    Telemetry, UavState, CameraInfo, Frame, Command, FrameMotion, StabilisedFrame,
+    TrackSet, GeoReference, FireObservation, Alarm, FireFront, TerrainMap,
+    MissionPlan, MissionStatus, ErrorReport, StoreStats,
+)
+BY_SCHEMA: dict[str, type[Message]] = {m.schema_name: m for m in ALL_MESSAGES}

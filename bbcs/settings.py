@@ -1,0 +1,105 @@
+"""One settings object per process: flags, then ``COMETS_*`` environment
+variables, then a YAML file (``COMETS_SETTINGS_FILE``), then defaults.
+
+Nested fields read from the environment with a double underscore, e.g.
+``COMETS_ZENOH__CONNECT='["tcp/10.0.0.2:7447"]'``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+from typing import Any, Literal
+
+import zenoh
+from pydantic import BaseModel, Field
+from pydantic_settings import BaseSettings, PydanticBaseSettingsSource, SettingsConfigDict, YamlConfigSettingsSource
+
+from bbcs.codec import DEFAULT_MAX_PAYLOAD_BYTES
+from bbcs.errors import SessionError
+from bbcs.messages import Segment
+
+DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
+Mode = Literal["peer", "client", "router"]
+
+
+class ZenohSettings(BaseModel):
+    """How a process joins the Zenoh key space.
+
+    Without a Zenoh config file the defaults are: client mode, connect to the
+    local router on :data:`DEFAULT_ENDPOINT`, multicast scouting off. With a
+    file (``-c``), only what is set explicitly overrides it.
+    """
+
+    mode: Mode | None = None
+    connect: list[str] | None = None
+    listen: list[str] | None = None
+    config_file: Path | None = None
+    multicast_scouting: bool | None = None
+
+    def to_config(self, *, default_mode: Mode = "client") -> zenoh.Config:
+        """Build the Zenoh configuration these settings describe."""
+        if self.config_file is not None:
+            try:
+                config = zenoh.Config.from_file(str(self.config_file))
+            except Exception as exc:  # zenoh raises its own ZError
+                raise SessionError(f"cannot read Zenoh config {self.config_file}: {exc}") from exc
+            mode, connect, listen, scouting = self.mode, self.connect, self.listen, self.multicast_scouting
+        else:
+            config = zenoh.Config()
+            mode = self.mode or default_mode
+            connect = self.connect if self.connect is not None else ([] if mode == "router" else [DEFAULT_ENDPOINT])
+            listen = self.listen if self.listen is not None else ([DEFAULT_ENDPOINT] if mode == "router" else [])
+            scouting = bool(self.multicast_scouting)
+        try:
+            if mode is not None:
+                config.insert_json5("mode", json.dumps(mode))
+            if connect is not None:
+                config.insert_json5("connect/endpoints", json.dumps(connect))
+            if listen is not None:
+                config.insert_json5("listen/endpoints", json.dumps(listen))
+            if scouting is not None:
+                config.insert_json5("scouting/multicast/enabled", json.dumps(scouting))
+            config.insert_json5("scouting/gossip/enabled", json.dumps(mode != "client"))
+        except Exception as exc:
+            raise SessionError(f"invalid Zenoh setting: {exc}") from exc
+        return config
+
+
+class Settings(BaseSettings):
+    """Everything a COMETS process is configured with."""
+
+    model_config = SettingsConfigDict(env_prefix="COMETS_", env_nested_delimiter="__", extra="ignore")
+
+    mission: Segment = "demo"
+    zenoh: ZenohSettings = Field(default_factory=ZenohSettings)
+    max_payload_bytes: int = Field(DEFAULT_MAX_PAYLOAD_BYTES, gt=0)
+    error_report_interval_s: float = Field(1.0, ge=0)
+    data_dir: Path = Path(".comets/store")
+
+    @classmethod
+    def settings_customise_sources(
+        cls,
+        settings_cls: type[BaseSettings],
+        init_settings: PydanticBaseSettingsSource,
+        env_settings: PydanticBaseSettingsSource,
+        dotenv_settings: PydanticBaseSettingsSource,
+        file_secret_settings: PydanticBaseSettingsSource,
+    ) -> tuple[PydanticBaseSettingsSource, ...]:
+        sources = [init_settings, env_settings]
+        path = os.environ.get("COMETS_SETTINGS_FILE")
+        if path:
+            sources.append(YamlConfigSettingsSource(settings_cls, yaml_file=path))
+        return tuple(sources)
+
+
+def load_settings(**flags: Any) -> Settings:
+    """Settings from flags (None means: not given), environment, file, defaults."""
+    given = {k: v for k, v in flags.items() if v is not None}
+    zenoh_flags = {k: given.pop(k) for k in ("mode", "connect", "listen", "config_file") if k in given}
+    settings = Settings(**given)
+    if zenoh_flags:
+        merged = settings.zenoh.model_dump(exclude_none=True) | zenoh_flags
+        settings = settings.model_copy(update={"zenoh": ZenohSettings(**merged)})
+    return settings

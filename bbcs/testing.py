@@ -1,0 +1,132 @@
+"""Helpers for tests and benchmarks: example messages and a local router.
+
+Nothing here is used by the running system; it exists so that tests,
+benchmarks and users' own tests build valid messages and a private Zenoh
+router on loopback the same way.
+"""
+
+from __future__ import annotations
+
+import socket
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+
+import numpy as np
+
+from bbcs import keys, messages as m
+from bbcs.router import Router
+from bbcs.settings import Settings, ZenohSettings
+
+# 1×1 pixel images, the smallest valid files of each kind.
+TINY_PNG = bytes.fromhex(
+    "89504e470d0a1a0a0000000d4948445200000001000000010800000000"
+    "3a7e9b550000000a49444154789c6360000000020001e221bc330000000049454e44ae426082")
+TINY_JPEG_HEADER = b"\xff\xd8\xff\xe0" + b"\x00" * 16 + b"\xff\xd9"
+
+
+def free_port() -> int:
+    """A TCP port on loopback that nothing listens on right now."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def client_settings(endpoint: str, *, mission: str = "demo", **more) -> Settings:
+    """Settings of a client of the router at ``endpoint`` (multicast off)."""
+    return Settings(mission=mission, zenoh=ZenohSettings(mode="client", connect=[endpoint]), **more)
+
+
+@contextmanager
+def local_router(*, mission: str = "demo") -> Iterator[str]:
+    """A router on a fresh loopback port; yields its endpoint."""
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    settings = Settings(mission=mission, zenoh=ZenohSettings(mode="router", listen=[endpoint]))
+    with Router(settings):
+        yield endpoint
+
+
+def telemetry(uav: str = "karma", *, stamp_ns: int | None = None, east_m: float = 10.0,
+              rng: np.random.Generator | None = None) -> m.Telemetry:
+    """A plausible telemetry message (random noise in the pose if ``rng``)."""
+    noise = rng.normal(0, 0.5, 3) if rng is not None else np.zeros(3)
+    return m.Telemetry(
+        stamp_ns=time.time_ns() if stamp_ns is None else stamp_ns, uav=uav,
+        position_enu_m=(east_m + noise[0], 20.0 + noise[1], 150.0 + noise[2]),
+        lat_deg=40.2, lon_deg=-8.4, alt_m=420.0, roll_deg=0.5, pitch_deg=-1.0, yaw_deg=92.0,
+        velocity_enu_mps=(1.0, 0.0, 0.0),
+        pose_cov_m_deg=np.diag([4.0, 4.0, 9.0, 0.25, 0.25, 1.0]),
+        velocity_cov_mps=np.eye(3) * 0.04, gps_satellites=11, gps_hdop=0.9,
+    )
+
+
+def frame(uav: str = "karma", camera: str = "visual", *, data: bytes | None = None, seq: int = 0,
+          stamp_ns: int | None = None) -> m.Frame:
+    """A frame message; ``data`` defaults to a tiny PNG."""
+    return m.Frame(stamp_ns=time.time_ns() if stamp_ns is None else stamp_ns, uav=uav, camera=camera,
+                   channel=m.Channel.VISUAL, seq=seq, width_px=1, height_px=1,
+                   encoding=m.ImageEncoding.PNG if data is None else m.ImageEncoding.JPEG,
+                   data=TINY_PNG if data is None else data)
+
+
+def one_of_each(mission: str = "demo") -> list[tuple[str, m.Message]]:
+    """(key, message) for every message schema, each under its own key."""
+    t = time.time_ns()
+    h = np.array([[1.0, 0.01, 3.0], [0.0, 1.0, -2.0], [1e-5, 0.0, 1.0]])
+    k = [[500.0, 0.0, 320.0], [0.0, 500.0, 240.0], [0.0, 0.0, 1.0]]
+    est = m.Estimate(value=1.5, sigma=0.2)
+    rng = np.random.default_rng(0)
+    return [
+        (keys.telemetry(mission, "karma"), telemetry(stamp_ns=t)),
+        (keys.state(mission, "karma"), m.UavState(stamp_ns=t, uav="karma", kind=m.UavKind.AIRSHIP,
+                                                   mode=m.UavMode.MISSION, capabilities=["visual", "survey"],
+                                                   cameras=["visual"], battery_fraction=0.8)),
+        (keys.camera_info(mission, "marvin", "ir"),
+         m.CameraInfo(stamp_ns=t, uav="marvin", camera="ir", channel=m.Channel.IR, width_px=640, height_px=480,
+                      camera_matrix_px=k, distortion=[0.01, -0.002, 0, 0, 0], has_pan_tilt=True,
+                      pan_limits_deg=(-170, 170), tilt_limits_deg=(-90, 10), max_rate_dps=30)),
+        (keys.frame(mission, "karma", "visual"), frame(stamp_ns=t, seq=7)),
+        (keys.command(mission, "marvin", "gimbal"),
+         m.Command(stamp_ns=t, uav="marvin", verb=m.CommandVerb.GIMBAL, command_id="c-1", issuer="station",
+                   pan_deg=10.0, tilt_deg=-45.0)),
+        (keys.motion(mission, "marvin", "visual"),
+         m.FrameMotion(stamp_ns=t, uav="marvin", camera="visual", seq=8, ref_seq=0, H_prev_from_cur=h,
+                       H_ref_from_cur=h, inliers_px=rng.uniform(0, 640, (50, 2)),
+                       outliers_px=rng.uniform(0, 640, (5, 2)), residual_px=0.4, elapsed_ms=6.2)),
+        (keys.stabilised(mission, "marvin", "visual"),
+         m.StabilisedFrame(stamp_ns=t, uav="marvin", camera="visual", seq=8, ref_seq=0, H_ref_from_cur=h,
+                           width_px=1, height_px=1, encoding=m.ImageEncoding.PNG, data=TINY_PNG, scale=0.5)),
+        (keys.tracks(mission, "karma", "visual"),
+         m.TrackSet(stamp_ns=t, uav="karma", camera="visual", seq=3, tracks=[
+             m.Track(track_id=1, box_px=(100, 120, 30, 20), centre_px=(115, 130), score=0.9,
+                     state=m.TrackState.FOUND, ground_enu_m=(12.0, 30.0, 0.0), ground_cov_m2=np.eye(2))])),
+        (keys.georef(mission, "karma", "visual"),
+         m.GeoReference(stamp_ns=t, uav="karma", camera="visual", seq=3, H_ground_from_image=h,
+                        h_cov=np.eye(9) * 1e-6)),
+        (keys.fire(mission, "marvin", "ir"),
+         m.FireObservation(stamp_ns=t, uav="marvin", camera="ir", seq=9, channel=m.Channel.IR,
+                           threshold=520.0, fire_area_px=340, mask_png=TINY_PNG,
+                           base_px=rng.uniform(0, 640, (20, 2)), top_px=rng.uniform(0, 640, (20, 2)),
+                           base_enu_m=rng.uniform(0, 100, (20, 3)), base_cov_m2=np.tile(np.eye(2), (20, 1, 1)))),
+        (keys.alarm(mission, "a1"),
+         m.Alarm(stamp_ns=t, alarm_id="a1", state=m.AlarmState.CONFIRMED, position_enu_m=(40, 50, 0),
+                 lat_deg=40.2, lon_deg=-8.4, cov_m2=np.eye(2) * 2, uavs=["karma", "marvin"],
+                 frames=["karma/visual/3"], first_detected_ns=t - 10**9)),
+        (keys.front(mission),
+         m.FireFront(stamp_ns=t, front_lonlat_deg=[np.array([[-8.4, 40.2], [-8.3999, 40.2001]])],
+                     burnt_lonlat_deg=np.array([[-8.4, 40.2], [-8.3999, 40.2], [-8.3999, 40.2001]]),
+                     rate_of_spread_mps=est, flame_length_m=est, flame_height_m=est, base_width_m=est,
+                     uavs=["karma"])),
+        (keys.terrain_map(mission),
+         m.TerrainMap(stamp_ns=t, width_px=1, height_px=1, encoding=m.ImageEncoding.PNG, data=TINY_PNG,
+                      east_min_m=-50, north_min_m=-50, resolution_m_per_px=0.25)),
+        (keys.plan(mission),
+         m.MissionPlan(stamp_ns=t, mission=mission, tasks=[
+             m.Task(uav="karma", role="survey", waypoints_enu_m=[(0, 0, 150), (100, 0, 150)])])),
+        (keys.status(mission), m.MissionStatus(stamp_ns=t, mission=mission, state=m.MissionState.RUNNING,
+                                               uavs_alive=["karma"])),
+        (keys.errors(mission, "tester"), m.ErrorReport(stamp_ns=t, component="tester", key="comets/x",
+                                                       kind="malformed", reason="example")),
+        (keys.store_stats(mission, "store"), m.StoreStats(stamp_ns=t, name="store", keys=1, accepted=1,
+                                                          durable=1, rejected=0, samples_on_disk=1)),
+    ]

@@ -1,0 +1,91 @@
+"""Time ranges of selectors, in Zenoh's ``_time`` syntax.
+
+``_time=[a..b]`` (bounds included), ``]a..b[`` (excluded), either bound may
+be empty; ``[a;duration]`` spans a duration from ``a``. A time is RFC 3339
+(``2026-12-14T10:00:00Z``), ``now()`` or ``now(-5m)``; durations are a number
+with ``ns``, ``us``, ``ms``, ``s``, ``m``, ``h``, ``d`` or ``w``.
+"""
+
+from __future__ import annotations
+
+import re
+import time
+from dataclasses import dataclass
+from datetime import datetime
+
+from bbcs.errors import BlackboardError
+
+_UNITS_NS = {"ns": 1, "us": 1_000, "u": 1_000, "ms": 1_000_000, "s": 1_000_000_000,
+             "m": 60_000_000_000, "h": 3_600_000_000_000, "d": 86_400_000_000_000,
+             "w": 604_800_000_000_000}
+_DURATION = re.compile(r"^\s*([+-]?\d+(?:\.\d+)?)\s*(ns|us|u|ms|s|m|h|d|w)\s*$")
+_NOW = re.compile(r"^now\(\s*(.*?)\s*\)$")
+
+
+class TimeRangeError(BlackboardError, ValueError):
+    """A ``_time`` parameter that cannot be read."""
+
+
+@dataclass(frozen=True)
+class TimeRange:
+    """Closed or open interval of UTC nanoseconds; None bounds are unbounded."""
+
+    start_ns: int | None = None
+    end_ns: int | None = None
+    start_inclusive: bool = True
+    end_inclusive: bool = True
+
+    def contains(self, t_ns: int) -> bool:
+        if self.start_ns is not None and (t_ns < self.start_ns or (t_ns == self.start_ns and not self.start_inclusive)):
+            return False
+        if self.end_ns is not None and (t_ns > self.end_ns or (t_ns == self.end_ns and not self.end_inclusive)):
+            return False
+        return True
+
+    def bounds_ns(self) -> tuple[int, int]:
+        """Inclusive (low, high) integer bounds, for a database query."""
+        low = -1 if self.start_ns is None else self.start_ns + (0 if self.start_inclusive else 1)
+        high = 2**63 - 1 if self.end_ns is None else self.end_ns - (0 if self.end_inclusive else 1)
+        return low, high
+
+
+def duration_ns(text: str) -> int:
+    match = _DURATION.match(text)
+    if not match:
+        raise TimeRangeError(f"cannot read duration {text!r} (e.g. 10s, 500ms, 2h)")
+    return int(float(match.group(1)) * _UNITS_NS[match.group(2)])
+
+
+def time_ns(text: str, *, now_ns: int | None = None) -> int:
+    text = text.strip()
+    match = _NOW.match(text)
+    if match:
+        now = time.time_ns() if now_ns is None else now_ns
+        return now + (duration_ns(match.group(1)) if match.group(1) else 0)
+    try:
+        moment = datetime.fromisoformat(text.replace("Z", "+00:00"))
+    except ValueError:
+        raise TimeRangeError(f"cannot read time {text!r} (RFC 3339 or now(-5m))") from None
+    if moment.tzinfo is None:
+        raise TimeRangeError(f"time {text!r} needs a time zone (e.g. a trailing Z)")
+    return int(moment.timestamp()) * 1_000_000_000 + moment.microsecond * 1_000
+
+
+def parse_time_range(text: str, *, now_ns: int | None = None) -> TimeRange:
+    """Parse the value of a ``_time`` parameter."""
+    text = text.strip()
+    if len(text) < 2 or text[0] not in "[]" or text[-1] not in "[]":
+        raise TimeRangeError(f"time range {text!r} must be like [a..b] or [a;duration]")
+    start_inclusive, end_inclusive = text[0] == "[", text[-1] == "]"
+    inner = text[1:-1]
+    if ".." in inner:
+        a, b = inner.split("..", 1)
+        start = time_ns(a, now_ns=now_ns) if a.strip() else None
+        end = time_ns(b, now_ns=now_ns) if b.strip() else None
+    elif ";" in inner:
+        a, d = inner.split(";", 1)
+        start = time_ns(a, now_ns=now_ns)
+        end = start + duration_ns(d)
+    else:
+        raise TimeRangeError(f"time range {text!r} needs '..' or ';'")
+    return TimeRange(start, end, start_inclusive, end_inclusive)

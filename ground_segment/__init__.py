@@ -1,0 +1,1 @@
+"""Ground segment: station, perception consumers, dashboard and reports."""

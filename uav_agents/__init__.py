@@ -1,0 +1,1 @@
+"""UAV agents: simulated and replayed vehicles that publish frames and telemetry."""
