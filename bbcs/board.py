@@ -201,7 +201,9 @@ class Blackboard:
         history = "_time=" in selector.partition("?")[2]
         consolidation = zenoh.ConsolidationMode.NONE if history else zenoh.ConsolidationMode.LATEST
         seen: dict[tuple[str, int], Entry[M]] = {}
-        for reply in self.session.get(selector, consolidation=consolidation, timeout=timeout):
+        replies = self.session.get(selector, target=zenoh.QueryTarget.ALL, consolidation=consolidation,
+                                   timeout=timeout)
+        for reply in replies:
             if reply.ok is None:
                 log.warning("get %s: a replier failed: %s", selector, reply.err.payload.to_string())
                 continue

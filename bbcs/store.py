@@ -75,7 +75,9 @@ class Store:
         session = self.board.session
         self._declared = [
             session.declare_subscriber(f"{keys.ROOT}/**", self._on_sample),
-            session.declare_queryable(f"{keys.ROOT}/**", self._on_query, complete=True),
+            # Not "complete": Zenoh would then route each query to one complete queryable only,
+            # hiding the other stores and every other queryable under comets/**.
+            session.declare_queryable(f"{keys.ROOT}/**", self._on_query, complete=False),
             session.declare_queryable(keys.store_stats(self.board.mission, self.name), self._on_stats_query),
         ]
         self._declared.append(self.board.declare_presence("store", self.name))

@@ -46,6 +46,20 @@ def local_router(*, mission: str = "demo") -> Iterator[str]:
         yield endpoint
 
 
+def wait_durable(board, store: str, count: int, *, timeout: float = 20.0) -> m.StoreStats:
+    """Block until store ``store`` reports ``count`` samples committed to disk.
+
+    Asks the store's own stats queryable, so it synchronises on the store's
+    state, not on time. Raises TimeoutError past ``timeout`` seconds.
+    """
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        stats = board.latest(keys.store_stats(board.mission, store), m.StoreStats, timeout=5)
+        if stats is not None and stats.message.durable >= count:
+            return stats.message
+    raise TimeoutError(f"store {store} did not make {count} samples durable within {timeout} s")
+
+
 def telemetry(uav: str = "karma", *, stamp_ns: int | None = None, east_m: float = 10.0,
               rng: np.random.Generator | None = None) -> m.Telemetry:
     """A plausible telemetry message (random noise in the pose if ``rng``)."""

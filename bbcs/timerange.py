@@ -20,6 +20,7 @@ _UNITS_NS = {"ns": 1, "us": 1_000, "u": 1_000, "ms": 1_000_000, "s": 1_000_000_0
              "w": 604_800_000_000_000}
 _DURATION = re.compile(r"^\s*([+-]?\d+(?:\.\d+)?)\s*(ns|us|u|ms|s|m|h|d|w)\s*$")
 _NOW = re.compile(r"^now\(\s*(.*?)\s*\)$")
+_RFC3339 = re.compile(r"^(\d{4}-\d\d-\d\d[Tt ]\d\d:\d\d:\d\d)(?:\.(\d{1,9}))?(Z|z|[+-]\d\d:\d\d)$")
 
 
 class TimeRangeError(BlackboardError, ValueError):
@@ -62,13 +63,16 @@ def time_ns(text: str, *, now_ns: int | None = None) -> int:
     if match:
         now = time.time_ns() if now_ns is None else now_ns
         return now + (duration_ns(match.group(1)) if match.group(1) else 0)
+    match = _RFC3339.match(text)
+    if not match:
+        raise TimeRangeError(f"cannot read time {text!r} (RFC 3339 with a zone, e.g. ...T10:00:00.5Z, or now(-5m))")
+    whole, fraction, zone = match.groups()
     try:
-        moment = datetime.fromisoformat(text.replace("Z", "+00:00"))
+        moment = datetime.fromisoformat(whole + ("+00:00" if zone in ("Z", "z") else zone))
     except ValueError:
-        raise TimeRangeError(f"cannot read time {text!r} (RFC 3339 or now(-5m))") from None
-    if moment.tzinfo is None:
-        raise TimeRangeError(f"time {text!r} needs a time zone (e.g. a trailing Z)")
-    return int(moment.timestamp()) * 1_000_000_000 + moment.microsecond * 1_000
+        raise TimeRangeError(f"cannot read time {text!r}") from None
+    nanos = int((fraction or "0").ljust(9, "0")[:9])
+    return int(moment.timestamp()) * 1_000_000_000 + nanos
 
 
 def parse_time_range(text: str, *, now_ns: int | None = None) -> TimeRange:

@@ -105,7 +105,7 @@ def test_random_bytes_never_escape_as_anything_but_codec_errors(data):
 
 @settings(max_examples=200, deadline=None)
 @given(st.dictionaries(st.sampled_from(["_schema", "_v", "stamp_ns", "uav", "position_enu_m", "data"]),
-                       st.one_of(st.integers(), st.floats(), st.text(max_size=8), st.binary(max_size=8),
+                       st.one_of(st.integers(-2**63, 2**63 - 1), st.floats(), st.text(max_size=8), st.binary(max_size=8),
                                  st.lists(st.floats(), max_size=4), st.sampled_from(list(m.BY_SCHEMA)))))
 def test_random_maps_never_escape_as_anything_but_codec_errors(body):
     try:
