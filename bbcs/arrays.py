@@ -34,24 +34,21 @@ def _as_finite(value: Any, dtype: type) -> np.ndarray:
     return array
 
 
-def _from_ndarray(value: Any) -> Any:
-    return value.tolist() if isinstance(value, np.ndarray) else value
-
-
 def _check_covariance(matrix: tuple[tuple[float, ...], ...]) -> tuple[tuple[float, ...], ...]:
+    if min([row[i] for i, row in enumerate(matrix)]) < 0:
+        raise ValueError("covariance must have a non-negative diagonal")
     if tuple(zip(*matrix)) != matrix:  # exact symmetry is the fast path
         for i, row in enumerate(matrix):
             for j in range(i):
                 if abs(row[j] - matrix[j][i]) > 1e-9 * max(1.0, abs(row[j])):
                     raise ValueError(f"covariance must be symmetric: [{i}][{j}] != [{j}][{i}]")
-    if any(matrix[i][i] < 0 for i in range(len(matrix))):
-        raise ValueError("covariance must have a non-negative diagonal")
     return matrix
 
 
 def _fixed_type(rows: int, cols: int, *after: AfterValidator) -> Any:
     row = tuple[(_Finite,) * cols]
-    return Annotated[tuple[(row,) * rows], BeforeValidator(_from_ndarray), *after]
+    matrix = tuple[(row,) * rows]  # pydantic-core also takes ndarrays for it
+    return Annotated[matrix, *after] if after else matrix
 
 
 def _points(k: int, dtype: type = np.float64):

@@ -166,6 +166,21 @@ class Blackboard:
             timestamp=self.session.new_timestamp(),
         )
 
+    def wait_for_subscribers(self, key: str, timeout: float = 10.0) -> bool:
+        """Block until some subscriber anywhere matches ``key``; False on timeout.
+
+        Zenoh declarations travel asynchronously: a writer that must not
+        publish into the void waits on this (a matching listener, no polling).
+        """
+        matched = threading.Event()
+        probe = self.session.declare_publisher(key)
+        listener = probe.declare_matching_listener(lambda status: status.matching and matched.set())
+        try:
+            return probe.matching_status.matching or matched.wait(timeout)
+        finally:
+            listener.undeclare()
+            probe.undeclare()
+
     def publisher(self, key: str, model: type[M]) -> Publication[M]:
         """A declared publisher for a stream of ``model`` messages under ``key``."""
         return self._own(Publication(self, key, model))
@@ -357,6 +372,17 @@ class Subscription(Generic[M]):
     @property
     def dropped(self) -> int:
         return self._buffer.dropped if self._buffer is not None else 0
+
+    @property
+    def arrived(self) -> int:
+        """Samples that reached this subscription so far (queued, read or dropped)."""
+        return self._buffer.pushed if self._buffer is not None else self.received + self.rejected
+
+    def wait_arrived(self, count: int, timeout: float | None = None) -> bool:
+        """Block until ``count`` samples have arrived in total; False on timeout."""
+        if self._buffer is None:
+            raise TypeError("wait_arrived() needs a Fifo or Ring delivery")
+        return self._buffer.wait_pushed(count, timeout)
 
     def _decode(self, sample: zenoh.Sample) -> Entry[M] | None:
         entry = self._board.decode_sample(sample, self.model)

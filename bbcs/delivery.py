@@ -61,6 +61,7 @@ class Buffer(Generic[T]):
         self.capacity = capacity
         self.drop_oldest = drop_oldest
         self.dropped = 0
+        self.pushed = 0
         self._items: deque[T] = deque()
         self._closed = False
         self._cond = threading.Condition()
@@ -76,6 +77,7 @@ class Buffer(Generic[T]):
                     self._cond.wait()
             if self._closed:
                 return
+            self.pushed += 1
             self._items.append(item)
             self._cond.notify_all()
 
@@ -93,6 +95,11 @@ class Buffer(Generic[T]):
             item = self._items.popleft()
             self._cond.notify_all()
             return item
+
+    def wait_pushed(self, count: int, timeout: float | None = None) -> bool:
+        """Block until ``count`` items have arrived in total (kept or dropped)."""
+        with self._cond:
+            return self._cond.wait_for(lambda: self.pushed >= count or self._closed, timeout) and self.pushed >= count
 
     def __len__(self) -> int:
         return len(self._items)

@@ -19,6 +19,7 @@ def raw_put(board, key, payload):
 def test_every_message_type_crosses_a_real_session(board_factory):
     writer, reader = board_factory("writer"), board_factory("reader")
     with reader.subscribe("comets/demo/**", delivery=Fifo(100)) as sub:
+        assert writer.wait_for_subscribers(EXAMPLES[-1][0])
         for key, message in EXAMPLES:
             writer.put(key, message)
         got = {}
@@ -49,6 +50,7 @@ def test_fifo_subscriber_loses_nothing_even_when_slow(board_factory):
     key = keys.telemetry("demo", "karma")
     n = 500
     with reader.subscribe(key, m.Telemetry, Fifo(8)) as sub:
+        assert writer.wait_for_subscribers(key)
         publisher = writer.publisher(key, m.Telemetry)
         sender = threading.Thread(target=lambda: [publisher.put(testing.telemetry(east_m=i)) for i in range(n)])
         sender.start()
@@ -62,13 +64,11 @@ def test_ring_subscriber_keeps_the_newest_and_counts_drops(board_factory):
     writer, reader = board_factory("writer"), board_factory("reader")
     key = keys.frame("demo", "karma", "visual")
     n = 200
-    last = threading.Event()
-    with reader.subscribe(key, m.Frame, Ring(4)) as frames, \
-            reader.subscribe(key, m.Frame, Callback(lambda e: e.message.seq == n - 1 and last.set())):
-        publisher = writer.publisher(key, m.Frame)
-        for seq in range(n):
-            publisher.put(testing.frame(seq=seq))
-        assert last.wait(20), "the last frame never arrived"
+    with reader.subscribe(key, m.Frame, Ring(4)) as frames:
+        assert writer.wait_for_subscribers(key)
+        for seq in range(n):    # blocking puts, so every frame reaches the reader's ring
+            raw_put(writer, key, codec.encode(testing.frame(seq=seq)))
+        assert frames.wait_arrived(n, timeout=20)
         seqs = []
         while (entry := frames.recv(timeout=0)) is not None:
             seqs.append(entry.message.seq)
@@ -82,6 +82,7 @@ def test_bad_payloads_are_counted_reported_and_skipped(board_factory):
     key = keys.telemetry("demo", "karma")
     with reader.subscribe(key, m.Telemetry, Fifo(16)) as sub, \
             watcher.subscribe(keys.errors("demo", "reader"), m.ErrorReport, Fifo(16)) as reports:
+        assert writer.wait_for_subscribers(key) and reader.wait_for_subscribers(keys.errors("demo", "reader"))
         raw_put(writer, key, b"\x93\x01\x02")                                          # a msgpack list
         raw_put(writer, key, codec.encode(testing.frame()))                            # another schema
         body = msgpack.unpackb(codec.encode(testing.telemetry()), raw=False)
@@ -102,6 +103,7 @@ def test_a_flood_of_bad_input_is_summarised(board_factory):
     writer, reader = board_factory("writer"), board_factory("reader", error_report_interval_s=3600)
     key = keys.telemetry("demo", "karma")
     with reader.subscribe(key, m.Telemetry, Fifo(16)) as sub:
+        assert writer.wait_for_subscribers(key)
         for _ in range(50):
             raw_put(writer, key, b"garbage")
         writer.put(key, testing.telemetry())
@@ -120,6 +122,7 @@ def test_a_raising_callback_does_not_end_the_subscription(board_factory):
             raise RuntimeError("consumer bug")
         second.set()
     reader.subscribe(key, m.MissionStatus, Callback(callback))
+    assert writer.wait_for_subscribers(key)
     for text in ("one", "two"):
         writer.put(key, m.MissionStatus(stamp_ns=1, mission="demo", state="running", message=text))
     assert second.wait(10)

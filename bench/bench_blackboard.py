@@ -1,0 +1,173 @@
+"""Blackboard throughput and store latency, each against raw Zenoh in the same run.
+
+1. Publish/subscribe through one loopback router, publisher in this process,
+   subscriber in another: raw Zenoh (bytes in, ``payload.to_bytes()`` out)
+   against the typed path (model → codec → put → subscriber → decode →
+   model), for telemetry messages and for 640×480 JPEG-sized frames
+   (50 kB). Both paths use the same priority and blocking congestion
+   control, so every message is delivered and counted.
+2. ``get`` of one key's latest value from a store holding 10,000 keys,
+   against a bare Zenoh queryable answering a fixed payload (the floor of a
+   Zenoh query on this machine).
+
+Run: ``.venv/bin/python bench/bench_blackboard.py [--quick]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import multiprocessing as mp
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+
+import numpy as np
+import zenoh
+
+from bbcs import codec, keys, messages as m, qos, testing
+from bbcs.board import Blackboard
+from bbcs.delivery import Callback
+
+MISSION = "bench"
+
+
+def subscriber_main(endpoint: str, key: str, typed: bool, n: int, ready, result) -> None:
+    """Count n messages; report (monotonic ns of the last, decoded count)."""
+    settings = testing.client_settings(endpoint, mission=MISSION)
+    arrivals = {"count": 0, "last_ns": 0}
+    finished = threading.Event()
+
+    def count(_: object) -> None:
+        arrivals["count"] += 1
+        if arrivals["count"] == n:
+            arrivals["last_ns"] = time.monotonic_ns()
+            finished.set()
+
+    with Blackboard(settings, component="bench-sub") as board:
+        if typed:
+            model = m.Frame if "/frame" in key else m.Telemetry
+            board.subscribe(key, model, Callback(count))
+        else:
+            board._own(board.session.declare_subscriber(key, lambda s: count(s.payload.to_bytes())))
+        ready.set()
+        finished.wait(300)
+        result.put((arrivals["last_ns"], arrivals["count"], board.rejections.total))
+
+
+def run_stream(endpoint: str, key: str, messages: list[m.Message], typed: bool) -> float:
+    """Messages per second from the first put to the last arrival."""
+    ctx = mp.get_context("spawn")
+    ready, result = ctx.Event(), ctx.Queue()
+    proc = ctx.Process(target=subscriber_main, args=(endpoint, key, typed, len(messages), ready, result))
+    proc.start()
+    ready.wait(60)
+    quality = qos.for_schema(messages[0].schema_name)
+    with Blackboard(testing.client_settings(endpoint, mission=MISSION), component="bench-pub") as board:
+        if typed:
+            pub = board.publisher(key, type(messages[0]))
+            pub._publisher.undeclare()   # same QoS as the raw path: blocking, so nothing is dropped
+            pub._publisher = board.session.declare_publisher(
+                key, encoding=codec.encoding_of(type(messages[0])), priority=quality.priority,
+                congestion_control=zenoh.CongestionControl.BLOCK)
+            _wait_matching(pub._publisher)
+            start = time.monotonic_ns()
+            for message in messages:
+                pub.put(message)
+        else:
+            payloads = [codec.encode(message) for message in messages]
+            raw = board.session.declare_publisher(key, priority=quality.priority,
+                                                  congestion_control=zenoh.CongestionControl.BLOCK)
+            _wait_matching(raw)
+            start = time.monotonic_ns()
+            for payload in payloads:
+                raw.put(payload, timestamp=board.session.new_timestamp())
+        last_ns, count, rejected = result.get(timeout=300)
+    proc.join(30)
+    if count != len(messages) or rejected:
+        raise RuntimeError(f"subscriber got {count} of {len(messages)} ({rejected} rejected)")
+    return len(messages) / ((last_ns - start) / 1e9)
+
+
+def _wait_matching(publisher: zenoh.Publisher, timeout: float = 30.0) -> None:
+    """Block until the subscriber's declaration has reached us."""
+    listener = publisher.declare_matching_listener()
+    try:
+        if publisher.matching_status.matching:
+            return
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            status = listener.recv()
+            if status.matching:
+                return
+        raise TimeoutError("no subscriber matched")
+    finally:
+        listener.undeclare()
+
+
+def store_latency(endpoint: str, n_keys: int, n_gets: int) -> tuple[float, float]:
+    """Median ms of a get of one key from a store of n_keys, and of a bare queryable."""
+    data = tempfile.mkdtemp(prefix="comets-bench-store-")
+    store = subprocess.Popen([sys.executable, "-m", "bbcs", "store", "--data", data, "-e", endpoint,
+                              "--mission", MISSION], stderr=subprocess.DEVNULL)
+    try:
+        with Blackboard(testing.client_settings(endpoint, mission=MISSION), component="bench") as board:
+            if not board.wait_for_presence("store", "store", 60):
+                raise RuntimeError("store did not start")
+            for i in range(n_keys):
+                board.put(keys.telemetry(MISSION, f"u{i}"), testing.telemetry(f"u{i}"))
+            testing.wait_durable(board, "store", n_keys, timeout=300)
+            rng = np.random.default_rng(1)
+            targets = [keys.telemetry(MISSION, f"u{i}") for i in rng.integers(0, n_keys, n_gets)]
+            ours = []
+            for key in targets:
+                t = time.perf_counter()
+                entry = board.latest(key, m.Telemetry)
+                ours.append(time.perf_counter() - t)
+                assert entry is not None and entry.key == key
+            payload = codec.encode(testing.telemetry())
+            floor_key = f"comets/{MISSION}/truth/floor"
+            queryable = board.session.declare_queryable(
+                floor_key, lambda q: (q.reply(floor_key, payload), q.drop()))
+            floor = []
+            for _ in targets:
+                t = time.perf_counter()
+                replies = [r for r in board.session.get(floor_key, target=zenoh.QueryTarget.ALL) if r.ok]
+                floor.append(time.perf_counter() - t)
+                assert len(replies) == 1
+            queryable.undeclare()
+    finally:
+        store.send_signal(2)
+        store.wait(30)
+    return statistics.median(ours) * 1e3, statistics.median(floor) * 1e3
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="fewer messages (a smoke run)")
+    args = parser.parse_args()
+    n_tel, n_frames, n_keys, n_gets = (2000, 300, 1000, 100) if args.quick else (20000, 3000, 10000, 500)
+    rng = np.random.default_rng(0)
+    telemetry = [testing.telemetry(stamp_ns=i + 1, east_m=float(i), rng=rng) for i in range(n_tel)]
+    jpeg = b"\xff\xd8\xff\xe0" + rng.integers(0, 256, 50_000, dtype=np.uint8).tobytes()
+    frames = [m.Frame(stamp_ns=i + 1, uav="karma", camera="visual", channel="visual", seq=i, width_px=640,
+                      height_px=480, encoding="jpeg", data=jpeg) for i in range(n_frames)]
+    print(f"machine: {os.cpu_count()} cores, python {sys.version.split()[0]}")
+    with testing.local_router(mission=MISSION) as endpoint:
+        rows = []
+        for label, key, batch in (("telemetry", keys.telemetry(MISSION, "karma"), telemetry),
+                                  ("frame 640x480 jpeg 50 kB", keys.frame(MISSION, "karma", "visual"), frames)):
+            raw = run_stream(endpoint, key, batch, typed=False)
+            typed = run_stream(endpoint, key, batch, typed=True)
+            rows.append((label, raw, typed))
+            print(f"{label:28s} raw {raw:10.0f} msg/s   typed {typed:10.0f} msg/s   ratio typed/raw {typed / raw:.2f}")
+        ours, floor = store_latency(endpoint, n_keys, n_gets)
+        print(f"store get, 1 key of {n_keys}: median {ours:.3f} ms   bare Zenoh queryable {floor:.3f} ms   "
+              f"ratio {ours / floor:.2f}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,97 @@
+"""`comets` as a user types it, against a real router and store."""
+
+import json
+import os
+import re
+import signal
+import subprocess
+import sys
+
+from bbcs import keys, messages as m, testing
+from bbcs.board import Blackboard
+
+COMETS = [sys.executable, "-m", "bbcs"]
+
+
+def comets(*args, endpoint=None, input=None):
+    argv = [*COMETS, *args] + (["-e", endpoint] if endpoint else [])
+    return subprocess.run(argv, capture_output=True, text=True, timeout=60, input=input)
+
+
+def test_put_then_get_and_ls(board, store_factory, endpoint):
+    store_factory(board)
+    done = comets("bb", "put", "comets/demo/uav/marvin/cmd/gimbal", "--schema", "Command", "--json",
+                  json.dumps({"uav": "marvin", "verb": "gimbal", "command_id": "c1", "issuer": "cli",
+                              "pan_deg": 15, "tilt_deg": -30}), endpoint=endpoint)
+    assert done.returncode == 0, done.stderr
+    testing.wait_durable(board, "store", 1)
+    got = comets("bb", "get", "comets/demo/uav/*/cmd/*", endpoint=endpoint)
+    assert got.returncode == 0, got.stderr
+    line = json.loads(got.stdout.strip())
+    assert line["key"] == "comets/demo/uav/marvin/cmd/gimbal" and line["schema"] == "Command"
+    assert line["value"]["pan_deg"] == 15.0 and line["value"]["tilt_deg"] == -30.0
+    assert re.fullmatch(r"\d{4}-\d\d-\d\dT\d\d:\d\d:\d\d\.\d{6}Z", line["stamp"])
+    listed = comets("bb", "ls", endpoint=endpoint).stdout.split()
+    assert "comets/demo/uav/marvin/cmd/gimbal" in listed
+
+
+def test_put_validates_before_sending(board, endpoint):
+    with board.subscribe("comets/demo/**") as sub:
+        bad_schema = comets("bb", "put", "comets/demo/ems/front", "--schema", "Telemetry", "--json",
+                            testing.telemetry().model_dump_json(), endpoint=endpoint)
+        bad_field = comets("bb", "put", "comets/demo/mission/status", "--schema", "MissionStatus",
+                           "--json", '{"mission": "demo", "state": "flying"}', endpoint=endpoint)
+        bad_key = comets("bb", "put", "comets/demo/mission/Status", "--schema", "MissionStatus",
+                         "--json", '{"mission": "demo", "state": "running"}', endpoint=endpoint)
+        not_json = comets("bb", "put", "comets/demo/mission/status", "--schema", "MissionStatus",
+                          "--json", "{", endpoint=endpoint)
+        assert sub.recv(timeout=0.5) is None                  # nothing reached the blackboard
+    assert bad_schema.returncode == 2 and "takes FireFront messages, not Telemetry" in bad_schema.stderr
+    assert bad_field.returncode == 2 and "state" in bad_field.stderr
+    assert bad_key.returncode == 2 and "^" in bad_key.stderr
+    assert not_json.returncode == 2 and "not JSON" in not_json.stderr
+
+
+def test_get_of_nothing_says_so(endpoint):
+    done = comets("bb", "get", "comets/demo/ems/front", "--timeout", "1", endpoint=endpoint)
+    assert done.returncode == 1 and "nothing is stored" in done.stderr
+
+
+def test_sub_streams_json_lines(board, endpoint):
+    proc = subprocess.Popen([*COMETS, "bb", "sub", "comets/demo/uav/*/telemetry", "--count", "2", "-e", endpoint],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    assert "subscribed" in proc.stderr.readline()
+    assert board.wait_for_subscribers(keys.telemetry("demo", "karma"))
+    for east in (1.0, 2.0):
+        board.put(keys.telemetry("demo", "karma"), testing.telemetry(east_m=east))
+    out, _ = proc.communicate(timeout=30)
+    easts = [json.loads(line)["value"]["position_enu_m"][0] for line in out.splitlines()]
+    assert easts == [1.0, 2.0]
+
+
+def test_up_starts_router_and_store_and_stops_cleanly(tmp_path):
+    endpoint = f"tcp/127.0.0.1:{testing.free_port()}"
+    proc = subprocess.Popen([*COMETS, "up", "-l", endpoint, "--data", str(tmp_path / "store")],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    lines = []
+    for line in proc.stdout:
+        lines.append(line)
+        if "Ctrl-C stops everything" in line:
+            break
+    text = "".join(lines)
+    assert endpoint in text, proc.stderr.read() if proc.poll() is not None else text
+    store_pid = int(re.search(r"pid (\d+)", text).group(1))
+    with Blackboard(testing.client_settings(endpoint), component="tester") as board:
+        assert ("store", "store") in board.presence()
+        board.put(keys.status("demo"), m.MissionStatus(stamp_ns=1, mission="demo", state="running"))
+        testing.wait_durable(board, "store", 1)
+        assert board.latest(keys.status("demo"), m.MissionStatus).message.state == "running"
+    proc.send_signal(signal.SIGINT)
+    assert proc.wait(30) == 0
+    try:
+        os.kill(store_pid, 0)
+        alive = True
+    except ProcessLookupError:
+        alive = False
+    assert not alive, "the store outlived comets up"
+    assert (tmp_path / "store" / "store.sqlite3").exists()
