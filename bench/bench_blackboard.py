@@ -148,6 +148,7 @@ def store_latency(endpoint: str, n_keys: int, n_gets: int) -> tuple[float, float
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="fewer messages (a smoke run)")
+    parser.add_argument("--repeat", type=int, default=3, help="runs of each stream; the median is printed")
     args = parser.parse_args()
     n_tel, n_frames, n_keys, n_gets = (2000, 300, 1000, 100) if args.quick else (20000, 3000, 10000, 500)
     rng = np.random.default_rng(0)
@@ -157,13 +158,15 @@ def main() -> None:
                       height_px=480, encoding="jpeg", data=jpeg) for i in range(n_frames)]
     print(f"machine: {os.cpu_count()} cores, python {sys.version.split()[0]}")
     with testing.local_router(mission=MISSION) as endpoint:
-        rows = []
         for label, key, batch in (("telemetry", keys.telemetry(MISSION, "karma"), telemetry),
                                   ("frame 640x480 jpeg 50 kB", keys.frame(MISSION, "karma", "visual"), frames)):
-            raw = run_stream(endpoint, key, batch, typed=False)
-            typed = run_stream(endpoint, key, batch, typed=True)
-            rows.append((label, raw, typed))
-            print(f"{label:28s} raw {raw:10.0f} msg/s   typed {typed:10.0f} msg/s   ratio typed/raw {typed / raw:.2f}")
+            raws, typeds = [], []
+            for _ in range(args.repeat):   # alternate, so drifts of the machine hit both alike
+                raws.append(run_stream(endpoint, key, batch, typed=False))
+                typeds.append(run_stream(endpoint, key, batch, typed=True))
+            raw, typed = statistics.median(raws), statistics.median(typeds)
+            print(f"{label:26s} raw {raw:9.0f} msg/s  typed {typed:9.0f} msg/s  ratio typed/raw {typed / raw:.2f}"
+                  f"  (median of {args.repeat})")
         ours, floor = store_latency(endpoint, n_keys, n_gets)
         print(f"store get, 1 key of {n_keys}: median {ours:.3f} ms   bare Zenoh queryable {floor:.3f} ms   "
               f"ratio {ours / floor:.2f}")

@@ -32,12 +32,20 @@ def local_endpoint(listen: str) -> str:
 def up(
     data: Annotated[Optional[Path], typer.Option("--data", help="Directory of the store's database.")] = None,
     ready_timeout: Annotated[float, typer.Option(help="Seconds to wait for each role to be present.")] = 30.0,
+    connect: options.Connect = None,
     listen: options.Listen = None,
+    mode: options.Mode = None,
     config: options.Config = None,
     mission: options.Mission = None,
 ) -> None:
-    """Start the router and the store on this machine; Ctrl-C stops them."""
-    settings = options.settings(mission=mission, connect=None, listen=listen, mode="router", config=config,
+    """Start the router and the store on this machine; Ctrl-C stops them.
+
+    The embedded router listens on ``-l`` (default tcp/127.0.0.1:7447) and may
+    join other routers with ``-e``.
+    """
+    if mode not in (None, "router"):
+        raise options.fail("comets up embeds the router: its mode is router", 2)
+    settings = options.settings(mission=mission, connect=connect, listen=listen, mode="router", config=config,
                                 data_dir=data)
     wake = threading.Event()
     interrupted = threading.Event()
