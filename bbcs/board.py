@@ -117,7 +117,8 @@ class Blackboard:
             raise SessionError("the blackboard is not open (use it as a context manager)")
         return self._session
 
-    def _own(self, item):
+    def own(self, item):
+        """Close or undeclare ``item`` when this blackboard closes; returns it."""
         with self._lock:
             self._closables.append(item)
         return item
@@ -181,9 +182,12 @@ class Blackboard:
             listener.undeclare()
             probe.undeclare()
 
-    def publisher(self, key: str, model: type[M]) -> Publication[M]:
-        """A declared publisher for a stream of ``model`` messages under ``key``."""
-        return self._own(Publication(self, key, model))
+    def publisher(self, key: str, model: type[M], *, quality: qos.Qos | None = None) -> Publication[M]:
+        """A declared publisher for a stream of ``model`` messages under ``key``.
+
+        ``quality`` overrides the schema's delivery quality (:mod:`bbcs.qos`).
+        """
+        return self.own(Publication(self, key, model, quality or qos.for_schema(model.schema_name)))
 
     # -- reading ------------------------------------------------------------
 
@@ -253,7 +257,7 @@ class Blackboard:
         Default: :class:`Fifo` (nothing lost). Use :class:`Ring` for frames.
         """
         keys.validate_selector(selector)
-        return self._own(Subscription(self, selector, model, delivery or Fifo()))
+        return self.own(Subscription(self, selector, model, delivery or Fifo()))
 
     # -- rejections -------------------------------------------------------------
 
@@ -278,7 +282,7 @@ class Blackboard:
     def declare_presence(self, role: str, name: str) -> zenoh.LivelinessToken:
         """Announce this process as ``alive/<role>/<name>`` until it closes or dies."""
         token = self.session.liveliness().declare_token(keys.alive(self.mission, role, name))
-        return self._own(token)
+        return self.own(token)
 
     def presence(self, role: str = "*", *, timeout: float = 2.0) -> list[tuple[str, str]]:
         """(role, name) of every live participant of this mission."""
@@ -295,7 +299,7 @@ class Blackboard:
         def on_change(sample: zenoh.Sample) -> None:
             parsed = keys.parse(str(sample.key_expr))
             callback(parsed.parts["role"], parsed.parts["name"], sample.kind == zenoh.SampleKind.PUT)
-        return self._own(self.session.liveliness().declare_subscriber(
+        return self.own(self.session.liveliness().declare_subscriber(
             keys.alive(self.mission, role, "*"), on_change, history=True))
 
     def wait_for_presence(self, role: str, name: str, timeout: float = 10.0) -> bool:
@@ -318,11 +322,11 @@ class Blackboard:
 class Publication(Generic[M]):
     """A declared Zenoh publisher for one key and one message model."""
 
-    def __init__(self, board: Blackboard, key: str, model: type[M]) -> None:
+    def __init__(self, board: Blackboard, key: str, model: type[M], quality: qos.Qos) -> None:
         board._check_write(key, model)
-        quality = qos.for_schema(model.schema_name)
         self.key = key
         self.model = model
+        self.quality = quality
         self._board = board
         self._publisher = board.session.declare_publisher(
             key, encoding=codec.encoding_of(model), priority=quality.priority,

@@ -21,7 +21,7 @@ from typing import TypeVar, overload
 
 import msgpack
 import numpy as np
-from pydantic import ValidationError
+from pydantic import BaseModel, ValidationError
 
 from bbcs.errors import (
     InvalidMessage,
@@ -60,6 +60,8 @@ def _pack_array(array: np.ndarray) -> msgpack.ExtType:
 def _default(value: object) -> object:
     if isinstance(value, np.ndarray):
         return _pack_array(value)
+    if isinstance(value, BaseModel):  # nested models (Track, Task, Estimate): their fields
+        return value.__dict__
     if isinstance(value, np.generic):
         return value.item()
     raise TypeError(f"cannot encode {type(value).__name__}")
@@ -86,9 +88,10 @@ def _ext_hook(code: int, data: bytes) -> object:
 
 def encode(message: Message) -> bytes:
     """Encode a message as its msgpack payload."""
-    fields = message.model_dump()
+    # The validated field values themselves: tuples, str enums, bytes and arrays all
+    # pack as they are, which spares the copy model_dump() would make.
     body = {"_schema": message.schema_name, "_v": message.schema_version}
-    body.update(fields)
+    body.update(message.__dict__)
     return msgpack.packb(body, default=_default, use_bin_type=True)
 
 

@@ -4,8 +4,10 @@
    subscriber in another: raw Zenoh (bytes in, ``payload.to_bytes()`` out)
    against the typed path (model → codec → put → subscriber → decode →
    model), for telemetry messages and for 640×480 JPEG-sized frames
-   (50 kB). Both paths use the same priority and blocking congestion
-   control, so every message is delivered and counted.
+   (50 kB). Both paths use the same priority, express flag and blocking
+   congestion control, so every message is delivered and counted.
+   Telemetry is measured express (unbatched: how the blackboard sends it,
+   for latency) and batched; frames batched (how the blackboard sends them).
 2. ``get`` of one key's latest value from a store holding 10,000 keys,
    against a bare Zenoh queryable answering a fixed payload (the floor of a
    Zenoh query on this machine).
@@ -16,6 +18,7 @@ Run: ``.venv/bin/python bench/bench_blackboard.py [--quick]``
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import multiprocessing as mp
 import os
 import statistics
@@ -52,13 +55,13 @@ def subscriber_main(endpoint: str, key: str, typed: bool, n: int, ready, result)
             model = m.Frame if "/frame" in key else m.Telemetry
             board.subscribe(key, model, Callback(count))
         else:
-            board._own(board.session.declare_subscriber(key, lambda s: count(s.payload.to_bytes())))
+            board.own(board.session.declare_subscriber(key, lambda s: count(s.payload.to_bytes())))
         ready.set()
         finished.wait(300)
         result.put((arrivals["last_ns"], arrivals["count"], board.rejections.total))
 
 
-def run_stream(endpoint: str, key: str, messages: list[m.Message], typed: bool) -> float:
+def run_stream(endpoint: str, key: str, messages: list[m.Message], typed: bool, express: bool) -> float:
     """Messages per second from the first put to the last arrival."""
     ctx = mp.get_context("spawn")
     ready, result = ctx.Event(), ctx.Queue()
@@ -66,22 +69,20 @@ def run_stream(endpoint: str, key: str, messages: list[m.Message], typed: bool) 
     proc.start()
     ready.wait(60)
     quality = qos.for_schema(messages[0].schema_name)
+    blocking = dataclasses.replace(quality, congestion=zenoh.CongestionControl.BLOCK,  # nothing dropped
+                                   express=express)
     with Blackboard(testing.client_settings(endpoint, mission=MISSION), component="bench-pub") as board:
         if typed:
-            pub = board.publisher(key, type(messages[0]))
-            pub._publisher.undeclare()   # same QoS as the raw path: blocking, so nothing is dropped
-            pub._publisher = board.session.declare_publisher(
-                key, encoding=codec.encoding_of(type(messages[0])), priority=quality.priority,
-                congestion_control=zenoh.CongestionControl.BLOCK)
-            _wait_matching(pub._publisher)
+            pub = board.publisher(key, type(messages[0]), quality=blocking)
+            assert board.wait_for_subscribers(key)
             start = time.monotonic_ns()
             for message in messages:
                 pub.put(message)
         else:
             payloads = [codec.encode(message) for message in messages]
-            raw = board.session.declare_publisher(key, priority=quality.priority,
-                                                  congestion_control=zenoh.CongestionControl.BLOCK)
-            _wait_matching(raw)
+            raw = board.session.declare_publisher(key, priority=blocking.priority,
+                                                  congestion_control=blocking.congestion, express=blocking.express)
+            assert board.wait_for_subscribers(key)
             start = time.monotonic_ns()
             for payload in payloads:
                 raw.put(payload, timestamp=board.session.new_timestamp())
@@ -90,22 +91,6 @@ def run_stream(endpoint: str, key: str, messages: list[m.Message], typed: bool) 
     if count != len(messages) or rejected:
         raise RuntimeError(f"subscriber got {count} of {len(messages)} ({rejected} rejected)")
     return len(messages) / ((last_ns - start) / 1e9)
-
-
-def _wait_matching(publisher: zenoh.Publisher, timeout: float = 30.0) -> None:
-    """Block until the subscriber's declaration has reached us."""
-    listener = publisher.declare_matching_listener()
-    try:
-        if publisher.matching_status.matching:
-            return
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            status = listener.recv()
-            if status.matching:
-                return
-        raise TimeoutError("no subscriber matched")
-    finally:
-        listener.undeclare()
 
 
 def store_latency(endpoint: str, n_keys: int, n_gets: int) -> tuple[float, float]:
@@ -158,12 +143,15 @@ def main() -> None:
                       height_px=480, encoding="jpeg", data=jpeg) for i in range(n_frames)]
     print(f"machine: {os.cpu_count()} cores, python {sys.version.split()[0]}")
     with testing.local_router(mission=MISSION) as endpoint:
-        for label, key, batch in (("telemetry", keys.telemetry(MISSION, "karma"), telemetry),
-                                  ("frame 640x480 jpeg 50 kB", keys.frame(MISSION, "karma", "visual"), frames)):
+        tel_key, frame_key = keys.telemetry(MISSION, "karma"), keys.frame(MISSION, "karma", "visual")
+        for label, key, batch, express in (
+                ("telemetry, express", tel_key, telemetry, True),      # as the blackboard sends telemetry
+                ("telemetry, batched", tel_key, telemetry, False),
+                ("frame 50 kB, batched", frame_key, frames, False)):   # as the blackboard sends frames
             raws, typeds = [], []
             for _ in range(args.repeat):   # alternate, so drifts of the machine hit both alike
-                raws.append(run_stream(endpoint, key, batch, typed=False))
-                typeds.append(run_stream(endpoint, key, batch, typed=True))
+                raws.append(run_stream(endpoint, key, batch, typed=False, express=express))
+                typeds.append(run_stream(endpoint, key, batch, typed=True, express=express))
             raw, typed = statistics.median(raws), statistics.median(typeds)
             print(f"{label:26s} raw {raw:9.0f} msg/s  typed {typed:9.0f} msg/s  ratio typed/raw {typed / raw:.2f}"
                   f"  (median of {args.repeat})")

@@ -135,7 +135,7 @@ def sub(
                     done.set()
 
         if raw:
-            board._own(board.session.declare_subscriber(selector, lambda s: emit(raw_line(s))))
+            board.own(board.session.declare_subscriber(selector, lambda s: emit(raw_line(s))))
         else:
             board.subscribe(selector, delivery=Callback(lambda e: emit(entry_line(e))))
         typer.echo(f"subscribed to {selector}", err=True)
