@@ -348,7 +348,9 @@ class Publication(Generic[M]):
         return self._publisher.matching_status.matching
 
     def close(self) -> None:
-        self._publisher.undeclare()
+        if self._publisher is not None:
+            self._publisher.undeclare()
+            self._publisher = None
 
 
 class Subscription(Generic[M]):
@@ -423,9 +425,12 @@ class Subscription(Generic[M]):
             yield entry
 
     def close(self) -> None:
+        if self._subscriber is None:
+            return
         if self._buffer is not None:
             self._buffer.close()
         self._subscriber.undeclare()
+        self._subscriber = None
 
     def __enter__(self) -> Subscription[M]:
         return self
