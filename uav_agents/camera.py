@@ -1,0 +1,116 @@
+"""Pinhole cameras on UAVs: attitude conventions, projection and ground homographies.
+
+Frames and conventions (docs/keyspace.md):
+
+- world: ENU metres from the scenario origin (x east, y north, z up);
+- body: x forward, y right, z down (FRD); attitude (roll, pitch, yaw) in
+  degrees, yaw clockwise from north, applied Z-Y-X (yaw, then pitch, then roll)
+  from the local NED frame;
+- gimbal: ``pan_deg`` about the body's down axis (positive turns right),
+  then ``tilt_deg`` about the resulting right axis (negative looks down);
+- camera: OpenCV (x right, y down, z along the optical axis); with pan = tilt
+  = 0 the optical axis is the body's forward axis.
+
+The ground is the plane up = 0, and pixels map to it by
+``H_image_from_ground = K [r1 r2 t]`` with ``R``, ``t`` the world-to-camera
+rotation and translation.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+R_ENU_FROM_NED = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
+R_BODY_FROM_CAM0 = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+
+
+def rot_x(deg: float) -> np.ndarray:
+    c, s = np.cos(np.radians(deg)), np.sin(np.radians(deg))
+    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+
+
+def rot_y(deg: float) -> np.ndarray:
+    c, s = np.cos(np.radians(deg)), np.sin(np.radians(deg))
+    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+
+
+def rot_z(deg: float) -> np.ndarray:
+    c, s = np.cos(np.radians(deg)), np.sin(np.radians(deg))
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def r_ned_from_body(roll_deg: float, pitch_deg: float, yaw_deg: float) -> np.ndarray:
+    """Rotation of the body frame in local NED (aerospace Z-Y-X)."""
+    return rot_z(yaw_deg) @ rot_y(pitch_deg) @ rot_x(roll_deg)
+
+
+def r_body_from_camera(pan_deg: float, tilt_deg: float, mount_rpy_deg=(0.0, 0.0, 0.0)) -> np.ndarray:
+    """Rotation of the camera frame in the body frame, through mount and gimbal."""
+    mount = r_ned_from_body(*mount_rpy_deg)
+    return mount @ rot_z(pan_deg) @ rot_y(tilt_deg) @ R_BODY_FROM_CAM0
+
+
+@dataclass(frozen=True)
+class CameraPose:
+    """Where a camera is and where it looks, in the world frame.
+
+    ``R_world_from_cam`` (3×3) has the camera axes as columns; ``centre_enu_m``
+    (3,) is the optical centre.
+    """
+
+    R_world_from_cam: np.ndarray
+    centre_enu_m: np.ndarray
+
+    @classmethod
+    def from_vehicle(cls, position_enu_m, roll_deg: float, pitch_deg: float, yaw_deg: float,
+                     pan_deg: float = 0.0, tilt_deg: float = -90.0, mount_rpy_deg=(0.0, 0.0, 0.0),
+                     jitter: np.ndarray | None = None) -> CameraPose:
+        """The pose of a gimbal camera on a vehicle; ``jitter`` (3×3) rotates the
+        camera about its optical centre (vibration), in camera axes."""
+        rotation = R_ENU_FROM_NED @ r_ned_from_body(roll_deg, pitch_deg, yaw_deg) \
+            @ r_body_from_camera(pan_deg, tilt_deg, mount_rpy_deg)
+        if jitter is not None:
+            rotation = rotation @ jitter
+        return cls(rotation, np.asarray(position_enu_m, dtype=np.float64))
+
+    @property
+    def R_cam_from_world(self) -> np.ndarray:
+        return self.R_world_from_cam.T
+
+    @property
+    def t_cam_from_world(self) -> np.ndarray:
+        return -self.R_cam_from_world @ self.centre_enu_m
+
+
+def intrinsics(width_px: int, height_px: int, hfov_deg: float) -> np.ndarray:
+    """Camera matrix K (3×3) of a centred pinhole with a horizontal field of view."""
+    f = (width_px / 2.0) / np.tan(np.radians(hfov_deg) / 2.0)
+    return np.array([[f, 0.0, (width_px - 1) / 2.0], [0.0, f, (height_px - 1) / 2.0], [0.0, 0.0, 1.0]])
+
+
+def project(K: np.ndarray, pose: CameraPose, points_enu_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Project world points (N, 3) to pixels (N, 2); also return depths (N,) in metres.
+
+    Points behind the camera have depth <= 0 and meaningless pixels.
+    """
+    cam = (np.asarray(points_enu_m, dtype=np.float64) - pose.centre_enu_m) @ pose.R_world_from_cam
+    depth = cam[:, 2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        pixels = (cam @ K.T)[:, :2] / depth[:, None]
+    return pixels, depth
+
+
+def homography_image_from_ground(K: np.ndarray, pose: CameraPose) -> np.ndarray:
+    """H (3×3), normalised to H[2, 2] = 1 when possible, mapping ground (east, north, 1) to pixels."""
+    R, t = pose.R_cam_from_world, pose.t_cam_from_world
+    H = K @ np.column_stack([R[:, 0], R[:, 1], t])
+    return H / H[2, 2] if abs(H[2, 2]) > 1e-12 else H
+
+
+def ground_visible_mask(K: np.ndarray, pose: CameraPose, width_px: int, height_px: int) -> np.ndarray:
+    """Boolean (height, width): True where a pixel's ray meets the ground ahead of the camera."""
+    a = (pose.R_world_from_cam @ np.linalg.inv(K))[2]          # up-component of a pixel's ray: linear
+    up = a[0] * np.arange(width_px)[None, :] + a[1] * np.arange(height_px)[:, None] + a[2]
+    return (up < -1e-9) & (pose.centre_enu_m[2] > 0)

@@ -1,0 +1,107 @@
+"""Rendering what a camera sees: the ground through its homography, other
+vehicles where they are, sensor noise, and the encoded visual and infrared
+images.
+
+Pure functions of their inputs (and of the ``rng`` passed in), so the same
+seed gives byte-identical frames.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from uav_agents.camera import CameraPose, ground_visible_mask, homography_image_from_ground, project
+from uav_agents.terrain import Terrain
+
+SKY_BGR = (235, 206, 170)
+SKY_TEMPERATURE_K = 230.0
+
+
+@dataclass(frozen=True)
+class Body:
+    """A thing drawn in the view: a vehicle or a moving object (a sphere-like blob)."""
+
+    name: str
+    position_enu_m: np.ndarray
+    radius_m: float
+    colour_bgr: tuple[int, int, int] = (40, 40, 40)
+    temperature_k: float = 330.0
+
+
+def image_from_texture(K: np.ndarray, pose: CameraPose, terrain: Terrain) -> np.ndarray:
+    """3×3 homography from texture pixels to image pixels."""
+    return homography_image_from_ground(K, pose) @ terrain.G_ground_from_texture
+
+
+def render_ground(K: np.ndarray, pose: CameraPose, terrain: Terrain, size_px: tuple[int, int],
+                  layer: np.ndarray | None = None, border_value=SKY_BGR) -> np.ndarray:
+    """Warp the terrain texture (or another layer of its size) into the view.
+
+    ``size_px`` is (width, height); pixels whose ray misses the ground get
+    ``border_value`` (the sky).
+    """
+    width, height = size_px
+    source = terrain.image_bgr if layer is None else layer
+    H = image_from_texture(K, pose, terrain)
+    view = cv2.warpPerspective(source, H, (width, height), flags=cv2.INTER_LINEAR,
+                               borderMode=cv2.BORDER_CONSTANT, borderValue=border_value)
+    visible = ground_visible_mask(K, pose, width, height)
+    if not visible.all():
+        view[~visible] = border_value
+    return view
+
+
+def draw_bodies(view: np.ndarray, K: np.ndarray, pose: CameraPose, bodies: list[Body],
+                value_of=lambda body: body.colour_bgr) -> dict[str, tuple[float, float, float, float]]:
+    """Draw each body as a filled disc of its projected size; return pixel boxes
+    (x, y, w, h) of those in view, nearest drawn last."""
+    if not bodies:
+        return {}
+    centres = np.array([b.position_enu_m for b in bodies], dtype=np.float64)
+    pixels, depth = project(K, pose, centres)
+    height, width = view.shape[:2]
+    boxes = {}
+    for i in np.argsort(-depth):
+        if depth[i] <= 0.5:
+            continue
+        radius = K[0, 0] * bodies[i].radius_m / depth[i]
+        x, y = pixels[i]
+        if x + radius < 0 or y + radius < 0 or x - radius > width - 1 or y - radius > height - 1:
+            continue
+        cv2.circle(view, (int(round(x * 16)), int(round(y * 16))), max(1, int(round(radius * 16))),
+                   value_of(bodies[i]), -1, cv2.LINE_AA, shift=4)
+        boxes[bodies[i].name] = (x - radius, y - radius, 2 * radius, 2 * radius)
+    return boxes
+
+
+def add_sensor_noise(view: np.ndarray, sigma: float, rng: np.random.Generator) -> np.ndarray:
+    """Gaussian sensor noise of standard deviation ``sigma`` (in grey levels)."""
+    if sigma <= 0:
+        return view
+    noise = rng.normal(0.0, sigma, view.shape).astype(np.float32)
+    return np.clip(view.astype(np.float32) + noise, 0, 255).astype(np.uint8)
+
+
+def encode_jpeg(view_bgr: np.ndarray, quality: int) -> bytes:
+    ok, buffer = cv2.imencode(".jpg", view_bgr, [cv2.IMWRITE_JPEG_QUALITY, int(quality)])
+    if not ok:
+        raise RuntimeError("OpenCV could not encode a JPEG")
+    return buffer.tobytes()
+
+
+def encode_ir_png(temperature_k: np.ndarray, scale_k_per_count: float = 0.1, offset_k: float = 0.0) -> bytes:
+    """Radiometric temperatures (H, W) in kelvin as a 16-bit PNG of counts."""
+    counts = np.clip(np.rint((temperature_k - offset_k) / scale_k_per_count), 0, 65535).astype(np.uint16)
+    ok, buffer = cv2.imencode(".png", counts, [cv2.IMWRITE_PNG_COMPRESSION, 1])
+    if not ok:
+        raise RuntimeError("OpenCV could not encode a PNG")
+    return buffer.tobytes()
+
+
+def ground_temperature(terrain: Terrain, ambient_k: float = 295.0, contrast_k: float = 12.0) -> np.ndarray:
+    """A float32 temperature layer of the terrain: darker (denser) ground warmer in the sun."""
+    grey = cv2.cvtColor(terrain.image_bgr, cv2.COLOR_BGR2GRAY).astype(np.float32) / 255.0
+    return (ambient_k + contrast_k * (0.5 - grey)).astype(np.float32)
