@@ -37,17 +37,19 @@ def image_from_texture(K: np.ndarray, pose: CameraPose, terrain: Terrain) -> np.
 
 
 def render_ground(K: np.ndarray, pose: CameraPose, terrain: Terrain, size_px: tuple[int, int],
-                  layer: np.ndarray | None = None, border_value=SKY_BGR) -> np.ndarray:
+                  layer: np.ndarray | None = None, border_value=SKY_BGR,
+                  border_mode: int = cv2.BORDER_REFLECT_101) -> np.ndarray:
     """Warp the terrain texture (or another layer of its size) into the view.
 
-    ``size_px`` is (width, height); pixels whose ray misses the ground get
+    ``size_px`` is (width, height). Ground beyond the texture's extent repeats it
+    mirrored (``border_mode``); pixels whose ray misses the ground get
     ``border_value`` (the sky).
     """
     width, height = size_px
     source = terrain.image_bgr if layer is None else layer
     H = image_from_texture(K, pose, terrain)
-    view = cv2.warpPerspective(source, H, (width, height), flags=cv2.INTER_LINEAR,
-                               borderMode=cv2.BORDER_CONSTANT, borderValue=border_value)
+    view = cv2.warpPerspective(source, H, (width, height), flags=cv2.INTER_LINEAR, borderMode=border_mode,
+                               borderValue=border_value)
     visible = ground_visible_mask(K, pose, width, height)
     if not visible.all():
         view[~visible] = border_value
@@ -77,12 +79,32 @@ def draw_bodies(view: np.ndarray, K: np.ndarray, pose: CameraPose, bodies: list[
     return boxes
 
 
-def add_sensor_noise(view: np.ndarray, sigma: float, rng: np.random.Generator) -> np.ndarray:
-    """Gaussian sensor noise of standard deviation ``sigma`` (in grey levels)."""
+class NoisePool:
+    """Standard-normal samples drawn once; each frame takes a window at a random
+    offset. Drawing a fresh 640×480×3 field costs ~18 ms here, a window ~2 ms."""
+
+    def __init__(self, rng: np.random.Generator, size: int = 1 << 22) -> None:
+        self.samples = rng.standard_normal(size, dtype=np.float32)
+
+    def field(self, shape: tuple[int, ...], rng: np.random.Generator) -> np.ndarray:
+        n = int(np.prod(shape))
+        if n > len(self.samples):
+            return rng.standard_normal(shape, dtype=np.float32)
+        start = int(rng.integers(0, len(self.samples) - n + 1))
+        return self.samples[start:start + n].reshape(shape)
+
+
+def add_sensor_noise(view: np.ndarray, sigma: float, noise: NoisePool, rng: np.random.Generator) -> np.ndarray:
+    """Gaussian sensor noise of standard deviation ``sigma`` (grey levels or kelvin).
+
+    uint8 views stay uint8 (saturated); float views stay float32.
+    """
     if sigma <= 0:
         return view
-    noise = rng.normal(0.0, sigma, view.shape).astype(np.float32)
-    return np.clip(view.astype(np.float32) + noise, 0, 255).astype(np.uint8)
+    noisy = view.astype(np.float32) + sigma * noise.field(view.shape, rng)
+    if view.dtype == np.uint8:
+        return np.clip(noisy, 0, 255).astype(np.uint8)
+    return noisy
 
 
 def encode_jpeg(view_bgr: np.ndarray, quality: int) -> bytes:

@@ -38,7 +38,7 @@ def test_a_ground_point_lands_where_the_renderer_put_it(pose_args):
     dot = np.array([4.0, 7.0, 0.0])
     terrain = dot_terrain(dot)
     pose = CameraPose.from_vehicle(**pose_args)
-    image = render_ground(K, pose, terrain, (640, 480), border_value=(0, 0, 0))
+    image = render_ground(K, pose, terrain, (640, 480), border_value=(0, 0, 0), border_mode=cv2.BORDER_CONSTANT)
     expected, depth = project(K, pose, dot[None])
     assert depth[0] > 0 and 20 < expected[0, 0] < 620 and 20 < expected[0, 1] < 460
     assert np.linalg.norm(centroid(image) - expected[0]) < 1.0

@@ -1,0 +1,27 @@
+"""The scenario's local ENU frame and WGS84, through pymap3d."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pymap3d
+
+
+@dataclass(frozen=True)
+class LocalFrame:
+    """ENU metres about a geodetic origin (WGS84 ellipsoid, heights in metres)."""
+
+    lat_deg: float
+    lon_deg: float
+    alt_m: float = 0.0
+
+    def to_geodetic(self, enu_m) -> tuple[float, float, float]:
+        """(lat_deg, lon_deg, alt_m) of an ENU point (3,)."""
+        e, n, u = (float(v) for v in enu_m)
+        lat, lon, alt = pymap3d.enu2geodetic(e, n, u, self.lat_deg, self.lon_deg, self.alt_m)
+        return float(lat), float(lon), float(alt)
+
+    def to_enu(self, lat_deg: float, lon_deg: float, alt_m: float) -> np.ndarray:
+        e, n, u = pymap3d.geodetic2enu(lat_deg, lon_deg, alt_m, self.lat_deg, self.lon_deg, self.alt_m)
+        return np.array([e, n, u], dtype=np.float64)

@@ -1,0 +1,164 @@
+"""Scenarios: YAML files read into pydantic models.
+
+``load_scenario("gestosa_g520")`` reads ``scenarios/gestosa_g520.yaml``
+(shipped with the package); a path reads any file. A bad file raises
+:class:`~uav_agents.errors.ScenarioError` naming the file and the field.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated, Literal
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from uav_agents.errors import ScenarioError
+
+SCENARIO_DIR = Path(__file__).resolve().parent / "scenarios"
+
+Finite = Annotated[float, Field(allow_inf_nan=False)]
+Positive = Annotated[float, Field(gt=0, allow_inf_nan=False)]
+NonNeg = Annotated[float, Field(ge=0, allow_inf_nan=False)]
+Vec3 = tuple[Finite, Finite, Finite]
+Name = Annotated[str, Field(pattern=r"^[a-z0-9_-]+$")]
+
+
+class Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class Origin(Strict):
+    lat_deg: Annotated[float, Field(ge=-90, le=90)]
+    lon_deg: Annotated[float, Field(ge=-180, le=180)]
+    alt_m: Finite = 0.0
+
+
+class TerrainSpec(Strict):
+    extent_m: tuple[Finite, Finite, Finite, Finite]
+    """(east_min, north_min, east_max, north_max) in metres."""
+    resolution_m_per_px: Positive = 0.1
+    image: Path | None = None
+    """An orthophoto over the extent; procedural texture when absent."""
+
+    @model_validator(mode="after")
+    def _ordered(self) -> TerrainSpec:
+        e0, n0, e1, n1 = self.extent_m
+        if e1 <= e0 or n1 <= n0:
+            raise ValueError("extent_m must be (east_min, north_min, east_max, north_max) with max > min")
+        return self
+
+
+class FireSpec(Strict):
+    plot_m: tuple[Finite, Finite, Finite, Finite]
+    """The burnable plot (east_min, north_min, east_max, north_max), metres."""
+    fuel: str = "shrub"
+    wind_speed_mps: NonNeg = 2.0
+    wind_from_deg: Finite = 270.0
+    ignition_line_m: tuple[tuple[Finite, Finite], tuple[Finite, Finite]]
+    ignition_time_s: NonNeg = 10.0
+    report_period_s: Positive = 20.0
+
+
+class CameraSpec(Strict):
+    name: Name
+    channel: Literal["visual", "ir"]
+    width_px: Annotated[int, Field(gt=0, le=4096)] = 640
+    height_px: Annotated[int, Field(gt=0, le=4096)] = 480
+    hfov_deg: Annotated[float, Field(gt=1, lt=170)] = 60.0
+    frame_hz: Annotated[float, Field(ge=0.1, le=30)] = 5.0
+    jpeg_quality: Annotated[int, Field(ge=10, le=100)] = 85
+    noise_sigma: NonNeg = 2.0
+    pan_deg: Finite = 0.0
+    tilt_deg: Annotated[float, Field(ge=-90, le=90)] = -90.0
+    has_pan_tilt: bool = False
+    pan_limits_deg: tuple[Finite, Finite] = (-170.0, 170.0)
+    tilt_limits_deg: tuple[Finite, Finite] = (-90.0, 0.0)
+    max_rate_dps: NonNeg = 30.0
+    vibration_deg: NonNeg = 0.0
+    """1-σ rotation of the camera about its optical centre at each frame."""
+
+
+class NoiseModel(Strict):
+    gps_sigma_gm_m: Vec3 = (1.5, 1.5, 3.0)
+    gps_tau_s: Positive = 60.0
+    gps_sigma_white_m: Vec3 = (0.3, 0.3, 0.6)
+    attitude_sigma_deg: Vec3 = (0.3, 0.3, 1.0)
+    velocity_sigma_mps: NonNeg = 0.1
+
+
+class VehicleSpec(Strict):
+    name: Name
+    kind: Literal["airship", "helicopter", "teleoperated"]
+    start_enu_m: Vec3
+    waypoints_enu_m: list[Vec3] = Field(default_factory=list)
+    telemetry_hz: Annotated[float, Field(ge=10, le=50)] = 20.0
+    radius_m: Positive = 1.5
+    noise: NoiseModel = Field(default_factory=NoiseModel)
+    cameras: list[CameraSpec] = Field(min_length=1)
+
+    @model_validator(mode="after")
+    def _above_ground(self) -> VehicleSpec:
+        for where, point in [("start_enu_m", self.start_enu_m)] + \
+                [(f"waypoints_enu_m.{i}", p) for i, p in enumerate(self.waypoints_enu_m)]:
+            if point[2] <= 0:
+                raise ValueError(f"{where}: altitude must be above the ground (up > 0), got {point[2]}")
+        return self
+
+
+class Scenario(Strict):
+    name: Name
+    seed: int = 0
+    duration_s: Positive = 600.0
+    origin: Origin
+    terrain: TerrainSpec
+    fire: FireSpec | None = None
+    vehicles: list[VehicleSpec] = Field(min_length=1)
+
+    @model_validator(mode="after")
+    def _unique_names(self) -> Scenario:
+        names = [v.name for v in self.vehicles]
+        if len(set(names)) != len(names):
+            raise ValueError(f"vehicle names must be unique: {names}")
+        return self
+
+    def vehicle(self, name: str) -> VehicleSpec:
+        for spec in self.vehicles:
+            if spec.name == name:
+                return spec
+        raise ScenarioError(f"scenario {self.name}", f"no vehicle {name!r}; it has "
+                            f"{', '.join(v.name for v in self.vehicles)}")
+
+
+def scenario_path(name_or_path: str | Path) -> Path:
+    path = Path(name_or_path)
+    if path.suffix in (".yaml", ".yml") or path.exists():
+        return path
+    return SCENARIO_DIR / f"{name_or_path}.yaml"
+
+
+def available() -> list[str]:
+    return sorted(p.stem for p in SCENARIO_DIR.glob("*.yaml"))
+
+
+def load_scenario(name_or_path: str | Path) -> Scenario:
+    """Read a scenario by name (shipped) or path, with errors naming file and field."""
+    path = scenario_path(name_or_path)
+    try:
+        data = yaml.safe_load(path.read_text())
+    except FileNotFoundError:
+        raise ScenarioError(str(path), f"no such scenario; shipped ones: {', '.join(available())}") from None
+    except yaml.YAMLError as exc:
+        raise ScenarioError(str(path), f"not valid YAML: {exc}") from None
+    if not isinstance(data, dict):
+        raise ScenarioError(str(path), "a scenario is a YAML mapping")
+    try:
+        scenario = Scenario.model_validate(data)
+    except ValidationError as exc:
+        first = exc.errors()[0]
+        where = ".".join(str(p) for p in first["loc"]) or "scenario"
+        raise ScenarioError(f"{path}: {where}", first["msg"]) from None
+    if scenario.terrain.image is not None and not scenario.terrain.image.is_absolute():
+        scenario = scenario.model_copy(update={"terrain": scenario.terrain.model_copy(
+            update={"image": path.parent / scenario.terrain.image})})
+    return scenario

@@ -1,0 +1,46 @@
+# The COMETS experiment at Gestosa (Serra da Lousã, near Coimbra, Portugal):
+# a linear burn of a 100 m × 100 m shrub plot, ignited along its west edge,
+# watched by an airship, an autonomous helicopter and a teleoperated helicopter.
+# The origin is the plot's south-west corner (approximate coordinates).
+name: gestosa_g520
+seed: 520
+duration_s: 600
+origin: {lat_deg: 40.1160, lon_deg: -8.2470, alt_m: 800.0}
+terrain:
+  extent_m: [-150, -150, 250, 250]
+  resolution_m_per_px: 0.1
+fire:
+  plot_m: [0, 0, 100, 100]
+  fuel: shrub
+  wind_speed_mps: 2.5
+  wind_from_deg: 270          # from the west: the front runs east across the plot
+  ignition_line_m: [[2, 5], [2, 95]]
+  ignition_time_s: 10
+  report_period_s: 20
+vehicles:
+  - name: karma               # KARMA-like airship: slow, high, panoramic, drifting
+    kind: airship
+    start_enu_m: [50, -110, 160]
+    telemetry_hz: 10
+    radius_m: 6.0
+    noise: {gps_sigma_gm_m: [2.0, 2.0, 4.0], gps_tau_s: 90, attitude_sigma_deg: [0.5, 0.5, 1.5]}
+    cameras:
+      - {name: visual, channel: visual, hfov_deg: 75, frame_hz: 2, tilt_deg: -50}
+  - name: marvin              # MARVIN-like autonomous helicopter: close, hovering, vibrating
+    kind: helicopter
+    start_enu_m: [50, -20, 45]
+    waypoints_enu_m: [[40, -20, 45], [60, -20, 45]]
+    telemetry_hz: 20
+    radius_m: 1.5
+    cameras:
+      - {name: visual, channel: visual, hfov_deg: 55, frame_hz: 5, tilt_deg: -60, vibration_deg: 0.4}
+      - {name: ir, channel: ir, hfov_deg: 40, frame_hz: 5, tilt_deg: -60, vibration_deg: 0.4}
+  - name: heron               # teleoperated helicopter: jerkier path, pan-tilt visual camera
+    kind: teleoperated
+    start_enu_m: [140, 50, 40]
+    waypoints_enu_m: [[140, 20, 40], [140, 80, 40]]
+    telemetry_hz: 20
+    radius_m: 1.2
+    cameras:
+      - {name: visual, channel: visual, hfov_deg: 60, frame_hz: 4, pan_deg: -90, tilt_deg: -35,
+         has_pan_tilt: true, max_rate_dps: 40}

@@ -1,0 +1,148 @@
+"""Vehicle motion: airship drift, helicopter hover and waypoints, teleoperated
+paths, and the pan-tilt gimbal, stepped in simulated time.
+
+Each vehicle owns its ``rng``; stepping the same vehicle with the same steps
+and commands gives the same trajectory.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class MotionSpec:
+    """How a kind of vehicle moves (all 1-σ values are per √s of the OU gusts)."""
+
+    max_speed_mps: float
+    response_s: float          # time constant of reaching a commanded velocity
+    gust_sigma_mps: float      # random velocity disturbance (wind, operator)
+    gust_tau_s: float
+    attitude_wobble_deg: float
+    arrive_radius_m: float = 1.0
+
+
+AIRSHIP = MotionSpec(max_speed_mps=3.0, response_s=20.0, gust_sigma_mps=0.4, gust_tau_s=30.0,
+                     attitude_wobble_deg=1.0)
+HELICOPTER = MotionSpec(max_speed_mps=6.0, response_s=2.0, gust_sigma_mps=0.15, gust_tau_s=3.0,
+                        attitude_wobble_deg=0.5)
+TELEOPERATED = MotionSpec(max_speed_mps=5.0, response_s=1.0, gust_sigma_mps=0.8, gust_tau_s=1.5,
+                          attitude_wobble_deg=2.5)
+MOTION_OF_KIND = {"airship": AIRSHIP, "helicopter": HELICOPTER, "teleoperated": TELEOPERATED}
+
+
+@dataclass
+class Gimbal:
+    """A pan-tilt unit moving toward commanded angles within its limits and rate."""
+
+    pan_deg: float
+    tilt_deg: float
+    pan_limits_deg: tuple[float, float] = (-180.0, 180.0)
+    tilt_limits_deg: tuple[float, float] = (-90.0, 0.0)
+    max_rate_dps: float = 30.0
+    movable: bool = True
+    target_pan_deg: float | None = None
+    target_tilt_deg: float | None = None
+
+    def command(self, pan_deg: float, tilt_deg: float) -> tuple[float, float]:
+        """Aim at (pan, tilt), clipped to the limits; returns the accepted target."""
+        if not self.movable:
+            return self.pan_deg, self.tilt_deg
+        self.target_pan_deg = float(np.clip(pan_deg, *self.pan_limits_deg))
+        self.target_tilt_deg = float(np.clip(tilt_deg, *self.tilt_limits_deg))
+        return self.target_pan_deg, self.target_tilt_deg
+
+    def step(self, dt_s: float) -> None:
+        limit = self.max_rate_dps * dt_s
+        if self.target_pan_deg is not None:
+            self.pan_deg += float(np.clip(self.target_pan_deg - self.pan_deg, -limit, limit))
+        if self.target_tilt_deg is not None:
+            self.tilt_deg += float(np.clip(self.target_tilt_deg - self.tilt_deg, -limit, limit))
+
+
+@dataclass
+class VehicleState:
+    position_enu_m: np.ndarray
+    velocity_enu_mps: np.ndarray
+    roll_deg: float = 0.0
+    pitch_deg: float = 0.0
+    yaw_deg: float = 0.0
+
+
+@dataclass
+class Vehicle:
+    """A vehicle following waypoints (looping) or holding a point."""
+
+    name: str
+    kind: str
+    motion: MotionSpec
+    state: VehicleState
+    rng: np.random.Generator
+    waypoints_enu_m: list[np.ndarray] = field(default_factory=list)
+    gimbals: dict[str, Gimbal] = field(default_factory=dict)
+    hold_enu_m: np.ndarray | None = None
+    look_targets_enu_m: dict[str, np.ndarray] = field(default_factory=dict)
+    _gust: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    _next_waypoint: int = 0
+
+    def __post_init__(self) -> None:
+        if self.hold_enu_m is None:
+            self.hold_enu_m = self.state.position_enu_m.copy()
+
+    def goto(self, target_enu_m) -> None:
+        """Fly to a point and hold there (cancels the waypoint loop)."""
+        self.waypoints_enu_m = []
+        self.hold_enu_m = np.asarray(target_enu_m, dtype=np.float64)
+
+    @property
+    def target_enu_m(self) -> np.ndarray:
+        return self.waypoints_enu_m[self._next_waypoint] if self.waypoints_enu_m else self.hold_enu_m
+
+    def step(self, dt_s: float) -> None:
+        m, s = self.motion, self.state
+        to_target = self.target_enu_m - s.position_enu_m
+        if self.waypoints_enu_m and np.linalg.norm(to_target) < m.arrive_radius_m:
+            self._next_waypoint = (self._next_waypoint + 1) % len(self.waypoints_enu_m)
+            to_target = self.target_enu_m - s.position_enu_m
+        desired = to_target / max(m.response_s, dt_s)
+        speed = np.linalg.norm(desired)
+        if speed > m.max_speed_mps:
+            desired *= m.max_speed_mps / speed
+        phi = np.exp(-dt_s / m.gust_tau_s)
+        self._gust = phi * self._gust + m.gust_sigma_mps * np.sqrt(1 - phi ** 2) * self.rng.normal(0, 1, 3)
+        self._gust[2] *= 0.3                                   # vertical gusts are weaker
+        blend = min(1.0, dt_s / m.response_s)
+        s.velocity_enu_mps = s.velocity_enu_mps + (desired - s.velocity_enu_mps) * blend
+        s.position_enu_m = s.position_enu_m + (s.velocity_enu_mps + self._gust) * dt_s
+        horizontal = s.velocity_enu_mps[:2]
+        if np.linalg.norm(horizontal) > 0.5:                   # head where it goes (yaw from north, clockwise)
+            heading = np.degrees(np.arctan2(horizontal[0], horizontal[1])) % 360
+            turn = ((heading - s.yaw_deg + 180) % 360) - 180
+            s.yaw_deg = (s.yaw_deg + np.clip(turn, -30 * dt_s, 30 * dt_s)) % 360
+        wobble = m.attitude_wobble_deg * self.rng.normal(0, 1, 2)
+        s.roll_deg = 0.8 * s.roll_deg + 0.2 * wobble[0]
+        s.pitch_deg = 0.8 * s.pitch_deg + 0.2 * wobble[1]
+        for camera, target in self.look_targets_enu_m.items():
+            self._aim(camera, target)
+        for gimbal in self.gimbals.values():
+            gimbal.step(dt_s)
+
+    def point_gimbal(self, camera: str, pan_deg: float, tilt_deg: float) -> tuple[float, float]:
+        """Command fixed gimbal angles (ends any look_at of that camera)."""
+        self.look_targets_enu_m.pop(camera, None)
+        return self.gimbals[camera].command(pan_deg, tilt_deg)
+
+    def look_at(self, camera: str, target_enu_m) -> tuple[float, float]:
+        """Keep a camera pointed at a world point while the vehicle moves and turns."""
+        target = np.asarray(target_enu_m, dtype=np.float64)
+        self.look_targets_enu_m[camera] = target
+        return self._aim(camera, target)
+
+    def _aim(self, camera: str, target: np.ndarray) -> tuple[float, float]:
+        d = target - self.state.position_enu_m
+        bearing = np.degrees(np.arctan2(d[0], d[1]))
+        pan = ((bearing - self.state.yaw_deg + 180) % 360) - 180
+        tilt = np.degrees(np.arctan2(d[2], np.hypot(d[0], d[1])))
+        return self.gimbals[camera].command(pan, tilt)

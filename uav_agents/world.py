@@ -1,0 +1,139 @@
+"""The simulated world of a scenario: terrain, vehicles, their cameras and
+navigation sensors, stepped in simulated time.
+
+Every process that needs the world builds it from the same scenario and seed
+and steps it the same way, so all of them see the same terrain and the same
+scripted motion; an agent applies commands only to its own vehicle. Random
+streams are derived from (seed, name, purpose), never shared.
+"""
+
+from __future__ import annotations
+
+import zlib
+from dataclasses import dataclass
+
+import numpy as np
+
+from bbcs import messages as m
+from uav_agents import render, terrain as terrain_mod
+from uav_agents.camera import CameraPose, homography_image_from_ground, intrinsics, rot_x, rot_y, rot_z
+from uav_agents.geodesy import LocalFrame
+from uav_agents.scenario import CameraSpec, Scenario, VehicleSpec
+from uav_agents.sensors import NavigationNoise, NoiseSpec
+from uav_agents.vehicles import MOTION_OF_KIND, Gimbal, Vehicle, VehicleState
+
+
+def stream(seed: int, *names: str | int) -> np.random.Generator:
+    """An independent random stream for (seed, names...)."""
+    key = [seed] + [zlib.crc32(n.encode()) if isinstance(n, str) else int(n) for n in names]
+    return np.random.default_rng(key)
+
+
+@dataclass(frozen=True)
+class RenderedFrame:
+    """One camera frame and its truth."""
+
+    frame: m.Frame
+    pose: CameraPose
+    H_image_from_ground: np.ndarray
+    boxes_px: dict[str, tuple[float, float, float, float]]
+
+
+class World:
+    """Terrain and vehicles of a scenario at simulated time ``t_s``."""
+
+    def __init__(self, scenario: Scenario) -> None:
+        self.scenario = scenario
+        self.t_s = 0.0
+        self.frame = LocalFrame(scenario.origin.lat_deg, scenario.origin.lon_deg, scenario.origin.alt_m)
+        spec = scenario.terrain
+        if spec.image is not None:
+            self.terrain = terrain_mod.orthophoto(spec.image, spec.extent_m)
+        else:
+            self.terrain = terrain_mod.procedural(spec.extent_m, spec.resolution_m_per_px,
+                                                  stream(scenario.seed, "terrain"))
+        self.ground_temperature_k = render.ground_temperature(self.terrain)
+        self.noise_pool = render.NoisePool(stream(scenario.seed, "sensor-noise"))
+        self.vehicles = {v.name: self._vehicle(v) for v in scenario.vehicles}
+        self.noise = {v.name: NavigationNoise(NoiseSpec(**v.noise.model_dump()), stream(scenario.seed, v.name, "nav"))
+                      for v in scenario.vehicles}
+        self.intrinsics = {(v.name, c.name): intrinsics(c.width_px, c.height_px, c.hfov_deg)
+                           for v in scenario.vehicles for c in v.cameras}
+
+    def _vehicle(self, spec: VehicleSpec) -> Vehicle:
+        gimbals = {c.name: Gimbal(c.pan_deg, c.tilt_deg, c.pan_limits_deg, c.tilt_limits_deg,
+                                  c.max_rate_dps, movable=c.has_pan_tilt) for c in spec.cameras}
+        state = VehicleState(np.array(spec.start_enu_m, dtype=np.float64), np.zeros(3))
+        return Vehicle(spec.name, spec.kind, MOTION_OF_KIND[spec.kind], state,
+                       stream(self.scenario.seed, spec.name, "motion"),
+                       [np.array(w, dtype=np.float64) for w in spec.waypoints_enu_m], gimbals)
+
+    def step(self, dt_s: float) -> None:
+        for vehicle in self.vehicles.values():
+            vehicle.step(dt_s)
+        self.t_s += dt_s
+
+    # -- cameras ------------------------------------------------------------
+
+    def camera_spec(self, uav: str, camera: str) -> CameraSpec:
+        for spec in self.scenario.vehicle(uav).cameras:
+            if spec.name == camera:
+                return spec
+        raise KeyError(f"{uav} has no camera {camera!r}")
+
+    def camera_pose(self, uav: str, camera: str, seq: int) -> CameraPose:
+        """True camera pose, with this frame's vibration about the optical centre."""
+        vehicle, spec = self.vehicles[uav], self.camera_spec(uav, camera)
+        gimbal = vehicle.gimbals[camera]
+        jitter = None
+        if spec.vibration_deg > 0:
+            a = stream(self.scenario.seed, uav, camera, "vibration", seq).normal(0, spec.vibration_deg, 3)
+            jitter = rot_x(a[0]) @ rot_y(a[1]) @ rot_z(a[2])
+        s = vehicle.state
+        return CameraPose.from_vehicle(s.position_enu_m, s.roll_deg, s.pitch_deg, s.yaw_deg,
+                                       gimbal.pan_deg, gimbal.tilt_deg, jitter=jitter)
+
+    def bodies(self, except_uav: str) -> list[render.Body]:
+        return [render.Body(v.name, v.state.position_enu_m.copy(), self.scenario.vehicle(v.name).radius_m)
+                for v in self.vehicles.values() if v.name != except_uav]
+
+    def render(self, uav: str, camera: str, seq: int, stamp_ns: int) -> RenderedFrame:
+        """Render, add noise and encode one frame of a camera (deterministic in seed and seq)."""
+        spec = self.camera_spec(uav, camera)
+        K = self.intrinsics[(uav, camera)]
+        pose = self.camera_pose(uav, camera, seq)
+        size = (spec.width_px, spec.height_px)
+        bodies = self.bodies(uav)
+        if spec.channel == "visual":
+            view = render.render_ground(K, pose, self.terrain, size)
+            boxes = render.draw_bodies(view, K, pose, bodies)
+            view = render.add_sensor_noise(view, spec.noise_sigma, self.noise_pool,
+                                           stream(self.scenario.seed, uav, camera, seq))
+            data, encoding = render.encode_jpeg(view, spec.jpeg_quality), m.ImageEncoding.JPEG
+        else:
+            temps = render.render_ground(K, pose, self.terrain, size, layer=self.ground_temperature_k,
+                                         border_value=render.SKY_TEMPERATURE_K)
+            boxes = render.draw_bodies(temps, K, pose, bodies, value_of=lambda b: b.temperature_k)
+            temps = render.add_sensor_noise(temps, 0.1 * spec.noise_sigma, self.noise_pool,
+                                            stream(self.scenario.seed, uav, camera, seq))
+            data, encoding = render.encode_ir_png(temps), m.ImageEncoding.PNG
+        frame = m.Frame(stamp_ns=stamp_ns, uav=uav, camera=camera, channel=spec.channel, seq=seq,
+                        width_px=spec.width_px, height_px=spec.height_px, encoding=encoding, data=data)
+        return RenderedFrame(frame, pose, homography_image_from_ground(K, pose), boxes)
+
+    # -- telemetry ------------------------------------------------------------
+
+    def telemetry(self, uav: str, dt_s: float, stamp_ns: int) -> m.Telemetry:
+        """The vehicle's telemetry with this sample's sensor errors (advances its noise)."""
+        vehicle = self.vehicles[uav]
+        noise = self.noise[uav]
+        d_pos, d_att, d_vel = noise.step(dt_s)
+        s = vehicle.state
+        measured = s.position_enu_m + d_pos
+        lat, lon, alt = self.frame.to_geodetic(measured)
+        return m.Telemetry(
+            stamp_ns=stamp_ns, uav=uav, position_enu_m=tuple(measured), lat_deg=lat, lon_deg=lon, alt_m=alt,
+            roll_deg=s.roll_deg + d_att[0], pitch_deg=s.pitch_deg + d_att[1],
+            yaw_deg=(s.yaw_deg + d_att[2]) % 360, velocity_enu_mps=tuple(s.velocity_enu_mps + d_vel),
+            pose_cov_m_deg=noise.spec.pose_covariance(), velocity_cov_mps=noise.spec.velocity_covariance(),
+            gps_satellites=10, gps_hdop=0.9)
