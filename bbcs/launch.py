@@ -50,7 +50,8 @@ class Supervisor:
     def _watch(self, child: Child) -> None:
         code = child.process.wait()
         if not self.stopping:
-            log.error("%s (pid %d) exited with code %d", child.name, child.process.pid, code)
+            report = log.info if code == 0 else log.error
+            report("%s (pid %d) exited with code %d", child.name, child.process.pid, code)
         self.exited.set()
 
     def failed(self) -> list[Child]:

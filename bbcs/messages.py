@@ -459,9 +459,41 @@ class StoreStats(Message):
     samples_on_disk: Annotated[int, Field(ge=0)]
 
 
+# -- simulator truth (under truth/, for evaluation only) ---------------------
+
+class TruthPose(Message):
+    """A vehicle's true pose."""
+
+    uav: Segment
+    position_enu_m: Vec3
+    velocity_enu_mps: Vec3
+    roll_deg: FiniteFloat
+    pitch_deg: FiniteFloat
+    yaw_deg: FiniteFloat
+
+
+class TruthBox(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    name: Segment
+    box_px: PixelBox
+
+
+class TruthFrame(Message):
+    """What was true when a frame was exposed: camera pose, ground homography, objects in view."""
+
+    uav: Segment
+    camera: Segment
+    seq: Annotated[int, Field(ge=0)]
+    H_image_from_ground: Matrix3
+    R_world_from_cam: Matrix3
+    centre_enu_m: Vec3
+    boxes: list[TruthBox] = Field(default_factory=list)
+
+
 ALL_MESSAGES: tuple[type[Message], ...] = (
     Telemetry, UavState, CameraInfo, Frame, Command, FrameMotion, StabilisedFrame,
     TrackSet, GeoReference, FireObservation, Alarm, FireFront, TerrainMap,
-    MissionPlan, MissionStatus, ErrorReport, StoreStats,
+    MissionPlan, MissionStatus, ErrorReport, StoreStats, TruthPose, TruthFrame,
 )
 BY_SCHEMA: dict[str, type[Message]] = {m.schema_name: m for m in ALL_MESSAGES}

@@ -141,6 +141,13 @@ def one_of_each(mission: str = "demo") -> list[tuple[str, m.Message]]:
                                                uavs_alive=["karma"])),
         (keys.errors(mission, "tester"), m.ErrorReport(stamp_ns=t, component="tester", key="comets/x",
                                                        kind="malformed", reason="example")),
+        (keys.truth(mission, "uav", "karma", "pose"),
+         m.TruthPose(stamp_ns=t, uav="karma", position_enu_m=(1, 2, 150), velocity_enu_mps=(0, 1, 0),
+                     roll_deg=0, pitch_deg=1, yaw_deg=45)),
+        (keys.truth(mission, "uav", "karma", "camera", "visual", "frame"),
+         m.TruthFrame(stamp_ns=t, uav="karma", camera="visual", seq=3, H_image_from_ground=h,
+                      R_world_from_cam=np.eye(3), centre_enu_m=(0, 0, 150),
+                      boxes=[m.TruthBox(name="marvin", box_px=(10, 20, 5, 5))])),
         (keys.store_stats(mission, "store"), m.StoreStats(stamp_ns=t, name="store", keys=1, accepted=1,
                                                           durable=1, rejected=0, samples_on_disk=1)),
     ]

@@ -1,14 +1,19 @@
 """`comets up`: the whole system on one machine, behind one command.
 
-For now it starts the embedded router (in this process) and a store, waits
-until the store is present on the blackboard, prints where to look, and stops
-everything on Ctrl-C, SIGINT or SIGTERM.
+It starts the embedded router (in this process) and a store, then the roles
+that other packages contribute through the ``comets.up`` entry points (each a
+function of the command's choices returning ``(role, name, argv)`` triples:
+the UAV agents of ``--scenario``, ...), waits until each is present on the
+blackboard, prints where to look, and stops everything on Ctrl-C, SIGINT or
+SIGTERM.
 """
 
 from __future__ import annotations
 
+import logging
 import signal
 import threading
+from importlib.metadata import entry_points
 from pathlib import Path
 from typing import Annotated, Optional
 
@@ -22,6 +27,21 @@ from bbcs.router import Router
 from bbcs.settings import ZenohSettings
 
 
+log = logging.getLogger(__name__)
+
+
+def contributed_roles(choices: dict) -> list[tuple[str, str, list[str]]]:
+    """Roles from the ``comets.up`` entry points; one that fails is logged and skipped."""
+    roles = []
+    for ep in entry_points(group="comets.up"):
+        try:
+            roles.extend(ep.load()(choices))
+        except Exception as exc:
+            log.error("comets.up plug-in %s failed: %s", ep.name, exc)
+            typer.secho(f"warning: {ep.name} roles not started: {exc}", err=True, fg=typer.colors.YELLOW)
+    return roles
+
+
 def local_endpoint(listen: str) -> str:
     """Where a process on this machine reaches a router listening on ``listen``."""
     for wildcard in ("0.0.0.0", "[::]"):
@@ -31,14 +51,17 @@ def local_endpoint(listen: str) -> str:
 
 def up(
     data: Annotated[Optional[Path], typer.Option("--data", help="Directory of the store's database.")] = None,
-    ready_timeout: Annotated[float, typer.Option(help="Seconds to wait for each role to be present.")] = 30.0,
+    scenario: Annotated[str, typer.Option(help="Scenario whose UAVs to run.")] = "gestosa_g520",
+    speed: Annotated[Optional[float], typer.Option(help="Simulated seconds per wall-clock second.")] = None,
+    duration: Annotated[Optional[float], typer.Option(help="Simulated seconds to run.")] = None,
+    ready_timeout: Annotated[float, typer.Option(help="Seconds to wait for each role to be present.")] = 60.0,
     connect: options.Connect = None,
     listen: options.Listen = None,
     mode: options.Mode = None,
     config: options.Config = None,
     mission: options.Mission = None,
 ) -> None:
-    """Start the router and the store on this machine; Ctrl-C stops them.
+    """Start router, store and the scenario's UAV agents on this machine; Ctrl-C stops them.
 
     The embedded router listens on ``-l`` (default tcp/127.0.0.1:7447) and may
     join other routers with ``-e``.
@@ -61,27 +84,41 @@ def up(
             client = settings.model_copy(update={"zenoh": ZenohSettings(mode="client", connect=[endpoint])})
             store = children.start("store", "store", "--data", str(settings.data_dir), "--mission",
                                    settings.mission, "-e", endpoint)
+            common = ["--mission", settings.mission, "-e", endpoint]
+            roles = contributed_roles({"scenario": scenario, "speed": speed, "duration": duration})
+            started = [(role, name, children.start(f"{role} {name}", *argv, *common)) for role, name, argv in roles]
             with Blackboard(client, component="up") as board:
                 if not board.wait_for_presence("store", "store", ready_timeout):
                     raise options.fail(f"the store did not come up within {ready_timeout:.0f} s")
-                _print_welcome(settings.mission, endpoint, settings.data_dir, store.process.pid)
+                for role, name, child in started:
+                    if not board.wait_for_presence(role, name, ready_timeout):
+                        raise options.fail(f"{role} {name} did not come up within {ready_timeout:.0f} s")
+                _print_welcome(settings.mission, endpoint, settings.data_dir, store.process.pid,
+                               [(f"{role} {name}", child.process.pid) for role, name, child in started])
                 wake.wait()
+                crashed = [c for c in children.failed() if c.process.returncode != 0]
+                if crashed and not interrupted.is_set():
+                    raise options.fail(f"{', '.join(c.name for c in crashed)} stopped; shutting down")
                 if not interrupted.is_set():
-                    raise options.fail(f"{', '.join(c.name for c in children.failed())} stopped; shutting down")
+                    typer.echo("the scenario finished", err=True)
     except BlackboardError as exc:
         raise options.fail(str(exc)) from None
     typer.echo("stopped", err=True)
 
 
-def _print_welcome(mission: str, endpoint: str, data_dir: Path, store_pid: int) -> None:
+def _print_welcome(mission: str, endpoint: str, data_dir: Path, store_pid: int,
+                   others: list[tuple[str, int]]) -> None:
+    roles = "".join(f"  {label:14s} pid {pid}\n" for label, pid in others)
     typer.echo(
-        f"COMETS-Z blackboard is up (mission {mission})\n"
-        f"  router  {endpoint}\n"
-        f"  store   {data_dir} (pid {store_pid})\n"
+        f"COMETS-Z is up (mission {mission})\n"
+        f"  router         {endpoint}\n"
+        f"  store          {data_dir} (pid {store_pid})\n"
+        f"{roles}"
         f"Try, in another terminal:\n"
         f"  .venv/bin/comets bb put comets/{mission}/mission/status --schema MissionStatus "
         f"--json '{{\"mission\": \"{mission}\", \"state\": \"running\"}}'\n"
         f"  .venv/bin/comets bb ls\n"
+        f"  .venv/bin/comets bb sub 'comets/{mission}/uav/*/telemetry'\n"
         f"  .venv/bin/comets bb get 'comets/{mission}/**'\n"
         f"  .venv/bin/comets bb sub 'comets/{mission}/**'\n"
         f"Ctrl-C stops everything."

@@ -1,0 +1,156 @@
+"""The agent process of one simulated UAV.
+
+It steps the scenario's world in simulated time at the vehicle's telemetry
+rate and publishes, under ``comets/<mission>/``:
+
+- ``uav/<uav>/telemetry`` every tick (noisy pose with its covariance),
+- ``uav/<uav>/camera/<cam>/frame`` at each camera's frame rate, stamped at
+  exposure, and ``.../info`` (intrinsics, gimbal) once a second,
+- ``uav/<uav>/state`` once a second,
+- ``truth/uav/<uav>/pose`` every tick and
+  ``truth/uav/<uav>/camera/<cam>/frame`` with every frame.
+
+Commands arriving on ``uav/<uav>/cmd/*`` (gimbal, goto, look_at, hold,
+return) are applied at the next tick, within the vehicle's limits. Simulated
+time follows the wall clock scaled by ``speed``; stamps are
+``start_ns + t_sim``.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from collections import deque
+
+from bbcs import keys, messages as m
+from bbcs.board import Blackboard, Entry
+from bbcs.delivery import Callback
+from uav_agents.scenario import Scenario
+from uav_agents.world import World
+
+log = logging.getLogger(__name__)
+
+
+class Agent:
+    """One UAV of a scenario on the blackboard (``run()`` until stopped or done)."""
+
+    def __init__(self, board: Blackboard, scenario: Scenario, uav: str, *, speed: float = 1.0,
+                 duration_s: float | None = None, start_ns: int | None = None) -> None:
+        if speed <= 0:
+            raise ValueError("speed must be positive")
+        self.board = board
+        self.scenario = scenario
+        self.spec = scenario.vehicle(uav)
+        self.uav = uav
+        self.speed = speed
+        self.duration_s = scenario.duration_s if duration_s is None else duration_s
+        self.start_ns = time.time_ns() if start_ns is None else start_ns
+        self.world = World(scenario)
+        self.stop_event = threading.Event()
+        self.frames_sent = 0
+        self.ticks = 0
+        self.commands_applied = 0
+        self._commands: deque[m.Command] = deque()
+
+    # -- commands -------------------------------------------------------------
+
+    def _on_command(self, entry: Entry[m.Command]) -> None:
+        self._commands.append(entry.message)
+
+    def _apply(self, command: m.Command) -> None:
+        vehicle = self.world.vehicles[self.uav]
+        camera = command.camera or self.spec.cameras[0].name
+        verb = command.verb
+        if verb is m.CommandVerb.GIMBAL:
+            if camera in vehicle.gimbals:
+                vehicle.point_gimbal(camera, command.pan_deg, command.tilt_deg)
+        elif verb is m.CommandVerb.LOOK_AT:
+            if camera in vehicle.gimbals:
+                vehicle.look_at(camera, command.target_enu_m)
+        elif verb is m.CommandVerb.GOTO:
+            vehicle.goto(command.target_enu_m)
+        elif verb is m.CommandVerb.HOLD:
+            vehicle.goto(vehicle.state.position_enu_m.copy())
+        elif verb is m.CommandVerb.RETURN:
+            vehicle.goto(self.spec.start_enu_m)
+        else:
+            log.info("%s ignores command %s", self.uav, verb.value)
+            return
+        self.commands_applied += 1
+        log.info("%s applied %s (%s)", self.uav, verb.value, command.command_id)
+
+    # -- publishing -----------------------------------------------------------
+
+    def _stamp(self, t_s: float) -> int:
+        return self.start_ns + int(round(t_s * 1e9))
+
+    def _camera_info(self, camera, stamp_ns: int) -> m.CameraInfo:
+        gimbal = self.world.vehicles[self.uav].gimbals[camera.name]
+        return m.CameraInfo(
+            stamp_ns=stamp_ns, uav=self.uav, camera=camera.name, channel=camera.channel,
+            width_px=camera.width_px, height_px=camera.height_px,
+            camera_matrix_px=self.world.intrinsics[(self.uav, camera.name)], pan_deg=gimbal.pan_deg,
+            tilt_deg=gimbal.tilt_deg, has_pan_tilt=camera.has_pan_tilt, pan_limits_deg=camera.pan_limits_deg,
+            tilt_limits_deg=camera.tilt_limits_deg, max_rate_dps=camera.max_rate_dps)
+
+    def _state(self, stamp_ns: int) -> m.UavState:
+        capabilities = sorted({c.channel for c in self.spec.cameras}
+                              | ({"pan_tilt"} if any(c.has_pan_tilt for c in self.spec.cameras) else set())
+                              | ({"hover"} if self.spec.kind != "airship" else {"survey"}))
+        return m.UavState(stamp_ns=stamp_ns, uav=self.uav, kind=self.spec.kind, mode=m.UavMode.MISSION,
+                          capabilities=capabilities, cameras=[c.name for c in self.spec.cameras],
+                          battery_fraction=max(0.0, 1.0 - self.world.t_s / (4 * self.scenario.duration_s)))
+
+    def run(self) -> None:
+        board, mission, uav = self.board, self.board.mission, self.uav
+        telemetry_pub = board.publisher(keys.telemetry(mission, uav), m.Telemetry)
+        truth_pub = board.publisher(keys.truth(mission, "uav", uav, "pose"), m.TruthPose)
+        frame_pubs = {c.name: board.publisher(keys.frame(mission, uav, c.name), m.Frame) for c in self.spec.cameras}
+        truth_frame_pubs = {c.name: board.publisher(keys.truth(mission, "uav", uav, "camera", c.name, "frame"),
+                                                    m.TruthFrame) for c in self.spec.cameras}
+        board.subscribe(keys.command(mission, uav, "*"), m.Command, Callback(self._on_command))
+        board.declare_presence("agent", uav)
+        dt = 1.0 / self.spec.telemetry_hz
+        next_frame_s = {c.name: 0.0 for c in self.spec.cameras}
+        seq = {c.name: 0 for c in self.spec.cameras}
+        next_info_s = 0.0
+        wall0 = time.monotonic()
+        while not self.stop_event.is_set() and self.world.t_s < self.duration_s:
+            while self._commands:
+                self._apply(self._commands.popleft())
+            self.world.step(dt)
+            t, stamp = self.world.t_s, self._stamp(self.world.t_s)
+            state = self.world.vehicles[uav].state
+            truth_pub.put(m.TruthPose(stamp_ns=stamp, uav=uav, position_enu_m=tuple(state.position_enu_m),
+                                      velocity_enu_mps=tuple(state.velocity_enu_mps), roll_deg=state.roll_deg,
+                                      pitch_deg=state.pitch_deg, yaw_deg=state.yaw_deg % 360))
+            telemetry_pub.put(self.world.telemetry(uav, dt, stamp))
+            self.ticks += 1
+            if t >= next_info_s:
+                board.put(keys.state(mission, uav), self._state(stamp))
+                for camera in self.spec.cameras:
+                    board.put(keys.camera_info(mission, uav, camera.name), self._camera_info(camera, stamp))
+                next_info_s += 1.0
+            for camera in self.spec.cameras:
+                if t + 1e-9 >= next_frame_s[camera.name]:
+                    self._publish_frame(camera.name, seq[camera.name], stamp, frame_pubs, truth_frame_pubs)
+                    seq[camera.name] += 1
+                    next_frame_s[camera.name] += 1.0 / camera.frame_hz
+            delay = wall0 + t / self.speed - time.monotonic()
+            if delay > 0:
+                self.stop_event.wait(delay)   # pacing to simulated time, not synchronisation
+        log.info("agent %s done: %d ticks, %d frames, %.1f s simulated", uav, self.ticks, self.frames_sent, t)
+
+    def _publish_frame(self, camera: str, seq: int, stamp: int, frame_pubs, truth_frame_pubs) -> None:
+        rendered = self.world.render(self.uav, camera, seq, stamp)
+        frame_pubs[camera].put(rendered.frame)
+        truth_frame_pubs[camera].put(m.TruthFrame(
+            stamp_ns=stamp, uav=self.uav, camera=camera, seq=seq, H_image_from_ground=rendered.H_image_from_ground,
+            R_world_from_cam=rendered.pose.R_world_from_cam, centre_enu_m=tuple(rendered.pose.centre_enu_m),
+            boxes=[m.TruthBox(name=name, box_px=box) for name, box in rendered.boxes_px.items()]))
+        self.frames_sent += 1
+
+    def stop(self) -> None:
+        self.stop_event.set()
+
