@@ -115,12 +115,15 @@ class Agent:
         next_frame_s = {c.name: 0.0 for c in self.spec.cameras}
         seq = {c.name: 0 for c in self.spec.cameras}
         next_info_s = 0.0
+        total_ticks = int(round(self.duration_s * self.spec.telemetry_hz))
         wall0 = time.monotonic()
-        while not self.stop_event.is_set() and self.world.t_s < self.duration_s:
+        t = 0.0
+        while not self.stop_event.is_set() and self.ticks < total_ticks:
             while self._commands:
                 self._apply(self._commands.popleft())
             self.world.step(dt)
-            t, stamp = self.world.t_s, self._stamp(self.world.t_s)
+            t = (self.ticks + 1) * dt            # counted, not accumulated: no drift of the stamps
+            stamp = self._stamp(t)
             state = self.world.vehicles[uav].state
             truth_pub.put(m.TruthPose(stamp_ns=stamp, uav=uav, position_enu_m=tuple(state.position_enu_m),
                                       velocity_enu_mps=tuple(state.velocity_enu_mps), roll_deg=state.roll_deg,

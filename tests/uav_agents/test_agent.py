@@ -1,0 +1,73 @@
+"""An agent on a real blackboard: what it publishes, and that commands steer it."""
+
+import threading
+
+import cv2
+import numpy as np
+import pytest
+
+from bbcs import keys, messages as m
+from bbcs.delivery import Fifo
+from uav_agents.agent import Agent
+from uav_agents.scenario import load_scenario
+
+
+@pytest.fixture
+def running_agent(board_factory):
+    def start(uav, duration_s=3.0, speed=10.0):
+        board = board_factory(f"agent-{uav}")
+        agent = Agent(board, load_scenario("gestosa_g520"), uav, speed=speed, duration_s=duration_s,
+                      start_ns=1_800_000_000_000_000_000)
+        thread = threading.Thread(target=agent.run)
+        return agent, thread
+    return start
+
+
+def test_agent_publishes_telemetry_frames_and_truth(board_factory, running_agent):
+    reader = board_factory("reader")
+    agent, thread = running_agent("marvin")
+    with reader.subscribe(keys.telemetry("demo", "marvin"), m.Telemetry, Fifo(10_000)) as telemetry, \
+            reader.subscribe(keys.truth("demo", "uav", "marvin", "pose"), m.TruthPose, Fifo(10_000)) as poses, \
+            reader.subscribe(keys.frame("demo", "marvin", "*"), m.Frame, Fifo(1000)) as frames, \
+            reader.subscribe(keys.truth("demo", "uav", "marvin", "camera", "*", "frame"), m.TruthFrame,
+                             Fifo(1000)) as truths:
+        thread.start()
+        thread.join(120)
+        assert not thread.is_alive()
+        assert agent.ticks == 60                         # 3 s at 20 Hz
+        tel = [telemetry.recv(timeout=10).message for _ in range(agent.ticks)]
+        true = [poses.recv(timeout=10).message for _ in range(agent.ticks)]
+        got = [frames.recv(timeout=10).message for _ in range(agent.frames_sent)]
+        truth_frames = [truths.recv(timeout=10).message for _ in range(agent.frames_sent)]
+    assert agent.frames_sent == 2 * 16                   # two cameras at 5 frames/s: t = 0, 0.2 ... 3.0
+    assert [t.stamp_ns for t in tel] == [p.stamp_ns for p in true]
+    assert tel[1].stamp_ns - tel[0].stamp_ns == 50_000_000
+    errors = np.array([np.subtract(t.position_enu_m, p.position_enu_m) for t, p in zip(tel, true)])
+    sigma = np.sqrt(np.diag(np.array(tel[0].pose_cov_m_deg))[:3])
+    assert (np.abs(errors) < 5 * sigma).all()
+    visual = [f for f in got if f.camera == "visual"]
+    ir = [f for f in got if f.camera == "ir"]
+    assert len(visual) == len(ir) == 16
+    image = cv2.imdecode(np.frombuffer(visual[0].data, np.uint8), cv2.IMREAD_COLOR)
+    assert image.shape == (480, 640, 3)
+    counts = cv2.imdecode(np.frombuffer(ir[0].data, np.uint8), cv2.IMREAD_UNCHANGED)
+    assert counts.dtype == np.uint16 and 250 < np.median(counts) * ir[0].ir_scale_k_per_count < 330
+    assert {(f.camera, f.seq, f.stamp_ns) for f in got} == {(t.camera, t.seq, t.stamp_ns) for t in truth_frames}
+
+
+def test_commands_through_the_blackboard_move_the_gimbal(board_factory, running_agent):
+    station = board_factory("station")
+    agent, thread = running_agent("heron", duration_s=6.0, speed=5.0)
+    with station.subscribe(keys.camera_info("demo", "heron", "visual"), m.CameraInfo, Fifo(100)) as infos:
+        thread.start()
+        first = infos.recv(timeout=30).message
+        assert station.wait_for_subscribers(keys.command("demo", "heron", "gimbal"))
+        station.put(keys.command("demo", "heron", "gimbal"),
+                    m.Command(stamp_ns=1, uav="heron", verb="gimbal", command_id="c1", issuer="station",
+                              camera="visual", pan_deg=first.pan_deg + 60, tilt_deg=-20))
+        thread.join(120)
+        last = None
+        while (entry := infos.recv(timeout=1)) is not None:
+            last = entry.message
+    assert agent.commands_applied == 1
+    assert last.pan_deg == pytest.approx(first.pan_deg + 60) and last.tilt_deg == pytest.approx(-20)
