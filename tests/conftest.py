@@ -17,6 +17,19 @@ ROOT = Path(__file__).resolve().parent.parent
 SHARED_DATA = ROOT.parent / "shared" / "data"
 
 
+@pytest.fixture(scope="session", autouse=True)
+def fire_cache(tmp_path_factory):
+    """ForeFire runs are cached on disk: one cache for the test session, not the user's."""
+    path = tmp_path_factory.mktemp("fire-cache")
+    previous = os.environ.get("COMETS_CACHE")
+    os.environ["COMETS_CACHE"] = str(path)
+    yield path
+    if previous is None:
+        os.environ.pop("COMETS_CACHE", None)
+    else:
+        os.environ["COMETS_CACHE"] = previous
+
+
 @pytest.fixture
 def endpoint():
     with local_router() as ep:

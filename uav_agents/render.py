@@ -127,3 +127,56 @@ def ground_temperature(terrain: Terrain, ambient_k: float = 295.0, contrast_k: f
     """A float32 temperature layer of the terrain: darker (denser) ground warmer in the sun."""
     grey = cv2.cvtColor(terrain.image_bgr, cv2.COLOR_BGR2GRAY).astype(np.float32) / 255.0
     return (ambient_k + contrast_k * (0.5 - grey)).astype(np.float32)
+
+
+# -- fire ------------------------------------------------------------------------
+
+ASH_BGR = np.array([40, 42, 45], np.float32)
+GLOW_BGR = np.array([30, 120, 255], np.float32)
+FLAME_BGR = ((20, 140, 255), (40, 190, 255), (90, 230, 255))
+
+
+def warp_grid(K: np.ndarray, pose: CameraPose, G_ground_from_grid: np.ndarray, grid: np.ndarray,
+              size_px: tuple[int, int], border: float) -> np.ndarray:
+    """A ground-registered float grid (e.g. arrival times) seen from the camera (nearest cell)."""
+    H = homography_image_from_ground(K, pose) @ G_ground_from_grid
+    return cv2.warpPerspective(grid.astype(np.float32), H, size_px, flags=cv2.INTER_NEAREST,
+                               borderMode=cv2.BORDER_CONSTANT, borderValue=float(border))
+
+
+def paint_fire(view_bgr: np.ndarray, arrival_view_s: np.ndarray, t_s: float, residence_s: float) -> None:
+    """Darken what has burnt and light up the burning band, in place."""
+    since = t_s - arrival_view_s
+    burnt = since >= residence_s
+    burning = (since >= 0) & ~burnt
+    if burnt.any():
+        view_bgr[burnt] = (0.25 * view_bgr[burnt] + 0.75 * ASH_BGR).astype(np.uint8)
+    if burning.any():
+        view_bgr[burning] = (0.3 * view_bgr[burning] + 0.7 * GLOW_BGR).astype(np.uint8)
+
+
+def flame_triangles(base_enu_m: np.ndarray, wind_dir: np.ndarray, length_m: float, tilt_deg: float,
+                    width_m: float = 1.2) -> np.ndarray:
+    """World triangles (N, 3, 3) of flames standing on base points (N, 2), leaning downwind."""
+    across = np.array([-wind_dir[1], wind_dir[0]])
+    lean = length_m * np.sin(np.radians(tilt_deg))
+    height = length_m * np.cos(np.radians(tilt_deg))
+    n = len(base_enu_m)
+    left = np.column_stack([base_enu_m - 0.5 * width_m * across, np.zeros(n)])
+    right = np.column_stack([base_enu_m + 0.5 * width_m * across, np.zeros(n)])
+    top = np.column_stack([base_enu_m + lean * wind_dir, np.full(n, height)])
+    return np.stack([left, right, top], axis=1)
+
+
+def draw_flames(view: np.ndarray, K: np.ndarray, pose: CameraPose, triangles: np.ndarray,
+                values: list) -> None:
+    """Fill each projected triangle whose corners are all in front of the camera (far first)."""
+    if len(triangles) == 0:
+        return
+    pixels, depth = project(K, pose, triangles.reshape(-1, 3))
+    pixels, depth = pixels.reshape(-1, 3, 2), depth.reshape(-1, 3)
+    for i in np.argsort(-depth.mean(axis=1)):
+        if (depth[i] <= 0.5).any():
+            continue
+        cv2.fillConvexPoly(view, np.round(pixels[i] * 16).astype(np.int32), values[i % len(values)],
+                           cv2.LINE_AA, shift=4)

@@ -77,6 +77,14 @@ class CameraSpec(Strict):
     max_rate_dps: NonNeg = 30.0
     vibration_deg: NonNeg = 0.0
     """1-σ rotation of the camera about its optical centre at each frame."""
+    look_at_enu_m: Vec3 | None = None
+    """Keep the camera aimed at this ground point (needs has_pan_tilt)."""
+
+    @model_validator(mode="after")
+    def _aim_needs_gimbal(self) -> CameraSpec:
+        if self.look_at_enu_m is not None and not self.has_pan_tilt:
+            raise ValueError("look_at_enu_m needs has_pan_tilt: true")
+        return self
 
 
 class NoiseModel(Strict):

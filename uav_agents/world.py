@@ -12,10 +12,12 @@ from __future__ import annotations
 import zlib
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 
 from bbcs import messages as m
 from uav_agents import render, terrain as terrain_mod
+from uav_agents.fire import FLAME_K, RESIDENCE_S, Fire
 from uav_agents.camera import CameraPose, homography_image_from_ground, intrinsics, rot_x, rot_y, rot_z
 from uav_agents.geodesy import LocalFrame
 from uav_agents.scenario import CameraSpec, Scenario, VehicleSpec
@@ -54,6 +56,13 @@ class World:
                                                   stream(scenario.seed, "terrain"))
         self.ground_temperature_k = render.ground_temperature(self.terrain)
         self.noise_pool = render.NoisePool(stream(scenario.seed, "sensor-noise"))
+        self.fire = Fire(scenario.fire, scenario.duration_s) if scenario.fire is not None else None
+        if self.fire is not None:   # the plot's ambient temperatures, sampled from the terrain's
+            plot_uv = self.terrain.ground_to_texture(self.fire.grid_to_ground(
+                np.argwhere(np.ones_like(self.fire.arrival_s, bool))[:, ::-1].astype(np.float64)))
+            self.fire_ambient_k = cv2.remap(self.ground_temperature_k, plot_uv[:, 0].astype(np.float32).reshape(
+                self.fire.arrival_s.shape), plot_uv[:, 1].astype(np.float32).reshape(self.fire.arrival_s.shape),
+                cv2.INTER_LINEAR)
         self.vehicles = {v.name: self._vehicle(v) for v in scenario.vehicles}
         self.noise = {v.name: NavigationNoise(NoiseSpec(**v.noise.model_dump()), stream(scenario.seed, v.name, "nav"))
                       for v in scenario.vehicles}
@@ -64,9 +73,15 @@ class World:
         gimbals = {c.name: Gimbal(c.pan_deg, c.tilt_deg, c.pan_limits_deg, c.tilt_limits_deg,
                                   c.max_rate_dps, movable=c.has_pan_tilt) for c in spec.cameras}
         state = VehicleState(np.array(spec.start_enu_m, dtype=np.float64), np.zeros(3))
-        return Vehicle(spec.name, spec.kind, MOTION_OF_KIND[spec.kind], state,
-                       stream(self.scenario.seed, spec.name, "motion"),
-                       [np.array(w, dtype=np.float64) for w in spec.waypoints_enu_m], gimbals)
+        vehicle = Vehicle(spec.name, spec.kind, MOTION_OF_KIND[spec.kind], state,
+                          stream(self.scenario.seed, spec.name, "motion"),
+                          [np.array(w, dtype=np.float64) for w in spec.waypoints_enu_m], gimbals)
+        for camera in spec.cameras:
+            if camera.look_at_enu_m is not None:
+                vehicle.look_at(camera.name, camera.look_at_enu_m)
+                gimbals[camera.name].pan_deg = gimbals[camera.name].target_pan_deg   # start on target
+                gimbals[camera.name].tilt_deg = gimbals[camera.name].target_tilt_deg
+        return vehicle
 
     def step(self, dt_s: float) -> None:
         for vehicle in self.vehicles.values():
@@ -104,8 +119,13 @@ class World:
         pose = self.camera_pose(uav, camera, seq)
         size = (spec.width_px, spec.height_px)
         bodies = self.bodies(uav)
+        flames = self._flames(seq, uav, camera)
         if spec.channel == "visual":
             view = render.render_ground(K, pose, self.terrain, size)
+            if self.fire is not None:
+                arrival = render.warp_grid(K, pose, self.fire.G_ground_from_grid, self.fire.arrival_s, size, np.inf)
+                render.paint_fire(view, arrival, self.t_s, RESIDENCE_S)
+                render.draw_flames(view, K, pose, flames, list(render.FLAME_BGR))
             boxes = render.draw_bodies(view, K, pose, bodies)
             view = render.add_sensor_noise(view, spec.noise_sigma, self.noise_pool,
                                            stream(self.scenario.seed, uav, camera, seq))
@@ -113,6 +133,12 @@ class World:
         else:
             temps = render.render_ground(K, pose, self.terrain, size, layer=self.ground_temperature_k,
                                          border_value=render.SKY_TEMPERATURE_K)
+            if self.fire is not None:
+                fire_k = render.warp_grid(K, pose, self.fire.G_ground_from_grid,
+                                          self.fire.temperature_k(self.t_s, self.fire_ambient_k), size, -1.0)
+                inside = fire_k > 0
+                temps[inside] = fire_k[inside]
+                render.draw_flames(temps, K, pose, flames, [FLAME_K])
             boxes = render.draw_bodies(temps, K, pose, bodies, value_of=lambda b: b.temperature_k)
             temps = render.add_sensor_noise(temps, 0.1 * spec.noise_sigma, self.noise_pool,
                                             stream(self.scenario.seed, uav, camera, seq))
@@ -120,6 +146,24 @@ class World:
         frame = m.Frame(stamp_ns=stamp_ns, uav=uav, camera=camera, channel=spec.channel, seq=seq,
                         width_px=spec.width_px, height_px=spec.height_px, encoding=encoding, data=data)
         return RenderedFrame(frame, pose, homography_image_from_ground(K, pose), boxes)
+
+    def _flames(self, seq: int, uav: str, camera: str) -> np.ndarray:
+        """World triangles of the flames on the front now (about one per metre of front)."""
+        if self.fire is None:
+            return np.zeros((0, 3, 3))
+        metrics = self.fire.metrics(self.t_s)
+        cells = self.fire.front_cells(self.t_s)
+        if metrics is None or len(cells) == 0:
+            return np.zeros((0, 3, 3))
+        step = max(1, int(round(1.0 / self.fire.resolution_m)))
+        cells = cells[(cells[:, 0] % step == 0) & (cells[:, 1] % step == 0)]
+        base = self.fire.grid_to_ground(cells[:, ::-1].astype(np.float64))
+        wind = self.fire.wind_enu_mps / max(1e-9, float(np.linalg.norm(self.fire.wind_enu_mps)))
+        flicker = stream(self.scenario.seed, "flames", int(self.t_s * 10)).uniform(0.6, 1.3, len(base))
+        triangles = render.flame_triangles(base, wind, metrics.flame_length_m, metrics.flame_tilt_deg)
+        triangles[:, 2, :] = triangles[:, 0:2, :].mean(axis=1) + (triangles[:, 2, :] - triangles[:, 0:2, :].mean(
+            axis=1)) * flicker[:, None]
+        return triangles
 
     # -- telemetry ------------------------------------------------------------
 

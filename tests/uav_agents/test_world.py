@@ -101,7 +101,8 @@ def test_gimbal_commands_move_the_camera_within_its_rate(gestosa):
     world = World(gestosa)
     heron = world.vehicles["heron"]
     gimbal = heron.gimbals["visual"]
-    assert world.vehicles["karma"].gimbals["visual"].command(40, -10) == (0.0, -50.0)   # no pan-tilt
+    fixed = World(load_scenario("tracking")).vehicles["marvin"].gimbals["visual"]
+    assert fixed.command(40, -10) == (0.0, -60.0)                       # a camera without pan-tilt stays
     pan0 = gimbal.pan_deg
     heron.point_gimbal("visual", pan0 + 30, -60)
     world.step(0.5)

@@ -25,7 +25,8 @@ vehicles:
     radius_m: 6.0
     noise: {gps_sigma_gm_m: [2.0, 2.0, 4.0], gps_tau_s: 90, attitude_sigma_deg: [0.5, 0.5, 1.5]}
     cameras:
-      - {name: visual, channel: visual, hfov_deg: 75, frame_hz: 2, tilt_deg: -50}
+      - {name: visual, channel: visual, hfov_deg: 75, frame_hz: 2, tilt_deg: -50, has_pan_tilt: true,
+         look_at_enu_m: [50, 50, 0]}
   - name: marvin              # MARVIN-like autonomous helicopter: close, hovering, vibrating
     kind: helicopter
     start_enu_m: [50, -20, 45]
@@ -33,8 +34,10 @@ vehicles:
     telemetry_hz: 20
     radius_m: 1.5
     cameras:
-      - {name: visual, channel: visual, hfov_deg: 55, frame_hz: 5, tilt_deg: -60, vibration_deg: 0.4}
-      - {name: ir, channel: ir, hfov_deg: 40, frame_hz: 5, tilt_deg: -60, vibration_deg: 0.4}
+      - {name: visual, channel: visual, hfov_deg: 55, frame_hz: 5, vibration_deg: 0.4, has_pan_tilt: true,
+         look_at_enu_m: [50, 25, 0]}
+      - {name: ir, channel: ir, hfov_deg: 40, frame_hz: 5, vibration_deg: 0.4, has_pan_tilt: true,
+         look_at_enu_m: [50, 25, 0]}
   - name: heron               # teleoperated helicopter: jerkier path, pan-tilt visual camera
     kind: teleoperated
     start_enu_m: [140, 50, 40]
@@ -42,5 +45,5 @@ vehicles:
     telemetry_hz: 20
     radius_m: 1.2
     cameras:
-      - {name: visual, channel: visual, hfov_deg: 60, frame_hz: 4, pan_deg: -90, tilt_deg: -35,
-         has_pan_tilt: true, max_rate_dps: 40}
+      - {name: visual, channel: visual, hfov_deg: 60, frame_hz: 4, has_pan_tilt: true, max_rate_dps: 40,
+         look_at_enu_m: [50, 50, 0]}

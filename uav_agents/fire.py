@@ -1,0 +1,158 @@
+"""The fire of a scenario at any time, from ForeFire's arrival-time map.
+
+From the engine (:mod:`uav_agents.fire_engine`): the arrival time of the
+front at every cell of the plot. From it: the burning band (arrived less
+than the residence time ago), the burnt area, the front line, the rate of
+spread (1 / |grad arrival|); from the rate of spread, Byram's fireline
+intensity ``I = h w R`` (kW/m), Byram's flame length ``L = 0.0775 I^0.46``
+(m), the flame's tilt in the wind ``tan θ = 1.4 U / sqrt(g L)`` (Nelson and
+Adkins) and its height ``L cos θ``; and a temperature field for the infrared
+channel.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from uav_agents.errors import ScenarioError
+from uav_agents.fire_engine import SpreadInputs, arrival_map
+from uav_agents.scenario import FireSpec
+
+FUEL_INDEX = {"shrub": 141, "grass": 111, "litter": 121}
+"""Scenario fuel names → rows of ForeFire's standard Rothermel fuel table."""
+
+HEAT_CONTENT_KJ_KG = 18_000.0
+FUEL_LOAD_KG_M2 = {"shrub": 1.8, "grass": 0.5, "litter": 1.0}
+RESIDENCE_S = 40.0
+FLAME_K = 1200.0
+EMBER_K = 700.0
+COOLING_S = 90.0
+G = 9.81
+
+
+@dataclass(frozen=True)
+class FrontMetrics:
+    """Fire behaviour along the front at one time (medians over front cells)."""
+
+    rate_of_spread_mps: float
+    intensity_kw_m: float
+    flame_length_m: float
+    flame_height_m: float
+    flame_tilt_deg: float
+
+
+class Fire:
+    """Arrival-time map of a scenario's fire and everything derived from it."""
+
+    def __init__(self, spec: FireSpec, duration_s: float, *, resolution_m: float = 0.25) -> None:
+        if spec.fuel not in FUEL_INDEX:
+            raise ScenarioError("fire.fuel", f"unknown fuel {spec.fuel!r}; known: {', '.join(FUEL_INDEX)}")
+        self.spec = spec
+        self.resolution_m = resolution_m
+        blowing_to = np.radians(spec.wind_from_deg + 180.0)
+        self.wind_enu_mps = np.array([np.sin(blowing_to), np.cos(blowing_to)]) * spec.wind_speed_mps
+        inputs = SpreadInputs(plot_m=spec.plot_m, wind_u_mps=float(self.wind_enu_mps[0]),
+                              wind_v_mps=float(self.wind_enu_mps[1]), fuel_index=FUEL_INDEX[spec.fuel],
+                              ignition_line_m=spec.ignition_line_m, ignition_time_s=spec.ignition_time_s,
+                              duration_s=duration_s, resolution_m=resolution_m)
+        self.arrival_s, self.engine_head_speed_mps = arrival_map(inputs)
+        self.ros_mps = self._rate_of_spread()
+
+    # -- geometry -------------------------------------------------------------
+
+    @property
+    def G_ground_from_grid(self) -> np.ndarray:
+        """3×3 map of grid pixels (u, v, 1) to ground (east, north, 1)."""
+        e0, _, _, n1 = self.spec.plot_m
+        r = self.resolution_m
+        return np.array([[r, 0.0, e0 + 0.5 * r], [0.0, -r, n1 - 0.5 * r], [0.0, 0.0, 1.0]])
+
+    def grid_to_ground(self, uv: np.ndarray) -> np.ndarray:
+        pts = np.column_stack([uv, np.ones(len(uv))]) @ self.G_ground_from_grid.T
+        return pts[:, :2]
+
+    def ground_to_grid(self, east_north_m: np.ndarray) -> np.ndarray:
+        pts = np.column_stack([east_north_m, np.ones(len(east_north_m))]) @ np.linalg.inv(self.G_ground_from_grid).T
+        return pts[:, :2]
+
+    # -- state at a time ----------------------------------------------------
+
+    def burnt(self, t_s: float) -> np.ndarray:
+        """Boolean grid: the front has passed (burning or burnt)."""
+        return self.arrival_s <= t_s
+
+    def burning(self, t_s: float) -> np.ndarray:
+        return (self.arrival_s <= t_s) & (self.arrival_s > t_s - RESIDENCE_S)
+
+    def front_lines(self, t_s: float) -> list[np.ndarray]:
+        """The front at t: outlines (N, 2) east, north of the burnt area, inside the plot."""
+        mask = self.burnt(t_s).astype(np.uint8)
+        if not mask.any():
+            return []
+        contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+        h, w = mask.shape
+        lines = []
+        for contour in contours:
+            uv = contour[:, 0, :].astype(np.float64)
+            inner = (uv[:, 0] > 0) & (uv[:, 0] < w - 1) & (uv[:, 1] > 0) & (uv[:, 1] < h - 1)
+            if inner.sum() >= 2:
+                lines.append(self.grid_to_ground(uv[inner]))
+        return lines
+
+    def burnt_polygon(self, t_s: float) -> np.ndarray | None:
+        """Exterior ring (N, 2) east, north of the largest burnt region, or None."""
+        mask = self.burnt(t_s).astype(np.uint8)
+        contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+        if not contours:
+            return None
+        biggest = max(contours, key=cv2.contourArea)
+        return self.grid_to_ground(biggest[:, 0, :].astype(np.float64))
+
+    def front_cells(self, t_s: float) -> np.ndarray:
+        """Grid indices (N, 2) as (row, col) of the cells the front crossed in the last step."""
+        band = (self.arrival_s <= t_s) & (self.arrival_s > t_s - 4.0)
+        return np.argwhere(band)
+
+    # -- behaviour ------------------------------------------------------------
+
+    def _rate_of_spread(self) -> np.ndarray:
+        finite = np.isfinite(self.arrival_s)
+        if not finite.any():
+            return np.zeros_like(self.arrival_s)
+        filled = np.where(finite, self.arrival_s, self.arrival_s[finite].max()).astype(np.float64)
+        smooth = cv2.GaussianBlur(filled, (0, 0), 2.0)
+        gy, gx = np.gradient(smooth, self.resolution_m)
+        with np.errstate(divide="ignore"):
+            ros = 1.0 / np.hypot(gx, gy)
+        ros[~finite | ~np.isfinite(ros)] = 0.0
+        return ros.astype(np.float32)
+
+    def metrics(self, t_s: float) -> FrontMetrics | None:
+        """Fire behaviour along the front at t (None before ignition or after burn-out)."""
+        cells = self.front_cells(t_s)
+        if len(cells) == 0:
+            return None
+        ros = float(np.median(self.ros_mps[cells[:, 0], cells[:, 1]]))
+        return behaviour(ros, self.spec.fuel, float(np.linalg.norm(self.wind_enu_mps)))
+
+    def temperature_k(self, t_s: float, ambient_k: np.ndarray | float) -> np.ndarray:
+        """Ground temperature over the grid: flames, then embers cooling after the front."""
+        since = t_s - self.arrival_s
+        temps = np.broadcast_to(np.asarray(ambient_k, np.float32), self.arrival_s.shape).copy()
+        burning = (since >= 0) & (since < RESIDENCE_S)
+        cooling = since >= RESIDENCE_S
+        temps[burning] = FLAME_K - (FLAME_K - EMBER_K) * (since[burning] / RESIDENCE_S)
+        excess = (EMBER_K - temps[cooling]) * np.exp(-(since[cooling] - RESIDENCE_S) / COOLING_S)
+        temps[cooling] += excess
+        return temps
+
+
+def behaviour(ros_mps: float, fuel: str, wind_mps: float) -> FrontMetrics:
+    """Byram intensity and flame length, flame tilt and height, for a rate of spread."""
+    intensity = HEAT_CONTENT_KJ_KG * FUEL_LOAD_KG_M2.get(fuel, 1.0) * ros_mps
+    length = 0.0775 * intensity ** 0.46 if intensity > 0 else 0.0
+    tilt = np.degrees(np.arctan(1.4 * wind_mps / np.sqrt(G * length))) if length > 0 else 0.0
+    return FrontMetrics(ros_mps, intensity, length, length * float(np.cos(np.radians(tilt))), float(tilt))
