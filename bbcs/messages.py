@@ -491,9 +491,21 @@ class TruthFrame(Message):
     boxes: list[TruthBox] = Field(default_factory=list)
 
 
+class TruthFire(Message):
+    """The simulated fire at ``stamp_ns``: front, burnt area and behaviour (ENU metres)."""
+
+    front_enu_m: list[Points2]
+    burnt_enu_m: Points2
+    rate_of_spread_mps: NonNegFloat
+    intensity_kw_m: NonNegFloat
+    flame_length_m: NonNegFloat
+    flame_height_m: NonNegFloat
+    flame_tilt_deg: FiniteFloat
+
+
 ALL_MESSAGES: tuple[type[Message], ...] = (
     Telemetry, UavState, CameraInfo, Frame, Command, FrameMotion, StabilisedFrame,
     TrackSet, GeoReference, FireObservation, Alarm, FireFront, TerrainMap,
-    MissionPlan, MissionStatus, ErrorReport, StoreStats, TruthPose, TruthFrame,
+    MissionPlan, MissionStatus, ErrorReport, StoreStats, TruthPose, TruthFrame, TruthFire,
 )
 BY_SCHEMA: dict[str, type[Message]] = {m.schema_name: m for m in ALL_MESSAGES}

@@ -148,6 +148,11 @@ def one_of_each(mission: str = "demo") -> list[tuple[str, m.Message]]:
          m.TruthFrame(stamp_ns=t, uav="karma", camera="visual", seq=3, H_image_from_ground=h,
                       R_world_from_cam=np.eye(3), centre_enu_m=(0, 0, 150),
                       boxes=[m.TruthBox(name="marvin", box_px=(10, 20, 5, 5))])),
+        (keys.truth(mission, "fire"),
+         m.TruthFire(stamp_ns=t, front_enu_m=[np.array([[10.0, 5.0], [10.5, 95.0]])],
+                     burnt_enu_m=np.array([[0.0, 5.0], [10.0, 5.0], [10.5, 95.0], [0.0, 95.0]]),
+                     rate_of_spread_mps=0.2, intensity_kw_m=6000, flame_length_m=4.2, flame_height_m=3.7,
+                     flame_tilt_deg=28)),
         (keys.store_stats(mission, "store"), m.StoreStats(stamp_ns=t, name="store", keys=1, accepted=1,
                                                           durable=1, rejected=0, samples_on_disk=1)),
     ]

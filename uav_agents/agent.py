@@ -12,8 +12,8 @@ rate and publishes, under ``comets/<mission>/``:
 
 Commands arriving on ``uav/<uav>/cmd/*`` (gimbal, goto, look_at, hold,
 return) are applied at the next tick, within the vehicle's limits. Simulated
-time follows the wall clock scaled by ``speed``; stamps are
-``start_ns + t_sim``.
+time runs from the epoch ``start_ns`` (shared by every process of a run) at
+``speed`` times the wall clock; stamps are ``start_ns + t_sim``.
 """
 
 from __future__ import annotations
@@ -30,6 +30,14 @@ from uav_agents.scenario import Scenario
 from uav_agents.world import World
 
 log = logging.getLogger(__name__)
+
+
+def pace_to(epoch_ns: int, t_s: float, speed: float, stop: threading.Event) -> None:
+    """Wait until the wall clock reaches simulated time ``t_s`` of a run that began at
+    ``epoch_ns`` (pacing, not synchronisation); return at once when late, to catch up."""
+    delay = (epoch_ns - time.time_ns()) / 1e9 + t_s / speed
+    if delay > 0:
+        stop.wait(delay)
 
 
 class Agent:
@@ -116,7 +124,6 @@ class Agent:
         seq = {c.name: 0 for c in self.spec.cameras}
         next_info_s = 0.0
         total_ticks = int(round(self.duration_s * self.spec.telemetry_hz))
-        wall0 = time.monotonic()
         t = 0.0
         while not self.stop_event.is_set() and self.ticks < total_ticks:
             while self._commands:
@@ -140,9 +147,7 @@ class Agent:
                     self._publish_frame(camera.name, seq[camera.name], stamp, frame_pubs, truth_frame_pubs)
                     seq[camera.name] += 1
                     next_frame_s[camera.name] += 1.0 / camera.frame_hz
-            delay = wall0 + t / self.speed - time.monotonic()
-            if delay > 0:
-                self.stop_event.wait(delay)   # pacing to simulated time, not synchronisation
+            pace_to(self.start_ns, t, self.speed, self.stop_event)
         log.info("agent %s done: %d ticks, %d frames, %.1f s simulated", uav, self.ticks, self.frames_sent, t)
 
     def _publish_frame(self, camera: str, seq: int, stamp: int, frame_pubs, truth_frame_pubs) -> None:

@@ -1,13 +1,15 @@
-"""`comets agent`: one simulated UAV of a scenario on the blackboard.
+"""`comets agent` and `comets world`: the simulated UAVs and their world.
 
 Registered through the ``comets.commands`` entry point; ``up_roles`` tells
-``comets up`` which agent processes a scenario needs (``comets.up``).
+``comets up`` which processes a scenario needs (``comets.up``), all on one
+epoch so their simulated clocks agree.
 """
 
 from __future__ import annotations
 
 import signal
 import threading
+import time
 from typing import Annotated, Optional
 
 import typer
@@ -17,52 +19,91 @@ from bbcs.cli import options
 from bbcs.errors import BlackboardError
 from uav_agents.agent import Agent
 from uav_agents.errors import AgentError
-from uav_agents.scenario import load_scenario
+from uav_agents.scenario import Scenario, load_scenario
+from uav_agents.world_service import WorldService
 
 DEFAULT_SCENARIO = "gestosa_g520"
+STARTUP_SLACK_S = 5.0
+"""``comets up`` sets the epoch this far ahead, so every role is ready at t = 0."""
+
+ScenarioOpt = Annotated[str, typer.Option(help="Scenario name (shipped) or YAML path.")]
+Speed = Annotated[float, typer.Option(help="Simulated seconds per wall-clock second.", min=0.01)]
+Duration = Annotated[Optional[float], typer.Option(help="Simulated seconds to run (default: the scenario's).",
+                                                    min=0.1)]
+Epoch = Annotated[Optional[int], typer.Option("--epoch-ns", help="UTC ns of simulated t = 0 (default: now); "
+                                              "processes of one run share it.")]
+
+
+def _scenario(name: str) -> Scenario:
+    try:
+        return load_scenario(name)
+    except AgentError as exc:
+        raise options.fail(str(exc), 2) from None
+
+
+def _run(settings, component: str, make, banner: str) -> None:
+    """Open the blackboard, build the runner, run it on a thread until done or a signal."""
+    try:
+        with Blackboard(settings, component=component) as board:
+            runner = make(board)
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                signal.signal(sig, lambda *_: runner.stop())
+            typer.echo(banner, err=True)
+            worker = threading.Thread(target=runner.run, name=component)
+            worker.start()
+            while worker.is_alive():
+                worker.join(0.5)   # the main thread stays free for signals
+    except (BlackboardError, AgentError) as exc:
+        raise options.fail(str(exc)) from None
 
 
 def agent(
     uav: Annotated[str, typer.Option("--uav", help="The vehicle of the scenario to run.")],
-    scenario: Annotated[str, typer.Option(help="Scenario name (shipped) or YAML path.")] = DEFAULT_SCENARIO,
-    speed: Annotated[float, typer.Option(help="Simulated seconds per wall-clock second.", min=0.01)] = 1.0,
-    duration: Annotated[Optional[float], typer.Option(help="Simulated seconds to run (default: the "
-                                                      "scenario's).", min=0.1)] = None,
+    scenario: ScenarioOpt = DEFAULT_SCENARIO, speed: Speed = 1.0, duration: Duration = None,
+    epoch_ns: Epoch = None,
     connect: options.Connect = None, listen: options.Listen = None, mode: options.Mode = None,
     config: options.Config = None, mission: options.Mission = None,
 ) -> None:
     """Run one simulated UAV: telemetry, frames, camera info, truth; obeys commands."""
     settings = options.settings(mission=mission, connect=connect, listen=listen, mode=mode, config=config)
+    world = _scenario(scenario)
     try:
-        world_scenario = load_scenario(scenario)
-        world_scenario.vehicle(uav)
+        world.vehicle(uav)
     except AgentError as exc:
         raise options.fail(str(exc), 2) from None
-    try:
-        with Blackboard(settings, component=f"agent-{uav}") as board:
-            runner = Agent(board, world_scenario, uav, speed=speed, duration_s=duration)
-            for sig in (signal.SIGINT, signal.SIGTERM):
-                signal.signal(sig, lambda *_: runner.stop())
-            typer.echo(f"agent {uav} of {world_scenario.name} running at {speed}x (Ctrl-C to stop)", err=True)
-            worker = threading.Thread(target=runner.run, name=f"agent-{uav}")
-            worker.start()
-            while worker.is_alive():
-                worker.join(0.5)   # the main thread stays free for signals
-    except BlackboardError as exc:
-        raise options.fail(str(exc)) from None
+    _run(settings, f"agent-{uav}",
+         lambda board: Agent(board, world, uav, speed=speed, duration_s=duration, start_ns=epoch_ns),
+         f"agent {uav} of {world.name} running at {speed}x (Ctrl-C to stop)")
+
+
+def world(
+    scenario: ScenarioOpt = DEFAULT_SCENARIO, speed: Speed = 1.0, duration: Duration = None,
+    epoch_ns: Epoch = None,
+    connect: options.Connect = None, listen: options.Listen = None, mode: options.Mode = None,
+    config: options.Config = None, mission: options.Mission = None,
+) -> None:
+    """Run the world of a scenario: the fire's truth (front, burnt area, behaviour)."""
+    settings = options.settings(mission=mission, connect=connect, listen=listen, mode=mode, config=config)
+    spec = _scenario(scenario)
+    _run(settings, "world",
+         lambda board: WorldService(board, spec, speed=speed, duration_s=duration, start_ns=epoch_ns),
+         f"world of {spec.name} running at {speed}x (Ctrl-C to stop)")
 
 
 def up_roles(choices: dict) -> list[tuple[str, str, list[str]]]:
-    """(presence role, name, comets arguments) of the agents ``comets up`` starts."""
+    """(presence role, name, comets arguments) of the world and agents ``comets up`` starts."""
     name = choices.get("scenario") or DEFAULT_SCENARIO
     scenario = load_scenario(name)
-    extra = []
+    epoch = choices.get("epoch_ns") or time.time_ns() + int(STARTUP_SLACK_S * 1e9)
+    common = ["--scenario", name, "--epoch-ns", str(epoch)]
     if choices.get("speed"):
-        extra += ["--speed", str(choices["speed"])]
+        common += ["--speed", str(choices["speed"])]
     if choices.get("duration"):
-        extra += ["--duration", str(choices["duration"])]
-    return [("agent", v.name, ["agent", "--scenario", name, "--uav", v.name, *extra]) for v in scenario.vehicles]
+        common += ["--duration", str(choices["duration"])]
+    return [("world", scenario.name, ["world", *common])] + \
+        [("agent", v.name, ["agent", "--uav", v.name, *common]) for v in scenario.vehicles]
 
 
 def register(app: typer.Typer) -> None:
     app.command()(agent)
+    app.command()(world)

@@ -1,6 +1,7 @@
 """An agent on a real blackboard: what it publishes, and that commands steer it."""
 
 import threading
+import time
 
 import cv2
 import numpy as np
@@ -14,13 +15,20 @@ from uav_agents.scenario import load_scenario
 
 @pytest.fixture
 def running_agent(board_factory):
+    started = []
+
     def start(uav, duration_s=3.0, speed=10.0):
         board = board_factory(f"agent-{uav}")
         agent = Agent(board, load_scenario("gestosa_g520"), uav, speed=speed, duration_s=duration_s,
-                      start_ns=1_800_000_000_000_000_000)
-        thread = threading.Thread(target=agent.run)
+                      start_ns=time.time_ns())
+        thread = threading.Thread(target=agent.run, daemon=True)
+        started.append((agent, thread))
         return agent, thread
-    return start
+    yield start
+    for agent, thread in started:
+        agent.stop()
+        if thread.is_alive():
+            thread.join(30)
 
 
 def test_agent_publishes_telemetry_frames_and_truth(board_factory, running_agent):

@@ -1,0 +1,69 @@
+"""The world process: the simulated fire's truth on the blackboard.
+
+``comets world --scenario NAME`` publishes ``truth/fire`` (front lines,
+burnt polygon, rate of spread, intensity, flame length, height and tilt)
+once per simulated second, on the same epoch as the agents.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+
+from bbcs import keys, messages as m
+from bbcs.arrays import no_points
+from bbcs.board import Blackboard
+from uav_agents.agent import pace_to
+from uav_agents.fire import Fire
+from uav_agents.scenario import Scenario
+
+log = logging.getLogger(__name__)
+TRUTH_PERIOD_S = 1.0
+
+
+def fire_truth(fire: Fire, t_s: float, stamp_ns: int) -> m.TruthFire:
+    metrics = fire.metrics(t_s)
+    polygon = fire.burnt_polygon(t_s)
+    return m.TruthFire(
+        stamp_ns=stamp_ns, front_enu_m=fire.front_lines(t_s),
+        burnt_enu_m=polygon if polygon is not None else no_points(2),
+        rate_of_spread_mps=metrics.rate_of_spread_mps if metrics else 0.0,
+        intensity_kw_m=metrics.intensity_kw_m if metrics else 0.0,
+        flame_length_m=metrics.flame_length_m if metrics else 0.0,
+        flame_height_m=metrics.flame_height_m if metrics else 0.0,
+        flame_tilt_deg=metrics.flame_tilt_deg if metrics else 0.0)
+
+
+class WorldService:
+    """Publishes the world's truth until stopped or the scenario's end."""
+
+    def __init__(self, board: Blackboard, scenario: Scenario, *, speed: float = 1.0,
+                 duration_s: float | None = None, start_ns: int | None = None) -> None:
+        self.board = board
+        self.scenario = scenario
+        self.speed = speed
+        self.duration_s = scenario.duration_s if duration_s is None else duration_s
+        self.start_ns = time.time_ns() if start_ns is None else start_ns
+        self.fire = Fire(scenario.fire, scenario.duration_s) if scenario.fire is not None else None
+        self.stop_event = threading.Event()
+        self.published = 0
+
+    def run(self) -> None:
+        self.board.declare_presence("world", self.scenario.name)
+        if self.fire is None:
+            self.stop_event.wait(self.duration_s / self.speed)
+            return
+        publisher = self.board.publisher(keys.truth(self.board.mission, "fire"), m.TruthFire)
+        steps = int(self.duration_s / TRUTH_PERIOD_S)
+        for k in range(1, steps + 1):
+            t = k * TRUTH_PERIOD_S
+            pace_to(self.start_ns, t, self.speed, self.stop_event)
+            if self.stop_event.is_set():
+                break
+            publisher.put(fire_truth(self.fire, t, self.start_ns + int(round(t * 1e9))))
+            self.published += 1
+        log.info("world %s done: %d fire truths", self.scenario.name, self.published)
+
+    def stop(self) -> None:
+        self.stop_event.set()
