@@ -263,14 +263,17 @@ class Blackboard:
 
     def reject(self, key: str, error: CodecError | InvalidKeyError) -> None:
         """Count, log and report refused input under ``errors/<component>``."""
-        kind = getattr(error, "kind", "invalid_key")
+        self.report_problem(key, getattr(error, "kind", "invalid_key"), str(error).splitlines()[0])
+
+    def report_problem(self, source: str, kind: str, reason: str) -> None:
+        """Count, log and report any refused input (a payload, a file) under ``errors/<component>``."""
         verdict = self.rejections.record(kind)
-        log.warning("%s refused input on %s: %s", self.component, key, str(error).splitlines()[0])
+        log.warning("%s refused input %s: %s", self.component, source, reason)
         if not verdict.report or self._session is None:
             return
         report = ErrorReport(
-            stamp_ns=now_ns(), component=self.component, key=key[:512], kind=kind,
-            reason=str(error).splitlines()[0][:1024], count=verdict.count, suppressed=verdict.suppressed,
+            stamp_ns=now_ns(), component=self.component, key=source[:512], kind=kind,
+            reason=reason[:1024], count=verdict.count, suppressed=verdict.suppressed,
         )
         try:
             self.put(keys.errors(self.mission, self.component), report)

@@ -10,6 +10,7 @@ from __future__ import annotations
 import signal
 import threading
 import time
+from pathlib import Path
 from typing import Annotated, Optional
 
 import typer
@@ -19,6 +20,7 @@ from bbcs.cli import options
 from bbcs.errors import BlackboardError
 from uav_agents.agent import Agent
 from uav_agents.errors import AgentError
+from uav_agents.replay import Replayer
 from uav_agents.scenario import Scenario, load_scenario
 from uav_agents.world_service import WorldService
 
@@ -58,14 +60,34 @@ def _run(settings, component: str, make, banner: str) -> None:
 
 
 def agent(
-    uav: Annotated[str, typer.Option("--uav", help="The vehicle of the scenario to run.")],
+    uav: Annotated[Optional[str], typer.Option("--uav", help="The vehicle of the scenario to run "
+                                               "(with --replay: the name to publish under, default replay).")] = None,
     scenario: ScenarioOpt = DEFAULT_SCENARIO, speed: Speed = 1.0, duration: Duration = None,
     epoch_ns: Epoch = None,
+    replay: Annotated[Optional[Path], typer.Option(help="Publish a folder of recorded frames instead "
+                                                   "(rgb/ and thermal/ with tiff/, or images).")] = None,
+    rate: Annotated[float, typer.Option(help="With --replay: images per second.", min=0.01)] = 1.0,
+    height_agl: Annotated[float, typer.Option(help="With --replay: height of the first image above the "
+                                              "ground, metres, when not recorded.")] = 0.0,
     connect: options.Connect = None, listen: options.Listen = None, mode: options.Mode = None,
     config: options.Config = None, mission: options.Mission = None,
 ) -> None:
-    """Run one simulated UAV: telemetry, frames, camera info, truth; obeys commands."""
+    """Run one simulated UAV (telemetry, frames, camera info, truth; obeys commands), or replay a recording."""
     settings = options.settings(mission=mission, connect=connect, listen=listen, mode=mode, config=config)
+    if replay is not None:
+        name = uav or "replay"
+        try:
+            make = Replayer(None, replay, uav=name, rate_hz=rate, height_agl_m=height_agl, start_ns=epoch_ns)
+        except (AgentError, BlackboardError, ValueError) as exc:
+            raise options.fail(str(exc), 2) from None
+
+        def build(board):
+            make.board = board
+            return make
+        _run(settings, f"agent-{name}", build, f"replaying {len(make.items)} images of {replay} as {name}")
+        return
+    if uav is None:
+        raise options.fail("--uav is needed (or --replay DIR)", 2)
     world = _scenario(scenario)
     try:
         world.vehicle(uav)
