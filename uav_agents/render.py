@@ -145,14 +145,19 @@ def warp_grid(K: np.ndarray, pose: CameraPose, G_ground_from_grid: np.ndarray, g
 
 
 def paint_fire(view_bgr: np.ndarray, arrival_view_s: np.ndarray, t_s: float, residence_s: float) -> None:
-    """Darken what has burnt and light up the burning band, in place."""
-    since = t_s - arrival_view_s
+    """Darken what has burnt and light up the burning band, in place (only within the fire's box)."""
+    reached = (arrival_view_s <= t_s).view(np.uint8)
+    x, y, w, h = cv2.boundingRect(reached)
+    if w == 0 or h == 0:
+        return
+    box = view_bgr[y:y + h, x:x + w]
+    since = t_s - arrival_view_s[y:y + h, x:x + w]
     burnt = since >= residence_s
     burning = (since >= 0) & ~burnt
-    if burnt.any():
-        view_bgr[burnt] = (0.25 * view_bgr[burnt] + 0.75 * ASH_BGR).astype(np.uint8)
-    if burning.any():
-        view_bgr[burning] = (0.3 * view_bgr[burning] + 0.7 * GLOW_BGR).astype(np.uint8)
+    for mask, colour, keep in ((burnt, ASH_BGR, 0.25), (burning, GLOW_BGR, 0.3)):
+        if mask.any():
+            tinted = cv2.addWeighted(box, keep, np.full_like(box, colour.astype(np.uint8)), 1.0 - keep, 0.0)
+            np.copyto(box, tinted, where=mask[..., None])
 
 
 def flame_triangles(base_enu_m: np.ndarray, wind_dir: np.ndarray, length_m: float, tilt_deg: float,
