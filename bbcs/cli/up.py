@@ -95,12 +95,18 @@ def up(
                         raise options.fail(f"{role} {name} did not come up within {ready_timeout:.0f} s")
                 _print_welcome(settings.mission, endpoint, settings.data_dir, store.process.pid,
                                [(f"{role} {name}", child.process.pid) for role, name, child in started])
-                wake.wait()
-                crashed = [c for c in children.failed() if c.process.returncode != 0]
-                if crashed and not interrupted.is_set():
-                    raise options.fail(f"{', '.join(c.name for c in crashed)} stopped; shutting down")
-                if not interrupted.is_set():
-                    typer.echo("the scenario finished", err=True)
+                while True:
+                    wake.wait()
+                    wake.clear()
+                    if interrupted.is_set():
+                        break
+                    crashed = [c for c in children.failed() if c.process.returncode != 0]
+                    if crashed or store.process.poll() is not None:
+                        raise options.fail(f"{', '.join(c.name for c in crashed) or 'store'} stopped; "
+                                           "shutting down")
+                    if all(child.process.poll() is not None for _, _, child in started):
+                        typer.echo("the scenario finished; the router and the store stay up (Ctrl-C to stop)",
+                                   err=True)
     except BlackboardError as exc:
         raise options.fail(str(exc)) from None
     typer.echo("stopped", err=True)

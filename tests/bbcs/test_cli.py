@@ -9,6 +9,7 @@ import sys
 
 from bbcs import keys, messages as m, testing
 from bbcs.board import Blackboard
+from bbcs.delivery import Fifo
 
 COMETS = [sys.executable, "-m", "bbcs"]
 
@@ -69,10 +70,10 @@ def test_sub_streams_json_lines(board, endpoint):
     assert easts == [1.0, 2.0]
 
 
-def test_up_starts_router_and_store_and_stops_cleanly(tmp_path):
+def test_up_starts_everything_and_stops_cleanly(tmp_path):
     endpoint = f"tcp/127.0.0.1:{testing.free_port()}"
     proc = subprocess.Popen([*COMETS, "up", "-l", endpoint, "--data", str(tmp_path / "store")],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
     lines = []
     for line in proc.stdout:
         lines.append(line)
@@ -80,18 +81,24 @@ def test_up_starts_router_and_store_and_stops_cleanly(tmp_path):
             break
     text = "".join(lines)
     assert endpoint in text, proc.stderr.read() if proc.poll() is not None else text
-    store_pid = int(re.search(r"pid (\d+)", text).group(1))
+    pids = [int(p) for p in re.findall(r"pid (\d+)", text)]
+    assert len(pids) == 5                                  # store, world and the three UAVs of gestosa_g520
     with Blackboard(testing.client_settings(endpoint), component="tester") as board:
-        assert ("store", "store") in board.presence()
+        present = board.presence()
+        assert {("store", "store"), ("world", "gestosa_g520"), ("agent", "karma"), ("agent", "marvin"),
+                ("agent", "heron")} <= set(present)
+        frame = board.subscribe(keys.frame("demo", "marvin", "ir"), m.Frame, Fifo(4))
+        assert frame.recv(timeout=60).message.channel == "ir"
         board.put(keys.status("demo"), m.MissionStatus(stamp_ns=1, mission="demo", state="running"))
         testing.wait_durable(board, "store", 1)
         assert board.latest(keys.status("demo"), m.MissionStatus).message.state == "running"
     proc.send_signal(signal.SIGINT)
-    assert proc.wait(30) == 0
-    try:
-        os.kill(store_pid, 0)
-        alive = True
-    except ProcessLookupError:
-        alive = False
-    assert not alive, "the store outlived comets up"
+    assert proc.wait(60) == 0
+    for pid in pids:
+        try:
+            os.kill(pid, 0)
+            alive = True
+        except ProcessLookupError:
+            alive = False
+        assert not alive, f"process {pid} outlived comets up"
     assert (tmp_path / "store" / "store.sqlite3").exists()
