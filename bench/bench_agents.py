@@ -4,9 +4,9 @@
    infrared 16-bit PNG), with the fire burning, against the floor of the same
    work: OpenCV warping the same terrain texture into the same view (the ratio
    says what noise, fire, flames and encoding cost on top).
-2. Real-time factor: all three UAVs of gestosa_g520 (and the world) running as
-   ``comets up`` runs them, each its own process, at ``--speed`` as fast as the
-   machine allows, on a real router and store; simulated seconds per wall second.
+2. Real-time factor: the three UAVs of gestosa_g520 running as ``comets up``
+   runs them, each its own process, as fast as the machine allows, on a real
+   router and store; simulated seconds per wall second.
 
 Run: ``.venv/bin/python bench/bench_agents.py [--quick]``
 """

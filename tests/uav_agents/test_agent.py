@@ -63,6 +63,28 @@ def test_agent_publishes_telemetry_frames_and_truth(board_factory, running_agent
     assert {(f.camera, f.seq, f.stamp_ns) for f in got} == {(t.camera, t.seq, t.stamp_ns) for t in truth_frames}
 
 
+def test_published_homography_truth_maps_the_ground_into_the_frame(board_factory, running_agent):
+    """A ground point mapped by the published H lands where the published camera pose projects it
+    (that the renderer draws it there is test_camera_render's)."""
+    reader = board_factory("reader")
+    agent, thread = running_agent("karma", duration_s=1.0)
+    with reader.subscribe(keys.truth("demo", "uav", "karma", "camera", "visual", "frame"), m.TruthFrame,
+                          Fifo(100)) as truths, \
+            reader.subscribe(keys.camera_info("demo", "karma", "visual"), m.CameraInfo, Fifo(100)) as infos:
+        thread.start()
+        thread.join(120)
+        truth = truths.recv(timeout=10).message
+        info = infos.recv(timeout=10).message
+    K, R, c = (np.asarray(x) for x in (info.camera_matrix_px, truth.R_world_from_cam, truth.centre_enu_m))
+    ground = np.array([[50.0, 50.0], [20.0, 80.0], [80.0, 10.0]])
+    mapped = np.column_stack([ground, np.ones(3)]) @ np.asarray(truth.H_image_from_ground).T
+    mapped = mapped[:, :2] / mapped[:, 2:]
+    cam = (np.column_stack([ground, np.zeros(3)]) - c) @ R
+    projected = (cam @ K.T)[:, :2] / cam[:, 2:]
+    np.testing.assert_allclose(mapped, projected, atol=1e-6)
+    assert ((mapped > 0) & (mapped < [640, 480])).all()          # the plot is in the airship's view
+
+
 def test_commands_through_the_blackboard_move_the_gimbal(board_factory, running_agent):
     station = board_factory("station")
     agent, thread = running_agent("heron", duration_s=6.0, speed=5.0)
