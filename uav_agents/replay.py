@@ -58,7 +58,7 @@ class Replayer:
         return LocalFrame(frame.pose.lat_deg, frame.pose.lon_deg, frame.pose.alt_m - above)
 
     def run(self) -> None:
-        board, mission = self.board, self.board.mission
+        board = self.board
         board.declare_presence("agent", self.uav)
         poses = {}
         stems = sorted({path.stem for path, _ in self.items})

@@ -18,6 +18,8 @@ Mode = Annotated[Optional[str], typer.Option(
     "-m", "--mode", help="Zenoh mode: peer, client or router.")]
 Config = Annotated[Optional[Path], typer.Option(
     "-c", "--config", help="Zenoh configuration file (JSON5); flags override it.", exists=True, dir_okay=False)]
+DataDir = Annotated[Optional[Path], typer.Option("--data", help="Directory of the store's database "
+                                                  "(default .comets/store).")]
 Mission = Annotated[Optional[str], typer.Option(
     "--mission", help="Mission name: keys live under comets/<mission>/ (default: demo).")]
 

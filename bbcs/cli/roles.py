@@ -5,8 +5,7 @@ from __future__ import annotations
 import logging
 import signal
 import threading
-from pathlib import Path
-from typing import Annotated, Optional
+from typing import Annotated
 
 import typer
 
@@ -47,7 +46,7 @@ def router(
 
 
 def store(
-    data: Annotated[Optional[Path], typer.Option("--data", help="Directory of the store's database.")] = None,
+    data: options.DataDir = None,
     name: Annotated[str, typer.Option(help="Name of this store (several may run).")] = "store",
     history: Annotated[int, typer.Option(help="Samples kept per key.", min=1)] = 1000,
     frame_history: Annotated[int, typer.Option(help="Samples kept per image key.", min=1)] = 50,

@@ -50,7 +50,7 @@ def local_endpoint(listen: str) -> str:
 
 
 def up(
-    data: Annotated[Optional[Path], typer.Option("--data", help="Directory of the store's database.")] = None,
+    data: options.DataDir = None,
     scenario: Annotated[str, typer.Option(help="Scenario whose UAVs to run.")] = "gestosa_g520",
     speed: Annotated[Optional[float], typer.Option(help="Simulated seconds per wall-clock second.")] = None,
     duration: Annotated[Optional[float], typer.Option(help="Simulated seconds to run.")] = None,

@@ -13,7 +13,7 @@ import pytest
 from bbcs import keys, messages as m
 from bbcs.delivery import Fifo
 from tests.conftest import SHARED_DATA
-from uav_agents.recorded import read_frame, recording
+from uav_agents.recorded import read_frame
 from uav_agents.replay import Replayer
 
 FLAME3 = SHARED_DATA / "flame3_wilamette"
