@@ -72,15 +72,16 @@ def test_sub_streams_json_lines(board, endpoint):
 
 def test_up_starts_everything_and_stops_cleanly(tmp_path):
     endpoint = f"tcp/127.0.0.1:{testing.free_port()}"
+    log = (tmp_path / "up.log").open("w")
     proc = subprocess.Popen([*COMETS, "up", "-l", endpoint, "--data", str(tmp_path / "store")],
-                            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+                            stdout=subprocess.PIPE, stderr=log, text=True)
     lines = []
     for line in proc.stdout:
         lines.append(line)
         if "Ctrl-C stops everything" in line:
             break
     text = "".join(lines)
-    assert endpoint in text, proc.stderr.read() if proc.poll() is not None else text
+    assert endpoint in text, (tmp_path / "up.log").read_text()[-3000:]
     pids = [int(p) for p in re.findall(r"pid (\d+)", text)]
     assert len(pids) == 5                                  # store, world and the three UAVs of gestosa_g520
     with Blackboard(testing.client_settings(endpoint), component="tester") as board:
