@@ -16,6 +16,7 @@ largest front-node speed at each output step, for checking.
 
 from __future__ import annotations
 
+import fcntl
 import hashlib
 import json
 import os
@@ -61,16 +62,27 @@ def arrival_map(inputs: SpreadInputs) -> tuple[np.ndarray, np.ndarray]:
     path = cache_dir() / f"fire-{inputs.digest()}.npz"
     if not path.exists():
         path.parent.mkdir(parents=True, exist_ok=True)
-        spec = path.with_suffix(".json")
+        with open(path.with_suffix(".lock"), "w") as lock:
+            fcntl.flock(lock, fcntl.LOCK_EX)     # one process computes; the others wait, then read
+            if not path.exists():
+                _compute(inputs, path)
+    with np.load(path) as data:
+        return data["arrival_s"], data["head_speed_mps"]
+
+
+def _compute(inputs: SpreadInputs, path: Path) -> None:
+    spec = path.with_suffix(f".{os.getpid()}.json")
+    partial = path.with_suffix(f".{os.getpid()}.partial.npz")
+    try:
         spec.write_text(json.dumps(asdict(inputs)))
-        partial = path.with_suffix(".partial.npz")
         done = subprocess.run([sys.executable, "-m", "uav_agents.fire_engine", str(spec), str(partial)],
                               capture_output=True, text=True, timeout=1800)
         if done.returncode != 0:
             raise AgentError(f"the ForeFire run failed: {done.stderr[-2000:]}")
-        os.replace(partial, path)                # atomic: concurrent agents see all or nothing
-    with np.load(path) as data:
-        return data["arrival_s"], data["head_speed_mps"]
+        os.replace(partial, path)                # atomic: readers see all or nothing
+    finally:
+        spec.unlink(missing_ok=True)
+        partial.unlink(missing_ok=True)
 
 
 def _fronts(printed: str) -> tuple[list[np.ndarray], float]:

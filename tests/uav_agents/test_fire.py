@@ -54,3 +54,21 @@ def test_temperatures_peak_in_the_flames_and_cool_behind(fire):
     assert temps[(since >= 0) & (since < 2)].min() > 0.95 * FLAME_K
     old = temps[since > 200]
     assert old.size and old.max() < 400
+
+
+def test_concurrent_processes_share_one_engine_run(tmp_path):
+    """Four processes asking for the same spread at once: one ForeFire run, one cache file, same map."""
+    import os
+    import subprocess
+    import sys
+    code = ("from uav_agents.fire_engine import SpreadInputs, arrival_map; import hashlib; "
+            "a, _ = arrival_map(SpreadInputs(plot_m=(0, 0, 40, 40), wind_u_mps=2.0, wind_v_mps=0.0, fuel_index=141, "
+            "ignition_line_m=((2, 5), (2, 35)), ignition_time_s=0, duration_s=60)); "
+            "print(hashlib.sha256(a.tobytes()).hexdigest())")
+    env = {**os.environ, "COMETS_CACHE": str(tmp_path)}
+    procs = [subprocess.Popen([sys.executable, "-c", code], env=env, stdout=subprocess.PIPE, text=True)
+             for _ in range(4)]
+    digests = {p.communicate(timeout=300)[0].strip() for p in procs}
+    assert all(p.returncode == 0 for p in procs)
+    assert len(digests) == 1 and len(next(iter(digests))) == 64
+    assert len(list(tmp_path.glob("fire-*.npz"))) == 1
