@@ -1,0 +1,90 @@
+"""Feature selection: fixed-size blocks of pixels chosen for stability, spread over the image.
+
+The stability criterion is Shi and Tomasi's: the smaller eigenvalue of the
+block's gradient structure tensor (a block that is well conditioned for
+tracking). Selection is per cell of a grid so that features cover the image
+instead of piling up on its most textured part.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+
+@dataclass(frozen=True)
+class FeatureParams:
+    block_px: int = 11           # side of the square block (odd)
+    max_features: int = 400
+    grid: tuple[int, int] = (8, 6)   # cells across, down
+    quality: float = 0.01        # relative to the strongest response in the image
+    min_distance_px: float = 8.0
+
+
+@dataclass(frozen=True)
+class Features:
+    """Selected blocks: centres (N, 2) as (x, y), strongest first, and their normalised
+    pixels (N, B*B) float32."""
+
+    points: np.ndarray
+    blocks: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.points)
+
+
+def select(gray: np.ndarray, params: FeatureParams = FeatureParams()) -> np.ndarray:
+    """Centres (N, 2) of up to ``max_features`` stable blocks, spread over the grid; (x, y) pixels."""
+    h, w = gray.shape
+    found = cv2.goodFeaturesToTrack(gray, 4 * params.max_features, params.quality, params.min_distance_px,
+                                    blockSize=params.block_px, useHarrisDetector=False)
+    if found is None:
+        return np.zeros((0, 2), np.float32)
+    points = found.reshape(-1, 2)                       # strongest first
+    cols = np.minimum((points[:, 0] * params.grid[0] / w).astype(int), params.grid[0] - 1)
+    rows = np.minimum((points[:, 1] * params.grid[1] / h).astype(int), params.grid[1] - 1)
+    cell = rows * params.grid[0] + cols
+    per_cell = max(1, params.max_features // (params.grid[0] * params.grid[1]))
+    rank = np.zeros(len(points), int)
+    seen: dict[int, int] = {}
+    for i, c in enumerate(cell):
+        rank[i] = seen.get(c, 0)
+        seen[c] = rank[i] + 1
+    keep = rank < per_cell
+    spare = params.max_features - int(keep.sum())      # cells short of features leave room for others
+    if spare > 0:
+        keep |= (~keep) & (np.cumsum(~keep) <= spare)
+    return points[keep].astype(np.float32)
+
+
+def describe(gray: np.ndarray, points: np.ndarray, block_px: int) -> tuple[np.ndarray, np.ndarray]:
+    """Zero-mean, unit-norm blocks (N, B*B) around points, and a mask of those that fit the image.
+
+    The dot product of two such blocks is their normalised correlation.
+    """
+    h, w = gray.shape
+    half = block_px // 2
+    if len(points) == 0:
+        return np.zeros((0, block_px * block_px), np.float32), np.zeros(0, bool)
+    centres = np.round(points).astype(int)
+    inside = (centres[:, 0] >= half) & (centres[:, 0] < w - half) & (centres[:, 1] >= half) & (centres[:, 1] < h - half)
+    offsets = np.arange(-half, half + 1)
+    rows = centres[inside, 1][:, None, None] + offsets[None, :, None]
+    cols = centres[inside, 0][:, None, None] + offsets[None, None, :]
+    blocks = gray[rows, cols].reshape(int(inside.sum()), -1).astype(np.float32)
+    blocks -= blocks.mean(axis=1, keepdims=True)
+    norms = np.linalg.norm(blocks, axis=1, keepdims=True)
+    textured = norms[:, 0] > 1e-3
+    blocks = blocks / np.maximum(norms, 1e-6)
+    mask = np.zeros(len(points), bool)
+    mask[np.flatnonzero(inside)[textured]] = True
+    return blocks[textured], mask
+
+
+def features(gray: np.ndarray, params: FeatureParams = FeatureParams()) -> Features:
+    """Select and describe the stable blocks of a grey image (H, W) uint8."""
+    points = select(gray, params)
+    blocks, mask = describe(gray, points, params.block_px)
+    return Features(points[mask], blocks)

@@ -1,0 +1,39 @@
+"""`comets aiip homography` as a user runs it."""
+
+import json
+import subprocess
+import sys
+
+import cv2
+import numpy as np
+import pytest
+
+from aiip_services.core.homography import corner_error_px
+from tests.aiip_services.test_homography import textured
+from tests.conftest import SHARED_DATA
+
+GRAF = SHARED_DATA / "graf"
+
+
+def comets(*args):
+    return subprocess.run([sys.executable, "-m", "bbcs", *args], capture_output=True, text=True, timeout=120)
+
+
+@pytest.mark.skipif(not GRAF.exists(), reason=f"real test data not present at {GRAF}")
+def test_homography_json_on_graf():
+    done = comets("aiip", "homography", str(GRAF / "img1.png"), str(GRAF / "img2.png"), "--json")
+    assert done.returncode == 0, done.stderr
+    out = json.loads(done.stdout)
+    assert set(out) >= {"H_b_from_a", "inliers", "matches", "ms"}
+    assert out["inliers"] <= out["matches"] and out["inliers"] >= 50 and out["ms"] > 0
+    assert corner_error_px(np.array(out["H_b_from_a"]), np.loadtxt(GRAF / "H1to2p"), 800, 640) < 1.5
+
+
+def test_no_homography_exits_1_with_the_reason(tmp_path):
+    cv2.imwrite(str(tmp_path / "a.png"), textured(4))
+    cv2.imwrite(str(tmp_path / "blank.png"), np.zeros((480, 640), np.uint8))
+    done = comets("aiip", "homography", str(tmp_path / "blank.png"), str(tmp_path / "a.png"), "--json")
+    assert done.returncode == 1 and done.stdout == "" and "too few stable blocks" in done.stderr
+    (tmp_path / "bad.png").write_bytes(b"not an image")
+    done = comets("aiip", "homography", str(tmp_path / "bad.png"), str(tmp_path / "a.png"))
+    assert done.returncode == 2 and "cannot read" in done.stderr
