@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from aiip_services.core.matching import MatchFailure, Matches, MatchParams, match, refine
+from aiip_services.core.matching import Matches, MatchParams, match, refine
 
 
 @dataclass(frozen=True)

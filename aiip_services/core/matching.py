@@ -36,7 +36,7 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
-from aiip_services.core.features import FeatureParams, Features, describe, features
+from aiip_services.core.features import FeatureParams, Features, features
 
 
 @dataclass(frozen=True)
