@@ -51,5 +51,73 @@ def homography(
                    f"{ms:.1f} ms", err=True)
 
 
+VIDEO_SUFFIXES = (".mp4", ".avi", ".mov", ".mkv")
+IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".tif", ".tiff", ".bmp")
+
+
+def _frames(source: Path):
+    """(name, BGR image) of a folder's images sorted by name, or of a video's frames."""
+    if source.is_dir():
+        for path in sorted(p for p in source.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES):
+            yield path.name, cv2.imread(str(path), cv2.IMREAD_COLOR)
+        return
+    capture = cv2.VideoCapture(str(source))
+    if not capture.isOpened():
+        typer.secho(f"error: cannot open the video {source}", err=True, fg=typer.colors.RED)
+        raise typer.Exit(2)
+    index = 0
+    while True:
+        ok, frame = capture.read()
+        if not ok:
+            break
+        yield f"{source.stem}_{index:06d}.png", frame
+        index += 1
+    capture.release()
+
+
+def _count(source: Path) -> int:
+    if source.is_dir():
+        return sum(1 for p in source.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
+    capture = cv2.VideoCapture(str(source))
+    n = int(capture.get(cv2.CAP_PROP_FRAME_COUNT))
+    capture.release()
+    return max(n, 0)
+
+
+@app.command()
+def stabilise(
+    source: Annotated[Path, typer.Argument(help="A folder of frames (sorted by name) or a video file.",
+                                           exists=True)],
+    out: Annotated[Path, typer.Option("--out", help="Folder for the stabilised frames and homographies.json.")],
+) -> None:
+    """Refer every frame to the first one; write the warped frames and homographies.json."""
+    from aiip_services.core.stabilisation import Stabiliser
+
+    out.mkdir(parents=True, exist_ok=True)
+    stabiliser = Stabiliser()
+    records, names, first_size = [], {}, None
+    with typer.progressbar(_frames(source), length=_count(source) or None, label="stabilising",
+                           file=None) as frames:
+        for name, image in frames:
+            if image is None:
+                records.append({"file": name, "status": "unreadable image", "ref": None, "H_first_from_cur": None,
+                                "H_ref_from_cur": None, "inliers": 0})
+                continue
+            first_size = first_size or (image.shape[1], image.shape[0])
+            step = stabiliser.step(cv2.cvtColor(image, cv2.COLOR_BGR2GRAY))
+            names[step.index] = name
+            ok = step.status == "ok"
+            if ok:
+                cv2.imwrite(str(out / name), cv2.warpPerspective(image, step.H_first_from_cur, first_size))
+            records.append({"file": name, "status": step.status, "ref": names.get(step.ref_index),
+                            "H_first_from_cur": step.H_first_from_cur.tolist() if ok else None,
+                            "H_ref_from_cur": step.H_ref_from_cur.tolist() if ok else None,
+                            "inliers": step.inliers})
+    (out / "homographies.json").write_text(json.dumps(records, indent=1))
+    failed = sum(r["status"] != "ok" for r in records)
+    typer.echo(f"{len(records) - failed} of {len(records)} frames stabilised into {out}"
+               + (f"; {failed} failed (see homographies.json)" if failed else ""), err=True)
+
+
 def register(root: typer.Typer) -> None:
     root.add_typer(app, name="aiip")

@@ -37,3 +37,26 @@ def test_no_homography_exits_1_with_the_reason(tmp_path):
     (tmp_path / "bad.png").write_bytes(b"not an image")
     done = comets("aiip", "homography", str(tmp_path / "bad.png"), str(tmp_path / "a.png"))
     assert done.returncode == 2 and "cannot read" in done.stderr
+
+
+def test_stabilise_a_folder_writes_frames_and_homographies(tmp_path):
+    base = textured(6, (600, 800))
+    folder = tmp_path / "in"
+    folder.mkdir()
+    shifts = [(0, 0), (12, -5), (25, 4), (8, 9)]
+    for i, (dx, dy) in enumerate(shifts):
+        M = np.float32([[1, 0, dx], [0, 1, dy]])
+        cv2.imwrite(str(folder / f"f{i:02d}.png"), cv2.warpAffine(base, M, (800, 600))[60:540, 80:720])
+    cv2.imwrite(str(folder / "f99.png"), np.zeros((480, 640), np.uint8))        # a blank frame at the end
+    done = comets("aiip", "stabilise", str(folder), "--out", str(tmp_path / "out"))
+    assert done.returncode == 0, done.stderr
+    records = json.loads((tmp_path / "out" / "homographies.json").read_text())
+    assert [r["file"] for r in records] == ["f00.png", "f01.png", "f02.png", "f03.png", "f99.png"]
+    assert [r["status"] == "ok" for r in records] == [True, True, True, True, False]
+    for r, (dx, dy) in zip(records[:4], shifts):
+        H = np.array(r["H_first_from_cur"])
+        assert H[0, 2] == pytest.approx(-dx, abs=0.5) and H[1, 2] == pytest.approx(-dy, abs=0.5)
+        assert r["ref"] == "f00.png"
+    assert all(r["inliers"] > 30 for r in records[1:4])
+    assert sorted(p.name for p in (tmp_path / "out").glob("*.png")) == ["f00.png", "f01.png", "f02.png", "f03.png"]
+    assert "4 of 5 frames stabilised" in done.stderr

@@ -1,0 +1,97 @@
+"""Stabilisation: every frame of a sequence referred to a reference frame.
+
+Each frame is matched against the current reference (the previous frame's
+motion is the guess, so matching is guided from the start); when the support
+or the overlap with the reference falls too low, the previous frame becomes the
+reference. The chain of homographies is kept, so every frame still relates to
+the first frame of the sequence: ``H_first_from_cur = H_first_from_ref @
+H_ref_from_cur``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from aiip_services.core.homography import HomographyFit, estimate
+from aiip_services.core.matching import MatchParams
+
+
+@dataclass(frozen=True)
+class StabiliserParams:
+    min_inliers: int = 40
+    min_overlap: float = 0.5
+    match: MatchParams = MatchParams()
+
+
+@dataclass(frozen=True)
+class Step:
+    """What the stabiliser made of one frame. Homographies are None when ``status`` is not "ok"."""
+
+    index: int
+    status: str
+    ref_index: int
+    H_ref_from_cur: np.ndarray | None
+    H_first_from_cur: np.ndarray | None
+    H_prev_from_cur: np.ndarray | None
+    inliers: int
+    outliers_px: np.ndarray
+    residual_px: float
+
+
+def overlap(H_ref_from_cur: np.ndarray, width: int, height: int, samples: int = 16) -> float:
+    """Fraction of the current frame that lands inside the reference frame."""
+    xs, ys = np.meshgrid(np.linspace(0, width - 1, samples), np.linspace(0, height - 1, samples))
+    pts = np.column_stack([xs.ravel(), ys.ravel(), np.ones(xs.size)]) @ H_ref_from_cur.T
+    with np.errstate(divide="ignore", invalid="ignore"):
+        xy = pts[:, :2] / pts[:, 2:]
+    inside = (pts[:, 2] > 0) & (xy[:, 0] >= 0) & (xy[:, 0] < width) & (xy[:, 1] >= 0) & (xy[:, 1] < height)
+    return float(inside.mean())
+
+
+class Stabiliser:
+    """Feed grey frames in order with :meth:`step`; it owns the reference and the chain."""
+
+    def __init__(self, params: StabiliserParams = StabiliserParams(), rng: np.random.Generator | None = None) -> None:
+        self.params = params
+        self.rng = rng or np.random.default_rng(0)
+        self._ref = None             # (index, gray, H_first_from_ref)
+        self._prev = None            # (index, gray, H_first_from_prev, H_ref_from_prev)
+        self._count = 0
+
+    def _match(self, gray: np.ndarray, ref_gray: np.ndarray, guess: np.ndarray | None) -> HomographyFit | None:
+        fit = estimate(gray, ref_gray, self.params.match, guess=guess, rng=self.rng)
+        if not fit and guess is not None:               # the guess misled the guided stage: search afresh
+            fit = estimate(gray, ref_gray, self.params.match, rng=self.rng)
+        return fit
+
+    def step(self, gray: np.ndarray) -> Step:
+        index = self._count
+        self._count += 1
+        h, w = gray.shape
+        if self._ref is None:
+            identity = np.eye(3)
+            self._ref = (index, gray, identity)
+            self._prev = (index, gray, identity, identity)
+            return Step(index, "ok", index, identity, identity, None, 0, np.zeros((0, 2)), 0.0)
+        ref_index, ref_gray, H_first_from_ref = self._ref
+        guess = self._prev[3]
+        fit = self._match(gray, ref_gray, guess)
+        weak = (not fit) or fit.n_inliers < self.params.min_inliers or overlap(fit.H, w, h) < self.params.min_overlap
+        if weak and self._prev[0] != ref_index:          # renew the reference with the previous frame
+            prev_index, prev_gray, H_first_from_prev, _ = self._prev
+            self._ref = (prev_index, prev_gray, H_first_from_prev)
+            ref_index, ref_gray, H_first_from_ref = self._ref
+            fit = self._match(gray, ref_gray, None)
+        if not fit or fit.n_inliers < self.params.min_inliers // 2:
+            reason = fit.reason if not fit else f"too little support ({fit.n_inliers} inliers)"
+            return Step(index, reason, ref_index, None, None, None, 0 if not fit else fit.n_inliers,
+                        np.zeros((0, 2)), 0.0)
+        H_first_from_cur = H_first_from_ref @ fit.H
+        H_first_from_cur /= H_first_from_cur[2, 2]
+        H_prev_from_cur = np.linalg.solve(self._prev[2], H_first_from_cur)
+        H_prev_from_cur /= H_prev_from_cur[2, 2]
+        self._prev = (index, gray, H_first_from_cur, fit.H)
+        return Step(index, "ok", ref_index, fit.H, H_first_from_cur, H_prev_from_cur, fit.n_inliers,
+                    fit.outliers_a, fit.residual_px)

@@ -1,0 +1,60 @@
+"""Stabilisation of the simulator's vibrating helicopter camera against the truth."""
+
+import cv2
+import numpy as np
+import pytest
+
+from aiip_services.core.homography import corner_error_px
+from aiip_services.core.stabilisation import Stabiliser, overlap
+from uav_agents.scenario import load_scenario
+from uav_agents.world import World
+
+
+@pytest.fixture(scope="module")
+def marvin_sequence():
+    """(grey frames, true image-from-ground homographies) of marvin's visual camera at 5 frames/s."""
+    world = World(load_scenario("gestosa_g520"))
+    frames, truths = [], []
+    for seq in range(24):
+        for _ in range(4):                   # 20 Hz ticks, 5 frames/s
+            world.step(0.05)
+        rendered = world.render("marvin", "visual", seq, 0)
+        frames.append(cv2.imdecode(np.frombuffer(rendered.frame.data, np.uint8), cv2.IMREAD_GRAYSCALE))
+        truths.append(rendered.H_image_from_ground)
+    return frames, truths
+
+
+def test_stabilised_frames_agree_with_the_truth_homographies(marvin_sequence):
+    frames, truths = marvin_sequence
+    stabiliser = Stabiliser()
+    steps = [stabiliser.step(f) for f in frames]
+    assert all(s.status == "ok" for s in steps), [s.status for s in steps if s.status != "ok"]
+    errors = []
+    for s in steps[1:]:
+        H_true_first = truths[0] @ np.linalg.inv(truths[s.index])        # current pixels -> first frame
+        H_true_ref = truths[s.ref_index] @ np.linalg.inv(truths[s.index])
+        errors.append(corner_error_px(s.H_first_from_cur, H_true_first, 640, 480))
+        assert corner_error_px(s.H_ref_from_cur, H_true_ref, 640, 480) < 2.0
+    assert np.mean(errors) < 1.5 and max(errors) < 4.0
+
+
+def test_the_reference_is_renewed_when_overlap_falls():
+    rng = np.random.default_rng(5)
+    big = cv2.resize((rng.random((60, 200)) * 255).astype(np.uint8), (2000, 600), interpolation=cv2.INTER_CUBIC)
+    big = cv2.add(big, (rng.random((600, 2000)) * 60).astype(np.uint8))
+    stabiliser = Stabiliser()
+    steps = [stabiliser.step(np.ascontiguousarray(big[60:540, x:x + 640])) for x in range(0, 1300, 100)]
+    assert all(s.status == "ok" for s in steps)
+    assert len({s.ref_index for s in steps}) > 2                 # the reference moved on
+    last = steps[-1]
+    assert last.H_first_from_cur[0, 2] == pytest.approx(1200, abs=1.5)   # still related to the first frame
+    assert overlap(np.eye(3), 640, 480) == 1.0
+
+
+def test_a_blank_frame_is_a_failure_step_and_the_next_recovers(marvin_sequence):
+    frames, _ = marvin_sequence
+    stabiliser = Stabiliser()
+    stabiliser.step(frames[0])
+    blank = stabiliser.step(np.zeros_like(frames[0]))
+    assert blank.status != "ok" and blank.H_ref_from_cur is None
+    assert stabiliser.step(frames[2]).status == "ok"
