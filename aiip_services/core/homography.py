@@ -76,9 +76,10 @@ def estimate(gray_a: np.ndarray, gray_b: np.ndarray, params: MatchParams = Match
     result = fit(found.a, found.b, threshold_px=3.0, matches=found)
     if not result:
         return result
-    for _ in range(refinements):
+    for round_ in range(refinements):   # the second round starts from a sharper H: a smaller window
+        window = params.refine_window_px if round_ == 0 else max(1, params.refine_window_px // 2)
         refined = refine(gray_a, gray_b, found.candidates_a, result.H, params.features_a.block_px,
-                         params.refine_window_px, correlations=result.matches.correlations)
+                         window, correlations=result.matches.correlations)
         better = fit(refined.a, refined.b, threshold_px=1.5, matches=refined)
         if not better:
             break

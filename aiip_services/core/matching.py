@@ -150,7 +150,7 @@ def _view(t: float, phi_deg: float, scale: float, rotation_deg: float) -> np.nda
 
 
 def view_hypothesis(gray_a: np.ndarray, fb: Features, p: MatchParams, rng: np.random.Generator,
-                    views=VIEWS, enough: int = 10) -> tuple[np.ndarray, int, int]:
+                    views=VIEWS, enough: int = 10, fa: Features | None = None) -> tuple[np.ndarray, int, int]:
     """A-to-B homography from the first simulated view of A whose hypothesis has ``enough``
     support (else the best one seen), its support and the correlations it cost."""
     best, best_support, cost = None, 0, 0
@@ -161,8 +161,11 @@ def view_hypothesis(gray_a: np.ndarray, fb: Features, p: MatchParams, rng: np.ra
         shift = -corners.reshape(-1, 2).min(axis=0)
         W[:2, 2] += shift
         size = np.ceil(corners.reshape(-1, 2).max(axis=0) + shift).astype(int)
-        view = cv2.warpPerspective(gray_a, W, (int(size[0]), int(size[1])), flags=cv2.INTER_AREA)
-        fv = features(view, p.features_a)
+        if fa is not None and view == VIEWS[0]:
+            fv = fa                                  # the image itself: its features are known
+        else:
+            fv = features(cv2.warpPerspective(gray_a, W, (int(size[0]), int(size[1])), flags=cv2.INTER_AREA),
+                          p.features_a)
         if len(fv) < 8:
             continue
         ia, ib, n = _seed_pairs(fv, fb, p)
@@ -219,7 +222,7 @@ def match(gray_a: np.ndarray, gray_b: np.ndarray, params: MatchParams = MatchPar
         return MatchFailure(f"too few stable blocks ({len(fa)} and {len(fb)}): blank, dark or blurred image")
     correlations = 0
     if guess is None:
-        H, support, correlations = view_hypothesis(gray_a, fb, params, rng)
+        H, support, correlations = view_hypothesis(gray_a, fb, params, rng, fa=fa)
         if H is None:
             return MatchFailure("no motion hypothesis: no set of distinctive seed pairs agrees, in any simulated view")
     else:
@@ -265,32 +268,44 @@ def refine(gray_a: np.ndarray, gray_b: np.ndarray, points_a: np.ndarray, H_b_fro
     warped = cv2.warpPerspective(gray_a, H_b_from_a, (w, h), flags=cv2.INTER_LINEAR)
     predicted = cv2.perspectiveTransform(points_a.reshape(-1, 1, 2).astype(np.float64), H_b_from_a).reshape(-1, 2)
     half, search = block_px // 2, block_px // 2 + window_px
-    centres, found, scores = [], [], []
-    for x, y in predicted:
-        cx, cy = int(round(x)), int(round(y))
-        if cx - search < 0 or cy - search < 0 or cx + search >= w or cy + search >= h:
-            continue
-        template = warped[cy - half:cy + half + 1, cx - half:cx + half + 1]
-        if template.std() < 1.0:
-            continue
-        region = gray_b[cy - search:cy + search + 1, cx - search:cx + search + 1]
-        score = cv2.matchTemplate(region, template, cv2.TM_CCOEFF_NORMED)
-        _, peak, _, (px, py) = cv2.minMaxLoc(score)
-        if peak < min_ncc:
-            continue
-        dx = _parabola(score[py, px - 1:px + 2]) if 0 < px < score.shape[1] - 1 else 0.0
-        dy = _parabola(score[py - 1:py + 2, px]) if 0 < py < score.shape[0] - 1 else 0.0
-        centres.append((cx, cy))
-        found.append((cx - window_px + px + dx, cy - window_px + py + dy))
-        scores.append(peak)
-    if not centres:
+    centres = np.round(predicted).astype(int)
+    fits = ((centres >= search) & (centres < np.array([w, h]) - search)).all(axis=1)
+    centres = centres[fits]
+    if len(centres) == 0:
         return Matches(np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0), correlations, points_a)
-    a = cv2.perspectiveTransform(np.array(centres, np.float64).reshape(-1, 1, 2), np.linalg.inv(H_b_from_a))
-    return Matches(a.reshape(-1, 2), np.array(found, np.float64), np.array(scores),
+    # every template (N, B, B) against every offset of its search region: (N, S, S) correlations at once
+    t_off = np.arange(-half, half + 1)
+    r_off = np.arange(-search, search + 1)
+    templates = warped[centres[:, 1, None, None] + t_off[None, :, None],
+                       centres[:, 0, None, None] + t_off[None, None, :]].astype(np.float32)
+    regions = gray_b[centres[:, 1, None, None] + r_off[None, :, None],
+                     centres[:, 0, None, None] + r_off[None, None, :]].astype(np.float32)
+    templates -= templates.mean(axis=(1, 2), keepdims=True)
+    t_norm = np.sqrt((templates ** 2).sum(axis=(1, 2)))
+    windows = np.lib.stride_tricks.sliding_window_view(regions, (block_px, block_px), axis=(1, 2))
+    w_mean = windows.mean(axis=(3, 4))
+    w_sq = (windows ** 2).sum(axis=(3, 4)) - block_px * block_px * w_mean ** 2
+    cross = np.einsum("nijab,nab->nij", windows, templates)
+    score = cross / np.maximum(np.sqrt(np.maximum(w_sq, 0)) * t_norm[:, None, None], 1e-6)
+    flat = score.reshape(len(centres), -1).argmax(axis=1)
+    py, px = np.divmod(flat, score.shape[2])
+    rows = np.arange(len(centres))
+    peak = score[rows, py, px]
+    inner = (px > 0) & (px < score.shape[2] - 1) & (py > 0) & (py < score.shape[1] - 1)
+    dx, dy = np.zeros(len(centres)), np.zeros(len(centres))
+    i = rows[inner]
+    dx[inner] = _parabola(score[i, py[i], px[i] - 1], score[i, py[i], px[i]], score[i, py[i], px[i] + 1])
+    dy[inner] = _parabola(score[i, py[i] - 1, px[i]], score[i, py[i], px[i]], score[i, py[i] + 1, px[i]])
+    good = (peak >= min_ncc) & (t_norm > 1.0 * block_px)
+    found = np.column_stack([centres[:, 0] - window_px + px + dx, centres[:, 1] - window_px + py + dy])[good]
+    a = cv2.perspectiveTransform(centres[good].astype(np.float64).reshape(-1, 1, 2), np.linalg.inv(H_b_from_a))
+    return Matches(a.reshape(-1, 2), found, peak[good],
                    correlations + len(centres) * (2 * window_px + 1) ** 2, points_a)
 
 
-def _parabola(values: np.ndarray) -> float:
-    left, centre, right = (float(v) for v in values)
+def _parabola(left: np.ndarray, centre: np.ndarray, right: np.ndarray) -> np.ndarray:
+    """Sub-pixel offset (-0.5..0.5) of the peak of a parabola through three samples."""
     denom = left - 2 * centre + right
-    return 0.0 if abs(denom) < 1e-9 else float(np.clip(0.5 * (left - right) / denom, -0.5, 0.5))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        offset = np.where(np.abs(denom) > 1e-9, 0.5 * (left - right) / denom, 0.0)
+    return np.clip(offset, -0.5, 0.5)
