@@ -66,10 +66,11 @@ def fit(a: np.ndarray, b: np.ndarray, *, threshold_px: float = 2.0, min_inliers:
     return HomographyFit(H, inliers, m, residual)
 
 
-def estimate(gray_a: np.ndarray, gray_b: np.ndarray, params: MatchParams = MatchParams(), *,
+def estimate(gray_a: np.ndarray, gray_b: np.ndarray, params: MatchParams | None = None, *,
              guess: np.ndarray | None = None, rng: np.random.Generator | None = None,
              refinements: int = 2) -> HomographyFit | HomographyFailure:
     """Match A into B and fit the homography H_b_from_a, refined by re-matching on the warped image."""
+    params = params or MatchParams()
     found = match(gray_a, gray_b, params, rng=rng, guess=guess)
     if not found:
         return HomographyFailure(found.reason)
@@ -77,7 +78,7 @@ def estimate(gray_a: np.ndarray, gray_b: np.ndarray, params: MatchParams = Match
     if not result:
         return result
     for round_ in range(refinements):   # the second round starts from a sharper H: a smaller window
-        window = params.refine_window_px if round_ == 0 else max(1, params.refine_window_px // 2)
+        window = params.refine_window_px if round_ == 0 else 1
         refined = refine(gray_a, gray_b, found.candidates_a, result.H, params.features_a.block_px,
                          window, correlations=result.matches.correlations)
         better = fit(refined.a, refined.b, threshold_px=1.5, matches=refined)

@@ -49,11 +49,12 @@ class MatchParams:
     hypotheses: int = 200            # random minimal sets tried (stage 3)
     hypothesis_tol_px: float = 6.0
     guided_radius_px: float = 12.0   # search radius around the predicted position (stage 4)
-    guided_rounds: int = 3           # guided matching, refit, predict again
+    guided_rounds: int = 3           # guided matching, refit, predict again (when the hypothesis is weak)
+    enough_support: int = 10         # seed pairs behind a hypothesis that make other views unnecessary
     min_ncc: float = 0.7
     cluster_k: int = 6               # neighbours of the shape check (stage 5)
     cluster_tol: float = 0.25        # relative change of distance ratios tolerated
-    refine_window_px: int = 4        # half-size of the sub-pixel search (stage 6)
+    refine_window_px: int = 3        # half-size of the sub-pixel search (stage 6)
 
 
 @dataclass(frozen=True)
@@ -222,13 +223,14 @@ def match(gray_a: np.ndarray, gray_b: np.ndarray, params: MatchParams = MatchPar
         return MatchFailure(f"too few stable blocks ({len(fa)} and {len(fb)}): blank, dark or blurred image")
     correlations = 0
     if guess is None:
-        H, support, correlations = view_hypothesis(gray_a, fb, params, rng, fa=fa)
+        H, support, correlations = view_hypothesis(gray_a, fb, params, rng, enough=params.enough_support, fa=fa)
         if H is None:
             return MatchFailure("no motion hypothesis: no set of distinctive seed pairs agrees, in any simulated view")
     else:
         H = np.asarray(guess, np.float64)
     points_a = fa.points.reshape(-1, 1, 2).astype(np.float64)
-    for _ in range(params.guided_rounds):       # each round's pairs sharpen the next round's prediction
+    rounds = params.guided_rounds if guess is None and support < 3 * params.enough_support else 1
+    for _ in range(rounds):                      # each round's pairs sharpen the next round's prediction
         predicted = cv2.perspectiveTransform(points_a, H).reshape(-1, 2)
         ia, ib, n_guided = _guided(fa, fb, predicted, params)
         correlations += n_guided
