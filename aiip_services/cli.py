@@ -6,6 +6,7 @@ Registered through the ``comets.commands`` entry point.
 from __future__ import annotations
 
 import json
+import signal
 import time
 from pathlib import Path
 from typing import Annotated
@@ -14,6 +15,9 @@ import cv2
 import typer
 
 from aiip_services.core.homography import estimate
+from bbcs.board import Blackboard
+from bbcs.cli import options
+from bbcs.errors import BlackboardError
 
 app = typer.Typer(help="Application-independent image processing on files.", no_args_is_help=True)
 
@@ -117,6 +121,35 @@ def stabilise(
     failed = sum(r["status"] != "ok" for r in records)
     typer.echo(f"{len(records) - failed} of {len(records)} frames stabilised into {out}"
                + (f"; {failed} failed (see homographies.json)" if failed else ""), err=True)
+
+
+@app.command("stabilise-service")
+def stabilise_service(
+    uav: Annotated[str, typer.Option(help="UAV whose cameras to stabilise ('*': all).")] = "*",
+    camera: Annotated[str, typer.Option(help="Camera to stabilise ('*': all).")] = "*",
+    scale: Annotated[float, typer.Option(help="Downscaling of the published stabilised frames.", min=0.05,
+                                         max=1.0)] = 0.5,
+    connect: options.Connect = None, listen: options.Listen = None, mode: options.Mode = None,
+    config: options.Config = None, mission: options.Mission = None,
+) -> None:
+    """Stabilise every camera stream on the blackboard: publish aiip/<uav>/<cam>/motion and .../stabilised."""
+    from aiip_services.stabilise_service import StabiliseService
+
+    settings = options.settings(mission=mission, connect=connect, listen=listen, mode=mode, config=config)
+    try:
+        with Blackboard(settings, component="stabiliser") as board:
+            service = StabiliseService(board, uav=uav, camera=camera, scale=scale)
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                signal.signal(sig, lambda *_: service.stop())
+            typer.echo(f"stabilising {service.selector} (Ctrl-C to stop)", err=True)
+            service.run()
+    except BlackboardError as exc:
+        raise options.fail(str(exc)) from None
+
+
+def up_roles(choices: dict) -> list[tuple[str, str, list[str]]]:
+    """The AIIP services ``comets up`` starts: the stabiliser for every camera."""
+    return [("aiip", "stabiliser", ["aiip", "stabilise-service"])]
 
 
 def register(root: typer.Typer) -> None:

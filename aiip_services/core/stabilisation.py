@@ -10,7 +10,7 @@ H_ref_from_cur``.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -36,8 +36,9 @@ class Step:
     H_first_from_cur: np.ndarray | None
     H_prev_from_cur: np.ndarray | None
     inliers: int
-    outliers_px: np.ndarray
+    outliers_px: np.ndarray          # (N, 2) current-frame points that do not follow the homography
     residual_px: float
+    inliers_px: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
 
 
 def overlap(H_ref_from_cur: np.ndarray, width: int, height: int, samples: int = 16) -> float:
@@ -94,4 +95,4 @@ class Stabiliser:
         H_prev_from_cur /= H_prev_from_cur[2, 2]
         self._prev = (index, gray, H_first_from_cur, fit.H)
         return Step(index, "ok", ref_index, fit.H, H_first_from_cur, H_prev_from_cur, fit.n_inliers,
-                    fit.outliers_a, fit.residual_px)
+                    fit.outliers_a, fit.residual_px, fit.matches.a[fit.inliers])

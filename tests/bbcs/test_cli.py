@@ -83,13 +83,15 @@ def test_up_starts_everything_and_stops_cleanly(tmp_path):
     text = "".join(lines)
     assert endpoint in text, (tmp_path / "up.log").read_text()[-3000:]
     pids = [int(p) for p in re.findall(r"pid (\d+)", text)]
-    assert len(pids) == 5                                  # store, world and the three UAVs of gestosa_g520
+    assert len(pids) == 6                       # store, world, the three UAVs of gestosa_g520, the stabiliser
     with Blackboard(testing.client_settings(endpoint), component="tester") as board:
         present = board.presence()
         assert {("store", "store"), ("world", "gestosa_g520"), ("agent", "karma"), ("agent", "marvin"),
-                ("agent", "heron")} <= set(present)
+                ("agent", "heron"), ("aiip", "stabiliser")} <= set(present)
         frame = board.subscribe(keys.frame("demo", "marvin", "ir"), m.Frame, Fifo(4))
         assert frame.recv(timeout=60).message.channel == "ir"
+        motion = board.subscribe(keys.motion("demo", "marvin", "visual"), m.FrameMotion, Fifo(4))
+        assert motion.recv(timeout=60).message.uav == "marvin"
         board.put(keys.status("demo"), m.MissionStatus(stamp_ns=1, mission="demo", state="running"))
         testing.wait_durable(board, "store", 1)
         assert board.latest(keys.status("demo"), m.MissionStatus).message.state == "running"

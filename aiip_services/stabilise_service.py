@@ -1,0 +1,146 @@
+"""The stabilisation service: the stabiliser on every camera stream of the blackboard.
+
+It reads ``uav/*/camera/*/frame`` keeping only the newest frame of each stream
+(a ring of one: a frame that arrives while the previous one is being processed
+replaces any waiting one, and the drop is counted), runs one
+:class:`~aiip_services.core.stabilisation.Stabiliser` per stream on its own
+thread, and publishes for every processed frame:
+
+- ``aiip/<uav>/<cam>/motion``: FrameMotion (homographies to the previous and
+  reference frames, inlier and outlier points, residual, time taken; or the
+  reason it failed),
+- ``aiip/<uav>/<cam>/stabilised``: the frame warped onto its reference,
+  downscaled by ``scale``, as JPEG.
+
+Infrared frames (16-bit PNG) are matched on an 8-bit stretch of each frame
+(normalised correlation does not mind the per-frame stretch).
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from collections import Counter
+
+import cv2
+import numpy as np
+
+from bbcs import keys, messages as m
+from bbcs.arrays import no_points
+from bbcs.board import Blackboard, Entry
+from bbcs.delivery import Buffer, Callback
+from aiip_services.core.stabilisation import Stabiliser
+
+log = logging.getLogger(__name__)
+
+
+def grey_of(frame: m.Frame) -> np.ndarray | None:
+    """The frame as an 8-bit grey image (H, W), or None if it does not decode."""
+    image = cv2.imdecode(np.frombuffer(frame.data, np.uint8), cv2.IMREAD_UNCHANGED)
+    if image is None:
+        return None
+    if image.ndim == 3:
+        image = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
+    if image.dtype != np.uint8:
+        image = cv2.normalize(image, None, 0, 255, cv2.NORM_MINMAX).astype(np.uint8)
+    return image
+
+
+class Stream:
+    """One camera's frames: the newest waiting frame, its stabiliser and its worker thread."""
+
+    def __init__(self, service: StabiliseService, uav: str, camera: str) -> None:
+        self.service = service
+        self.uav, self.camera = uav, camera
+        self.waiting: Buffer[m.Frame] = Buffer(1, drop_oldest=True)
+        self.stabiliser = Stabiliser()
+        self.prev_seq: int | None = None
+        self.ref_seq: dict[int, int] = {}
+        self.thread = threading.Thread(target=self._work, name=f"stabilise-{uav}-{camera}", daemon=True)
+        self.thread.start()
+
+    def _work(self) -> None:
+        board, mission = self.service.board, self.service.board.mission
+        motion_pub = board.publisher(keys.motion(mission, self.uav, self.camera), m.FrameMotion)
+        stabilised_pub = board.publisher(keys.stabilised(mission, self.uav, self.camera), m.StabilisedFrame)
+        while (frame := self.waiting.pop()) is not None:
+            start = time.perf_counter()
+            grey = grey_of(frame)
+            if grey is None:
+                self.service.skipped["undecodable image"] += 1
+                board.report_problem(keys.frame(mission, self.uav, self.camera), "corrupt_image",
+                                     f"frame {frame.seq} does not decode")
+                continue
+            step = self.stabiliser.step(grey)
+            self.ref_seq[step.index] = frame.seq
+            elapsed = (time.perf_counter() - start) * 1e3
+            ok = step.status == "ok"
+            if not ok:
+                self.service.skipped[step.status.split(":")[0][:60]] += 1
+            ref_seq = self.ref_seq.get(step.ref_index, frame.seq)
+            motion_pub.put(m.FrameMotion(
+                stamp_ns=frame.stamp_ns, uav=self.uav, camera=self.camera, seq=frame.seq, ref_seq=ref_seq,
+                status=step.status, H_prev_from_cur=step.H_prev_from_cur if ok else None,
+                H_ref_from_cur=step.H_ref_from_cur if ok else None,
+                inliers_px=step.inliers_px.astype(np.float64).reshape(-1, 2) if ok else no_points(2),
+                outliers_px=step.outliers_px.astype(np.float64).reshape(-1, 2),
+                residual_px=step.residual_px, elapsed_ms=elapsed))
+            if ok:
+                stabilised_pub.put(self._stabilised(frame, step.H_ref_from_cur, ref_seq))
+            self.service.processed += 1
+
+    def _stabilised(self, frame: m.Frame, H_ref_from_cur: np.ndarray, ref_seq: int) -> m.StabilisedFrame:
+        image = cv2.imdecode(np.frombuffer(frame.data, np.uint8), cv2.IMREAD_UNCHANGED)
+        if image.dtype != np.uint8:
+            image = cv2.normalize(image, None, 0, 255, cv2.NORM_MINMAX).astype(np.uint8)
+        scale = self.service.scale
+        S = np.diag([scale, scale, 1.0])
+        size = (max(1, int(frame.width_px * scale)), max(1, int(frame.height_px * scale)))
+        warped = cv2.warpPerspective(image, S @ H_ref_from_cur, size, flags=cv2.INTER_LINEAR)
+        ok, data = cv2.imencode(".jpg", warped, [cv2.IMWRITE_JPEG_QUALITY, 85])
+        return m.StabilisedFrame(stamp_ns=frame.stamp_ns, uav=self.uav, camera=self.camera, seq=frame.seq,
+                                 ref_seq=ref_seq, H_ref_from_cur=H_ref_from_cur, scale=scale, width_px=size[0],
+                                 height_px=size[1], encoding=m.ImageEncoding.JPEG, data=data.tobytes())
+
+    def stop(self) -> None:
+        self.waiting.close()
+
+
+class StabiliseService:
+    """Stabilises every camera stream under ``uav/<uav>/camera/<camera>/frame`` (wildcards allowed)."""
+
+    def __init__(self, board: Blackboard, *, uav: str = "*", camera: str = "*", scale: float = 0.5) -> None:
+        if not 0 < scale <= 1:
+            raise ValueError("scale must be in (0, 1]")
+        self.board = board
+        self.selector = keys.frame(board.mission, uav, camera)
+        self.scale = scale
+        self.streams: dict[tuple[str, str], Stream] = {}
+        self.skipped: Counter[str] = Counter()
+        self.processed = 0
+        self.stop_event = threading.Event()
+        self._lock = threading.Lock()
+
+    def _on_frame(self, entry: Entry[m.Frame]) -> None:
+        frame = entry.message
+        with self._lock:
+            stream = self.streams.get((frame.uav, frame.camera))
+            if stream is None:
+                stream = self.streams[(frame.uav, frame.camera)] = Stream(self, frame.uav, frame.camera)
+                log.info("stabilising %s/%s", frame.uav, frame.camera)
+        dropped = stream.waiting.dropped
+        stream.waiting.push(frame)
+        if stream.waiting.dropped > dropped:
+            self.skipped["dropped: the stream is faster than the stabiliser"] += 1
+
+    def run(self) -> None:
+        self.board.subscribe(self.selector, m.Frame, Callback(self._on_frame))
+        self.board.declare_presence("aiip", "stabiliser")
+        self.stop_event.wait()
+        for stream in self.streams.values():
+            stream.stop()
+        log.info("stabiliser: %d frames processed, skipped: %s", self.processed, dict(self.skipped))
+
+    def stop(self) -> None:
+        self.stop_event.set()
