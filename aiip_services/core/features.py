@@ -38,7 +38,7 @@ class Features:
 def select(gray: np.ndarray, params: FeatureParams = FeatureParams()) -> np.ndarray:
     """Centres (N, 2) of up to ``max_features`` stable blocks, spread over the grid; (x, y) pixels."""
     h, w = gray.shape
-    found = cv2.goodFeaturesToTrack(gray, 4 * params.max_features, params.quality, params.min_distance_px,
+    found = cv2.goodFeaturesToTrack(gray, 2 * params.max_features, params.quality, params.min_distance_px,
                                     blockSize=params.block_px, useHarrisDetector=False)
     if found is None:
         return np.zeros((0, 2), np.float32)

@@ -181,8 +181,9 @@ def view_hypothesis(gray_a: np.ndarray, fb: Features, p: MatchParams, rng: np.ra
 
 def _guided(fa: Features, fb: Features, predicted: np.ndarray, p: MatchParams) -> tuple[np.ndarray, np.ndarray, int]:
     """For every block of A: the best candidate of B within the radius of its prediction."""
-    d2 = ((predicted[:, None, :] - fb.points[None, :, :]) ** 2).sum(axis=2)
-    near = d2 <= p.guided_radius_px ** 2
+    dx = predicted[:, 0, None] - fb.points[None, :, 0]
+    dy = predicted[:, 1, None] - fb.points[None, :, 1]
+    near = dx * dx + dy * dy <= p.guided_radius_px ** 2
     ia, ib = np.nonzero(near)
     corr = np.einsum("ij,ij->i", fa.blocks[ia], fb.blocks[ib])
     best = np.full(len(fa), -np.inf, np.float32)
@@ -230,10 +231,14 @@ def match(gray_a: np.ndarray, gray_b: np.ndarray, params: MatchParams = MatchPar
         H = np.asarray(guess, np.float64)
     points_a = fa.points.reshape(-1, 1, 2).astype(np.float64)
     rounds = params.guided_rounds if guess is None and support < 3 * params.enough_support else 1
+    previous = 0
     for _ in range(rounds):                      # each round's pairs sharpen the next round's prediction
         predicted = cv2.perspectiveTransform(points_a, H).reshape(-1, 2)
         ia, ib, n_guided = _guided(fa, fb, predicted, params)
         correlations += n_guided
+        if len(ia) <= 1.1 * previous:            # no longer improving: the prediction is as good as it gets
+            break
+        previous = len(ia)
         if len(ia) >= 8:
             better, _ = cv2.findHomography(fa.points[ia], fb.points[ib], cv2.USAC_MAGSAC, 4.0)
             if better is None:
@@ -285,9 +290,9 @@ def refine(gray_a: np.ndarray, gray_b: np.ndarray, points_a: np.ndarray, H_b_fro
     templates -= templates.mean(axis=(1, 2), keepdims=True)
     t_norm = np.sqrt((templates ** 2).sum(axis=(1, 2)))
     windows = np.lib.stride_tricks.sliding_window_view(regions, (block_px, block_px), axis=(1, 2))
-    w_mean = windows.mean(axis=(3, 4))
-    w_sq = (windows ** 2).sum(axis=(3, 4)) - block_px * block_px * w_mean ** 2
-    cross = np.einsum("nijab,nab->nij", windows, templates)
+    w_sum = _box_sums(regions, block_px)
+    w_sq = _box_sums(regions * regions, block_px) - w_sum ** 2 / (block_px * block_px)
+    cross = np.einsum("nijab,nab->nij", windows, templates)    # templates are zero-mean: no mean term
     score = cross / np.maximum(np.sqrt(np.maximum(w_sq, 0)) * t_norm[:, None, None], 1e-6)
     flat = score.reshape(len(centres), -1).argmax(axis=1)
     py, px = np.divmod(flat, score.shape[2])
@@ -303,6 +308,14 @@ def refine(gray_a: np.ndarray, gray_b: np.ndarray, points_a: np.ndarray, H_b_fro
     a = cv2.perspectiveTransform(centres[good].astype(np.float64).reshape(-1, 1, 2), np.linalg.inv(H_b_from_a))
     return Matches(a.reshape(-1, 2), found, peak[good],
                    correlations + len(centres) * (2 * window_px + 1) ** 2, points_a)
+
+
+def _box_sums(stack: np.ndarray, size: int) -> np.ndarray:
+    """Sums of every size×size window of each image of a stack (N, H, W), via integral images."""
+    integral = np.zeros((stack.shape[0], stack.shape[1] + 1, stack.shape[2] + 1), np.float64)
+    integral[:, 1:, 1:] = stack.cumsum(axis=1).cumsum(axis=2)
+    return (integral[:, size:, size:] - integral[:, :-size, size:] - integral[:, size:, :-size]
+            + integral[:, :-size, :-size])
 
 
 def _parabola(left: np.ndarray, centre: np.ndarray, right: np.ndarray) -> np.ndarray:
