@@ -41,8 +41,8 @@ from aiip_services.core.features import FeatureParams, Features, features
 
 @dataclass(frozen=True)
 class MatchParams:
-    features_a: FeatureParams = field(default_factory=lambda: FeatureParams(max_features=300))
-    features_b: FeatureParams = field(default_factory=lambda: FeatureParams(max_features=600))
+    features_a: FeatureParams = field(default_factory=lambda: FeatureParams(max_features=200))
+    features_b: FeatureParams = field(default_factory=lambda: FeatureParams(max_features=400))
     seeds: int = 100                 # blocks of the first image matched directly (stage 2)
     seed_min_ncc: float = 0.7
     seed_margin: float = 0.03        # best correlation must beat the second best by this
