@@ -8,10 +8,10 @@ module reads.
   maker-note text ``[GimbalDegree(Y,P,R):1623,-373,0]`` (tenths of a degree),
   else a ``poses.csv`` beside the images (``file,lat_deg,lon_deg,alt_m,
   yaw_deg,pitch_deg,roll_deg``).
-- Intrinsics: EXIF 35 mm-equivalent focal length (``f_px = f35 / 36 mm ×
-  width``), else focal length and sensor width, else a known horizontal field
-  of view of the camera model, else ``camera.json`` (``{"hfov_deg": ...}`` or
-  ``{"camera_matrix_px": [[...]]}``) in the folder.
+- Intrinsics: ``camera.json`` in the image's folder when present
+  (``{"hfov_deg": ...}`` or ``{"camera_matrix_px": [[...]]}``), else the EXIF
+  35 mm-equivalent focal length (``f_px = f35 / 36 mm × width``), else a known
+  horizontal field of view of the camera model.
 - Radiometric temperature: a float TIFF (°C) of the same stem under
   ``tiff/`` for a thermal image.
 """
@@ -32,7 +32,7 @@ from PIL import Image, UnidentifiedImageError
 from uav_agents.errors import ReplayError
 
 GPS_IFD, EXIF_IFD = 0x8825, 0x8769
-MAKER_NOTE, FOCAL, FOCAL_35 = 37500, 37386, 41989
+MAKER_NOTE, FOCAL_35 = 37500, 41989
 KNOWN_HFOV_DEG = {("DJI", "MAVIC2-ENTERPRISE-ADVANCED", "thermal"): 57.0}
 _XMP = re.compile(rb'drone-dji:(GimbalYawDegree|GimbalPitchDegree|GimbalRollDegree|RelativeAltitude)="([^"]+)"')
 _NOTE = re.compile(rb"\[GimbalDegree\(Y,P,R\):(-?\d+),(-?\d+),(-?\d+)")
