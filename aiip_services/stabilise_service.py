@@ -12,8 +12,8 @@ thread, and publishes for every processed frame:
 - ``aiip/<uav>/<cam>/stabilised``: the frame warped onto its reference,
   downscaled by ``scale``, as JPEG.
 
-Infrared frames (16-bit PNG) are matched on an 8-bit stretch of each frame
-(normalised correlation does not mind the per-frame stretch).
+Infrared frames (16-bit PNG) are matched, and published, as an 8-bit stretch
+of each frame.
 """
 
 from __future__ import annotations
@@ -35,14 +35,14 @@ from aiip_services.core.stabilisation import Stabiliser
 log = logging.getLogger(__name__)
 
 
-def grey_of(frame: m.Frame) -> np.ndarray | None:
-    """The frame as an 8-bit grey image (H, W), or None if it does not decode."""
+def decode(frame: m.Frame) -> np.ndarray | None:
+    """The frame as an 8-bit image (H, W) or (H, W, 3), or None if it does not decode.
+
+    16-bit infrared is stretched to 8 bits per frame (normalised correlation
+    does not mind the stretch).
+    """
     image = cv2.imdecode(np.frombuffer(frame.data, np.uint8), cv2.IMREAD_UNCHANGED)
-    if image is None:
-        return None
-    if image.ndim == 3:
-        image = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
-    if image.dtype != np.uint8:
+    if image is not None and image.dtype != np.uint8:
         image = cv2.normalize(image, None, 0, 255, cv2.NORM_MINMAX).astype(np.uint8)
     return image
 
@@ -66,13 +66,13 @@ class Stream:
         stabilised_pub = board.publisher(keys.stabilised(mission, self.uav, self.camera), m.StabilisedFrame)
         while (frame := self.waiting.pop()) is not None:
             start = time.perf_counter()
-            grey = grey_of(frame)
-            if grey is None:
+            image = decode(frame)
+            if image is None:
                 self.service.skipped["undecodable image"] += 1
                 board.report_problem(keys.frame(mission, self.uav, self.camera), "corrupt_image",
                                      f"frame {frame.seq} does not decode")
                 continue
-            step = self.stabiliser.step(grey)
+            step = self.stabiliser.step(cv2.cvtColor(image, cv2.COLOR_BGR2GRAY) if image.ndim == 3 else image)
             self.ref_seq[step.index] = frame.seq
             elapsed = (time.perf_counter() - start) * 1e3
             ok = step.status == "ok"
@@ -87,13 +87,11 @@ class Stream:
                 outliers_px=step.outliers_px.astype(np.float64).reshape(-1, 2),
                 residual_px=step.residual_px, elapsed_ms=elapsed))
             if ok:
-                stabilised_pub.put(self._stabilised(frame, step.H_ref_from_cur, ref_seq))
+                stabilised_pub.put(self._stabilised(frame, image, step.H_ref_from_cur, ref_seq))
             self.service.processed += 1
 
-    def _stabilised(self, frame: m.Frame, H_ref_from_cur: np.ndarray, ref_seq: int) -> m.StabilisedFrame:
-        image = cv2.imdecode(np.frombuffer(frame.data, np.uint8), cv2.IMREAD_UNCHANGED)
-        if image.dtype != np.uint8:
-            image = cv2.normalize(image, None, 0, 255, cv2.NORM_MINMAX).astype(np.uint8)
+    def _stabilised(self, frame: m.Frame, image: np.ndarray, H_ref_from_cur: np.ndarray,
+                    ref_seq: int) -> m.StabilisedFrame:
         scale = self.service.scale
         S = np.diag([scale, scale, 1.0])
         size = (max(1, int(frame.width_px * scale)), max(1, int(frame.height_px * scale)))

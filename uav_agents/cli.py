@@ -20,6 +20,7 @@ from bbcs.cli import options
 from bbcs.errors import BlackboardError
 from uav_agents.agent import Agent
 from uav_agents.errors import AgentError
+from uav_agents.recorded import recording
 from uav_agents.replay import Replayer
 from uav_agents.scenario import Scenario, load_scenario
 from uav_agents.world_service import WorldService
@@ -77,14 +78,13 @@ def agent(
     if replay is not None:
         name = uav or "replay"
         try:
-            make = Replayer(None, replay, uav=name, rate_hz=rate, height_agl_m=height_agl, start_ns=epoch_ns)
-        except (AgentError, BlackboardError, ValueError) as exc:
+            images = recording(replay)          # refuse an empty or missing folder before joining
+        except AgentError as exc:
             raise options.fail(str(exc), 2) from None
-
-        def build(board):
-            make.board = board
-            return make
-        _run(settings, f"agent-{name}", build, f"replaying {len(make.items)} images of {replay} as {name}")
+        _run(settings, f"agent-{name}",
+             lambda board: Replayer(board, replay, uav=name, rate_hz=rate, height_agl_m=height_agl,
+                                    start_ns=epoch_ns),
+             f"replaying {len(images)} images of {replay} as {name}")
         return
     if uav is None:
         raise options.fail("--uav is needed (or --replay DIR)", 2)
