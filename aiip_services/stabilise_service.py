@@ -133,7 +133,7 @@ class StabiliseService:
             self.skipped["dropped: the stream is faster than the stabiliser"] += 1
 
     def run(self) -> None:
-        self.board.subscribe(self.selector, m.Frame, Callback(self._on_frame))
+        self.board.subscribe(self.selector, m.Frame, Callback(self._on_frame, direct=True))
         self.board.declare_presence("aiip", "stabiliser")
         self.stop_event.wait()
         for stream in self.streams.values():

@@ -372,10 +372,14 @@ class Subscription(Generic[M]):
         self._board = board
         self._buffer: Buffer[zenoh.Sample] | None = None
         if isinstance(delivery, Callback):
-            handler = self._on_sample_callback
+            handler = zenoh.handlers.Callback(self._on_sample_callback, indirect=not delivery.direct)
         else:
-            self._buffer = Buffer(delivery.capacity, drop_oldest=isinstance(delivery, Ring))
-            handler = self._buffer.push
+            ring = isinstance(delivery, Ring)
+            self._buffer = Buffer(delivery.capacity, drop_oldest=ring)
+            # A ring is filled on Zenoh's own thread (it never blocks), so it drops the moment it is
+            # full rather than after samples queued in the hand-off to a Python thread; a FIFO keeps
+            # the hand-off, so that its blocking push never holds up the rest of the session.
+            handler = zenoh.handlers.Callback(self._buffer.push, indirect=not ring)
         self._subscriber = board.session.declare_subscriber(selector, handler)
 
     @property

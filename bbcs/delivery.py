@@ -1,8 +1,8 @@
 """Delivery policies of a subscription, chosen explicitly by the reader.
 
-- :class:`Callback`: each message is decoded and handed to a function on
-  Zenoh's delivery thread. Exceptions the function raises are logged and
-  counted, never propagated.
+- :class:`Callback`: each message is decoded and handed to a function, on a
+  Python thread fed by Zenoh (or, ``direct=True``, on Zenoh's own thread).
+  Exceptions the function raises are logged and counted, never propagated.
 - :class:`Fifo`: a bounded first-in first-out queue. When it is full the
   producer waits (back-pressure up to the writer): nothing is lost. For
   telemetry, commands and results.
@@ -28,6 +28,9 @@ T = TypeVar("T")
 @dataclass(frozen=True)
 class Callback:
     fn: Callable[[Any], None]
+    direct: bool = False
+    """Run ``fn`` on Zenoh's own thread: no hand-off queue, but ``fn`` must return quickly
+    (a slow one holds back the whole session)."""
 
 
 @dataclass(frozen=True)
