@@ -55,7 +55,6 @@ class Stream:
         self.uav, self.camera = uav, camera
         self.waiting: Buffer[m.Frame] = Buffer(1, drop_oldest=True)
         self.stabiliser = Stabiliser()
-        self.prev_seq: int | None = None
         self.ref_seq: dict[int, int] = {}
         self.thread = threading.Thread(target=self._work, name=f"stabilise-{uav}-{camera}", daemon=True)
         self.thread.start()

@@ -147,6 +147,9 @@ class Blackboard:
     def encode_checked(self, key: str, message: Message) -> bytes:
         """Check ``message`` may go under ``key`` and encode it within the size limit."""
         self._check_write(key, type(message))
+        return self._encode_within_limit(key, message)
+
+    def _encode_within_limit(self, key: str, message: Message) -> bytes:
         payload = codec.encode(message)
         if len(payload) > self.settings.max_payload_bytes:
             raise codec.PayloadTooLarge(
@@ -339,10 +342,7 @@ class Publication(Generic[M]):
     def put(self, message: M) -> None:
         if type(message) is not self.model:
             raise SchemaMismatch(f"this publisher sends {self.model.schema_name}, not {message.schema_name}")
-        payload = codec.encode(message)
-        if len(payload) > self._board.settings.max_payload_bytes:
-            raise codec.PayloadTooLarge(f"{message.schema_name} for {self.key} is {len(payload)} bytes, "
-                                        f"over the {self._board.settings.max_payload_bytes}-byte limit")
+        payload = self._board._encode_within_limit(self.key, message)
         self._publisher.put(payload, timestamp=self._board.session.new_timestamp())
         self.sent += 1
 

@@ -130,9 +130,10 @@ class Fire:
         ros[~finite | ~np.isfinite(ros)] = 0.0
         return ros.astype(np.float32)
 
-    def metrics(self, t_s: float) -> FrontMetrics | None:
-        """Fire behaviour along the front at t (None before ignition or after burn-out)."""
-        cells = self.front_cells(t_s)
+    def metrics(self, t_s: float, cells: np.ndarray | None = None) -> FrontMetrics | None:
+        """Fire behaviour along the front at t (None before ignition or after burn-out);
+        ``cells`` are :meth:`front_cells` of t when the caller has them already."""
+        cells = self.front_cells(t_s) if cells is None else cells
         if len(cells) == 0:
             return None
         ros = float(np.median(self.ros_mps[cells[:, 0], cells[:, 1]]))

@@ -151,9 +151,9 @@ class World:
         """World triangles of the flames on the front now (about one per metre of front)."""
         if self.fire is None:
             return np.zeros((0, 3, 3))
-        metrics = self.fire.metrics(self.t_s)
         cells = self.fire.front_cells(self.t_s)
-        if metrics is None or len(cells) == 0:
+        metrics = self.fire.metrics(self.t_s, cells)
+        if metrics is None:
             return np.zeros((0, 3, 3))
         step = max(1, int(round(1.0 / self.fire.resolution_m)))
         cells = cells[(cells[:, 0] % step == 0) & (cells[:, 1] % step == 0)]

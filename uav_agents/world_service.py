@@ -15,24 +15,24 @@ from bbcs import keys, messages as m
 from bbcs.arrays import no_points
 from bbcs.board import Blackboard
 from uav_agents.agent import pace_to
-from uav_agents.fire import Fire
+from uav_agents.fire import Fire, FrontMetrics
 from uav_agents.scenario import Scenario
 
 log = logging.getLogger(__name__)
 TRUTH_PERIOD_S = 1.0
+NO_FIRE = FrontMetrics(0.0, 0.0, 0.0, 0.0, 0.0)
+"""Behaviour reported before ignition and after burn-out."""
 
 
 def fire_truth(fire: Fire, t_s: float, stamp_ns: int) -> m.TruthFire:
-    metrics = fire.metrics(t_s)
+    metrics = fire.metrics(t_s) or NO_FIRE
     polygon = fire.burnt_polygon(t_s)
     return m.TruthFire(
         stamp_ns=stamp_ns, front_enu_m=fire.front_lines(t_s),
         burnt_enu_m=polygon if polygon is not None else no_points(2),
-        rate_of_spread_mps=metrics.rate_of_spread_mps if metrics else 0.0,
-        intensity_kw_m=metrics.intensity_kw_m if metrics else 0.0,
-        flame_length_m=metrics.flame_length_m if metrics else 0.0,
-        flame_height_m=metrics.flame_height_m if metrics else 0.0,
-        flame_tilt_deg=metrics.flame_tilt_deg if metrics else 0.0)
+        rate_of_spread_mps=metrics.rate_of_spread_mps, intensity_kw_m=metrics.intensity_kw_m,
+        flame_length_m=metrics.flame_length_m, flame_height_m=metrics.flame_height_m,
+        flame_tilt_deg=metrics.flame_tilt_deg)
 
 
 class WorldService:

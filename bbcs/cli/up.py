@@ -95,6 +95,7 @@ def up(
                         raise options.fail(f"{role} {name} did not come up within {ready_timeout:.0f} s")
                 _print_welcome(settings.mission, endpoint, settings.data_dir, store.process.pid,
                                [(f"{role} {name}", child.process.pid) for role, name, child in started])
+                finished: set[str] = set()
                 while True:
                     wake.wait()
                     wake.clear()
@@ -104,9 +105,10 @@ def up(
                     if crashed or store.process.poll() is not None:
                         raise options.fail(f"{', '.join(c.name for c in crashed) or 'store'} stopped; "
                                            "shutting down")
-                    if all(child.process.poll() is not None for _, _, child in started):
-                        typer.echo("the scenario finished; the router and the store stay up (Ctrl-C to stop)",
-                                   err=True)
+                    for child in children.failed():          # ended by themselves, successfully
+                        if child.name not in finished:
+                            finished.add(child.name)
+                            typer.echo(f"{child.name} finished; the rest stays up (Ctrl-C to stop)", err=True)
     except BlackboardError as exc:
         raise options.fail(str(exc)) from None
     typer.echo("stopped", err=True)
