@@ -2,7 +2,8 @@
 
 The stability criterion is Shi and Tomasi's: the smaller eigenvalue of the
 block's gradient structure tensor (a block that is well conditioned for
-tracking). Selection is per cell of a grid so that features cover the image
+tracking); blocks are taken at its local maxima, at least ``min_distance_px``
+apart. Selection is per cell of a grid so that features cover the image
 instead of piling up on its most textured part.
 """
 
@@ -38,25 +39,34 @@ class Features:
 def select(gray: np.ndarray, params: FeatureParams = FeatureParams()) -> np.ndarray:
     """Centres (N, 2) of up to ``max_features`` stable blocks, spread over the grid; (x, y) pixels."""
     h, w = gray.shape
-    found = cv2.goodFeaturesToTrack(gray, 2 * params.max_features, params.quality, params.min_distance_px,
-                                    blockSize=params.block_px, useHarrisDetector=False)
-    if found is None:
+    response = cv2.cornerMinEigenVal(gray, params.block_px)           # the criterion at every pixel
+    reach = 2 * int(params.min_distance_px) + 1
+    peak = (response == cv2.dilate(response, np.ones((reach, reach), np.uint8))) \
+        & (response > params.quality * float(response.max()))        # strongest within min_distance
+    ys, xs = np.nonzero(peak)
+    if len(xs) == 0:
         return np.zeros((0, 2), np.float32)
-    points = found.reshape(-1, 2)                       # strongest first
+    order = np.argsort(-response[ys, xs], kind="stable")              # strongest first
+    points = np.column_stack([xs[order], ys[order]]).astype(np.float32)
     cols = np.minimum((points[:, 0] * params.grid[0] / w).astype(int), params.grid[0] - 1)
     rows = np.minimum((points[:, 1] * params.grid[1] / h).astype(int), params.grid[1] - 1)
-    cell = rows * params.grid[0] + cols
     per_cell = max(1, params.max_features // (params.grid[0] * params.grid[1]))
-    rank = np.zeros(len(points), int)
-    seen: dict[int, int] = {}
-    for i, c in enumerate(cell):
-        rank[i] = seen.get(c, 0)
-        seen[c] = rank[i] + 1
-    keep = rank < per_cell
+    keep = rank_in_cell(rows * params.grid[0] + cols) < per_cell
     spare = params.max_features - int(keep.sum())      # cells short of features leave room for others
     if spare > 0:
         keep |= (~keep) & (np.cumsum(~keep) <= spare)
     return points[keep].astype(np.float32)
+
+
+def rank_in_cell(cell: np.ndarray) -> np.ndarray:
+    """For points listed strongest first with their grid cell (N,) int: each one's rank (N,) among
+    the points of its own cell (0 for the strongest of the cell)."""
+    order = np.argsort(cell, kind="stable")
+    sorted_cells = cell[order]
+    first = np.searchsorted(sorted_cells, sorted_cells, side="left")
+    rank = np.empty(len(cell), int)
+    rank[order] = np.arange(len(cell)) - first
+    return rank
 
 
 def describe(gray: np.ndarray, points: np.ndarray, block_px: int) -> tuple[np.ndarray, np.ndarray]:
@@ -81,6 +91,16 @@ def describe(gray: np.ndarray, points: np.ndarray, block_px: int) -> tuple[np.nd
     mask = np.zeros(len(points), bool)
     mask[np.flatnonzero(inside)[textured]] = True
     return blocks[textured], mask
+
+
+def stability(blocks: np.ndarray) -> np.ndarray:
+    """Shi-Tomasi criterion of each block (N, B, B): the smaller eigenvalue of its gradient
+    structure tensor (N,), in squared grey levels; small for flat and edge-only blocks."""
+    b = blocks.astype(np.float32)
+    gx = b[:, 1:-1, 2:] - b[:, 1:-1, :-2]
+    gy = b[:, 2:, 1:-1] - b[:, :-2, 1:-1]
+    sxx, syy, sxy = (gx * gx).sum(axis=(1, 2)), (gy * gy).sum(axis=(1, 2)), (gx * gy).sum(axis=(1, 2))
+    return 0.5 * (sxx + syy - np.sqrt((sxx - syy) ** 2 + 4 * sxy ** 2))
 
 
 def features(gray: np.ndarray, params: FeatureParams = FeatureParams()) -> Features:

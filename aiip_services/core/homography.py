@@ -13,7 +13,10 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from aiip_services.core.matching import Matches, MatchParams, match, refine
+from aiip_services.core.features import select
+from aiip_services.core.matching import Matches, MatchParams, match
+from aiip_services.core.pyramid import coarse_levels, pyramid, rescale
+from aiip_services.core.refinement import refine
 
 
 @dataclass(frozen=True)
@@ -57,7 +60,7 @@ def fit(a: np.ndarray, b: np.ndarray, *, threshold_px: float = 2.0, min_inliers:
     inliers = mask.ravel().astype(bool)
     if inliers.sum() < min_inliers:
         return HomographyFailure(f"too little support: {int(inliers.sum())} inliers of {len(a)}")
-    if abs(H[2, 2]) < 1e-12 or np.linalg.cond(H) > 1e8:
+    if abs(H[2, 2]) < 1e-12 or abs(np.linalg.det(H / H[2, 2])) < 1e-8:
         return HomographyFailure("degenerate homography")
     H = H / H[2, 2]
     mapped = cv2.perspectiveTransform(a.reshape(-1, 1, 2).astype(np.float64), H).reshape(-1, 2)
@@ -67,24 +70,70 @@ def fit(a: np.ndarray, b: np.ndarray, *, threshold_px: float = 2.0, min_inliers:
 
 
 def estimate(gray_a: np.ndarray, gray_b: np.ndarray, params: MatchParams | None = None, *,
-             guess: np.ndarray | None = None, rng: np.random.Generator | None = None,
-             refinements: int = 2) -> HomographyFit | HomographyFailure:
-    """Match A into B and fit the homography H_b_from_a, refined by re-matching on the warped image."""
+             guess: np.ndarray | None = None, rng: np.random.Generator | None = None) -> HomographyFit | HomographyFailure:
+    """The homography H_b_from_a (3×3) of two grey images (H, W) uint8 of the same size.
+
+    Matched on the pyramid's coarse level; when that finds nothing or fewer
+    than ``params.well_supported`` inliers (fine texture that blurs away, strong
+    changes of viewpoint), also at full resolution with ``params.fallback``,
+    and the better supported result is kept. ``guess``
+    (full-resolution A to B) replaces the hypothesis stage. Then refined level
+    by level down to full resolution (see :func:`_refine_down`).
+    """
     params = params or MatchParams()
-    found = match(gray_a, gray_b, params, rng=rng, guess=guess)
-    if not found:
-        return HomographyFailure(found.reason)
-    result = fit(found.a, found.b, threshold_px=3.0, matches=found)
-    if not result:
-        return result
-    for round_ in range(refinements):   # the second round starts from a sharper H: a smaller window
-        window = params.refine_window_px if round_ == 0 else 1
-        refined = refine(gray_a, gray_b, found.candidates_a, result.H, params.features_a.block_px,
-                         window, correlations=result.matches.correlations)
+    levels = coarse_levels(gray_a.shape, params.coarse_min_side_px)
+    pyramid_a, pyramid_b = pyramid(gray_a, levels), pyramid(gray_b, levels)
+    attempts = [(levels, params)] + ([(0, params.fallback)] if levels > 0 and params.fallback else [])
+    best: HomographyFit | HomographyFailure = HomographyFailure("no attempt")
+    for level, level_params in attempts:
+        coarse_guess = None if guess is None else rescale(guess, 2.0 ** -level)
+        found = match(pyramid_a[level], pyramid_b[level], level_params, rng=rng, guess=coarse_guess)
+        result = fit(found.a, found.b, threshold_px=1.5, min_inliers=8, matches=found) if found \
+            else HomographyFailure(found.reason)
+        if result:
+            result = _refine_down(pyramid_a, pyramid_b, level, result, level_params)
+        if result and (not best or result.n_inliers > best.n_inliers):
+            best = result
+        elif not best:
+            best = result
+        if best and best.n_inliers >= params.well_supported:
+            break                                    # no need for the full-resolution attempt
+    return best
+
+
+def _refine_down(pyramid_a: list[np.ndarray], pyramid_b: list[np.ndarray], level: int, result: HomographyFit,
+                 params: MatchParams) -> HomographyFit | HomographyFailure:
+    """A fit made on ``level`` refined on every finer level. The first search covers the matching
+    level's error (±2 px of the next level, ±4 px when the fit rests on fewer than
+    ``params.well_supported`` pairs); each later one twice the residual of the last fit, in that level's
+    pixels (±1 to ±4 px: wider where the scene is not quite planar). Matched at full resolution or on
+    the level above, the full-resolution pass repeats while it still improves the residual (up to
+    ``params.full_resolution_passes``). Blocks are chosen at half resolution (full, for images too small
+    to halve)."""
+    select_level = min(1, len(pyramid_a) - 1)
+    points_a = select(pyramid_a[select_level], params.refine_features).astype(np.float64) * 2 ** select_level
+    levels = list(range(level - 1, -1, -1)) or [0]
+    if level <= 1:
+        levels += [0] * (params.full_resolution_passes - levels.count(0))
+    fitted_level = level
+    for i, refine_level in enumerate(levels):
+        scale = 2.0 ** (fitted_level - refine_level)
+        if i == 0:
+            window = 2 if result.n_inliers >= params.well_supported else 4
+        else:
+            window = int(np.clip(np.ceil(2 * result.residual_px * scale), 1, 4))
+        refined = refine(pyramid_a[refine_level], pyramid_b[refine_level], points_a / 2 ** refine_level,
+                         rescale(result.H, scale), block_px=params.refine_block_px, window_px=window,
+                         correlations=result.matches.correlations)
         better = fit(refined.a, refined.b, threshold_px=1.5, matches=refined)
         if not better:
+            if fitted_level == 0:
+                return result
+            return HomographyFailure(f"refinement found too little support at level {refine_level}: {better.reason}")
+        converged = fitted_level == refine_level == 0 and better.residual_px > 0.9 * result.residual_px
+        result, fitted_level = better, refine_level
+        if converged:
             break
-        result = better
     return result
 
 

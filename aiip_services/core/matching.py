@@ -22,9 +22,12 @@ Stages (``docs/matching.md`` describes them and their parameters):
    dropped, and so are pairs that break the shape of their cluster (the
    distances to their nearest matched neighbours must keep approximately the
    same ratio in both images).
-6. **Refinement**: the first image is warped by the current homography onto
-   the second and each pair is re-located there by correlation to sub-pixel
-   precision; the homography is re-estimated (see :mod:`.homography`).
+
+These stages run on the coarse level of an image pyramid
+(:mod:`.pyramid`), where a large displacement is a small one; the
+homography is then carried to full resolution and refined to sub-pixel
+precision (:mod:`.refinement`, orchestrated by :func:`.homography.estimate`).
+Distances in the parameters are pixels of the level matched on.
 
 Pure functions on grey images (H, W) uint8; points are (x, y) pixels.
 """
@@ -34,27 +37,41 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import cv2
+import numba
 import numpy as np
 
-from aiip_services.core.features import FeatureParams, Features, features
+from aiip_services.core.features import FeatureParams, Features, features, rank_in_cell
 
 
 @dataclass(frozen=True)
 class MatchParams:
-    features_a: FeatureParams = field(default_factory=lambda: FeatureParams(max_features=200))
-    features_b: FeatureParams = field(default_factory=lambda: FeatureParams(max_features=400))
+    coarse_min_side_px: int = 120    # the pyramid level matched on: smaller side halved down to this
+    features_a: FeatureParams = field(default_factory=lambda: FeatureParams(max_features=100, min_distance_px=4))
+    features_b: FeatureParams = field(default_factory=lambda: FeatureParams(max_features=200, min_distance_px=4))
     seeds: int = 100                 # blocks of the first image matched directly (stage 2)
     seed_min_ncc: float = 0.7
     seed_margin: float = 0.03        # best correlation must beat the second best by this
     hypotheses: int = 200            # random minimal sets tried (stage 3)
-    hypothesis_tol_px: float = 6.0
-    guided_radius_px: float = 12.0   # search radius around the predicted position (stage 4)
+    hypothesis_tol_px: float = 3.0
+    guided_radius_px: float = 6.0    # search radius around the predicted position (stage 4)
     guided_rounds: int = 3           # guided matching, refit, predict again (when the hypothesis is weak)
     enough_support: int = 10         # seed pairs behind a hypothesis that make other views unnecessary
     min_ncc: float = 0.7
     cluster_k: int = 6               # neighbours of the shape check (stage 5)
     cluster_tol: float = 0.25        # relative change of distance ratios tolerated
-    refine_window_px: int = 3        # half-size of the sub-pixel search (stage 6)
+    refine_features: FeatureParams = field(    # blocks re-located at full resolution, chosen at half
+        default_factory=lambda: FeatureParams(max_features=100, min_distance_px=4, block_px=7))
+    refine_block_px: int = 11
+    well_supported: int = 30         # coarse inliers for which a ±2 px first refinement search is enough
+    full_resolution_passes: int = 4  # at most, when matched at full or half resolution
+    fallback: MatchParams | None = field(default_factory=lambda: FULL_RESOLUTION)
+    """Matching at full resolution when the coarse level finds nothing well supported (None: no second try)."""
+
+
+FULL_RESOLUTION = MatchParams(features_a=FeatureParams(max_features=200), features_b=FeatureParams(max_features=400),
+                              hypothesis_tol_px=6.0, guided_radius_px=12.0, fallback=None,
+                              refine_features=FeatureParams(max_features=200, min_distance_px=4, block_px=7))
+"""Matching at full resolution: more blocks, further apart, wider tolerances."""
 
 
 @dataclass(frozen=True)
@@ -88,12 +105,7 @@ def spread(points: np.ndarray, count: int, grid: tuple[int, int] = (8, 6)) -> np
         return np.arange(len(points))
     span = points.max(axis=0) - points.min(axis=0) + 1e-6
     cells = ((points - points.min(axis=0)) / span * (np.array(grid) - 1e-6)).astype(int)
-    cell = cells[:, 1] * grid[0] + cells[:, 0]
-    rank = np.zeros(len(points), int)
-    seen: dict[int, int] = {}
-    for i, c in enumerate(cell):
-        rank[i] = seen.get(c, 0)
-        seen[c] = rank[i] + 1
+    rank = rank_in_cell(cells[:, 1] * grid[0] + cells[:, 0])
     order = np.lexsort((np.arange(len(points)), rank))      # first of every cell, then second, ...
     return np.sort(order[:count])
 
@@ -102,12 +114,11 @@ def _seed_pairs(fa: Features, fb: Features, p: MatchParams) -> tuple[np.ndarray,
     """Indices (ia, ib) of distinctive direct matches of strong blocks of A spread over the image."""
     seeds = spread(fa.points, p.seeds)
     corr = fa.blocks[seeds] @ fb.blocks.T
-    order = np.argsort(-corr, axis=1)
-    rows = np.arange(len(seeds))
-    best = corr[rows, order[:, 0]]
-    second = corr[rows, order[:, 1]] if corr.shape[1] > 1 else np.zeros(len(seeds))
+    choice = corr.argmax(axis=1)
+    top_two = np.partition(corr, -2, axis=1)[:, -2:] if corr.shape[1] > 1 else np.column_stack([corr[:, 0] * 0, corr[:, 0]])
+    best, second = top_two[:, 1], top_two[:, 0]
     ok = (best >= p.seed_min_ncc) & (best - second >= p.seed_margin)
-    return seeds[ok], order[ok, 0], corr.size
+    return seeds[ok], choice[ok], corr.size
 
 
 def hypothesis(pa: np.ndarray, pb: np.ndarray, p: MatchParams, rng: np.random.Generator) -> tuple[np.ndarray, int] | None:
@@ -130,8 +141,18 @@ def hypothesis(pa: np.ndarray, pb: np.ndarray, p: MatchParams, rng: np.random.Ge
     k = int(np.argmax(support))
     if support[k] < 3:
         return None
-    M, _ = cv2.estimateAffinePartial2D(pa[agree[k]], pb[agree[k]], method=cv2.LMEDS)
-    return (M, int(support[k])) if M is not None else None
+    return similarity(pa[agree[k]], pb[agree[k]]), int(support[k])
+
+
+def similarity(pa: np.ndarray, pb: np.ndarray) -> np.ndarray:
+    """Least-squares similarity (2×3: rotation, uniform scale, translation) mapping pa (N, 2) onto pb."""
+    ca, cb = pa.mean(axis=0), pb.mean(axis=0)
+    s, d = pa - ca, pb - cb
+    denom = max(float((s ** 2).sum()), 1e-9)
+    a = float((s * d).sum()) / denom
+    b = float((s[:, 0] * d[:, 1] - s[:, 1] * d[:, 0]).sum()) / denom
+    R = np.array([[a, -b], [b, a]])
+    return np.column_stack([R, cb - R @ ca])
 
 
 VIEWS = ((1.0, 0.0, 1.0, 0.0),) \
@@ -180,35 +201,79 @@ def view_hypothesis(gray_a: np.ndarray, fb: Features, p: MatchParams, rng: np.ra
 
 
 def _guided(fa: Features, fb: Features, predicted: np.ndarray, p: MatchParams) -> tuple[np.ndarray, np.ndarray, int]:
-    """For every block of A: the best candidate of B within the radius of its prediction."""
-    dx = predicted[:, 0, None] - fb.points[None, :, 0]
-    dy = predicted[:, 1, None] - fb.points[None, :, 1]
-    near = dx * dx + dy * dy <= p.guided_radius_px ** 2
-    ia, ib = np.nonzero(near)
-    corr = np.einsum("ij,ij->i", fa.blocks[ia], fb.blocks[ib])
-    best = np.full(len(fa), -np.inf, np.float32)
-    choice = np.full(len(fa), -1)
-    order = np.argsort(corr)                     # later (higher) writes win
-    best[ia[order]] = corr[order]
-    choice[ia[order]] = ib[order]
-    ok = best >= p.min_ncc
-    return np.flatnonzero(ok), choice[ok], len(ia)
+    """For every block of A: the best candidate of B within the radius of its prediction; indices (ia, ib)
+    of the pairs that correlate at least ``min_ncc``, and the number of correlations computed."""
+    choice, count = _best_near(fa.blocks, fb.blocks, predicted.astype(np.float32), fb.points.astype(np.float32),
+                               p.guided_radius_px, p.min_ncc)
+    ia = np.flatnonzero(choice >= 0)
+    return ia, choice[ia], count
+
+
+@numba.njit(cache=True, nogil=True, fastmath=True)
+def _best_near(blocks_a, blocks_b, predicted, points_b, radius, min_ncc):  # pragma: no cover (compiled)
+    """Per block of A (N,): the index of the best-correlated block of B within ``radius`` of its
+    predicted position, or -1 when none reaches ``min_ncc``; and how many correlations that took."""
+    n, m, size = blocks_a.shape[0], blocks_b.shape[0], blocks_a.shape[1]
+    choice = np.full(n, -1)
+    count = 0
+    for i in range(n):
+        best = min_ncc
+        for j in range(m):
+            dx, dy = predicted[i, 0] - points_b[j, 0], predicted[i, 1] - points_b[j, 1]
+            if dx * dx + dy * dy > radius * radius:
+                continue
+            count += 1
+            corr = 0.0
+            for k in range(size):
+                corr += blocks_a[i, k] * blocks_b[j, k]
+            if corr >= best:
+                best, choice[i] = corr, j
+    return choice, count
 
 
 def cluster_consistent(a: np.ndarray, b: np.ndarray, k: int, tol: float) -> np.ndarray:
-    """Mask of pairs whose distances to their k nearest neighbours (in A) scale like their cluster's."""
-    n = len(a)
-    if n <= k:
-        return np.ones(n, bool)
-    da = np.linalg.norm(a[:, None] - a[None], axis=2)
-    db = np.linalg.norm(b[:, None] - b[None], axis=2)
-    neighbours = np.argsort(da, axis=1)[:, 1:k + 1]
-    rows = np.arange(n)[:, None]
-    ratio = db[rows, neighbours] / np.maximum(da[rows, neighbours], 1e-6)
-    local = np.median(ratio, axis=1, keepdims=True)
-    agree = np.abs(ratio / np.maximum(local, 1e-6) - 1) <= tol
-    scale = np.median(ratio)
-    return (agree.mean(axis=1) >= 0.5) & (np.abs(local[:, 0] / max(scale, 1e-6) - 1) <= 2 * tol)
+    """Mask (N,) of pairs (a, b) (N, 2) whose distances to their k nearest neighbours (in A) keep the
+    ratio (within ``tol``) that their cluster has, and whose cluster scales like the whole."""
+    if len(a) <= k:
+        return np.ones(len(a), bool)
+    local, agree = _neighbour_ratios(a.astype(np.float64), b.astype(np.float64), k, tol)
+    scale = max(float(np.median(local)), 1e-6)
+    return agree & (np.abs(local / scale - 1) <= 2 * tol)
+
+
+@numba.njit(cache=True, nogil=True)
+def _neighbour_ratios(a, b, k, tol):  # pragma: no cover (compiled)
+    """Per pair: the median ratio (B distance / A distance) to its k nearest neighbours in A, and whether
+    at least half of those ratios are within ``tol`` of that median."""
+    n = a.shape[0]
+    local = np.empty(n)
+    agree = np.zeros(n, np.bool_)
+    nearest = np.empty(k, np.int64)
+    nearest_sq = np.empty(k)
+    ratio = np.empty(k)
+    for i in range(n):
+        nearest_sq[:] = np.inf
+        for j in range(n):                       # insertion into the k nearest so far
+            if j == i:
+                continue
+            sq = (a[j, 0] - a[i, 0]) ** 2 + (a[j, 1] - a[i, 1]) ** 2
+            r = k - 1
+            if sq >= nearest_sq[r]:
+                continue
+            while r > 0 and nearest_sq[r - 1] > sq:
+                nearest_sq[r], nearest[r] = nearest_sq[r - 1], nearest[r - 1]
+                r -= 1
+            nearest_sq[r], nearest[r] = sq, j
+        for r in range(k):
+            j = nearest[r]
+            ratio[r] = np.sqrt((b[j, 0] - b[i, 0]) ** 2 + (b[j, 1] - b[i, 1]) ** 2) / max(np.sqrt(nearest_sq[r]), 1e-6)
+        local[i] = np.median(ratio)
+        within = 0
+        for r in range(k):
+            if abs(ratio[r] / max(local[i], 1e-6) - 1) <= tol:
+                within += 1
+        agree[i] = 2 * within >= k
+    return local, agree
 
 
 def match(gray_a: np.ndarray, gray_b: np.ndarray, params: MatchParams = MatchParams(), *,
@@ -230,7 +295,7 @@ def match(gray_a: np.ndarray, gray_b: np.ndarray, params: MatchParams = MatchPar
     else:
         H = np.asarray(guess, np.float64)
     points_a = fa.points.reshape(-1, 1, 2).astype(np.float64)
-    rounds = params.guided_rounds if guess is None and support < 3 * params.enough_support else 1
+    rounds = params.guided_rounds if guess is None and support < 3 * params.enough_support else 0
     previous = 0
     for _ in range(rounds):                      # each round's pairs sharpen the next round's prediction
         predicted = cv2.perspectiveTransform(points_a, H).reshape(-1, 2)
@@ -259,68 +324,3 @@ def match(gray_a: np.ndarray, gray_b: np.ndarray, params: MatchParams = MatchPar
     if keep.sum() < 4:
         return MatchFailure(f"only {int(keep.sum())} pairs survived validation")
     return Matches(a[keep], b[keep], ncc[keep], correlations, fa.points)
-
-
-def refine(gray_a: np.ndarray, gray_b: np.ndarray, points_a: np.ndarray, H_b_from_a: np.ndarray,
-           block_px: int = 11, window_px: int = 4, min_ncc: float = 0.8, correlations: int = 0) -> Matches:
-    """Locate blocks of A in B to sub-pixel precision under a homography (stage 6).
-
-    The first image is warped by H onto the second; the block of the warped
-    image at each point's predicted position (rounded to a pixel) is searched
-    within ``window_px`` in the second image, and the peak is interpolated. A
-    pair is (that block's centre mapped back into A, the peak in B). Warping
-    first is what keeps correlation valid under strong perspective.
-    """
-    h, w = gray_b.shape
-    warped = cv2.warpPerspective(gray_a, H_b_from_a, (w, h), flags=cv2.INTER_LINEAR)
-    predicted = cv2.perspectiveTransform(points_a.reshape(-1, 1, 2).astype(np.float64), H_b_from_a).reshape(-1, 2)
-    half, search = block_px // 2, block_px // 2 + window_px
-    centres = np.round(predicted).astype(int)
-    fits = ((centres >= search) & (centres < np.array([w, h]) - search)).all(axis=1)
-    centres = centres[fits]
-    if len(centres) == 0:
-        return Matches(np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0), correlations, points_a)
-    # every template (N, B, B) against every offset of its search region: (N, S, S) correlations at once
-    t_off = np.arange(-half, half + 1)
-    r_off = np.arange(-search, search + 1)
-    templates = warped[centres[:, 1, None, None] + t_off[None, :, None],
-                       centres[:, 0, None, None] + t_off[None, None, :]].astype(np.float32)
-    regions = gray_b[centres[:, 1, None, None] + r_off[None, :, None],
-                     centres[:, 0, None, None] + r_off[None, None, :]].astype(np.float32)
-    templates -= templates.mean(axis=(1, 2), keepdims=True)
-    t_norm = np.sqrt((templates ** 2).sum(axis=(1, 2)))
-    windows = np.lib.stride_tricks.sliding_window_view(regions, (block_px, block_px), axis=(1, 2))
-    w_sum = _box_sums(regions, block_px)
-    w_sq = _box_sums(regions * regions, block_px) - w_sum ** 2 / (block_px * block_px)
-    cross = np.einsum("nijab,nab->nij", windows, templates)    # templates are zero-mean: no mean term
-    score = cross / np.maximum(np.sqrt(np.maximum(w_sq, 0)) * t_norm[:, None, None], 1e-6)
-    flat = score.reshape(len(centres), -1).argmax(axis=1)
-    py, px = np.divmod(flat, score.shape[2])
-    rows = np.arange(len(centres))
-    peak = score[rows, py, px]
-    inner = (px > 0) & (px < score.shape[2] - 1) & (py > 0) & (py < score.shape[1] - 1)
-    dx, dy = np.zeros(len(centres)), np.zeros(len(centres))
-    i = rows[inner]
-    dx[inner] = _parabola(score[i, py[i], px[i] - 1], score[i, py[i], px[i]], score[i, py[i], px[i] + 1])
-    dy[inner] = _parabola(score[i, py[i] - 1, px[i]], score[i, py[i], px[i]], score[i, py[i] + 1, px[i]])
-    good = (peak >= min_ncc) & (t_norm > 1.0 * block_px)
-    found = np.column_stack([centres[:, 0] - window_px + px + dx, centres[:, 1] - window_px + py + dy])[good]
-    a = cv2.perspectiveTransform(centres[good].astype(np.float64).reshape(-1, 1, 2), np.linalg.inv(H_b_from_a))
-    return Matches(a.reshape(-1, 2), found, peak[good],
-                   correlations + len(centres) * (2 * window_px + 1) ** 2, points_a)
-
-
-def _box_sums(stack: np.ndarray, size: int) -> np.ndarray:
-    """Sums of every size×size window of each image of a stack (N, H, W), via integral images."""
-    integral = np.zeros((stack.shape[0], stack.shape[1] + 1, stack.shape[2] + 1), np.float64)
-    integral[:, 1:, 1:] = stack.cumsum(axis=1).cumsum(axis=2)
-    return (integral[:, size:, size:] - integral[:, :-size, size:] - integral[:, size:, :-size]
-            + integral[:, :-size, :-size])
-
-
-def _parabola(left: np.ndarray, centre: np.ndarray, right: np.ndarray) -> np.ndarray:
-    """Sub-pixel offset (-0.5..0.5) of the peak of a parabola through three samples."""
-    denom = left - 2 * centre + right
-    with np.errstate(divide="ignore", invalid="ignore"):
-        offset = np.where(np.abs(denom) > 1e-9, 0.5 * (left - right) / denom, 0.0)
-    return np.clip(offset, -0.5, 0.5)

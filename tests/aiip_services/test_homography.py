@@ -92,8 +92,9 @@ def test_graf_sequence_against_its_ground_truth(n, limit_px):
 
 @pytest.mark.skipif(not UAV_PAIRS.exists(), reason=f"real test data not present at {UAV_PAIRS}")
 @pytest.mark.parametrize("pair", ["A", pytest.param("B", marks=pytest.mark.xfail(strict=True, reason=(
-    "known limitation, issue 4 open: non-planar mountains with 80-105 px shifts; 11x11 blocks correlate at 0.34 (median) even at an ORB homography's prediction"))),
-    pytest.param("C", marks=pytest.mark.xfail(strict=True, reason="known limitation, issue 4 open: as B"))])
+    "known limitation: mountains, not planar, 80-105 px shifts; the coarse level finds 15 consistent pairs "
+    "but no single homography holds them at finer levels"))),
+    pytest.param("C", marks=pytest.mark.xfail(strict=True, reason="known limitation: as B (8 pairs at the coarse level)"))])
 def test_real_drone_pairs_give_a_well_supported_homography(pair):
     a = cv2.imread(str(UAV_PAIRS / f"{pair}1.jpg"), cv2.IMREAD_GRAYSCALE)
     b = cv2.imread(str(UAV_PAIRS / f"{pair}2.jpg"), cv2.IMREAD_GRAYSCALE)
