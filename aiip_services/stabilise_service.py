@@ -30,6 +30,7 @@ from bbcs import keys, messages as m
 from bbcs.arrays import no_points
 from bbcs.board import Blackboard, Entry
 from bbcs.delivery import Buffer, Callback
+from aiip_services.core.homography import warm_up
 from aiip_services.core.stabilisation import Stabiliser
 
 log = logging.getLogger(__name__)
@@ -132,6 +133,7 @@ class StabiliseService:
             self.skipped["dropped: the stream is faster than the stabiliser"] += 1
 
     def run(self) -> None:
+        warm_up()
         self.board.subscribe(self.selector, m.Frame, Callback(self._on_frame, direct=True))
         self.board.declare_presence("aiip", "stabiliser")
         self.stop_event.wait()

@@ -105,6 +105,7 @@ def real_pairs():
 
 def evaluate(label: str, pairs) -> None:
     row = [f"{label:16s}"]
+    medians = {}
     for name, method in METHODS:
         times, errors = [], []
         for a, b, H_true in pairs:
@@ -114,7 +115,9 @@ def evaluate(label: str, pairs) -> None:
             errors.append(corner_error_px(H, H_true, a.shape[1], a.shape[0]) if H is not None else np.inf)
         ok = [e for e in errors if e < 2.0]
         mean_err = f"{statistics.mean(ok):5.2f}" if ok else "  -  "
-        row.append(f"{name} {statistics.median(times):6.1f} ms {100 * len(ok) / len(errors):5.1f} % {mean_err} px")
+        medians[name] = statistics.median(times)
+        row.append(f"{name} {medians[name]:6.1f} ms {100 * len(ok) / len(errors):5.1f} % {mean_err} px")
+    row.append(f"ours/LK {medians['ours'] / medians['LK']:.2f}")
     print(" | ".join(row), flush=True)
 
 

@@ -43,7 +43,7 @@ def main() -> None:
     parser.add_argument("--seconds", type=float, default=30.0)
     args = parser.parse_args()
     scenario = three_cameras_at_10hz()
-    frames, motions, latency_ms = [0], [0], []
+    frames, motions, motions_ok, latency_ms = [0], [0], [0], []
     lock = threading.Lock()
 
     def on_frame(_):
@@ -53,6 +53,7 @@ def main() -> None:
     def on_motion(entry):
         with lock:
             motions[0] += 1
+            motions_ok[0] += entry.message.status == "ok"
             latency_ms.append((time.time_ns() - entry.message.stamp_ns) / 1e6)
 
     with testing.local_router(mission="bench") as endpoint:
@@ -76,8 +77,9 @@ def main() -> None:
         ratio = motions[0] / max(1, frames[0])
         p50 = statistics.median(latency_ms) if latency_ms else float("nan")
         p95 = statistics.quantiles(latency_ms, n=20)[18] if len(latency_ms) >= 20 else float("nan")
-    print(f"3 cameras at 10 frames/s for {args.seconds:.0f} s: {frames[0]} frames, {motions[0]} motions, "
-          f"motions/frames {ratio:.2f}; exposure-to-motion latency median {p50:.0f} ms, p95 {p95:.0f} ms")
+    print(f"3 cameras at 10 frames/s for {args.seconds:.0f} s: {frames[0]} frames, {motions[0]} motions "
+          f"({motions_ok[0]} ok), motions/frames {ratio:.2f}; exposure-to-motion latency median {p50:.0f} ms, "
+          f"p95 {p95:.0f} ms")
 
 
 if __name__ == "__main__":

@@ -131,6 +131,7 @@ class Agent:
             self.world.step(dt)
             t = (self.ticks + 1) * dt            # counted, not accumulated: no drift of the stamps
             stamp = self._stamp(t)
+            pace_to(self.start_ns, t, self.speed, self.stop_event)   # what is measured at t is sent after t
             state = self.world.vehicles[uav].state
             truth_pub.put(m.TruthPose(stamp_ns=stamp, uav=uav, position_enu_m=tuple(state.position_enu_m),
                                       velocity_enu_mps=tuple(state.velocity_enu_mps), roll_deg=state.roll_deg,
@@ -147,7 +148,6 @@ class Agent:
                     self._publish_frame(camera.name, seq[camera.name], stamp, frame_pubs, truth_frame_pubs)
                     seq[camera.name] += 1
                     next_frame_s[camera.name] += 1.0 / camera.frame_hz
-            pace_to(self.start_ns, t, self.speed, self.stop_event)
         log.info("agent %s done: %d ticks, %d frames, %.1f s simulated", uav, self.ticks, self.frames_sent, t)
 
     def _publish_frame(self, camera: str, seq: int, stamp: int, frame_pubs, truth_frame_pubs) -> None:

@@ -14,7 +14,7 @@ import cv2
 import numpy as np
 
 from aiip_services.core.features import select
-from aiip_services.core.matching import Matches, MatchParams, match
+from aiip_services.core.matching import MatchFailure, Matches, MatchParams, match
 from aiip_services.core.pyramid import coarse_levels, pyramid, rescale
 from aiip_services.core.refinement import refine
 
@@ -73,21 +73,26 @@ def estimate(gray_a: np.ndarray, gray_b: np.ndarray, params: MatchParams | None 
              guess: np.ndarray | None = None, rng: np.random.Generator | None = None) -> HomographyFit | HomographyFailure:
     """The homography H_b_from_a (3×3) of two grey images (H, W) uint8 of the same size.
 
-    Matched on the pyramid's coarse level; when that finds nothing or fewer
-    than ``params.well_supported`` inliers (fine texture that blurs away, strong
-    changes of viewpoint), also at full resolution with ``params.fallback``,
-    and the better supported result is kept. ``guess``
-    (full-resolution A to B) replaces the hypothesis stage. Then refined level
-    by level down to full resolution (see :func:`_refine_down`).
+    Tried in turn until one is well supported (``params.well_supported``
+    inliers), keeping the best supported: (1) with a ``guess`` (full-resolution
+    A to B, e.g. the motion predicted from the previous frames), the coarse
+    blocks of A are searched around its prediction by warped correlation;
+    (2) the matcher's own hypotheses on the coarse level; (3) the same at full
+    resolution with ``params.fallback`` (fine texture that blurs away, strong
+    changes of viewpoint). Each is refined level by level down to full
+    resolution (see :func:`_refine_down`).
     """
     params = params or MatchParams()
     levels = coarse_levels(gray_a.shape, params.coarse_min_side_px)
     pyramid_a, pyramid_b = pyramid(gray_a, levels), pyramid(gray_b, levels)
-    attempts = [(levels, params)] + ([(0, params.fallback)] if levels > 0 and params.fallback else [])
+    attempts = ([(levels, params, guess)] if guess is not None else []) + [(levels, params, None)] \
+        + ([(0, params.fallback, None)] if levels > 0 and params.fallback else [])
     best: HomographyFit | HomographyFailure = HomographyFailure("no attempt")
-    for level, level_params in attempts:
-        coarse_guess = None if guess is None else rescale(guess, 2.0 ** -level)
-        found = match(pyramid_a[level], pyramid_b[level], level_params, rng=rng, guess=coarse_guess)
+    for level, level_params, level_guess in attempts:
+        if level_guess is None:
+            found = match(pyramid_a[level], pyramid_b[level], level_params, rng=rng)
+        else:
+            found = _search_around(pyramid_a[level], pyramid_b[level], rescale(level_guess, 2.0 ** -level), level_params)
         result = fit(found.a, found.b, threshold_px=1.5, min_inliers=8, matches=found) if found \
             else HomographyFailure(found.reason)
         if result:
@@ -97,8 +102,19 @@ def estimate(gray_a: np.ndarray, gray_b: np.ndarray, params: MatchParams | None 
         elif not best:
             best = result
         if best and best.n_inliers >= params.well_supported:
-            break                                    # no need for the full-resolution attempt
+            break
     return best
+
+
+def _search_around(gray_a: np.ndarray, gray_b: np.ndarray, guess: np.ndarray, params: MatchParams) -> Matches | MatchFailure:
+    """The stable blocks of A located in B within ±``guess_window_px`` of the guess's prediction, each
+    sampled through the guess so that rotation and perspective do not spoil the correlation."""
+    points = select(gray_a, params.features_a)
+    if len(points) < 8:
+        return MatchFailure(f"too few stable blocks ({len(points)}): blank, dark or blurred image")
+    found = refine(gray_a, gray_b, points, guess, block_px=params.features_a.block_px,
+                   window_px=params.guess_window_px, min_ncc=params.min_ncc, drop_least_stable=0.0)
+    return found if len(found) >= 8 else MatchFailure(f"only {len(found)} blocks found around the guess")
 
 
 def _refine_down(pyramid_a: list[np.ndarray], pyramid_b: list[np.ndarray], level: int, result: HomographyFit,
@@ -143,3 +159,12 @@ def corner_error_px(H_est: np.ndarray, H_true: np.ndarray, width: int, height: i
     a = cv2.perspectiveTransform(corners.reshape(-1, 1, 2), H_est).reshape(-1, 2)
     b = cv2.perspectiveTransform(corners.reshape(-1, 1, 2), H_true).reshape(-1, 2)
     return float(np.linalg.norm(a - b, axis=1).mean())
+
+
+def warm_up() -> None:
+    """Compile (or load from the on-disk cache) the matcher's kernels on a synthetic pair, so that a
+    service's first frame is not seconds late."""
+    rng = np.random.default_rng(0)
+    texture = cv2.resize(rng.integers(0, 255, (60, 80), dtype=np.uint8), (320, 240), interpolation=cv2.INTER_CUBIC)
+    shifted = np.roll(texture, (3, 5), axis=(0, 1))
+    estimate(texture, shifted)

@@ -63,6 +63,7 @@ class MatchParams:
         default_factory=lambda: FeatureParams(max_features=100, min_distance_px=4, block_px=7))
     refine_block_px: int = 11
     well_supported: int = 30         # coarse inliers for which a ±2 px first refinement search is enough
+    guess_window_px: int = 4         # search around a guess's prediction, on the coarse level
     full_resolution_passes: int = 4  # at most, when matched at full or half resolution
     fallback: MatchParams | None = field(default_factory=lambda: FULL_RESOLUTION)
     """Matching at full resolution when the coarse level finds nothing well supported (None: no second try)."""
@@ -277,25 +278,17 @@ def _neighbour_ratios(a, b, k, tol):  # pragma: no cover (compiled)
 
 
 def match(gray_a: np.ndarray, gray_b: np.ndarray, params: MatchParams = MatchParams(), *,
-          rng: np.random.Generator | None = None, guess: np.ndarray | None = None) -> Matches | MatchFailure:
-    """Match features of ``gray_a`` into ``gray_b`` (stages 1 to 5 of the module's docstring).
-
-    ``guess`` (3×3, A to B), e.g. the previous frame's motion, replaces the
-    hypothesis stage when given.
-    """
+          rng: np.random.Generator | None = None) -> Matches | MatchFailure:
+    """Match features of ``gray_a`` into ``gray_b`` (stages 1 to 5 of the module's docstring)."""
     rng = rng or np.random.default_rng(0)
     fa, fb = features(gray_a, params.features_a), features(gray_b, params.features_b)
     if len(fa) < 8 or len(fb) < 8:
         return MatchFailure(f"too few stable blocks ({len(fa)} and {len(fb)}): blank, dark or blurred image")
-    correlations = 0
-    if guess is None:
-        H, support, correlations = view_hypothesis(gray_a, fb, params, rng, enough=params.enough_support, fa=fa)
-        if H is None:
-            return MatchFailure("no motion hypothesis: no set of distinctive seed pairs agrees, in any simulated view")
-    else:
-        H = np.asarray(guess, np.float64)
+    H, support, correlations = view_hypothesis(gray_a, fb, params, rng, enough=params.enough_support, fa=fa)
+    if H is None:
+        return MatchFailure("no motion hypothesis: no set of distinctive seed pairs agrees, in any simulated view")
     points_a = fa.points.reshape(-1, 1, 2).astype(np.float64)
-    rounds = params.guided_rounds if guess is None and support < 3 * params.enough_support else 0
+    rounds = params.guided_rounds if support < 3 * params.enough_support else 0
     previous = 0
     for _ in range(rounds):                      # each round's pairs sharpen the next round's prediction
         predicted = cv2.perspectiveTransform(points_a, H).reshape(-1, 2)

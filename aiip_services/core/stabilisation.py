@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from aiip_services.core.homography import HomographyFit, estimate
+from aiip_services.core.homography import HomographyFailure, HomographyFit, estimate
 from aiip_services.core.matching import MatchParams
 
 
@@ -22,7 +22,7 @@ from aiip_services.core.matching import MatchParams
 class StabiliserParams:
     min_inliers: int = 40
     min_overlap: float = 0.5
-    match: MatchParams = MatchParams()
+    match: MatchParams = MatchParams(fallback=None)   # a weak match renews the reference: no slow full-resolution search
 
 
 @dataclass(frozen=True)
@@ -59,13 +59,11 @@ class Stabiliser:
         self.rng = rng or np.random.default_rng(0)
         self._ref = None             # (index, gray, H_first_from_ref)
         self._prev = None            # (index, gray, H_first_from_prev, H_ref_from_prev)
+        self._last_motion = np.eye(3)  # H_prev_from_cur of the last frame (constant motion predicts the next)
         self._count = 0
 
-    def _match(self, gray: np.ndarray, ref_gray: np.ndarray, guess: np.ndarray | None) -> HomographyFit | None:
-        fit = estimate(gray, ref_gray, self.params.match, guess=guess, rng=self.rng)
-        if not fit and guess is not None:               # the guess misled the guided stage: search afresh
-            fit = estimate(gray, ref_gray, self.params.match, rng=self.rng)
-        return fit
+    def _match(self, gray: np.ndarray, ref_gray: np.ndarray, guess: np.ndarray) -> HomographyFit | HomographyFailure:
+        return estimate(gray, ref_gray, self.params.match, guess=guess, rng=self.rng)
 
     def step(self, gray: np.ndarray) -> Step:
         index = self._count
@@ -77,14 +75,14 @@ class Stabiliser:
             self._prev = (index, gray, identity, identity)
             return Step(index, "ok", index, identity, identity, None, 0, np.zeros((0, 2)), 0.0)
         ref_index, ref_gray, H_first_from_ref = self._ref
-        guess = self._prev[3]
+        guess = self._prev[3] @ self._last_motion        # the camera keeps moving as it did
         fit = self._match(gray, ref_gray, guess)
         weak = (not fit) or fit.n_inliers < self.params.min_inliers or overlap(fit.H, w, h) < self.params.min_overlap
         if weak and self._prev[0] != ref_index:          # renew the reference with the previous frame
             prev_index, prev_gray, H_first_from_prev, _ = self._prev
             self._ref = (prev_index, prev_gray, H_first_from_prev)
             ref_index, ref_gray, H_first_from_ref = self._ref
-            fit = self._match(gray, ref_gray, None)
+            fit = self._match(gray, ref_gray, self._last_motion)
         if not fit or fit.n_inliers < self.params.min_inliers // 2:
             reason = fit.reason if not fit else f"too little support ({fit.n_inliers} inliers)"
             return Step(index, reason, ref_index, None, None, None, 0 if not fit else fit.n_inliers,
@@ -94,5 +92,6 @@ class Stabiliser:
         H_prev_from_cur = np.linalg.solve(self._prev[2], H_first_from_cur)
         H_prev_from_cur /= H_prev_from_cur[2, 2]
         self._prev = (index, gray, H_first_from_cur, fit.H)
+        self._last_motion = H_prev_from_cur
         return Step(index, "ok", ref_index, fit.H, H_first_from_cur, H_prev_from_cur, fit.n_inliers,
                     fit.outliers_a, fit.residual_px, fit.matches.a[fit.inliers])

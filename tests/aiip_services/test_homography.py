@@ -101,3 +101,23 @@ def test_real_drone_pairs_give_a_well_supported_homography(pair):
     fit = estimate(a, b)
     assert fit, getattr(fit, "reason", "")
     assert fit.n_inliers >= 30 and fit.residual_px < 1.0
+
+
+@pytest.mark.parametrize("guess_error", ["close", "wrong"])
+def test_a_guess_guides_the_search_and_a_wrong_one_does_not_mislead(guess_error):
+    a = textured(4)
+    H = homography_about_centre(20, 1.05, 35, -20, 1e-4, 0)       # rotated: unwarped blocks would not correlate
+    b = cv2.warpPerspective(a, H, (640, 480))
+    guess = homography_about_centre(19, 1.05, 40, -17, 1e-4, 0) if guess_error == "close" \
+        else homography_about_centre(-40, 1.0, -150, 90)
+    fit = estimate(a, b, guess=guess)
+    assert fit, getattr(fit, "reason", "")
+    assert corner_error_px(fit.H, H, 640, 480) < 1.0 and fit.n_inliers >= 30
+
+
+def test_matching_on_a_small_image_stays_at_full_resolution():
+    a = textured(6, (120, 160))                                  # below the coarse level's size: no pyramid
+    H = homography_about_centre(4, 1.0, 6, -4, size=(160, 120))
+    b = cv2.warpPerspective(a, H, (160, 120))
+    fit = estimate(a, b)
+    assert fit and corner_error_px(fit.H, H, 160, 120) < 1.0
