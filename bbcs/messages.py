@@ -191,7 +191,9 @@ class Frame(EncodedImage):
     """One encoded image of a camera, stamped at exposure.
 
     Infrared frames are 16-bit PNG whose counts map to kelvin as
-    ``T_K = count * ir_scale_k_per_count + ir_offset_k``.
+    ``T_K = count * ir_scale_k_per_count + ir_offset_k``. ``pan_deg`` and
+    ``tilt_deg`` are the gimbal's angles at exposure, when the camera has one
+    that reports them (CameraInfo's are only the latest, about once a second).
     """
 
     uav: Segment
@@ -200,6 +202,8 @@ class Frame(EncodedImage):
     seq: Annotated[int, Field(ge=0)]
     ir_scale_k_per_count: PositiveFloat = 0.1
     ir_offset_k: FiniteFloat = 0.0
+    pan_deg: FiniteFloat | None = None
+    tilt_deg: FiniteFloat | None = None
 
 
 class CommandVerb(StrEnum):

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from uav_agents.camera import CameraPose, ground_visible_mask, homography_image_from_ground, project
+from bbcs.camera import CameraPose, ground_visible_mask, homography_image_from_ground, project
 from uav_agents.terrain import Terrain
 
 SKY_BGR = (235, 206, 170)

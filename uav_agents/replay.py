@@ -27,7 +27,7 @@ from bbcs import keys, messages as m
 from bbcs.board import Blackboard
 from uav_agents.agent import pace_to
 from uav_agents.errors import ReplayError
-from uav_agents.geodesy import LocalFrame
+from bbcs.geodesy import LocalFrame
 from uav_agents.recorded import RecordedFrame, read_frame, read_poses_csv, recording
 from uav_agents.render import encode_ir_png
 

@@ -13,6 +13,8 @@ from typing import Annotated, Literal
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
+from bbcs.landmarks import Landmark
+
 from uav_agents.errors import ScenarioError
 
 SCENARIO_DIR = Path(__file__).resolve().parent / "scenarios"
@@ -122,6 +124,7 @@ class Scenario(Strict):
     terrain: TerrainSpec
     fire: FireSpec | None = None
     vehicles: list[VehicleSpec] = Field(min_length=1)
+    landmarks: list[Landmark] = Field(default_factory=list)   # markers painted on the ground (ground control)
 
     @model_validator(mode="after")
     def _unique_names(self) -> Scenario:

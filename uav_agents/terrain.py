@@ -15,6 +15,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from bbcs.landmarks import marker_pattern
 from uav_agents.errors import ScenarioError
 
 
@@ -86,3 +87,19 @@ def orthophoto(path: Path, extent_m: tuple[float, float, float, float]) -> Terra
     if abs(res_e - res_n) > 1e-6 * max(res_e, res_n):
         raise ScenarioError("terrain.extent_m", f"{path}: the extent gives non-square pixels ({res_e} × {res_n} m)")
     return Terrain(image, e0, n0, res_e)
+
+
+def paint_markers(terrain: Terrain, landmarks) -> None:
+    """Paint each landmark's marker (:func:`bbcs.landmarks.marker_pattern`) into the texture, in place."""
+    r = terrain.resolution_m_per_px
+    for landmark in landmarks:
+        if landmark.enu_m is None:
+            raise ScenarioError(f"landmark {landmark.name}", "a scenario's landmarks need enu_m")
+        pattern = marker_pattern(landmark.side_m, r)
+        n = len(pattern)
+        u, v = terrain.ground_to_texture(np.array([landmark.enu_m]))[0]
+        u0, v0 = int(round(u - n / 2 + 0.5)), int(round(v - n / 2 + 0.5))
+        h, w = terrain.image_bgr.shape[:2]
+        if u0 < 0 or v0 < 0 or u0 + n > w or v0 + n > h:
+            raise ScenarioError(f"landmark {landmark.name}", "its marker is not inside the terrain")
+        terrain.image_bgr[v0:v0 + n, u0:u0 + n] = (255 * pattern[:, :, None]).astype(np.uint8)

@@ -18,8 +18,8 @@ import numpy as np
 from bbcs import messages as m
 from uav_agents import render, terrain as terrain_mod
 from uav_agents.fire import FLAME_K, RESIDENCE_S, Fire
-from uav_agents.camera import CameraPose, homography_image_from_ground, intrinsics, rot_x, rot_y, rot_z
-from uav_agents.geodesy import LocalFrame
+from bbcs.camera import CameraPose, homography_image_from_ground, intrinsics, rot_x, rot_y, rot_z
+from bbcs.geodesy import LocalFrame
 from uav_agents.scenario import CameraSpec, Scenario, VehicleSpec
 from uav_agents.sensors import NavigationNoise, NoiseSpec
 from uav_agents.vehicles import MOTION_OF_KIND, Gimbal, Vehicle, VehicleState
@@ -54,6 +54,7 @@ class World:
         else:
             self.terrain = terrain_mod.procedural(spec.extent_m, spec.resolution_m_per_px,
                                                   stream(scenario.seed, "terrain"))
+        terrain_mod.paint_markers(self.terrain, scenario.landmarks)
         self.ground_temperature_k = render.ground_temperature(self.terrain)
         self.noise_pool = render.NoisePool(stream(scenario.seed, "sensor-noise"))
         self.fire = Fire(scenario.fire, scenario.duration_s) if scenario.fire is not None else None
@@ -143,8 +144,10 @@ class World:
             temps = render.add_sensor_noise(temps, 0.1 * spec.noise_sigma, self.noise_pool,
                                             stream(self.scenario.seed, uav, camera, seq))
             data, encoding = render.encode_ir_png(temps), m.ImageEncoding.PNG
+        gimbal = self.vehicles[uav].gimbals[camera]
         frame = m.Frame(stamp_ns=stamp_ns, uav=uav, camera=camera, channel=spec.channel, seq=seq,
-                        width_px=spec.width_px, height_px=spec.height_px, encoding=encoding, data=data)
+                        width_px=spec.width_px, height_px=spec.height_px, encoding=encoding, data=data,
+                        pan_deg=gimbal.pan_deg, tilt_deg=gimbal.tilt_deg)
         return RenderedFrame(frame, pose, homography_image_from_ground(K, pose), boxes)
 
     def _flames(self, seq: int, uav: str, camera: str) -> np.ndarray:

@@ -1,11 +1,17 @@
 """Stabilisation: every frame of a sequence referred to a reference frame.
 
-Each frame is matched against the current reference (the previous frame's
-motion is the guess, so matching is guided from the start); when the support
-or the overlap with the reference falls too low, the previous frame becomes the
-reference. The chain of homographies is kept, so every frame still relates to
-the first frame of the sequence: ``H_first_from_cur = H_first_from_ref @
-H_ref_from_cur``.
+Each frame is matched against the current reference (the motion predicted from
+the previous frames is the guess, so matching is guided from the start); when
+the support or the overlap with the reference falls too low, the previous frame
+becomes the reference. The chain of homographies is kept, so every frame still
+relates to the first frame of the sequence: ``H_first_from_cur =
+H_first_from_ref @ H_ref_from_cur``.
+
+Matching is on the coarse level only (fast); a frame that even the previous
+frame does not match that way (a fast turn) gets the slow full-resolution
+search. A frame that nothing matches is a failure step; when the next frame does
+not match the last good one either, it starts a new **segment** (a new first
+frame): the chain cannot cross frames that relate to nothing before them.
 """
 
 from __future__ import annotations
@@ -14,6 +20,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from aiip_services.core.features import FeatureParams, select
 from aiip_services.core.homography import HomographyFailure, HomographyFit, estimate
 from aiip_services.core.matching import MatchParams
 
@@ -22,7 +29,8 @@ from aiip_services.core.matching import MatchParams
 class StabiliserParams:
     min_inliers: int = 40
     min_overlap: float = 0.5
-    match: MatchParams = MatchParams(fallback=None)   # a weak match renews the reference: no slow full-resolution search
+    match: MatchParams = MatchParams(fallback=None)   # a weak match renews the reference: no slow search first
+    rescue: MatchParams = MatchParams()               # for a frame the previous one does not match on the coarse level
 
 
 @dataclass(frozen=True)
@@ -39,6 +47,12 @@ class Step:
     outliers_px: np.ndarray          # (N, 2) current-frame points that do not follow the homography
     residual_px: float
     inliers_px: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    segment: int = 0                 # counts the times the chain had to start again
+
+
+def has_texture(gray: np.ndarray, min_blocks: int = 8) -> bool:
+    """Whether a frame has enough stable blocks to be matched at all (not blank, dark or blurred)."""
+    return len(select(gray, FeatureParams(max_features=min_blocks, min_distance_px=8))) >= min_blocks
 
 
 def overlap(H_ref_from_cur: np.ndarray, width: int, height: int, samples: int = 16) -> float:
@@ -61,19 +75,26 @@ class Stabiliser:
         self._prev = None            # (index, gray, H_first_from_prev, H_ref_from_prev)
         self._last_motion = np.eye(3)  # H_prev_from_cur of the last frame (constant motion predicts the next)
         self._count = 0
+        self._segment = 0
+        self._lost = False
 
     def _match(self, gray: np.ndarray, ref_gray: np.ndarray, guess: np.ndarray) -> HomographyFit | HomographyFailure:
         return estimate(gray, ref_gray, self.params.match, guess=guess, rng=self.rng)
+
+    def _start(self, index: int, gray: np.ndarray) -> Step:
+        """Make a frame the first of a (new) segment."""
+        identity = np.eye(3)
+        self._ref = (index, gray, identity)
+        self._prev = (index, gray, identity, identity)
+        self._last_motion = identity
+        return Step(index, "ok", index, identity, identity, None, 0, np.zeros((0, 2)), 0.0, segment=self._segment)
 
     def step(self, gray: np.ndarray) -> Step:
         index = self._count
         self._count += 1
         h, w = gray.shape
         if self._ref is None:
-            identity = np.eye(3)
-            self._ref = (index, gray, identity)
-            self._prev = (index, gray, identity, identity)
-            return Step(index, "ok", index, identity, identity, None, 0, np.zeros((0, 2)), 0.0)
+            return self._start(index, gray)
         ref_index, ref_gray, H_first_from_ref = self._ref
         guess = self._prev[3] @ self._last_motion        # the camera keeps moving as it did
         fit = self._match(gray, ref_gray, guess)
@@ -84,14 +105,25 @@ class Stabiliser:
             ref_index, ref_gray, H_first_from_ref = self._ref
             fit = self._match(gray, ref_gray, self._last_motion)
         if not fit or fit.n_inliers < self.params.min_inliers // 2:
+            if self._prev[0] == ref_index:               # even the previous frame: search it thoroughly
+                rescued = estimate(gray, ref_gray, self.params.rescue, guess=self._last_motion, rng=self.rng)
+                if rescued and rescued.n_inliers >= self.params.min_inliers // 2:
+                    fit = rescued
+        if not fit or fit.n_inliers < self.params.min_inliers // 2:
+            if self._lost and has_texture(gray):         # two frames in a row relate to nothing before
+                self._lost = False
+                self._segment += 1
+                return self._start(index, gray)
             reason = fit.reason if not fit else f"too little support ({fit.n_inliers} inliers)"
+            self._lost = True
             return Step(index, reason, ref_index, None, None, None, 0 if not fit else fit.n_inliers,
-                        np.zeros((0, 2)), 0.0)
+                        np.zeros((0, 2)), 0.0, segment=self._segment)
         H_first_from_cur = H_first_from_ref @ fit.H
         H_first_from_cur /= H_first_from_cur[2, 2]
         H_prev_from_cur = np.linalg.solve(self._prev[2], H_first_from_cur)
         H_prev_from_cur /= H_prev_from_cur[2, 2]
         self._prev = (index, gray, H_first_from_cur, fit.H)
         self._last_motion = H_prev_from_cur
+        self._lost = False
         return Step(index, "ok", ref_index, fit.H, H_first_from_cur, H_prev_from_cur, fit.n_inliers,
-                    fit.outliers_a, fit.residual_px, fit.matches.a[fit.inliers])
+                    fit.outliers_a, fit.residual_px, fit.matches.a[fit.inliers], segment=self._segment)

@@ -17,6 +17,18 @@ fire:
   ignition_line_m: [[2, 5], [2, 95]]
   ignition_time_s: 10
   report_period_s: 20
+# Surveyed ground-control markers (3 m white squares with a black centre) around the plot.
+landmarks:
+  - {name: sw, enu_m: [-6, -6]}
+  - {name: se, enu_m: [106, -6]}
+  - {name: ne, enu_m: [106, 106]}
+  - {name: nw, enu_m: [-6, 106]}
+  - {name: s, enu_m: [50, -8]}
+  - {name: e, enu_m: [108, 50]}
+  - {name: n, enu_m: [50, 108]}
+  - {name: w, enu_m: [-8, 50]}
+  - {name: sc, enu_m: [30, -25]}
+  - {name: ec, enu_m: [125, 30]}
 vehicles:
   - name: karma               # KARMA-like airship: slow, high, panoramic, drifting
     kind: airship

@@ -1,0 +1,57 @@
+"""Ground control: landmarks of surveyed position, and what their markers look like.
+
+A landmark is a flat square marker on the ground: a white square ``side_m``
+across with a black square half as wide at its centre, so that its centre can be
+located to a fraction of a pixel from any direction. The simulator paints them;
+the geo-location finds them. Landmark files are YAML (or JSON) with a list under
+``landmarks``, each with ``name`` and either ``enu_m: [east, north]`` (metres in
+the mission's local frame) or ``lat_deg`` and ``lon_deg``; a scenario file is one.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+from bbcs.messages import FiniteFloat, Latitude, Longitude
+
+MARKER_SIDE_M = 3.0
+
+
+class Landmark(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    name: str = Field(min_length=1)
+    enu_m: tuple[FiniteFloat, FiniteFloat] | None = None
+    lat_deg: Latitude | None = None
+    lon_deg: Longitude | None = None
+    side_m: FiniteFloat = Field(default=MARKER_SIDE_M, gt=0)
+
+    @model_validator(mode="after")
+    def _one_position(self) -> Landmark:
+        if (self.enu_m is None) == (self.lat_deg is None or self.lon_deg is None):
+            raise ValueError(f"landmark {self.name!r}: give either enu_m or both lat_deg and lon_deg")
+        return self
+
+
+def load_landmarks(path: Path) -> list[Landmark]:
+    """The landmarks of a YAML or JSON file (a list under ``landmarks``); ValueError with the reason."""
+    try:
+        data = yaml.safe_load(Path(path).read_text())
+    except (OSError, yaml.YAMLError) as exc:
+        raise ValueError(f"cannot read landmarks from {path}: {exc}") from None
+    items = (data or {}).get("landmarks") if isinstance(data, dict) else None
+    if not isinstance(items, list):
+        raise ValueError(f"{path}: no list under 'landmarks'")
+    return [Landmark.model_validate(item) for item in items]
+
+
+def marker_pattern(side_m: float, resolution_m: float) -> np.ndarray:
+    """The marker's reflectance (N, N) float32 in [0, 1] at ``resolution_m`` per pixel, centred."""
+    n = max(3, int(round(side_m / resolution_m)))
+    coords = (np.arange(n) + 0.5) * side_m / n - side_m / 2
+    inner = np.maximum(np.abs(coords)[:, None], np.abs(coords)[None, :]) < side_m / 4
+    return np.where(inner, 0.05, 0.95).astype(np.float32)
