@@ -6,6 +6,7 @@ Registered through the ``comets.commands`` entry point.
 from __future__ import annotations
 
 import json
+import math
 import signal
 import time
 from pathlib import Path
@@ -15,6 +16,7 @@ import cv2
 import typer
 
 from aiip_services.core.homography import estimate
+from bbcs import keys
 from bbcs.board import Blackboard
 from bbcs.cli import options
 from bbcs.errors import BlackboardError
@@ -147,9 +149,130 @@ def stabilise_service(
         raise options.fail(str(exc)) from None
 
 
+@app.command("georef-service")
+def georef_service(
+    uav: Annotated[str, typer.Option(help="UAV whose cameras to geo-reference ('*': all).")] = "*",
+    camera: Annotated[str, typer.Option(help="Camera to geo-reference ('*': all).")] = "*",
+    landmarks: Annotated[Path | None, typer.Option(help="Landmarks file (YAML or JSON, a list under "
+                                                    "'landmarks'); default: mission/landmarks on the blackboard.",
+                                                    exists=True, dir_okay=False)] = None,
+    ground_alt: Annotated[float, typer.Option(help="Height of the ground plane in the mission frame, m.")] = 0.0,
+    connect: options.Connect = None, listen: options.Listen = None, mode: options.Mode = None,
+    config: options.Config = None, mission: options.Mission = None,
+) -> None:
+    """Geo-reference every stabilised frame: publish aiip/<uav>/<cam>/georef, answer .../geolocate?x=..;y=.."""
+    from aiip_services.georef_service import GeorefService
+    from bbcs.landmarks import load_landmarks
+
+    try:
+        given = load_landmarks(landmarks) if landmarks is not None else None
+    except ValueError as exc:
+        raise options.fail(str(exc)) from None
+    settings = options.settings(mission=mission, connect=connect, listen=listen, mode=mode, config=config)
+    try:
+        with Blackboard(settings, component="georef") as board:
+            service = GeorefService(board, uav=uav, camera=camera, landmarks=given, ground_up_m=ground_alt)
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                signal.signal(sig, lambda *_: service.stop())
+            typer.echo(f"geo-referencing {keys.motion(board.mission, uav, camera)} (Ctrl-C to stop)", err=True)
+            service.run()
+    except BlackboardError as exc:
+        raise options.fail(str(exc)) from None
+
+
+def _vector(text: str, n: int, what: str) -> list[float]:
+    try:
+        values = [float(v) for v in text.split(",")]
+    except ValueError:
+        values = []
+    if len(values) != n or not all(map(math.isfinite, values)):
+        raise typer.BadParameter(f"{what} must be {n} comma-separated numbers, e.g. {','.join(['0'] * n)}")
+    return values
+
+
+@app.command()
+def geolocate(
+    pixel: Annotated[str, typer.Option(help="The pixel X,Y to locate.")],
+    camera_file: Annotated[Path | None, typer.Option("--camera", help="CameraInfo as JSON (as `comets bb get "
+                                                     "--json` prints it).", exists=True, dir_okay=False)] = None,
+    pose_file: Annotated[Path | None, typer.Option("--pose", help="Telemetry as JSON: the UAV's pose and its "
+                                                   "covariance.", exists=True, dir_okay=False)] = None,
+    image: Annotated[Path | None, typer.Option(help="A real image with EXIF GPS and DJI gimbal attitude (instead "
+                                               "of --camera and --pose).", exists=True, dir_okay=False)] = None,
+    ground_alt: Annotated[float | None, typer.Option(help="With --image: the ground's altitude, m (default: from "
+                                                     "the image's relative altitude).")] = None,
+    sigma_m_deg: Annotated[str, typer.Option(help="With --image: 1-sigma position (m) and attitude (deg) "
+                                             "errors.")] = "3,2",
+    pixel_sigma: Annotated[float, typer.Option(help="1-sigma pixel error.", min=0.0)] = 1.0,
+    as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
+) -> None:
+    """Locate a pixel on the ground (plane) from a camera and pose: lat, lon, ENU and the 1-sigma ellipse."""
+    import numpy as np
+
+    from aiip_services.core.georef import Camera, PoseSample, locate
+    from aiip_services.core.geofilter import GeoFilterParams, telemetry_only
+    from pydantic import ValidationError
+
+    from aiip_services.georef_service import ellipse
+    from bbcs import codec, messages as m
+    from bbcs.geodesy import LocalFrame
+
+    x, y = _vector(pixel, 2, "--pixel")
+    if image is not None:
+        from uav_agents.errors import ReplayError
+        from uav_agents.recorded import read_frame
+        try:
+            recorded = read_frame(image, "visual")
+        except ReplayError as exc:
+            raise options.fail(str(exc)) from None
+        p = recorded.pose
+        height = p.relative_alt_m if ground_alt is None else p.alt_m - ground_alt
+        if height is None:
+            raise options.fail(f"{image}: no relative altitude in its metadata: give --ground-alt")
+        frame = LocalFrame(p.lat_deg, p.lon_deg, p.alt_m - height)
+        sigma_pos, sigma_att = _vector(sigma_m_deg, 2, "--sigma-m-deg")
+        cov = np.diag([sigma_pos ** 2] * 3 + [sigma_att ** 2] * 3)
+        pose = PoseSample(0, np.array([0.0, 0.0, height]), np.array([0.0, 0.0, p.yaw_deg]), cov)
+        camera = Camera(recorded.camera_matrix_px, recorded.width_px, recorded.height_px, 0.0, p.pitch_deg)
+        jitter = 0.0
+    elif camera_file is not None and pose_file is not None:
+        try:
+            info = m.CameraInfo.model_validate_json(camera_file.read_text())
+            telemetry = m.Telemetry.model_validate_json(pose_file.read_text())
+        except ValidationError as exc:
+            raise options.fail(f"the camera or pose file is not valid: {codec.validation_summary(exc)}") from None
+        except OSError as exc:
+            raise options.fail(f"cannot read the camera or pose file: {exc}") from None
+        from aiip_services.georef_service import origin_from
+        frame = origin_from(telemetry)
+        pose = PoseSample.from_telemetry(telemetry)
+        camera = Camera(np.asarray(info.camera_matrix_px, np.float64), info.width_px, info.height_px, info.pan_deg,
+                        info.tilt_deg, tuple(info.mount_rpy_deg))
+        jitter = GeoFilterParams().camera_jitter_deg
+    else:
+        raise typer.BadParameter("give --camera and --pose, or --image")
+    found = telemetry_only(pose, camera, GeoFilterParams(camera_jitter_deg=jitter))
+    if not found:
+        raise options.fail(f"no ground position: {found.reason}")
+    ground, cov, valid = locate(*found, np.array([[x, y]]), camera, pixel_sigma)
+    if not valid[0]:
+        raise options.fail(f"pixel ({x:g}, {y:g}) does not see the ground (at or above the horizon)")
+    enu = (float(ground[0, 0]), float(ground[0, 1]), 0.0)
+    lat, lon, alt = frame.to_geodetic(enu)
+    major, minor, azimuth = ellipse(cov[0])
+    result = {"lat_deg": lat, "lon_deg": lon, "alt_m": alt, "enu_m": enu, "cov_m2": cov[0].tolist(),
+              "ellipse_m": {"semi_major": major, "semi_minor": minor, "azimuth_deg": azimuth}}
+    if as_json:
+        typer.echo(json.dumps(result))
+    else:
+        typer.echo(f"lat {lat:.7f}  lon {lon:.7f}  alt {alt:.1f} m")
+        typer.echo(f"ENU east {enu[0]:.2f} m  north {enu[1]:.2f} m")
+        typer.echo(f"1-sigma ellipse {major:.2f} m x {minor:.2f} m, major axis {azimuth:.0f} deg east of north")
+
+
 def up_roles(choices: dict) -> list[tuple[str, str, list[str]]]:
-    """The AIIP services ``comets up`` starts: the stabiliser for every camera."""
-    return [("aiip", "stabiliser", ["aiip", "stabilise-service"])]
+    """The AIIP services ``comets up`` starts: the stabiliser and the geo-reference for every camera."""
+    return [("aiip", "stabiliser", ["aiip", "stabilise-service"]), ("aiip", "georef", ["aiip", "georef-service"])]
 
 
 def register(root: typer.Typer) -> None:

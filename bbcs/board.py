@@ -25,7 +25,7 @@ import zenoh
 
 from bbcs import codec, keys, qos
 from bbcs.delivery import Buffer, Callback, Delivery, Fifo, Ring
-from bbcs.errors import CodecError, InvalidKeyError, SchemaMismatch, SessionError
+from bbcs.errors import BlackboardError, CodecError, InvalidKeyError, SchemaMismatch, SessionError
 from bbcs.messages import BY_SCHEMA, ErrorReport, Message
 from bbcs.rejections import Rejections
 from bbcs.settings import Mode, Settings, load_settings
@@ -55,7 +55,7 @@ def timestamp_ns(sample: zenoh.Sample) -> int:
 
 def expected_model(key: keys.Key, what: str) -> type[Message] | None:
     """The model expected under ``key`` (None: any, under ``truth/``)."""
-    if key.kind in (keys.KeyKind.GEOLOCATE, keys.KeyKind.ALIVE):
+    if key.kind == keys.KeyKind.ALIVE:
         raise InvalidKeyError(str(key), f"no messages are {what} under {key.kind.value} keys")
     return BY_SCHEMA[key.schema] if key.schema else None
 
@@ -243,6 +243,41 @@ class Blackboard:
                     newest[entry.key] = entry
             entries = list(newest.values())
         return sorted(entries, key=lambda e: (e.time_ns, e.key))
+
+    def answer(self, key: str, model: type[M], handler: Callable[[dict[str, str]], M]) -> zenoh.Queryable:
+        """Answer queries on the concrete ``key`` with ``handler(parameters)``, a message of ``model``.
+
+        A ValueError from the handler is the reply's error (the asker sees its text); any other
+        exception is logged and answered with a generic error. Closed with the blackboard.
+        """
+        self.parse_key(key)
+
+        def on_query(query: zenoh.Query) -> None:
+            try:
+                message = handler({k: v for k, v in query.parameters.items()})
+                query.reply(key, codec.encode(message), encoding=codec.encoding_of(model),
+                            timestamp=self.session.new_timestamp())
+            except ValueError as exc:
+                query.reply_err(str(exc))
+            except Exception:
+                log.exception("answering %s failed", key)
+                query.reply_err(f"{self.component} failed to answer; see its log")
+
+        return self.own(self.session.declare_queryable(key, on_query, complete=True))
+
+    def ask(self, selector: str, model: type[M], *, timeout: float = 5.0) -> Entry[M]:
+        """The one answer to a query (e.g. ``aiip/marvin/visual/geolocate?x=320;y=240``); a
+        BlackboardError with the answerer's reason when it refused, or when nobody answered."""
+        keys.validate_selector(selector)
+        errors = []
+        for reply in self.session.get(selector, target=zenoh.QueryTarget.ALL, timeout=timeout):
+            if reply.ok is None:
+                errors.append(reply.err.payload.to_string())
+                continue
+            entry = self.decode_sample(reply.ok, model)
+            if entry is not None:
+                return entry
+        raise BlackboardError(errors[0] if errors else f"nobody answered {selector} within {timeout:g} s")
 
     def latest(self, key: str, model: type[M] | None = None, *, timeout: float = 5.0) -> Entry[M] | None:
         """The newest stored message under one concrete key, or None."""

@@ -44,6 +44,7 @@ class KeyKind(StrEnum):
     FRONT = "front"
     TERRAIN_MAP = "terrain_map"
     PLAN = "plan"
+    LANDMARKS = "landmarks"
     STATUS = "status"
     TRUTH = "truth"
     ERRORS = "errors"
@@ -77,11 +78,12 @@ PATTERNS: tuple[KeyPattern, ...] = (
     KeyPattern(KeyKind.TRACKS, ("aiip", "{uav}", "{camera}", "tracks"), "TrackSet"),
     KeyPattern(KeyKind.GEOREF, ("aiip", "{uav}", "{camera}", "georef"), "GeoReference"),
     KeyPattern(KeyKind.FIRE, ("aiip", "{uav}", "{camera}", "fire"), "FireObservation"),
-    KeyPattern(KeyKind.GEOLOCATE, ("aiip", "{uav}", "{camera}", "geolocate"), None),
+    KeyPattern(KeyKind.GEOLOCATE, ("aiip", "{uav}", "{camera}", "geolocate"), "GeoPoint"),   # queryable only
     KeyPattern(KeyKind.ALARM, ("dacle", "alarm", "{alarm}"), "Alarm"),
     KeyPattern(KeyKind.FRONT, ("ems", "front"), "FireFront"),
     KeyPattern(KeyKind.TERRAIN_MAP, ("tms", "map"), "TerrainMap"),
     KeyPattern(KeyKind.PLAN, ("mission", "plan"), "MissionPlan"),
+    KeyPattern(KeyKind.LANDMARKS, ("mission", "landmarks"), "Landmarks"),
     KeyPattern(KeyKind.STATUS, ("mission", "status"), "MissionStatus"),
     KeyPattern(KeyKind.TRUTH, ("truth",), None, open_tail=True),
     KeyPattern(KeyKind.ERRORS, ("errors", "{component}"), "ErrorReport"),
@@ -224,6 +226,10 @@ def terrain_map(mission: str) -> str:
 
 def plan(mission: str) -> str:
     return _build(KeyKind.PLAN, mission)
+
+
+def landmarks(mission: str) -> str:
+    return _build(KeyKind.LANDMARKS, mission)
 
 
 def status(mission: str) -> str:

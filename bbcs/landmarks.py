@@ -14,27 +14,9 @@ from pathlib import Path
 
 import numpy as np
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import ValidationError
 
-from bbcs.messages import FiniteFloat, Latitude, Longitude
-
-MARKER_SIDE_M = 3.0
-
-
-class Landmark(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
-
-    name: str = Field(min_length=1)
-    enu_m: tuple[FiniteFloat, FiniteFloat] | None = None
-    lat_deg: Latitude | None = None
-    lon_deg: Longitude | None = None
-    side_m: FiniteFloat = Field(default=MARKER_SIDE_M, gt=0)
-
-    @model_validator(mode="after")
-    def _one_position(self) -> Landmark:
-        if (self.enu_m is None) == (self.lat_deg is None or self.lon_deg is None):
-            raise ValueError(f"landmark {self.name!r}: give either enu_m or both lat_deg and lon_deg")
-        return self
+from bbcs.messages import Landmark
 
 
 def load_landmarks(path: Path) -> list[Landmark]:
@@ -46,7 +28,10 @@ def load_landmarks(path: Path) -> list[Landmark]:
     items = (data or {}).get("landmarks") if isinstance(data, dict) else None
     if not isinstance(items, list):
         raise ValueError(f"{path}: no list under 'landmarks'")
-    return [Landmark.model_validate(item) for item in items]
+    try:
+        return [Landmark.model_validate(item) for item in items]
+    except ValidationError as exc:
+        raise ValueError(f"{path}: {exc.errors()[0]['msg']} (at {exc.errors()[0]['loc']})") from None
 
 
 def marker_pattern(side_m: float, resolution_m: float) -> np.ndarray:

@@ -322,6 +322,51 @@ class GeoReference(Message):
     source: str = "telemetry"
 
 
+class GeoPoint(Message):
+    """A pixel of a frame located on the ground: local ENU and WGS84, with its covariance.
+
+    ``cov_m2`` is 2×2 over (east, north); ``ellipse_m`` its 1-σ ellipse as
+    (semi-major, semi-minor, orientation of the major axis in degrees east of north).
+    """
+
+    uav: Segment
+    camera: Segment
+    seq: Annotated[int, Field(ge=0)]
+    pixel: Vec2
+    enu_m: Vec3
+    lat_deg: Latitude
+    lon_deg: Longitude
+    alt_m: FiniteFloat
+    cov_m2: Covariance(2)
+    ellipse_m: Vec3
+    source: str
+
+
+class Landmark(BaseModel):
+    """A surveyed ground-control marker (``bbcs.landmarks`` says what it looks like): its position as
+    ``enu_m`` (east, north in the mission frame) or ``lat_deg`` and ``lon_deg``, and its side."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    name: Annotated[str, Field(min_length=1)]
+    enu_m: Vec2 | None = None
+    lat_deg: Latitude | None = None
+    lon_deg: Longitude | None = None
+    side_m: PositiveFloat = 3.0
+
+    @model_validator(mode="after")
+    def _one_position(self) -> Landmark:
+        if (self.enu_m is None) == (self.lat_deg is None or self.lon_deg is None):
+            raise ValueError(f"landmark {self.name!r}: give either enu_m or both lat_deg and lon_deg")
+        return self
+
+
+class Landmarks(Message):
+    """The mission's ground-control markers."""
+
+    landmarks: list[Landmark] = Field(max_length=1000)
+
+
 class FireObservation(Message):
     """Fire seen in one frame: mask, front base and flame tops, geo-located."""
 
@@ -509,7 +554,7 @@ class TruthFire(Message):
 
 ALL_MESSAGES: tuple[type[Message], ...] = (
     Telemetry, UavState, CameraInfo, Frame, Command, FrameMotion, StabilisedFrame,
-    TrackSet, GeoReference, FireObservation, Alarm, FireFront, TerrainMap,
+    TrackSet, GeoReference, GeoPoint, Landmarks, FireObservation, Alarm, FireFront, TerrainMap,
     MissionPlan, MissionStatus, ErrorReport, StoreStats, TruthPose, TruthFrame, TruthFire,
 )
 BY_SCHEMA: dict[str, type[Message]] = {m.schema_name: m for m in ALL_MESSAGES}

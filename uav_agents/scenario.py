@@ -13,7 +13,7 @@ from typing import Annotated, Literal
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
-from bbcs.landmarks import Landmark
+from bbcs.messages import Landmark
 
 from uav_agents.errors import ScenarioError
 

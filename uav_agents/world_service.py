@@ -2,7 +2,8 @@
 
 ``comets world --scenario NAME`` publishes ``truth/fire`` (front lines,
 burnt polygon, rate of spread, intensity, flame length, height and tilt)
-once per simulated second, on the same epoch as the agents.
+once per simulated second, on the same epoch as the agents, and the scenario's
+ground-control markers under ``mission/landmarks`` once at the start.
 """
 
 from __future__ import annotations
@@ -51,6 +52,9 @@ class WorldService:
 
     def run(self) -> None:
         self.board.declare_presence("world", self.scenario.name)
+        if self.scenario.landmarks:                  # the surveyed markers, as a station would publish them
+            self.board.put(keys.landmarks(self.board.mission),
+                           m.Landmarks(stamp_ns=self.start_ns, landmarks=self.scenario.landmarks))
         if self.fire is None:
             self.stop_event.wait(self.duration_s / self.speed)
             return

@@ -75,33 +75,40 @@ def test_up_starts_everything_and_stops_cleanly(tmp_path):
     log = (tmp_path / "up.log").open("w")
     proc = subprocess.Popen([*COMETS, "up", "-l", endpoint, "--data", str(tmp_path / "store")],
                             stdout=subprocess.PIPE, stderr=log, text=True)
-    lines = []
-    for line in proc.stdout:
-        lines.append(line)
-        if "Ctrl-C stops everything" in line:
-            break
-    text = "".join(lines)
-    assert endpoint in text, (tmp_path / "up.log").read_text()[-3000:]
-    pids = [int(p) for p in re.findall(r"pid (\d+)", text)]
-    assert len(pids) == 6                       # store, world, the three UAVs of gestosa_g520, the stabiliser
-    with Blackboard(testing.client_settings(endpoint), component="tester") as board:
-        present = board.presence()
-        assert {("store", "store"), ("world", "gestosa_g520"), ("agent", "karma"), ("agent", "marvin"),
-                ("agent", "heron"), ("aiip", "stabiliser")} <= set(present)
-        frame = board.subscribe(keys.frame("demo", "marvin", "ir"), m.Frame, Fifo(4))
-        assert frame.recv(timeout=60).message.channel == "ir"
-        motion = board.subscribe(keys.motion("demo", "marvin", "visual"), m.FrameMotion, Fifo(4))
-        assert motion.recv(timeout=60).message.uav == "marvin"
-        board.put(keys.status("demo"), m.MissionStatus(stamp_ns=1, mission="demo", state="running"))
-        testing.wait_durable(board, "store", 1)
-        assert board.latest(keys.status("demo"), m.MissionStatus).message.state == "running"
-    proc.send_signal(signal.SIGINT)
-    assert proc.wait(60) == 0
-    for pid in pids:
-        try:
-            os.kill(pid, 0)
-            alive = True
-        except ProcessLookupError:
-            alive = False
-        assert not alive, f"process {pid} outlived comets up"
+    try:
+        lines = []
+        for line in proc.stdout:
+            lines.append(line)
+            if "Ctrl-C stops everything" in line:
+                break
+        text = "".join(lines)
+        assert endpoint in text, (tmp_path / "up.log").read_text()[-3000:]
+        pids = [int(p) for p in re.findall(r"pid (\d+)", text)]
+        assert len(pids) == 7                       # store, world, the three UAVs of gestosa_g520, stabiliser, georef
+        with Blackboard(testing.client_settings(endpoint), component="tester") as board:
+            present = board.presence()
+            assert {("store", "store"), ("world", "gestosa_g520"), ("agent", "karma"), ("agent", "marvin"),
+                    ("agent", "heron"), ("aiip", "stabiliser"), ("aiip", "georef")} <= set(present)
+            frame = board.subscribe(keys.frame("demo", "marvin", "ir"), m.Frame, Fifo(4))
+            assert frame.recv(timeout=60).message.channel == "ir"
+            motion = board.subscribe(keys.motion("demo", "marvin", "visual"), m.FrameMotion, Fifo(4))
+            assert motion.recv(timeout=60).message.uav == "marvin"
+            georef = board.subscribe(keys.georef("demo", "marvin", "visual"), m.GeoReference, Fifo(4))
+            assert georef.recv(timeout=60).message.source.startswith("telemetry")
+            board.put(keys.status("demo"), m.MissionStatus(stamp_ns=1, mission="demo", state="running"))
+            testing.wait_durable(board, "store", 1)
+            assert board.latest(keys.status("demo"), m.MissionStatus).message.state == "running"
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(60) == 0
+        for pid in pids:
+            try:
+                os.kill(pid, 0)
+                alive = True
+            except ProcessLookupError:
+                alive = False
+            assert not alive, f"process {pid} outlived comets up"
+    finally:                                        # a failed assertion must not leave it all running
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGINT)
+            proc.wait(60)
     assert (tmp_path / "store" / "store.sqlite3").exists()

@@ -1,0 +1,312 @@
+"""The geo-reference service: every stabilised frame placed on the ground, with its uncertainty.
+
+For every ``aiip/<uav>/<cam>/motion`` the stabiliser publishes, it takes the
+UAV's telemetry interpolated to the frame's exposure, the camera's intrinsics
+(``uav/<uav>/camera/<cam>/info``) and gimbal angles (from the frame), runs the
+camera's :class:`~aiip_services.core.geofilter.GeoFilter` (predict with the
+motion, update with telemetry, and with the mission's landmarks found in the
+frame), and publishes ``aiip/<uav>/<cam>/georef``. It answers
+``aiip/<uav>/<cam>/geolocate?x=..;y=..[;seq=..]`` with a GeoPoint (ENU, WGS84,
+covariance, 1-σ ellipse) for a pixel of the latest frame or of a recent one.
+
+Landmarks come from ``mission/landmarks`` (or a file given to the service).
+Frames are kept only until their motion arrives (a few per camera); motions
+are processed in order on one worker thread, and when they arrive faster than
+that, the oldest waiting are dropped and counted.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+from collections import Counter, OrderedDict, deque
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+import pymap3d
+
+from bbcs import keys, messages as m
+from bbcs.board import Blackboard, Entry
+from bbcs.delivery import Buffer, Callback
+from bbcs.geodesy import LocalFrame
+from aiip_services.core import landmarks as markers
+from aiip_services.core.geofilter import GeoFilter, GeoFilterParams
+from aiip_services.core.georef import Camera, PoseSample, ground_per_pixel, homography_covariance, interpolate, locate
+
+log = logging.getLogger(__name__)
+TELEMETRY_KEPT_S = 10.0
+FRAMES_KEPT = 8
+HISTORY_KEPT = 50
+
+
+@dataclass(frozen=True)
+class Located:
+    """One frame's geo-reference, kept to answer geolocate queries."""
+
+    seq: int
+    stamp_ns: int
+    x: np.ndarray
+    cov_x: np.ndarray
+    camera: Camera
+    source: str
+
+
+def ellipse(cov: np.ndarray) -> tuple[float, float, float]:
+    """1-σ ellipse of a 2×2 (east, north) covariance: semi-major, semi-minor (m), major axis azimuth (deg)."""
+    values, vectors = np.linalg.eigh(cov)
+    major = vectors[:, 1]
+    return (float(np.sqrt(max(values[1], 0))), float(np.sqrt(max(values[0], 0))),
+            float(np.degrees(np.arctan2(major[0], major[1])) % 180.0))
+
+
+def origin_from(telemetry: m.Telemetry) -> LocalFrame:
+    """The mission frame's origin, from a telemetry sample that gives both ENU and WGS84 positions."""
+    e, n, u = telemetry.position_enu_m
+    lat, lon, alt = pymap3d.enu2geodetic(-e, -n, -u, telemetry.lat_deg, telemetry.lon_deg, telemetry.alt_m)
+    frame = LocalFrame(float(lat), float(lon), float(alt))
+    for _ in range(3):                       # enu2geodetic is not exactly its own inverse: refine
+        error = frame.to_enu(telemetry.lat_deg, telemetry.lon_deg, telemetry.alt_m) - np.array([e, n, u])
+        lat, lon, alt = pymap3d.enu2geodetic(-error[0], -error[1], -error[2], frame.lat_deg, frame.lon_deg, frame.alt_m)
+        frame = LocalFrame(float(lat), float(lon), float(alt))
+    return frame
+
+
+class Stream:
+    """One camera: its filter and its recent geo-references."""
+
+    def __init__(self, uav: str, camera: str) -> None:
+        self.uav, self.camera = uav, camera
+        self.filter: GeoFilter | None = None
+        self.history: OrderedDict[int, Located] = OrderedDict()
+        self.lock = threading.Lock()
+
+
+class GeorefService:
+    """Geo-references every stabilised camera stream of ``uav``/``camera`` (wildcards allowed)."""
+
+    def __init__(self, board: Blackboard, *, uav: str = "*", camera: str = "*",
+                 landmarks: list[m.Landmark] | None = None, params: GeoFilterParams = GeoFilterParams(),
+                 ground_up_m: float = 0.0, pixel_sigma_px: float = 1.0) -> None:
+        self.board = board
+        self.uav, self.camera = uav, camera
+        self.params = params
+        self.ground_up_m = ground_up_m
+        self.pixel_sigma_px = pixel_sigma_px
+        self.given_landmarks = landmarks
+        self.landmarks: list[m.Landmark] = list(landmarks or [])
+        self.telemetry: dict[str, deque[PoseSample]] = {}
+        self.camera_info: dict[tuple[str, str], m.CameraInfo] = {}
+        self.streams: dict[tuple[str, str], Stream] = {}
+        self.frames: dict[tuple[str, str], OrderedDict[int, m.Frame]] = {}   # waiting for their motion
+        self.origin: LocalFrame | None = None
+        self.skipped: Counter[str] = Counter()
+        self.published = 0
+        self.sightings = 0
+        self.motions: Buffer[m.FrameMotion] = Buffer(64, drop_oldest=True)
+        self.stop_event = threading.Event()
+        self._lock = threading.Lock()
+
+    # -- inputs -----------------------------------------------------------------
+
+    def _on_telemetry(self, entry: Entry[m.Telemetry]) -> None:
+        t = entry.message
+        with self._lock:
+            if self.origin is None:
+                self.origin = origin_from(t)
+            samples = self.telemetry.setdefault(t.uav, deque())
+            samples.append(PoseSample.from_telemetry(t))
+            while samples and samples[-1].stamp_ns - samples[0].stamp_ns > TELEMETRY_KEPT_S * 1e9:
+                samples.popleft()
+
+    def _on_camera_info(self, entry: Entry[m.CameraInfo]) -> None:
+        info = entry.message
+        self.camera_info[(info.uav, info.camera)] = info
+
+    def _on_frame(self, entry: Entry[m.Frame]) -> None:
+        frame = entry.message
+        with self._lock:
+            waiting = self.frames.setdefault((frame.uav, frame.camera), OrderedDict())
+            waiting[frame.seq] = frame
+            while len(waiting) > FRAMES_KEPT:
+                waiting.popitem(last=False)
+
+    def _on_landmarks(self, entry: Entry[m.Landmarks]) -> None:
+        if self.given_landmarks is None:
+            self.landmarks = list(entry.message.landmarks)
+            log.info("georef: %d landmarks from the blackboard", len(self.landmarks))
+
+    def _on_motion(self, entry: Entry[m.FrameMotion]) -> None:
+        dropped = self.motions.dropped
+        self.motions.push(entry.message)
+        if self.motions.dropped > dropped:
+            self.skipped["dropped: motions arrive faster than they are geo-referenced"] += 1
+
+    def _stream(self, uav: str, camera: str) -> Stream:
+        """The camera's stream, created (with its geolocate queryable) on its first motion."""
+        stream = self.streams.get((uav, camera))
+        if stream is None:
+            stream = self.streams[(uav, camera)] = Stream(uav, camera)
+            self.board.answer(keys.geolocate(self.board.mission, uav, camera), m.GeoPoint,
+                              lambda parameters: self._geolocate(stream, parameters))
+            log.info("geo-referencing %s/%s", uav, camera)
+        return stream
+
+    # -- work -------------------------------------------------------------------
+
+    def _pose_at(self, uav: str, stamp_ns: int) -> PoseSample | None:
+        with self._lock:
+            samples = list(self.telemetry.get(uav, ()))
+        if not samples:
+            return None
+        after = next((s for s in samples if s.stamp_ns >= stamp_ns), None)
+        before = next((s for s in reversed(samples) if s.stamp_ns <= stamp_ns), None)
+        if before is None or after is None:
+            nearest = before or after
+            if abs(nearest.stamp_ns - stamp_ns) > 0.5e9:
+                return None                         # too far from any telemetry to trust
+            return nearest
+        return interpolate(before, after, stamp_ns)
+
+    def process(self, motion: m.FrameMotion) -> m.GeoReference | None:
+        """Geo-reference the frame of one motion, publish it, and return it (None when skipped)."""
+        stream = self._stream(motion.uav, motion.camera)
+        info = self.camera_info.get((motion.uav, motion.camera))
+        if info is None:
+            self.skipped["no camera info yet"] += 1
+            return None
+        pose = self._pose_at(motion.uav, motion.stamp_ns)
+        if pose is None:
+            self.skipped["no telemetry near the frame's exposure"] += 1
+            return None
+        with self._lock:
+            frame = self.frames.get((motion.uav, motion.camera), {}).pop(motion.seq, None)
+        pan = frame.pan_deg if frame is not None and frame.pan_deg is not None else info.pan_deg
+        tilt = frame.tilt_deg if frame is not None and frame.tilt_deg is not None else info.tilt_deg
+        camera = Camera(np.asarray(info.camera_matrix_px, np.float64), info.width_px, info.height_px, pan, tilt,
+                        tuple(info.mount_rpy_deg))
+        filt = stream.filter
+        tracked = filt is not None and filt.ready and motion.status == "ok" and motion.H_prev_from_cur is not None
+        if not tracked:                              # first frame, or the chain broke: start from telemetry
+            filt = stream.filter = GeoFilter(camera, self.params, self.ground_up_m)
+        filt.camera = camera
+        if tracked:
+            inliers = max(len(motion.inliers_px), 8)
+            filt.predict(np.asarray(motion.H_prev_from_cur), motion.stamp_ns,
+                         2.0 * motion.residual_px * np.sqrt(8.0 / inliers))
+        failure = filt.update_telemetry(pose)
+        if failure is not None:
+            stream.filter = None
+            self.skipped[failure.reason[:60]] += 1
+            return None
+        source = "telemetry+tracking" if tracked else "telemetry"
+        if self.landmarks and frame is not None and self.origin is not None:
+            if self._use_landmarks(filt, frame):
+                source += "+landmarks"
+        H = filt.H_ground_from_image
+        georef = m.GeoReference(stamp_ns=motion.stamp_ns, uav=motion.uav, camera=motion.camera, seq=motion.seq,
+                                H_ground_from_image=H, h_cov=homography_covariance(filt.x, filt.cov_x, camera),
+                                ground_up_m=self.ground_up_m, source=source)
+        self.board.put(keys.georef(self.board.mission, motion.uav, motion.camera), georef)
+        with stream.lock:
+            stream.history[motion.seq] = Located(motion.seq, motion.stamp_ns, filt.x.copy(), filt.cov_x.copy(),
+                                                 camera, source)
+            while len(stream.history) > HISTORY_KEPT:
+                stream.history.popitem(last=False)
+        self.published += 1
+        return georef
+
+    def _use_landmarks(self, filt: GeoFilter, frame: m.Frame) -> bool:
+        """Search the frame for the landmarks and fuse those found; whether any was used."""
+        centres = np.array([self._enu(lm) for lm in self.landmarks])
+        sides = np.array([lm.side_m for lm in self.landmarks])
+        H = filt.H_ground_from_image
+        predicted = cv2.perspectiveTransform(centres.reshape(-1, 1, 2), np.linalg.inv(H)).reshape(-1, 2)
+        inside = np.isfinite(predicted).all(axis=1) & (predicted[:, 0] > 0) & (predicted[:, 1] > 0) \
+            & (predicted[:, 0] < frame.width_px) & (predicted[:, 1] < frame.height_px)
+        if not inside.any():
+            return False
+        _, cov, valid = locate(filt.x, filt.cov_x, predicted[inside], filt.camera, 0.0)
+        per_pixel = ground_per_pixel(H, predicted[inside])
+        radius = np.zeros(len(centres))
+        for k, i in enumerate(np.flatnonzero(inside)):
+            if valid[k]:
+                inverse = np.linalg.inv(per_pixel[k])
+                spread = np.linalg.eigvalsh(inverse @ cov[k] @ inverse.T).max()
+                radius[i] = float(np.clip(3.0 * np.sqrt(max(spread, 0.0)), 3.0, 40.0))
+        gray = cv2.imdecode(np.frombuffer(frame.data, np.uint8), cv2.IMREAD_GRAYSCALE)
+        if gray is None:
+            return False
+        if gray.dtype != np.uint8:
+            gray = cv2.normalize(gray, None, 0, 255, cv2.NORM_MINMAX).astype(np.uint8)
+        found = markers.find(gray, H, centres, sides, radius)
+        if not found:
+            return False
+        used = filt.update_landmarks(np.array([s.pixel for s in found]), centres[[s.index for s in found]])
+        self.sightings += int(used.sum())
+        return bool(used.any())
+
+    def _enu(self, landmark: m.Landmark) -> tuple[float, float]:
+        if landmark.enu_m is not None:
+            return landmark.enu_m
+        e, n, _ = self.origin.to_enu(landmark.lat_deg, landmark.lon_deg, self.ground_up_m + self.origin.alt_m)
+        return float(e), float(n)
+
+    # -- queries ----------------------------------------------------------------
+
+    def _geolocate(self, stream: Stream, parameters: dict[str, str]) -> m.GeoPoint:
+        try:
+            pixel = np.array([[float(parameters["x"]), float(parameters["y"])]])
+        except (KeyError, ValueError):
+            raise ValueError("geolocate needs numeric x and y parameters, e.g. ?x=320;y=240") from None
+        if not np.isfinite(pixel).all():
+            raise ValueError("x and y must be finite")
+        with stream.lock:
+            if not stream.history:
+                raise ValueError(f"no geo-referenced frame of {stream.uav}/{stream.camera} yet")
+            if "seq" in parameters:
+                try:
+                    located = stream.history.get(int(parameters["seq"]))
+                except ValueError:
+                    raise ValueError("seq must be an integer") from None
+                if located is None:
+                    raise ValueError(f"frame {parameters['seq']} is not among the {len(stream.history)} kept "
+                                     f"({next(iter(stream.history))}..{next(reversed(stream.history))})")
+            else:
+                located = next(reversed(stream.history.values()))
+        ground, cov, valid = locate(located.x, located.cov_x, pixel, located.camera, self.pixel_sigma_px)
+        if not valid[0]:
+            raise ValueError(f"pixel ({pixel[0, 0]:g}, {pixel[0, 1]:g}) does not see the ground "
+                             "(at or above the horizon)")
+        enu = (float(ground[0, 0]), float(ground[0, 1]), self.ground_up_m)
+        lat, lon, alt = self.origin.to_geodetic(enu) if self.origin is not None else (0.0, 0.0, 0.0)
+        return m.GeoPoint(stamp_ns=located.stamp_ns, uav=stream.uav, camera=stream.camera, seq=located.seq,
+                          pixel=tuple(pixel[0]), enu_m=enu, lat_deg=lat, lon_deg=lon, alt_m=alt,
+                          cov_m2=cov[0], ellipse_m=ellipse(cov[0]), source=located.source)
+
+    # -- lifecycle --------------------------------------------------------------
+
+    def run(self) -> None:
+        mission = self.board.mission
+        self.board.subscribe(keys.telemetry(mission, self.uav), m.Telemetry, Callback(self._on_telemetry))
+        self.board.subscribe(keys.camera_info(mission, self.uav, self.camera), m.CameraInfo,
+                             Callback(self._on_camera_info))
+        self.board.subscribe(keys.frame(mission, self.uav, self.camera), m.Frame, Callback(self._on_frame))
+        self.board.subscribe(keys.landmarks(mission), m.Landmarks, Callback(self._on_landmarks))
+        if self.given_landmarks is None:
+            stored = self.board.latest(keys.landmarks(mission), m.Landmarks, timeout=2.0)
+            if stored is not None:
+                self._on_landmarks(stored)
+        self.board.subscribe(keys.motion(mission, self.uav, self.camera), m.FrameMotion, Callback(self._on_motion))
+        self.board.declare_presence("aiip", "georef")
+        while (motion := self.motions.pop()) is not None:
+            try:
+                self.process(motion)
+            except Exception:                        # one bad frame must not stop the service
+                log.exception("georef of %s/%s frame %d failed", motion.uav, motion.camera, motion.seq)
+                self.skipped["internal error (see the log)"] += 1
+        log.info("georef: %d published, %d landmark sightings used, skipped: %s", self.published, self.sightings,
+                 dict(self.skipped))
+
+    def stop(self) -> None:
+        self.motions.close()

@@ -1,0 +1,177 @@
+"""Geo-location on the terrain: exactness, honest covariance, refinement by tracking and ground control."""
+
+import cv2
+import numpy as np
+import pytest
+
+from aiip_services.core import landmarks as markers
+from aiip_services.core.geofilter import GeoFilter, GeoFilterParams, telemetry_only
+from aiip_services.core.georef import (Camera, GeorefFailure, PoseSample, control_from_homography, control_from_pose,
+                                       homography_from_control, interpolate, locate)
+from aiip_services.core.stabilisation import Stabiliser
+from bbcs.camera import intrinsics
+from uav_agents.scenario import load_scenario
+from uav_agents.world import World
+
+COV = np.diag([2.0, 2.0, 4.0, 0.09, 0.09, 1.0])         # m², deg²
+
+
+def grid(width=640, height=480, n=7):
+    xs, ys = np.meshgrid(np.linspace(10, width - 10, n), np.linspace(height / 2, height - 10, n))
+    return np.column_stack([xs.ravel(), ys.ravel()])
+
+
+def test_ground_points_are_exact_against_the_simulator_truth_without_noise():
+    world = World(load_scenario("gestosa_g520"))
+    for _ in range(20):
+        world.step(0.05)
+    for uav in ("karma", "heron"):                   # marvin's camera vibrates: not noise-free
+        rendered = world.render(uav, "visual", 0, 0)
+        s = world.vehicles[uav].state
+        camera = Camera(world.intrinsics[(uav, "visual")], 640, 480, rendered.frame.pan_deg, rendered.frame.tilt_deg)
+        x = control_from_pose(np.array([*s.position_enu_m, s.roll_deg, s.pitch_deg, s.yaw_deg]), camera)
+        ours = cv2.perspectiveTransform(grid().reshape(-1, 1, 2), homography_from_control(x, camera))
+        truth = cv2.perspectiveTransform(grid().reshape(-1, 1, 2), np.linalg.inv(rendered.H_image_from_ground))
+        assert np.abs(ours - truth).max() < 1e-6 * max(1.0, np.abs(truth).max())
+
+
+def test_the_stated_covariance_is_consistent_with_the_actual_errors():
+    camera = Camera(intrinsics(640, 480, 60), 640, 480, 0.0, -55.0)
+    true_pose = np.array([0.0, -40.0, 60.0, 1.0, -2.0, 20.0])
+    pixels = grid(n=5)
+    x_true = control_from_pose(true_pose, camera)
+    truth = cv2.perspectiveTransform(pixels.reshape(-1, 1, 2), homography_from_control(x_true, camera)).reshape(-1, 2)
+    rng = np.random.default_rng(3)
+    nees = []
+    for _ in range(400):
+        noisy = true_pose + rng.multivariate_normal(np.zeros(6), COV)
+        x, cov_x = telemetry_only(PoseSample(0, noisy[:3], noisy[3:], COV), camera, GeoFilterParams(camera_jitter_deg=0))
+        ground, cov, valid = locate(x, cov_x, pixels, camera, pixel_sigma_px=0.0)
+        assert valid.all()
+        error = ground - truth
+        nees.extend(np.einsum("ni,nij,nj->n", error, np.linalg.inv(cov), error))
+    nees = np.array(nees)
+    # mean NEES of 2-dof errors within the 99 % bounds of its mean, 2 ± 2.58 sqrt(4 / draws) (the points
+    # of one draw are correlated: count draws, not points), plus a little for the linearisation
+    bound = 2.58 * np.sqrt(4 / 400)
+    assert 2 - bound < nees.mean() < 2 + bound + 0.1
+    assert 0.85 < np.mean(nees < -2 * np.log(0.1)) < 0.95      # the 90 % quantile of chi-square(2)
+
+
+def test_a_camera_looking_at_the_horizon_is_a_clear_failure():
+    camera = Camera(intrinsics(640, 480, 60), 640, 480, 0.0, 0.0)          # level: half the frame is sky
+    result = control_from_pose(np.array([0.0, 0.0, 50.0, 0.0, 0.0, 0.0]), camera)
+    assert isinstance(result, GeorefFailure) and "horizon" in result.reason
+    camera = Camera(intrinsics(640, 480, 60), 640, 480, 0.0, -15.0)        # the top rows see the sky
+    x = control_from_pose(np.array([0.0, 0.0, 50.0, 0.0, 0.0, 0.0]), camera)
+    ground, cov, valid = locate(x, np.eye(8), np.array([[320.0, 5.0], [320.0, 470.0]]), camera)
+    assert not valid[0] and np.isnan(ground[0]).all() and valid[1] and np.isfinite(cov[1]).all()
+
+
+def test_pose_interpolation_takes_the_short_way_round():
+    a = PoseSample(0, np.array([0.0, 0.0, 10.0]), np.array([0.0, 0.0, 350.0]), COV)
+    b = PoseSample(100, np.array([10.0, 0.0, 10.0]), np.array([0.0, 0.0, 10.0]), COV)
+    mid = interpolate(a, b, 25)
+    assert mid.position_enu_m[0] == pytest.approx(2.5) and mid.rpy_deg[2] % 360 == pytest.approx(355.0)
+
+
+def test_four_landmarks_fix_a_biased_telemetry_estimate():
+    camera = Camera(intrinsics(640, 480, 60), 640, 480, 0.0, -60.0)
+    true_pose = np.array([10.0, -30.0, 50.0, 0.0, 0.0, 0.0])
+    x_true = control_from_pose(true_pose, camera)
+    biased = true_pose + np.array([3.0, -2.0, 4.0, 0.5, -0.5, 1.5])        # a bad GPS and IMU moment
+    filt = GeoFilter(camera)
+    filt.update_telemetry(PoseSample(0, biased[:3], biased[3:], COV))
+    before = np.abs(filt.x - x_true).max()
+    landmarks = np.array([[-5.0, 10.0], [25.0, 10.0], [25.0, 30.0], [-5.0, 30.0]])
+    seen = cv2.perspectiveTransform(landmarks.reshape(-1, 1, 2), np.linalg.inv(homography_from_control(x_true, camera)))
+    used = filt.update_landmarks(seen.reshape(-1, 2), landmarks)
+    assert used.all() and before > 3.0
+    assert np.abs(filt.x - x_true).max() < 0.3 < before / 10
+    assert np.sqrt(np.diag(filt.cov_x)).max() < 1.0
+
+
+def test_a_false_sighting_far_from_its_prediction_is_left_out():
+    camera = Camera(intrinsics(640, 480, 60), 640, 480, 0.0, -60.0)
+    pose = np.array([10.0, -30.0, 50.0, 0.0, 0.0, 0.0])
+    filt = GeoFilter(camera)
+    filt.update_telemetry(PoseSample(0, pose[:3], pose[3:], np.diag([0.01, 0.01, 0.01, 1e-4, 1e-4, 1e-4])))
+    landmark = np.array([[10.0, 20.0]])
+    at = cv2.perspectiveTransform(landmark.reshape(-1, 1, 2), np.linalg.inv(filt.H_ground_from_image)).reshape(-1, 2)
+    used = filt.update_landmarks(at + [60.0, 0.0], landmark)          # 60 px off a 2-cm prediction
+    assert not used.any()
+
+
+@pytest.fixture(scope="module")
+def marvin_run():
+    """Telemetry-only and refined ground errors of marvin's tracked points over 25 s of gestosa_g520."""
+    world = World(load_scenario("gestosa_g520"))
+    spec = world.camera_spec("marvin", "visual")
+    lms = world.scenario.landmarks
+    centres, sides = np.array([lm.enu_m for lm in lms]), np.array([lm.side_m for lm in lms])
+    stabiliser, filt = Stabiliser(), None
+    errors = {"telemetry": [], "refined": []}
+    nees, next_frame, seq, t, sightings = [], 0.0, 0, 0.0, 0
+    while t < 25.0:
+        world.step(0.05)
+        t += 0.05
+        telemetry = world.telemetry("marvin", 0.05, int(t * 1e9))
+        if t + 1e-9 < next_frame:
+            continue
+        next_frame += 1 / spec.frame_hz
+        rendered = world.render("marvin", "visual", seq, int(t * 1e9))
+        seq += 1
+        gray = cv2.imdecode(np.frombuffer(rendered.frame.data, np.uint8), cv2.IMREAD_GRAYSCALE)
+        step = stabiliser.step(gray)
+        camera = Camera(world.intrinsics[("marvin", "visual")], 640, 480, rendered.frame.pan_deg,
+                        rendered.frame.tilt_deg)
+        pose = PoseSample.from_telemetry(telemetry)
+        if filt is None or step.H_prev_from_cur is None:
+            filt = GeoFilter(camera)
+        else:
+            filt.camera = camera
+            filt.predict(step.H_prev_from_cur, pose.stamp_ns, 2 * step.residual_px * np.sqrt(8 / max(step.inliers, 8)))
+        filt.update_telemetry(pose)
+        found = markers.find(gray, filt.H_ground_from_image, centres, sides, np.full(len(centres), 30.0))
+        if found:
+            sightings += int(filt.update_landmarks(np.array([s.pixel for s in found]),
+                                                   centres[[s.index for s in found]]).sum())
+        points = step.inliers_px if len(step.inliers_px) else grid()
+        truth = cv2.perspectiveTransform(points.reshape(-1, 1, 2).astype(np.float64),
+                                         np.linalg.inv(rendered.H_image_from_ground)).reshape(-1, 2)
+        for name, (x, cov_x) in (("telemetry", telemetry_only(pose, camera)), ("refined", (filt.x, filt.cov_x))):
+            ground, cov, valid = locate(x, cov_x, points, camera, 0.5)
+            error = ground[valid] - truth[valid]
+            errors[name].extend(np.linalg.norm(error, axis=1))
+            if name == "refined":
+                nees.append(np.mean(np.einsum("ni,nij,nj->n", error, np.linalg.inv(cov[valid]), error)))
+    return {k: np.array(v) for k, v in errors.items()}, np.array(nees), sightings
+
+
+def test_refined_ground_positions_beat_telemetry_alone(marvin_run):
+    errors, _, sightings = marvin_run
+    assert sightings > 10                                          # the plot's markers came into view
+    assert np.median(errors["refined"]) < 0.5 * np.median(errors["telemetry"])
+    assert np.quantile(errors["refined"], 0.95) < np.quantile(errors["telemetry"], 0.95)
+
+
+def test_the_refined_covariance_stays_honest(marvin_run):
+    _, nees, _ = marvin_run                # per frame: mean NEES of its points (2 dof: 2 when honest)
+    assert 0.3 < np.median(nees) < 3.0 and np.mean(nees) < 4.0
+
+
+def test_markers_are_found_to_a_pixel_from_a_rough_prediction():
+    world = World(load_scenario("gestosa_g520"))
+    lms = world.scenario.landmarks
+    centres, sides = np.array([lm.enu_m for lm in lms]), np.array([lm.side_m for lm in lms])
+    errors = []
+    for seq in range(3):
+        for _ in range(20):
+            world.step(0.05)
+        rendered = world.render("karma", "visual", seq, 0)
+        gray = cv2.imdecode(np.frombuffer(rendered.frame.data, np.uint8), cv2.IMREAD_GRAYSCALE)
+        shifted = np.linalg.inv(rendered.H_image_from_ground) @ np.array([[1, 0, 5.0], [0, 1, -4.0], [0, 0, 1]])
+        truth = cv2.perspectiveTransform(centres.reshape(-1, 1, 2), rendered.H_image_from_ground).reshape(-1, 2)
+        errors += [np.linalg.norm(s.pixel - truth[s.index])
+                   for s in markers.find(gray, shifted, centres, sides, np.full(len(centres), 12.0))]
+    assert len(errors) >= 6 and max(errors) < 1.0 and np.median(errors) < 0.6
