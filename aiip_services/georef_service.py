@@ -32,7 +32,7 @@ from bbcs.delivery import Buffer, Callback
 from bbcs.geodesy import LocalFrame
 from aiip_services.core import landmarks as markers
 from aiip_services.core.geofilter import GeoFilter, GeoFilterParams
-from aiip_services.core.georef import Camera, PoseSample, ground_per_pixel, homography_covariance, interpolate, locate
+from aiip_services.core.georef import Camera, PoseSample, homography_covariance, interpolate, locate
 
 log = logging.getLogger(__name__)
 TELEMETRY_KEPT_S = 10.0
@@ -65,9 +65,9 @@ def origin_from(telemetry: m.Telemetry) -> LocalFrame:
     e, n, u = telemetry.position_enu_m
     lat, lon, alt = pymap3d.enu2geodetic(-e, -n, -u, telemetry.lat_deg, telemetry.lon_deg, telemetry.alt_m)
     frame = LocalFrame(float(lat), float(lon), float(alt))
-    for _ in range(3):                       # enu2geodetic is not exactly its own inverse: refine
+    for _ in range(3):                       # enu2geodetic is not exactly its own inverse: move the origin by the error
         error = frame.to_enu(telemetry.lat_deg, telemetry.lon_deg, telemetry.alt_m) - np.array([e, n, u])
-        lat, lon, alt = pymap3d.enu2geodetic(-error[0], -error[1], -error[2], frame.lat_deg, frame.lon_deg, frame.alt_m)
+        lat, lon, alt = pymap3d.enu2geodetic(error[0], error[1], error[2], frame.lat_deg, frame.lon_deg, frame.alt_m)
         frame = LocalFrame(float(lat), float(lon), float(alt))
     return frame
 
@@ -220,26 +220,15 @@ class GeorefService:
         """Search the frame for the landmarks and fuse those found; whether any was used."""
         centres = np.array([self._enu(lm) for lm in self.landmarks])
         sides = np.array([lm.side_m for lm in self.landmarks])
-        H = filt.H_ground_from_image
-        predicted = cv2.perspectiveTransform(centres.reshape(-1, 1, 2), np.linalg.inv(H)).reshape(-1, 2)
-        inside = np.isfinite(predicted).all(axis=1) & (predicted[:, 0] > 0) & (predicted[:, 1] > 0) \
-            & (predicted[:, 0] < frame.width_px) & (predicted[:, 1] < frame.height_px)
-        if not inside.any():
-            return False
-        _, cov, valid = locate(filt.x, filt.cov_x, predicted[inside], filt.camera, 0.0)
-        per_pixel = ground_per_pixel(H, predicted[inside])
-        radius = np.zeros(len(centres))
-        for k, i in enumerate(np.flatnonzero(inside)):
-            if valid[k]:
-                inverse = np.linalg.inv(per_pixel[k])
-                spread = np.linalg.eigvalsh(inverse @ cov[k] @ inverse.T).max()
-                radius[i] = float(np.clip(3.0 * np.sqrt(max(spread, 0.0)), 3.0, 40.0))
+        radius = markers.search_radii(filt, centres)
+        if not radius.any():
+            return False                             # none can be in view
         gray = cv2.imdecode(np.frombuffer(frame.data, np.uint8), cv2.IMREAD_GRAYSCALE)
         if gray is None:
             return False
         if gray.dtype != np.uint8:
             gray = cv2.normalize(gray, None, 0, 255, cv2.NORM_MINMAX).astype(np.uint8)
-        found = markers.find(gray, H, centres, sides, radius)
+        found = markers.find(gray, filt.H_ground_from_image, centres, sides, radius)
         if not found:
             return False
         used = filt.update_landmarks(np.array([s.pixel for s in found]), centres[[s.index for s in found]])

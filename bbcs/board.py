@@ -212,12 +212,15 @@ class Blackboard:
         message = self.decode_payload(key, sample.payload.to_bytes(), model)
         return None if message is None else Entry(key, message, timestamp_ns(sample))
 
-    def get(self, selector: str, model: type[M] | None = None, *, timeout: float = 5.0) -> list[Entry[M]]:
+    def get(self, selector: str, model: type[M] | None = None, *, timeout: float = 5.0,
+            errors: list[str] | None = None) -> list[Entry[M]]:
         """Messages matching a selector: the latest per key, or a time range.
 
         ``selector`` is a key expression, optionally with ``?_time=[a..b]``
-        (Zenoh time-range syntax) to read a store's history. One entry per
-        (key, timestamp) even when several stores answer; sorted by time.
+        (Zenoh time-range syntax) to read a store's history, or parameters for
+        a queryable (``geolocate?x=..;y=..``). One entry per (key, timestamp)
+        even when several stores answer; sorted by time. Repliers' refusals are
+        logged, and appended to ``errors`` when given.
         """
         keys.validate_selector(selector)
         history = "_time=" in selector.partition("?")[2]
@@ -228,6 +231,8 @@ class Blackboard:
         for reply in replies:
             if reply.ok is None:
                 log.warning("get %s: a replier failed: %s", selector, reply.err.payload.to_string())
+                if errors is not None:
+                    errors.append(reply.err.payload.to_string())
                 continue
             entry = self.decode_sample(reply.ok, model)
             if entry is None:
@@ -254,7 +259,7 @@ class Blackboard:
 
         def on_query(query: zenoh.Query) -> None:
             try:
-                message = handler({k: v for k, v in query.parameters.items()})
+                message = handler(dict(query.parameters))
                 query.reply(key, codec.encode(message), encoding=codec.encoding_of(model),
                             timestamp=self.session.new_timestamp())
             except ValueError as exc:

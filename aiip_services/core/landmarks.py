@@ -15,6 +15,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from aiip_services.core.geofilter import GeoFilter
+from aiip_services.core.georef import ground_per_pixel, locate
 from aiip_services.core.matching import similarity
 
 
@@ -29,6 +31,23 @@ class Sighting:
     score: float
     radius: float = 0.0          # how far from the prediction it was searched for, px
     size_px: float = 0.0         # the marker's smaller extent in the frame
+
+
+def search_radii(filt: GeoFilter, centres_m: np.ndarray, floor_px: float = 3.0, ceiling_px: float = 40.0) -> np.ndarray:
+    """How far (px) to search for each marker (M, 2) ENU m: 3 σ of its predicted pixel under the
+    filter's state and covariance, within [floor, ceiling]; 0 where it cannot be in view."""
+    H = filt.H_ground_from_image
+    with np.errstate(divide="ignore", invalid="ignore"):
+        predicted = cv2.perspectiveTransform(np.asarray(centres_m, np.float64).reshape(-1, 1, 2),
+                                             np.linalg.inv(H)).reshape(-1, 2)
+    _, cov, valid = locate(filt.x, filt.cov_x, predicted, filt.camera, 0.0)
+    per_pixel = ground_per_pixel(H, predicted)
+    radius = np.zeros(len(predicted))
+    for i in np.flatnonzero(valid & np.isfinite(predicted).all(axis=1)):
+        inverse = np.linalg.inv(per_pixel[i])
+        spread = max(float(np.linalg.eigvalsh(inverse @ cov[i] @ inverse.T).max()), 0.0)
+        radius[i] = float(np.clip(3.0 * np.sqrt(spread), floor_px, ceiling_px))
+    return radius
 
 
 def consistent(sightings: list[Sighting], tolerance_px: float = 2.0, lone_radius_px: float = 12.0,

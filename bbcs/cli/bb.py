@@ -101,13 +101,16 @@ def get(
                     typer.echo(raw_line(reply.ok))
                     found += 1
         else:
-            for entry in board.get(selector, timeout=timeout):
+            refusals: list[str] = []
+            for entry in board.get(selector, timeout=timeout, errors=refusals):
                 typer.echo(entry_line(entry))
                 found += 1
+            for refusal in refusals:
+                typer.echo(f"refused: {refusal}", err=True)
         if board.rejections.total:
             typer.echo(f"{board.rejections.total} payloads could not be decoded (see --raw)", err=True)
         if not found:
-            raise options.fail(f"nothing is stored under {selector}")
+            raise options.fail(f"nothing is stored or answered under {selector}")
 
 
 @app.command("sub")

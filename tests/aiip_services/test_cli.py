@@ -60,3 +60,54 @@ def test_stabilise_a_folder_writes_frames_and_homographies(tmp_path):
     assert all(r["inliers"] > 30 for r in records[1:4])
     assert sorted(p.name for p in (tmp_path / "out").glob("*.png")) == ["f00.png", "f01.png", "f02.png", "f03.png"]
     assert "4 of 5 frames stabilised" in done.stderr
+
+
+FLAME3 = SHARED_DATA / "flame3_wilamette"
+
+
+def test_geolocate_from_camera_and_pose_files(tmp_path):
+    from bbcs import messages as m
+    from uav_agents.scenario import load_scenario
+    from uav_agents.world import World
+
+    world = World(load_scenario("gestosa_g520"))
+    world.step(0.05)
+    rendered = world.render("heron", "visual", 0, 0)
+    s = world.vehicles["heron"].state
+    lat, lon, alt = world.frame.to_geodetic(s.position_enu_m)
+    pose = m.Telemetry(stamp_ns=1, uav="heron", position_enu_m=tuple(s.position_enu_m), lat_deg=lat, lon_deg=lon,
+                       alt_m=alt, roll_deg=s.roll_deg, pitch_deg=s.pitch_deg, yaw_deg=s.yaw_deg,
+                       velocity_enu_mps=(0.0, 0.0, 0.0), pose_cov_m_deg=np.diag([4.0, 4.0, 9.0, 0.1, 0.1, 1.0]),
+                       velocity_cov_mps=np.eye(3) * 0.01)
+    info = m.CameraInfo(stamp_ns=1, uav="heron", camera="visual", channel="visual", width_px=640, height_px=480,
+                        camera_matrix_px=world.intrinsics[("heron", "visual")], pan_deg=rendered.frame.pan_deg,
+                        tilt_deg=rendered.frame.tilt_deg, has_pan_tilt=True)
+    (tmp_path / "pose.json").write_text(pose.model_dump_json())
+    (tmp_path / "camera.json").write_text(info.model_dump_json())
+    files = ["--camera", str(tmp_path / "camera.json"), "--pose", str(tmp_path / "pose.json")]
+    done = comets("aiip", "geolocate", *files, "--pixel", "320,400", "--json")
+    assert done.returncode == 0, done.stderr
+    out = json.loads(done.stdout)
+    truth = cv2.perspectiveTransform(np.array([[[320.0, 400.0]]]), np.linalg.inv(rendered.H_image_from_ground))[0, 0]
+    assert np.linalg.norm(np.array(out["enu_m"][:2]) - truth) < 0.01          # the pose given is the true one
+    true_lat, true_lon, _ = world.frame.to_geodetic((*truth, 0.0))
+    assert out["lat_deg"] == pytest.approx(true_lat, abs=1e-7) and out["lon_deg"] == pytest.approx(true_lon, abs=1e-7)
+    assert out["ellipse_m"]["semi_major"] >= out["ellipse_m"]["semi_minor"] > 0.5   # metres of uncertainty
+    sky = comets("aiip", "geolocate", *files, "--pixel", "320,-3000")
+    assert sky.returncode == 1 and "does not see the ground" in sky.stderr
+    bad = comets("aiip", "geolocate", *files, "--pixel", "320")
+    assert bad.returncode == 2 and "2 comma-separated numbers" in bad.stderr
+
+
+@pytest.mark.skipif(not FLAME3.exists(), reason=f"real test data not present at {FLAME3}")
+def test_geolocate_a_real_drone_image_from_its_metadata():
+    image = str(FLAME3 / "rgb" / "00001.jpg")             # EXIF GPS 44.0324 N, 123.1748 W, 245.7 m; gimbal -37.3 deg
+    done = comets("aiip", "geolocate", "--image", image, "--ground-alt", "140", "--pixel", "320,256", "--json")
+    assert done.returncode == 0, done.stderr
+    out = json.loads(done.stdout)
+    # the centre ray, 105.7 m above the ground and 37.3 deg down, meets it about 139 m ahead, towards yaw 162 deg
+    distance = np.hypot(*out["enu_m"][:2])
+    assert distance == pytest.approx(105.7 / np.tan(np.radians(37.3)), rel=0.02)
+    assert np.degrees(np.arctan2(out["enu_m"][0], out["enu_m"][1])) % 360 == pytest.approx(162.3, abs=0.5)
+    missing = comets("aiip", "geolocate", "--image", image, "--pixel", "320,256")
+    assert missing.returncode == 1 and "--ground-alt" in missing.stderr

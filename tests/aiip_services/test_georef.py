@@ -6,7 +6,7 @@ import pytest
 
 from aiip_services.core import landmarks as markers
 from aiip_services.core.geofilter import GeoFilter, GeoFilterParams, telemetry_only
-from aiip_services.core.georef import (Camera, GeorefFailure, PoseSample, control_from_homography, control_from_pose,
+from aiip_services.core.georef import (Camera, GeorefFailure, PoseSample, control_from_pose,
                                        homography_from_control, interpolate, locate)
 from aiip_services.core.stabilisation import Stabiliser
 from bbcs.camera import intrinsics
@@ -132,7 +132,7 @@ def marvin_run():
             filt.camera = camera
             filt.predict(step.H_prev_from_cur, pose.stamp_ns, 2 * step.residual_px * np.sqrt(8 / max(step.inliers, 8)))
         filt.update_telemetry(pose)
-        found = markers.find(gray, filt.H_ground_from_image, centres, sides, np.full(len(centres), 30.0))
+        found = markers.find(gray, filt.H_ground_from_image, centres, sides, markers.search_radii(filt, centres))
         if found:
             sightings += int(filt.update_landmarks(np.array([s.pixel for s in found]),
                                                    centres[[s.index for s in found]]).sum())

@@ -17,7 +17,8 @@ fire:
   ignition_line_m: [[2, 5], [2, 95]]
   ignition_time_s: 10
   report_period_s: 20
-# Surveyed ground-control markers (3 m white squares with a black centre) around the plot.
+# Surveyed ground-control markers (3 m white squares with a black centre) around the plot, and two
+# just inside its south edge, in marvin's view (the fire burns them when it gets there).
 landmarks:
   - {name: sw, enu_m: [-6, -6]}
   - {name: se, enu_m: [106, -6]}
@@ -29,6 +30,8 @@ landmarks:
   - {name: w, enu_m: [-8, 50]}
   - {name: sc, enu_m: [30, -25]}
   - {name: ec, enu_m: [125, 30]}
+  - {name: s1, enu_m: [30, 3]}
+  - {name: s2, enu_m: [70, 3]}
 vehicles:
   - name: karma               # KARMA-like airship: slow, high, panoramic, drifting
     kind: airship
