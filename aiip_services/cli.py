@@ -138,12 +138,18 @@ def stabilise_service(
     from aiip_services.stabilise_service import StabiliseService
 
     settings = options.settings(mission=mission, connect=connect, listen=listen, mode=mode, config=config)
+    _serve(settings, "stabiliser", lambda board: StabiliseService(board, uav=uav, camera=camera, scale=scale),
+           f"stabilising {keys.frame(settings.mission, uav, camera)}")
+
+
+def _serve(settings, component: str, make, doing: str) -> None:
+    """Run a blackboard service made by ``make(board)`` until Ctrl-C or SIGTERM."""
     try:
-        with Blackboard(settings, component="stabiliser") as board:
-            service = StabiliseService(board, uav=uav, camera=camera, scale=scale)
+        with Blackboard(settings, component=component) as board:
+            service = make(board)
             for sig in (signal.SIGINT, signal.SIGTERM):
                 signal.signal(sig, lambda *_: service.stop())
-            typer.echo(f"stabilising {service.selector} (Ctrl-C to stop)", err=True)
+            typer.echo(f"{doing} (Ctrl-C to stop)", err=True)
             service.run()
     except BlackboardError as exc:
         raise options.fail(str(exc)) from None
@@ -169,15 +175,9 @@ def georef_service(
     except ValueError as exc:
         raise options.fail(str(exc)) from None
     settings = options.settings(mission=mission, connect=connect, listen=listen, mode=mode, config=config)
-    try:
-        with Blackboard(settings, component="georef") as board:
-            service = GeorefService(board, uav=uav, camera=camera, landmarks=given, ground_up_m=ground_alt)
-            for sig in (signal.SIGINT, signal.SIGTERM):
-                signal.signal(sig, lambda *_: service.stop())
-            typer.echo(f"geo-referencing {keys.motion(board.mission, uav, camera)} (Ctrl-C to stop)", err=True)
-            service.run()
-    except BlackboardError as exc:
-        raise options.fail(str(exc)) from None
+    _serve(settings, "georef", lambda board: GeorefService(board, uav=uav, camera=camera, landmarks=given,
+                                                           ground_up_m=ground_alt),
+           f"geo-referencing {keys.motion(settings.mission, uav, camera)}")
 
 
 def _vector(text: str, n: int, what: str) -> list[float]:

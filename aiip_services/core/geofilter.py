@@ -184,36 +184,6 @@ class GeoFilter:
         self.P = T @ joint @ T.T
         self.B = joint[8:, 8:]
         return used
-        A = _jacobian(located, self.x)                                   # (2M, 8)
-        J_b = position_effect(self.x.reshape(4, 2), self.camera_enu_m, self.ground_up_m)
-        M = np.hstack([A, A @ J_b])                                      # residual as a function of (w, b error)
-        joint = np.zeros((11, 11))
-        joint[:8, :8], joint[8:, 8:] = self.P, self.B
-        J_px = ground_per_pixel(homography_from_control(self.x, self.camera), pixels)
-        R = np.eye(2 * len(pixels)) * survey_sigma_m ** 2
-        for i in range(len(pixels)):
-            R[2 * i:2 * i + 2, 2 * i:2 * i + 2] += pixel_sigma_px ** 2 * J_px[i] @ J_px[i].T
-        residual = ground_m.reshape(-1) - predicted
-        S = M @ joint @ M.T + R
-        for i in range(len(pixels)):
-            block = slice(2 * i, 2 * i + 2)
-            used[i] = residual[block] @ np.linalg.solve(S[block, block], residual[block]) <= gate
-        if not used.any():
-            return used
-        rows = np.repeat(used, 2)
-        M, R, residual = M[rows], R[np.ix_(rows, rows)], residual[rows]
-        K = np.linalg.solve(M @ joint @ M.T + R, M @ joint).T
-        correction = K @ residual
-        joint = _joseph(joint, K, M, R)
-        # x moves by the whole estimated error; the bias estimate takes its part
-        self.x = self.x + correction[:8] + J_b @ correction[8:]
-        self.b_hat = self.b_hat - correction[8:]
-        # the whole error of x stays in P (its correlation with the bias's is not kept): cov_x then counts
-        # the bias's share twice, which errs on the safe side
-        T = np.hstack([np.eye(8), J_b])
-        self.P = T @ joint @ T.T
-        self.B = joint[8:, 8:]
-        return used
 
 
 def telemetry_only(pose: PoseSample, camera: Camera, params: GeoFilterParams = GeoFilterParams(),
