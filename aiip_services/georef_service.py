@@ -6,8 +6,9 @@ UAV's telemetry interpolated to the frame's exposure, the camera's intrinsics
 camera's :class:`~aiip_services.core.geofilter.GeoFilter` (predict with the
 motion, update with telemetry, and with the mission's landmarks found in the
 frame), and publishes ``aiip/<uav>/<cam>/georef``. It answers
-``aiip/<uav>/<cam>/geolocate?x=..;y=..[;seq=..]`` with a GeoPoint (ENU, WGS84,
-covariance, 1-σ ellipse) for a pixel of the latest frame or of a recent one.
+``aiip/<uav>/<cam>/geolocate?x=..;y=..[;seq=..|;stamp=..]`` with a GeoPoint (ENU,
+WGS84, covariance, 1-σ ellipse) for a pixel of the latest frame or of a recent one
+(by sequence number, or the one exposed nearest a time in nanoseconds).
 
 Landmarks come from ``mission/landmarks`` (or a file given to the service).
 Frames are kept only until their motion arrives (a few per camera); motions
@@ -261,6 +262,14 @@ class GeorefService:
                 if located is None:
                     raise ValueError(f"frame {parameters['seq']} is not among the {len(stream.history)} kept "
                                      f"({next(iter(stream.history))}..{next(reversed(stream.history))})")
+            elif "stamp" in parameters:                # the frame exposed nearest that time (ns)
+                try:
+                    stamp = int(parameters["stamp"])
+                except ValueError:
+                    raise ValueError("stamp must be an integer time in nanoseconds") from None
+                located = min(stream.history.values(), key=lambda f: abs(f.stamp_ns - stamp))
+                if abs(located.stamp_ns - stamp) > 1e9:
+                    raise ValueError(f"no kept frame within 1 s of stamp {stamp}")
             else:
                 located = next(reversed(stream.history.values()))
         ground, cov, valid = locate(located.x, located.cov_x, pixel, located.camera, self.pixel_sigma_px)

@@ -42,6 +42,9 @@ def test_frames_are_placed_on_the_ground_and_pixels_answered(board_factory):
             if got[-1].seq == max(truth):
                 break
         answer = reader.ask(keys.geolocate("demo", "marvin", "visual") + "?x=320;y=300", m.GeoPoint).message
+        by_stamp = reader.ask(keys.geolocate("demo", "marvin", "visual") + f"?x=320;y=300;stamp={got[5].stamp_ns}",
+                              m.GeoPoint).message
+        assert by_stamp.seq == got[5].seq
         with pytest.raises(BlackboardError, match="numeric x and y"):
             reader.ask(keys.geolocate("demo", "marvin", "visual") + "?x=320", m.GeoPoint)
         with pytest.raises(BlackboardError, match="does not see the ground"):
