@@ -1,0 +1,133 @@
+"""Following one object through a frame sequence: candidates of independent motion, identified
+by the phase-only matched filter, with identity kept when the frame rate is low.
+
+Per frame, given the camera's frame-to-frame homography:
+
+1. **Predict** where the object is: its last position carried by the camera's
+   motion, plus its own image velocity (estimated from the last two fixes) times
+   the time since.
+2. **Search** the template with the phase-only filter (on derivatives) in windows
+   around the prediction and around each candidate region of independent motion
+   (:mod:`.independent_motion`); when the object is lost, around every candidate.
+   The window's margin grows with the time since the last fix, so a low frame
+   rate (a large jump) still falls inside.
+3. **Decide**: the best peak-to-sidelobe ratio over ``min_psr`` is a fix
+   (``found``); otherwise the prediction stands (``coasting``) for up to
+   ``coast_s``, then the object is ``lost``.
+
+Pure: frames in, :class:`TrackFix` out.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from aiip_services.core.identification import pomf
+from aiip_services.core.independent_motion import MotionParams, candidates
+
+
+@dataclass(frozen=True)
+class TrackerParams:
+    min_psr: float = 5.0             # a fix on a region of independent motion needs this peak-to-sidelobe ratio
+    static_extra_psr: float = 3.0    # ... and this much more where nothing moved and no track leads
+    near_prediction_px: float = 6.0  # a fix this close to the track's prediction is expected
+    margin_px: float = 24.0          # search margin around a prediction, at the last fix
+    margin_growth_px_s: float = 60.0  # ... growing with the time since it
+    max_margin_px: float = 120.0
+    coast_s: float = 2.0             # how long a prediction stands without a fix
+    motion: MotionParams = MotionParams()
+
+
+@dataclass(frozen=True)
+class TrackFix:
+    """Where the object is in one frame: ``state`` found / coasting / lost, ``centre`` (x, y) px, ``box``
+    (x, y, w, h) px, ``score`` (the fix's PSR, 0 when not found)."""
+
+    state: str
+    centre: tuple[float, float] | None
+    box: tuple[float, float, float, float] | None
+    score: float
+
+
+class Tracker:
+    """One template followed through grey frames (H, W) uint8."""
+
+    def __init__(self, template: np.ndarray, params: TrackerParams = TrackerParams()) -> None:
+        if template.ndim != 2 or min(template.shape) < 8:
+            raise ValueError("the template must be a grey image at least 8 × 8 pixels")
+        self.template = template
+        self.params = params
+        self.centre: np.ndarray | None = None       # last known (or predicted) centre, px
+        self.velocity = np.zeros(2)                 # image velocity of the object itself, px/s
+        self.last_fix_ns: int | None = None
+        self.last_stamp_ns: int | None = None
+
+    def step(self, previous: np.ndarray | None, current: np.ndarray, H_cur_from_prev: np.ndarray | None,
+             stamp_ns: int, outliers_px: np.ndarray | None = None) -> TrackFix:
+        """The object in ``current``; ``previous`` and the homography may be None (first frame, or the
+        stabiliser failed), which leaves only a search around the prediction or, when lost, the whole frame."""
+        h, w = current.shape
+        th, tw = self.template.shape
+        dt = 0.0 if self.last_stamp_ns is None else max(0.0, (stamp_ns - self.last_stamp_ns) / 1e9)
+        predicted = self._predict(H_cur_from_prev, dt)
+        since_fix = np.inf if self.last_fix_ns is None else (stamp_ns - self.last_fix_ns) / 1e9
+        margin = min(self.params.margin_px + self.params.margin_growth_px_s * min(since_fix, 10.0),
+                     self.params.max_margin_px)
+        moving = []
+        if previous is not None and H_cur_from_prev is not None:
+            moving = candidates(previous, current, H_cur_from_prev, outliers_px, self.params.motion)
+        windows = [(np.array(c.centre), c.box) for c in moving]
+        if predicted is not None and since_fix <= self.params.coast_s:
+            windows.append((predicted, None))
+        if not windows:
+            windows, margin = [(np.array([w / 2, h / 2]), None)], max(w, h)   # nothing to go on: the whole frame
+        best = None
+        for centre, box in windows:
+            x0 = int(max(0, centre[0] - tw / 2 - margin))
+            y0 = int(max(0, centre[1] - th / 2 - margin))
+            x1 = int(min(w, centre[0] + tw / 2 + margin))
+            y1 = int(min(h, centre[1] + th / 2 + margin))
+            if x1 - x0 < tw or y1 - y0 < th:
+                continue
+            match = pomf(current[y0:y1, x0:x1], self.template)
+            at = np.array([x0 + match.centre[0], y0 + match.centre[1]])
+            # a fix where something moved on its own, or where the track said it would be, is what the method
+            # looks for; one elsewhere (a look-alike in the scene) must be clearer
+            expected = any(_inside(at, c.box, th / 2) for c in moving) or (
+                predicted is not None and np.linalg.norm(at - predicted) <= self.params.near_prediction_px)
+            needed = self.params.min_psr if expected else self.params.min_psr + self.params.static_extra_psr
+            if match.psr >= needed and (best is None or match.psr > best[0].psr):
+                best = (match, at)
+        self.last_stamp_ns = stamp_ns
+        if best is not None:
+            match, found = best
+            if predicted is not None and dt > 0:       # the object's own motion: the camera's taken out
+                carried = predicted - self.velocity * dt
+                self.velocity = 0.5 * self.velocity + 0.5 * (found - carried) / dt
+            self.centre, self.last_fix_ns = found, stamp_ns
+            return TrackFix("found", tuple(found), self._box(found), float(match.psr))
+        self.centre = predicted
+        if predicted is None or since_fix > self.params.coast_s:
+            self.centre, self.velocity = None, np.zeros(2)
+            return TrackFix("lost", None, None, 0.0)
+        return TrackFix("coasting", tuple(predicted), self._box(predicted), 0.0)
+
+    def _predict(self, H_cur_from_prev: np.ndarray | None, dt: float) -> np.ndarray | None:
+        if self.centre is None:
+            return None
+        centre = self.centre
+        if H_cur_from_prev is not None:
+            p = np.asarray(H_cur_from_prev) @ np.array([centre[0], centre[1], 1.0])
+            centre = p[:2] / p[2]
+        return centre + self.velocity * dt
+
+    def _box(self, centre: np.ndarray) -> tuple[float, float, float, float]:
+        th, tw = self.template.shape
+        return (float(centre[0] - tw / 2), float(centre[1] - th / 2), float(tw), float(th))
+
+
+def _inside(point: np.ndarray, box: tuple[int, int, int, int], slack: float) -> bool:
+    x, y, w, h = box
+    return x - slack <= point[0] <= x + w + slack and y - slack <= point[1] <= y + h + slack

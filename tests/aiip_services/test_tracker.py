@@ -1,0 +1,81 @@
+"""Following the helicopter in the airship's video (`tracking` scenario) against the truth boxes."""
+
+import cv2
+import numpy as np
+import pytest
+
+from aiip_services.core.stabilisation import Stabiliser
+from aiip_services.core.tracker import Tracker
+from uav_agents.scenario import load_scenario
+from uav_agents.world import World
+
+
+def follow(frame_hz: float, seconds: float = 30.0):
+    """(fixes, truth boxes) of karma's camera following marvin from a patch of the first frame."""
+    world = World(load_scenario("tracking"))
+    stabiliser, tracker, previous = Stabiliser(), None, None
+    out, t, next_frame, seq = [], 0.0, 0.0, 0
+    while t < seconds:
+        world.step(0.05)
+        t += 0.05
+        if t + 1e-9 < next_frame:
+            continue
+        next_frame += 1 / frame_hz
+        rendered = world.render("karma", "visual", seq, int(t * 1e9))
+        seq += 1
+        gray = cv2.imdecode(np.frombuffer(rendered.frame.data, np.uint8), cv2.IMREAD_GRAYSCALE)
+        step = stabiliser.step(gray)
+        box = rendered.boxes_px.get("marvin")
+        if tracker is None:                                      # the user's template: a patch around it
+            x, y, w, h = box
+            cx, cy, half = int(round(x + w / 2)), int(round(y + h / 2)), int(round(w / 2))
+            tracker = Tracker(gray[cy - half:cy + half + 1, cx - half:cx + half + 1].copy())
+        else:
+            H = np.linalg.inv(step.H_prev_from_cur) if step.H_prev_from_cur is not None else None
+            out.append((tracker.step(previous, gray, H, int(t * 1e9), step.outliers_px), box))
+        previous = gray
+    return out
+
+
+def scores(pairs):
+    """Recall, precision and median centre error (px) of the fixes against the truth boxes."""
+    hits, errors, wrong, missed = 0, [], 0, 0
+    for fix, box in pairs:
+        truth = None if box is None else np.array([box[0] + box[2] / 2, box[1] + box[3] / 2])
+        if fix.state == "found":
+            error = np.inf if truth is None else np.linalg.norm(np.array(fix.centre) - truth)
+            if error < box[2] if truth is not None else False:
+                hits += 1
+                errors.append(error)
+            else:
+                wrong += 1
+                missed += truth is not None
+        elif truth is not None:
+            missed += 1
+    return hits / max(hits + missed, 1), hits / max(hits + wrong, 1), float(np.median(errors)) if errors else np.inf
+
+
+def test_the_helicopter_is_followed_at_five_frames_a_second():
+    recall, precision, error = scores(follow(5.0))
+    assert recall >= 0.95 and precision >= 0.95 and error <= 2.0
+
+
+@pytest.mark.parametrize("frame_hz", [2.0, 1.0])
+def test_identity_is_kept_at_low_frame_rates(frame_hz):
+    recall, precision, error = scores(follow(frame_hz))
+    assert recall >= 0.9 and precision >= 0.95 and error <= 2.0
+
+
+def test_a_template_that_is_not_there_is_never_found():
+    pairs = follow(5.0, seconds=6.0)
+    world = World(load_scenario("tracking"))
+    rendered = world.render("karma", "visual", 0, 0)
+    gray = cv2.imdecode(np.frombuffer(rendered.frame.data, np.uint8), cv2.IMREAD_GRAYSCALE)
+    stranger = Tracker(np.tile(np.array([[0, 255], [255, 0]], np.uint8), (10, 10)))   # a checkerboard
+    assert stranger.step(None, gray, None, 0).state == "lost"
+    assert len(pairs) >= 25
+
+
+def test_a_template_too_small_is_refused():
+    with pytest.raises(ValueError, match="at least 8"):
+        Tracker(np.zeros((4, 4), np.uint8))
