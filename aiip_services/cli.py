@@ -125,6 +125,56 @@ def stabilise(
                + (f"; {failed} failed (see homographies.json)" if failed else ""), err=True)
 
 
+@app.command()
+def track(
+    source: Annotated[Path, typer.Argument(help="A folder of frames (sorted by name) or a video file.",
+                                           exists=True)],
+    template: Annotated[Path, typer.Option(help="The object to follow: a grey or colour patch.", exists=True,
+                                           dir_okay=False)],
+    out: Annotated[Path, typer.Option("--out", help="Folder for detections.json and the annotated frames.")],
+    frame_hz: Annotated[float, typer.Option(help="Frame rate of the source (for the tracker's timing).",
+                                            min=0.01)] = 5.0,
+) -> None:
+    """Follow a template through frames: write detections.json (one object a frame) and annotated frames."""
+    import numpy as np
+
+    from aiip_services.core.stabilisation import Stabiliser
+    from aiip_services.core.tracker import Tracker
+
+    patch = cv2.imread(str(template), cv2.IMREAD_GRAYSCALE)
+    if patch is None:
+        raise options.fail(f"cannot read the template {template}")
+    try:
+        tracker = Tracker(patch)
+    except ValueError as exc:
+        raise options.fail(f"{template}: {exc}") from None
+    out.mkdir(parents=True, exist_ok=True)
+    stabiliser, previous, records = Stabiliser(), None, []
+    colours = {"found": (0, 255, 0), "coasting": (0, 200, 255)}
+    with typer.progressbar(_frames(source), length=_count(source) or None, label="tracking", file=None) as frames:
+        for index, (name, image) in enumerate(frames):
+            if image is None:
+                records.append({"file": name, "state": "unreadable image", "centre_px": None, "box_px": None,
+                                "score": 0.0})
+                previous = None
+                continue
+            gray = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
+            step = stabiliser.step(gray)
+            motion = np.linalg.inv(step.H_prev_from_cur) if step.H_prev_from_cur is not None else None
+            fix = tracker.step(previous, gray, motion, int(index * 1e9 / frame_hz), step.outliers_px)
+            previous = gray
+            records.append({"file": name, "state": fix.state, "centre_px": fix.centre, "box_px": fix.box,
+                            "score": round(fix.score, 2)})
+            if fix.box is not None:
+                x, y, w, h = (int(round(v)) for v in fix.box)
+                cv2.rectangle(image, (x, y), (x + w, y + h), colours[fix.state], 2)
+            cv2.putText(image, f"{fix.state} {fix.score:.1f}", (8, 20), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (255, 255, 255), 2)
+            cv2.imwrite(str(out / (Path(name).stem + ".png")), image)
+    (out / "detections.json").write_text(json.dumps(records, indent=1))
+    found = sum(r["state"] == "found" for r in records)
+    typer.echo(f"found in {found} of {len(records)} frames; detections.json and annotated frames in {out}", err=True)
+
+
 @app.command("stabilise-service")
 def stabilise_service(
     uav: Annotated[str, typer.Option(help="UAV whose cameras to stabilise ('*': all).")] = "*",

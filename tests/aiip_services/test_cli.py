@@ -111,3 +111,35 @@ def test_geolocate_a_real_drone_image_from_its_metadata():
     assert np.degrees(np.arctan2(out["enu_m"][0], out["enu_m"][1])) % 360 == pytest.approx(162.3, abs=0.5)
     missing = comets("aiip", "geolocate", "--image", image, "--pixel", "320,256")
     assert missing.returncode == 1 and "--ground-alt" in missing.stderr
+
+
+def test_track_on_files_writes_detections_and_annotated_frames(tmp_path):
+    from uav_agents.scenario import load_scenario
+    from uav_agents.world import World
+
+    world = World(load_scenario("tracking"))
+    frames, truth = tmp_path / "frames", {}
+    frames.mkdir()
+    for seq in range(12):
+        for _ in range(4):
+            world.step(0.05)
+        rendered = world.render("karma", "visual", seq, 0)
+        image = cv2.imdecode(np.frombuffer(rendered.frame.data, np.uint8), cv2.IMREAD_COLOR)
+        cv2.imwrite(str(frames / f"{seq:04d}.png"), image)
+        x, y, w, h = rendered.boxes_px["marvin"]
+        truth[f"{seq:04d}.png"] = (x + w / 2, y + h / 2)
+        if seq == 0:
+            cx, cy, half = int(round(x + w / 2)), int(round(y + h / 2)), int(round(w / 2))
+            cv2.imwrite(str(tmp_path / "template.png"), image[cy - half:cy + half + 1, cx - half:cx + half + 1])
+    (frames / "broken.png").write_bytes(b"not an image")
+    done = comets("aiip", "track", str(frames), "--template", str(tmp_path / "template.png"), "--out",
+                  str(tmp_path / "out"))
+    assert done.returncode == 0, done.stderr
+    records = json.loads((tmp_path / "out" / "detections.json").read_text())
+    assert [r["file"] for r in records] == sorted(truth) + ["broken.png"] and records[-1]["state"] == "unreadable image"
+    assert all(r["state"] == "found" for r in records[:-1])
+    errors = [np.hypot(*(np.array(r["centre_px"]) - truth[r["file"]])) for r in records[:-1]]
+    assert np.median(errors) < 1.0 and max(errors) < 10.0          # on the helicopter (19 px across) every time
+    assert (tmp_path / "out" / "0005.png").exists()
+    missing = comets("aiip", "track", str(frames), "--template", str(tmp_path / "nope.png"), "--out", str(tmp_path))
+    assert missing.returncode == 2
