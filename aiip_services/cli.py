@@ -230,6 +230,22 @@ def georef_service(
            f"geo-referencing {keys.motion(settings.mission, uav, camera)}")
 
 
+@app.command("track-service")
+def track_service(
+    uav: Annotated[str, typer.Option(help="UAV whose cameras to track in ('*': all).")] = "*",
+    camera: Annotated[str, typer.Option(help="Camera to track in ('*': all).")] = "*",
+    steer: Annotated[bool, typer.Option(help="Steer pan-tilt cameras to keep the first found track centred.")] = True,
+    connect: options.Connect = None, listen: options.Listen = None, mode: options.Mode = None,
+    config: options.Config = None, mission: options.Mission = None,
+) -> None:
+    """Follow objects requested by track commands: publish aiip/<uav>/<cam>/tracks, steer the gimbal."""
+    from aiip_services.track_service import TrackService
+
+    settings = options.settings(mission=mission, connect=connect, listen=listen, mode=mode, config=config)
+    _serve(settings, "tracker", lambda board: TrackService(board, uav=uav, camera=camera, steer=steer),
+           f"waiting for track commands under {keys.command(settings.mission, uav, 'track')}")
+
+
 def _vector(text: str, n: int, what: str) -> list[float]:
     try:
         values = [float(v) for v in text.split(",")]
@@ -321,8 +337,10 @@ def geolocate(
 
 
 def up_roles(choices: dict) -> list[tuple[str, str, list[str]]]:
-    """The AIIP services ``comets up`` starts: the stabiliser and the geo-reference for every camera."""
-    return [("aiip", "stabiliser", ["aiip", "stabilise-service"]), ("aiip", "georef", ["aiip", "georef-service"])]
+    """The AIIP services ``comets up`` starts: the stabiliser, the geo-reference and the tracker (which
+    waits for track commands) for every camera."""
+    return [("aiip", "stabiliser", ["aiip", "stabilise-service"]), ("aiip", "georef", ["aiip", "georef-service"]),
+            ("aiip", "tracker", ["aiip", "track-service"])]
 
 
 def register(root: typer.Typer) -> None:

@@ -84,11 +84,12 @@ def test_up_starts_everything_and_stops_cleanly(tmp_path):
         text = "".join(lines)
         assert endpoint in text, (tmp_path / "up.log").read_text()[-3000:]
         pids = [int(p) for p in re.findall(r"pid (\d+)", text)]
-        assert len(pids) == 7                       # store, world, the three UAVs of gestosa_g520, stabiliser, georef
+        assert len(pids) == 8             # store, world, the three UAVs of gestosa_g520, stabiliser, georef, tracker
         with Blackboard(testing.client_settings(endpoint), component="tester") as board:
             present = board.presence()
             assert {("store", "store"), ("world", "gestosa_g520"), ("agent", "karma"), ("agent", "marvin"),
-                    ("agent", "heron"), ("aiip", "stabiliser"), ("aiip", "georef")} <= set(present)
+                    ("agent", "heron"), ("aiip", "stabiliser"), ("aiip", "georef"),
+                    ("aiip", "tracker")} <= set(present)
             frame = board.subscribe(keys.frame("demo", "marvin", "ir"), m.Frame, Fifo(4))
             assert frame.recv(timeout=60).message.channel == "ir"
             motion = board.subscribe(keys.motion("demo", "marvin", "visual"), m.FrameMotion, Fifo(4))

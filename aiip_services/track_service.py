@@ -1,0 +1,213 @@
+"""The tracking service: objects followed in camera streams, on request, and the camera steered.
+
+Templates arrive as ``track`` commands (``uav/<uav>/cmd/track`` with the camera,
+a PNG patch and a command id): each starts a track on that camera (the same
+command id again replaces its template). For every frame the stabiliser has a
+motion for, each track of the camera is stepped (:class:`.core.tracker.Tracker`)
+and ``aiip/<uav>/<cam>/tracks`` is published: per object its id, box, centre,
+score, state, and its ground position and covariance when the geo-reference of
+that frame (``aiip/<uav>/<cam>/georef``) is known. When the camera has a pan-tilt
+unit (its CameraInfo says so) and ``steer`` is on, the first found track steers
+it: a ``gimbal`` command a frame toward the angles that centre it, within the
+unit's limits and rate.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+from collections import Counter, OrderedDict
+
+import cv2
+import numpy as np
+
+from bbcs import keys, messages as m
+from bbcs.board import Blackboard, Entry
+from bbcs.delivery import Buffer, Callback
+from aiip_services.core.gimbal_control import GimbalLimits, angles_towards, next_command
+from aiip_services.core.tracker import Tracker
+from aiip_services.stabilise_service import decode
+
+log = logging.getLogger(__name__)
+FRAMES_KEPT = 8
+
+
+def locate_by_homography(H_ground_from_image: np.ndarray, h_cov: np.ndarray, pixel: tuple[float, float],
+                         centre_px: tuple[float, float]) -> tuple[np.ndarray, np.ndarray] | None:
+    """Ground point (2,) and covariance (2×2) of a pixel under a GeoReference's homography and the
+    covariance (9×9) of its entries; None when the pixel is not on the ground side of the horizon (the
+    side of the image centre, ``centre_px``)."""
+    H = np.asarray(H_ground_from_image, np.float64)
+    p = np.array([pixel[0], pixel[1], 1.0])
+    q = H @ p
+    if q[2] * (H[2] @ np.array([centre_px[0], centre_px[1], 1.0])) <= 0:
+        return None
+    ground = q[:2] / q[2]
+    J = np.zeros((2, 9))                            # ∂ground/∂(row-major entries of H)
+    J[0, 0:3] = p / q[2]
+    J[1, 3:6] = p / q[2]
+    J[0, 6:9] = -ground[0] * p / q[2]
+    J[1, 6:9] = -ground[1] * p / q[2]
+    return ground, J @ np.asarray(h_cov, np.float64) @ J.T
+
+
+class TrackService:
+    """Follows the requested objects in the streams of ``uav``/``camera`` (wildcards allowed)."""
+
+    def __init__(self, board: Blackboard, *, uav: str = "*", camera: str = "*", steer: bool = True) -> None:
+        self.board = board
+        self.uav, self.camera = uav, camera
+        self.steer = steer
+        self.tracks: dict[tuple[str, str], OrderedDict[str, tuple[int, Tracker]]] = {}
+        self.frames: dict[tuple[str, str], OrderedDict[int, m.Frame]] = {}
+        self.previous: dict[tuple[str, str], tuple[int, np.ndarray]] = {}
+        self.georefs: dict[tuple[str, str], OrderedDict[int, m.GeoReference]] = {}
+        self.camera_info: dict[tuple[str, str], m.CameraInfo] = {}
+        self.motions: Buffer[m.FrameMotion] = Buffer(64, drop_oldest=True)
+        self.skipped: Counter[str] = Counter()
+        self.published = 0
+        self.gimbal_commands = 0
+        self.last_box: dict[int, tuple[float, float, float, float]] = {}
+        self._next_id = 0
+        self._lock = threading.Lock()
+
+    # -- inputs -----------------------------------------------------------------
+
+    def _on_command(self, entry: Entry[m.Command]) -> None:
+        command = entry.message
+        camera = command.camera
+        if camera is None:
+            self.board.report_problem(entry.key, "invalid_command", "a track command needs the camera")
+            return
+        template = cv2.imdecode(np.frombuffer(command.template_png, np.uint8), cv2.IMREAD_GRAYSCALE)
+        try:
+            tracker = Tracker(template)
+        except (ValueError, AttributeError) as exc:
+            self.board.report_problem(entry.key, "invalid_template", f"command {command.command_id}: {exc}")
+            return
+        with self._lock:
+            streams = self.tracks.setdefault((command.uav, camera), OrderedDict())
+            track_id = streams[command.command_id][0] if command.command_id in streams else self._next_id
+            self._next_id += command.command_id not in streams
+            streams[command.command_id] = (track_id, tracker)
+        log.info("tracking %s on %s/%s as track %d", command.command_id, command.uav, camera, track_id)
+
+    def _keep(self, store: dict, key: tuple[str, str], seq: int, item) -> None:
+        with self._lock:
+            kept = store.setdefault(key, OrderedDict())
+            kept[seq] = item
+            while len(kept) > FRAMES_KEPT:
+                kept.popitem(last=False)
+
+    def _on_frame(self, entry: Entry[m.Frame]) -> None:
+        f = entry.message
+        if (f.uav, f.camera) in self.tracks:              # frames matter only where something is tracked
+            self._keep(self.frames, (f.uav, f.camera), f.seq, f)
+
+    def _on_georef(self, entry: Entry[m.GeoReference]) -> None:
+        g = entry.message
+        self._keep(self.georefs, (g.uav, g.camera), g.seq, g)
+
+    def _on_camera_info(self, entry: Entry[m.CameraInfo]) -> None:
+        self.camera_info[(entry.message.uav, entry.message.camera)] = entry.message
+
+    def _on_motion(self, entry: Entry[m.FrameMotion]) -> None:
+        if (entry.message.uav, entry.message.camera) in self.tracks:
+            dropped = self.motions.dropped
+            self.motions.push(entry.message)
+            if self.motions.dropped > dropped:
+                self.skipped["dropped: motions arrive faster than they are tracked"] += 1
+
+    # -- work -------------------------------------------------------------------
+
+    def process(self, motion: m.FrameMotion) -> m.TrackSet | None:
+        """Step every track of the motion's camera on its frame; publish and return the TrackSet."""
+        stream = (motion.uav, motion.camera)
+        with self._lock:
+            frame = self.frames.get(stream, {}).pop(motion.seq, None)
+            tracks = list(self.tracks.get(stream, {}).values())
+        if frame is None:
+            self.skipped["the frame of a motion did not arrive"] += 1
+            return None
+        image = decode(frame)
+        if image is None:
+            self.skipped["undecodable image"] += 1
+            return None
+        gray = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY) if image.ndim == 3 else image
+        previous = self.previous.get(stream)
+        self.previous[stream] = (motion.stamp_ns, gray)
+        interval_s = 1.0 if previous is None else max((motion.stamp_ns - previous[0]) / 1e9, 1e-3)
+        usable = previous is not None and motion.status == "ok" and motion.H_prev_from_cur is not None
+        H_cur_from_prev = np.linalg.inv(np.asarray(motion.H_prev_from_cur)) if usable else None
+        georef = self._georef(stream, motion.seq)
+        results = []
+        for track_id, tracker in tracks:
+            fix = tracker.step(previous[1] if usable else None, gray, H_cur_from_prev, motion.stamp_ns,
+                               np.asarray(motion.outliers_px))
+            if fix.state == "lost":                  # box and centre: where it was last
+                x, y, w, h = self.last_box.get(track_id, (0.0, 0.0, 1.0, 1.0))
+                results.append(m.Track(track_id=track_id, box_px=(max(x, 0.0), max(y, 0.0), w, h),
+                                       centre_px=(x + w / 2, y + h / 2), score=0.0, state=m.TrackState.LOST))
+                continue
+            self.last_box[track_id] = fix.box
+            ground = None if georef is None else locate_by_homography(
+                georef.H_ground_from_image, georef.h_cov, fix.centre, (frame.width_px / 2, frame.height_px / 2))
+            results.append(m.Track(
+                track_id=track_id, box_px=tuple(max(0.0, v) if i < 2 else v for i, v in enumerate(fix.box)),
+                centre_px=fix.centre, score=fix.score, state=m.TrackState(fix.state),
+                ground_enu_m=None if ground is None else (float(ground[0][0]), float(ground[0][1]), georef.ground_up_m),
+                ground_cov_m2=None if ground is None else ground[1]))
+            if fix.state == "found" and self.steer and not any(r.state == "found" for r in results[:-1]):
+                self._steer(frame, fix.centre, interval_s)
+        track_set = m.TrackSet(stamp_ns=motion.stamp_ns, uav=motion.uav, camera=motion.camera, seq=motion.seq,
+                               tracks=results)
+        self.board.put(keys.tracks(self.board.mission, motion.uav, motion.camera), track_set)
+        self.published += 1
+        return track_set
+
+    def _georef(self, stream: tuple[str, str], seq: int) -> m.GeoReference | None:
+        with self._lock:
+            kept = self.georefs.get(stream)
+            if not kept:
+                return None
+            return kept.get(seq) or next(reversed(kept.values()))
+
+    def _steer(self, frame: m.Frame, centre: tuple[float, float], interval_s: float) -> None:
+        """Command the gimbal toward the angles that centre ``centre``, as far as its rate allows until the
+        next frame (``interval_s`` after this one)."""
+        info = self.camera_info.get((frame.uav, frame.camera))
+        if info is None or not info.has_pan_tilt or frame.pan_deg is None or frame.tilt_deg is None:
+            return
+        limits = GimbalLimits(tuple(info.pan_limits_deg), tuple(info.tilt_limits_deg), info.max_rate_dps or 30.0)
+        if limits.pan_deg == (0.0, 0.0):
+            limits = GimbalLimits((-180.0, 180.0), limits.tilt_deg, limits.max_rate_dps)
+        target = angles_towards(np.asarray(info.camera_matrix_px), frame.pan_deg, frame.tilt_deg, centre,
+                                tuple(info.mount_rpy_deg))
+        pan, tilt = next_command((frame.pan_deg, frame.tilt_deg), target, limits, dt_s=interval_s)
+        self.gimbal_commands += 1
+        self.board.put(keys.command(self.board.mission, frame.uav, "gimbal"), m.Command(
+            stamp_ns=frame.stamp_ns, uav=frame.uav, verb=m.CommandVerb.GIMBAL, camera=frame.camera,
+            command_id=f"track-{self.gimbal_commands}", issuer="tracker", pan_deg=pan, tilt_deg=tilt))
+
+    # -- lifecycle --------------------------------------------------------------
+
+    def run(self) -> None:
+        mission = self.board.mission
+        self.board.subscribe(keys.command(mission, self.uav, "track"), m.Command, Callback(self._on_command))
+        self.board.subscribe(keys.camera_info(mission, self.uav, self.camera), m.CameraInfo,
+                             Callback(self._on_camera_info))
+        self.board.subscribe(keys.frame(mission, self.uav, self.camera), m.Frame, Callback(self._on_frame))
+        self.board.subscribe(keys.georef(mission, self.uav, self.camera), m.GeoReference, Callback(self._on_georef))
+        self.board.subscribe(keys.motion(mission, self.uav, self.camera), m.FrameMotion, Callback(self._on_motion))
+        self.board.declare_presence("aiip", "tracker")
+        while (motion := self.motions.pop()) is not None:
+            try:
+                self.process(motion)
+            except Exception:                        # one bad frame must not stop the service
+                log.exception("tracking %s/%s frame %d failed", motion.uav, motion.camera, motion.seq)
+                self.skipped["internal error (see the log)"] += 1
+        log.info("tracker: %d track sets, %d gimbal commands, skipped: %s", self.published, self.gimbal_commands,
+                 dict(self.skipped))
+
+    def stop(self) -> None:
+        self.motions.close()

@@ -1,0 +1,91 @@
+"""The tracking service on a real blackboard: the airship follows the helicopter and steers its camera."""
+
+import threading
+import time
+
+import cv2
+import numpy as np
+
+from aiip_services.core.gimbal_control import GimbalLimits, angles_towards, next_command
+from aiip_services.stabilise_service import StabiliseService
+from aiip_services.track_service import TrackService
+from bbcs import keys, messages as m
+from bbcs.camera import intrinsics, r_body_from_camera
+from bbcs.delivery import Fifo
+from uav_agents.agent import Agent
+from uav_agents.scenario import load_scenario
+from uav_agents.world import World
+
+
+def test_the_angles_towards_a_pixel_put_it_on_the_optical_axis():
+    K = intrinsics(640, 480, 60)
+    for pan, tilt, pixel in ((0.0, -90.0, (500.0, 100.0)), (30.0, -45.0, (100.0, 400.0)), (-120.0, -20.0, (320.0, 10.0))):
+        ray = r_body_from_camera(pan, tilt) @ np.linalg.solve(K, np.array([*pixel, 1.0]))
+        new_pan, new_tilt = angles_towards(K, pan, tilt, pixel)
+        axis = r_body_from_camera(new_pan, new_tilt) @ np.array([0.0, 0.0, 1.0])
+        assert np.allclose(axis, ray / np.linalg.norm(ray), atol=1e-9)
+
+
+def test_commands_respect_the_rate_and_the_limits():
+    limits = GimbalLimits((-170.0, 170.0), (-90.0, -20.0), 20.0)
+    assert next_command((0.0, -90.0), (90.0, -10.0), limits, dt_s=0.2, gain=1.0) == (4.0, -86.0)
+    assert next_command((160.0, -30.0), (-160.0, -30.0), limits, dt_s=20.0, gain=1.0)[0] == -160.0   # the long way
+
+
+def template_of_marvin():
+    world = World(load_scenario("tracking"))
+    world.step(0.05)
+    rendered = world.render("karma", "visual", 0, 0)
+    image = cv2.imdecode(np.frombuffer(rendered.frame.data, np.uint8), cv2.IMREAD_COLOR)
+    x, y, w, h = rendered.boxes_px["marvin"]
+    cx, cy, half = int(round(x + w / 2)), int(round(y + h / 2)), int(round(w / 2))
+    return cv2.imencode(".png", image[cy - half:cy + half + 1, cx - half:cx + half + 1])[1].tobytes()
+
+
+def run(board_factory, steer: bool, seconds: float = 12.0):
+    """Track sets, and marvin's true box centres in karma's frames, over a real-time run."""
+    scenario = load_scenario("tracking")
+    reader = board_factory("reader")
+    stabiliser = StabiliseService(board_factory("stabiliser"), uav="karma", camera="visual")
+    tracker = TrackService(board_factory("tracker"), uav="karma", camera="visual", steer=steer)
+    start = time.time_ns()
+    agents = [Agent(board_factory(f"agent-{u}"), scenario, u, duration_s=seconds, start_ns=start) for u in ("karma", "marvin")]
+    with reader.subscribe(keys.tracks("demo", "karma", "visual"), m.TrackSet, Fifo(500)) as sets, \
+            reader.subscribe(keys.truth("demo", "uav", "karma", "camera", "visual", "frame"), m.TruthFrame,
+                             Fifo(500)) as truths:
+        for service in (stabiliser, tracker):
+            threading.Thread(target=service.run, daemon=True).start()
+        assert reader.wait_for_presence("aiip", "tracker", 30)
+        reader.put(keys.command("demo", "karma", "track"), m.Command(
+            stamp_ns=start, uav="karma", verb=m.CommandVerb.TRACK, camera="visual", command_id="heli",
+            issuer="tester", template_png=template_of_marvin()))
+        threads = [threading.Thread(target=a.run, daemon=True) for a in agents]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join(120)
+        truth = {e.message.seq: e.message for e in iter(lambda: truths.recv(timeout=5), None)}
+        got = []
+        while (entry := sets.recv(timeout=10)) is not None:
+            got.append(entry.message)
+            if got[-1].seq == max(truth):
+                break
+    stabiliser.stop()
+    tracker.stop()
+    return got, truth, tracker
+
+
+def test_the_service_follows_the_helicopter_and_keeps_it_centred(board_factory):
+    got, truth, tracker = run(board_factory, steer=True)
+    assert len(got) >= 40
+    found = [s for s in got if s.tracks and s.tracks[0].state == "found"]
+    assert len(found) >= 0.8 * len(got)          # the first swing of the camera costs a few frames
+    offsets, errors = [], []
+    for s in found:
+        box = next(b for b in truth[s.seq].boxes if b.name == "marvin").box_px
+        centre = np.array([box[0] + box[2] / 2, box[1] + box[3] / 2])
+        errors.append(np.linalg.norm(np.array(s.tracks[0].centre_px) - centre))
+        offsets.append(np.linalg.norm(centre - (320, 240)))
+    assert np.median(errors) < 1.0 and np.mean(np.array(errors) < 5.0) >= 0.85
+    assert tracker.gimbal_commands >= 20
+    assert np.median(offsets[len(offsets) // 2:]) < 60.0           # steered to the centre and kept there
