@@ -30,6 +30,7 @@ import pymap3d
 from bbcs import keys, messages as m
 from bbcs.board import Blackboard, Entry
 from bbcs.delivery import Buffer, Callback
+from aiip_services.motion_worker import process_each
 from bbcs.geodesy import LocalFrame
 from aiip_services.core import landmarks as markers
 from aiip_services.core.geofilter import GeoFilter, GeoFilterParams
@@ -297,12 +298,7 @@ class GeorefService:
                 self._on_landmarks(stored)
         self.board.subscribe(keys.motion(mission, self.uav, self.camera), m.FrameMotion, Callback(self._on_motion))
         self.board.declare_presence("aiip", "georef")
-        while (motion := self.motions.pop()) is not None:
-            try:
-                self.process(motion)
-            except Exception:                        # one bad frame must not stop the service
-                log.exception("georef of %s/%s frame %d failed", motion.uav, motion.camera, motion.seq)
-                self.skipped["internal error (see the log)"] += 1
+        process_each(self.motions, self.process, self.skipped, "georef")
         log.info("georef: %d published, %d landmark sightings used, skipped: %s", self.published, self.sightings,
                  dict(self.skipped))
 

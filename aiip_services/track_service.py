@@ -24,6 +24,7 @@ import numpy as np
 from bbcs import keys, messages as m
 from bbcs.board import Blackboard, Entry
 from bbcs.delivery import Buffer, Callback
+from aiip_services.motion_worker import process_each
 from aiip_services.core.gimbal_control import GimbalLimits, angles_towards, next_command
 from aiip_services.core.tracker import Tracker
 from aiip_services.stabilise_service import decode
@@ -200,12 +201,7 @@ class TrackService:
         self.board.subscribe(keys.georef(mission, self.uav, self.camera), m.GeoReference, Callback(self._on_georef))
         self.board.subscribe(keys.motion(mission, self.uav, self.camera), m.FrameMotion, Callback(self._on_motion))
         self.board.declare_presence("aiip", "tracker")
-        while (motion := self.motions.pop()) is not None:
-            try:
-                self.process(motion)
-            except Exception:                        # one bad frame must not stop the service
-                log.exception("tracking %s/%s frame %d failed", motion.uav, motion.camera, motion.seq)
-                self.skipped["internal error (see the log)"] += 1
+        process_each(self.motions, self.process, self.skipped, "tracking")
         log.info("tracker: %d track sets, %d gimbal commands, skipped: %s", self.published, self.gimbal_commands,
                  dict(self.skipped))
 
