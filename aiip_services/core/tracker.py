@@ -24,8 +24,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from aiip_services.core.identification import pomf
+from aiip_services.core.identification import ncc, pomf
 from aiip_services.core.independent_motion import MotionParams, candidates
+
+
+IDENTIFY = {"pomf": pomf, "ncc": ncc}
 
 
 @dataclass(frozen=True)
@@ -38,6 +41,7 @@ class TrackerParams:
     max_margin_px: float = 120.0
     coast_s: float = 2.0             # how long a prediction stands without a fix
     motion: MotionParams = MotionParams()
+    identify: str = "pomf"           # or "ncc": OpenCV's normalised correlation, for comparison
 
 
 @dataclass(frozen=True)
@@ -91,7 +95,7 @@ class Tracker:
             y1 = int(min(h, centre[1] + th / 2 + margin))
             if x1 - x0 < tw or y1 - y0 < th:
                 continue
-            match = pomf(current[y0:y1, x0:x1], self.template)
+            match = IDENTIFY[self.params.identify](current[y0:y1, x0:x1], self.template)
             at = np.array([x0 + match.centre[0], y0 + match.centre[1]])
             # a fix where something moved on its own, or where the track said it would be, is what the method
             # looks for; one elsewhere (a look-alike in the scene) must be clearer

@@ -13,9 +13,11 @@ from uav_agents.world_service import WorldService
 
 def test_world_publishes_the_advancing_front(board_factory):
     reader = board_factory("reader")
-    service = WorldService(board_factory("world"), load_scenario("gestosa_g520"), speed=100.0,
+    world_board = board_factory("world")
+    service = WorldService(world_board, load_scenario("gestosa_g520"), speed=100.0,
                            duration_s=60.0, start_ns=time.time_ns())
     with reader.subscribe(keys.truth("demo", "fire"), m.TruthFire, Fifo(1000)) as truths:
+        assert world_board.wait_for_subscribers(keys.truth("demo", "fire"))     # nothing published is missed
         worker = threading.Thread(target=service.run, daemon=True)
         worker.start()
         worker.join(120)
