@@ -1,5 +1,7 @@
 """The store as users run it: `comets store` processes on a real router."""
 
+import zenoh
+
 from bbcs import keys, messages as m, testing
 
 MISSION = "demo"
@@ -106,7 +108,8 @@ def test_bad_payloads_never_kill_the_store_nor_cost_what_it_had(board, store_fac
     with watcher.subscribe(keys.errors(MISSION, "store"), m.ErrorReport, Fifo(16)) as reports:
         board.session.put(key, b"\xc1 not msgpack")
         board.session.put("comets/demo/uav/karma/nonsense", board.encode_checked(key, testing.telemetry()))
-        board.session.put(key, b"\xff" * (17 * 1024 * 1024))      # over the 16 MiB default limit
+        board.session.put(key, b"\xff" * (17 * 1024 * 1024),     # over the 16 MiB default limit; blocking, so
+                          congestion_control=zenoh.CongestionControl.BLOCK)   # a busy link does not drop it
         got = {reports.recv(timeout=20).message.kind for _ in range(3)}
     assert got == {"malformed", "invalid_key", "too_large"}
     assert store.process.poll() is None
