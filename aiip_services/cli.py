@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import json
 import math
-import signal
 import time
 from pathlib import Path
 from typing import Annotated
@@ -17,9 +16,8 @@ import typer
 
 from aiip_services.core.homography import estimate
 from bbcs import keys
-from bbcs.board import Blackboard
 from bbcs.cli import options
-from bbcs.errors import BlackboardError
+from bbcs.cli.roles import run_until_stopped
 
 app = typer.Typer(help="Application-independent image processing on files.", no_args_is_help=True)
 
@@ -168,7 +166,8 @@ def track(
             if fix.box is not None:
                 x, y, w, h = (int(round(v)) for v in fix.box)
                 cv2.rectangle(image, (x, y), (x + w, y + h), colours[fix.state], 2)
-            cv2.putText(image, f"{fix.state} {fix.score:.1f}", (8, 20), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (255, 255, 255), 2)
+            cv2.putText(image, f"{fix.state} {fix.score:.1f}", (8, 20), cv2.FONT_HERSHEY_SIMPLEX, 0.6,
+                        (255, 255, 255), 2)
             cv2.imwrite(str(out / (Path(name).stem + ".png")), image)
     (out / "detections.json").write_text(json.dumps(records, indent=1))
     found = sum(r["state"] == "found" for r in records)
@@ -188,21 +187,9 @@ def stabilise_service(
     from aiip_services.stabilise_service import StabiliseService
 
     settings = options.settings(mission=mission, connect=connect, listen=listen, mode=mode, config=config)
-    _serve(settings, "stabiliser", lambda board: StabiliseService(board, uav=uav, camera=camera, scale=scale),
-           f"stabilising {keys.frame(settings.mission, uav, camera)}")
-
-
-def _serve(settings, component: str, make, doing: str) -> None:
-    """Run a blackboard service made by ``make(board)`` until Ctrl-C or SIGTERM."""
-    try:
-        with Blackboard(settings, component=component) as board:
-            service = make(board)
-            for sig in (signal.SIGINT, signal.SIGTERM):
-                signal.signal(sig, lambda *_: service.stop())
-            typer.echo(f"{doing} (Ctrl-C to stop)", err=True)
-            service.run()
-    except BlackboardError as exc:
-        raise options.fail(str(exc)) from None
+    run_until_stopped(settings, "stabiliser",
+                      lambda board: StabiliseService(board, uav=uav, camera=camera, scale=scale),
+                      f"stabilising {keys.frame(settings.mission, uav, camera)} (Ctrl-C to stop)")
 
 
 @app.command("georef-service")
@@ -225,9 +212,9 @@ def georef_service(
     except ValueError as exc:
         raise options.fail(str(exc)) from None
     settings = options.settings(mission=mission, connect=connect, listen=listen, mode=mode, config=config)
-    _serve(settings, "georef", lambda board: GeorefService(board, uav=uav, camera=camera, landmarks=given,
-                                                           ground_up_m=ground_alt),
-           f"geo-referencing {keys.motion(settings.mission, uav, camera)}")
+    run_until_stopped(settings, "georef", lambda board: GeorefService(board, uav=uav, camera=camera, landmarks=given,
+                                                                      ground_up_m=ground_alt),
+                      f"geo-referencing {keys.motion(settings.mission, uav, camera)} (Ctrl-C to stop)")
 
 
 @app.command("track-service")
@@ -242,8 +229,9 @@ def track_service(
     from aiip_services.track_service import TrackService
 
     settings = options.settings(mission=mission, connect=connect, listen=listen, mode=mode, config=config)
-    _serve(settings, "tracker", lambda board: TrackService(board, uav=uav, camera=camera, steer=steer),
-           f"waiting for track commands under {keys.command(settings.mission, uav, 'track')}")
+    run_until_stopped(settings, "tracker", lambda board: TrackService(board, uav=uav, camera=camera, steer=steer),
+                      f"waiting for track commands under {keys.command(settings.mission, uav, 'track')} "
+                      "(Ctrl-C to stop)")
 
 
 def _vector(text: str, n: int, what: str) -> list[float]:

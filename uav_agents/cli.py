@@ -7,17 +7,14 @@ epoch so their simulated clocks agree.
 
 from __future__ import annotations
 
-import signal
-import threading
 import time
 from pathlib import Path
 from typing import Annotated, Optional
 
 import typer
 
-from bbcs.board import Blackboard
 from bbcs.cli import options
-from bbcs.errors import BlackboardError
+from bbcs.cli.roles import run_until_stopped
 from uav_agents.agent import Agent
 from uav_agents.errors import AgentError
 from uav_agents.recorded import recording
@@ -44,22 +41,6 @@ def _scenario(name: str) -> Scenario:
         raise options.fail(str(exc), 2) from None
 
 
-def _run(settings, component: str, make, banner: str) -> None:
-    """Open the blackboard, build the runner, run it on a thread until done or a signal."""
-    try:
-        with Blackboard(settings, component=component) as board:
-            runner = make(board)
-            for sig in (signal.SIGINT, signal.SIGTERM):
-                signal.signal(sig, lambda *_: runner.stop())
-            typer.echo(banner, err=True)
-            worker = threading.Thread(target=runner.run, name=component)
-            worker.start()
-            while worker.is_alive():
-                worker.join(0.5)   # the main thread stays free for signals
-    except (BlackboardError, AgentError) as exc:
-        raise options.fail(str(exc)) from None
-
-
 def agent(
     uav: Annotated[Optional[str], typer.Option("--uav", help="The vehicle of the scenario to run "
                                                "(with --replay: the name to publish under, default replay).")] = None,
@@ -81,10 +62,10 @@ def agent(
             images = recording(replay)          # refuse an empty or missing folder before joining
         except AgentError as exc:
             raise options.fail(str(exc), 2) from None
-        _run(settings, f"agent-{name}",
-             lambda board: Replayer(board, replay, uav=name, rate_hz=rate, height_agl_m=height_agl,
-                                    start_ns=epoch_ns),
-             f"replaying {len(images)} images of {replay} as {name}")
+        run_until_stopped(settings, f"agent-{name}",
+                          lambda board: Replayer(board, replay, uav=name, rate_hz=rate, height_agl_m=height_agl,
+                                                 start_ns=epoch_ns),
+                          f"replaying {len(images)} images of {replay} as {name}", errors=(AgentError,))
         return
     if uav is None:
         raise options.fail("--uav is needed (or --replay DIR)", 2)
@@ -93,9 +74,9 @@ def agent(
         world.vehicle(uav)
     except AgentError as exc:
         raise options.fail(str(exc), 2) from None
-    _run(settings, f"agent-{uav}",
-         lambda board: Agent(board, world, uav, speed=speed, duration_s=duration, start_ns=epoch_ns),
-         f"agent {uav} of {world.name} running at {speed}x (Ctrl-C to stop)")
+    run_until_stopped(settings, f"agent-{uav}",
+                      lambda board: Agent(board, world, uav, speed=speed, duration_s=duration, start_ns=epoch_ns),
+                      f"agent {uav} of {world.name} running at {speed}x (Ctrl-C to stop)", errors=(AgentError,))
 
 
 def world(
@@ -107,9 +88,9 @@ def world(
     """Run the world of a scenario: the fire's truth (front, burnt area, behaviour)."""
     settings = options.settings(mission=mission, connect=connect, listen=listen, mode=mode, config=config)
     spec = _scenario(scenario)
-    _run(settings, "world",
-         lambda board: WorldService(board, spec, speed=speed, duration_s=duration, start_ns=epoch_ns),
-         f"world of {spec.name} running at {speed}x (Ctrl-C to stop)")
+    run_until_stopped(settings, "world",
+                      lambda board: WorldService(board, spec, speed=speed, duration_s=duration, start_ns=epoch_ns),
+                      f"world of {spec.name} running at {speed}x (Ctrl-C to stop)", errors=(AgentError,))
 
 
 def up_roles(choices: dict) -> list[tuple[str, str, list[str]]]:

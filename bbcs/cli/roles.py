@@ -26,6 +26,24 @@ def wait_for_stop_signal() -> None:
     stop.wait()
 
 
+def run_until_stopped(settings, component: str, make, banner: str, errors: tuple[type[Exception], ...] = ()) -> None:
+    """Open the blackboard as ``component``, build a runner with ``make(board)`` (anything with ``run``
+    and ``stop``), and run it on a thread until it is done or SIGINT/SIGTERM stops it; a BlackboardError
+    (or one of ``errors``) is a clean failure with its message."""
+    try:
+        with Blackboard(settings, component=component) as board:
+            runner = make(board)
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                signal.signal(sig, lambda *_: runner.stop())
+            typer.echo(banner, err=True)
+            worker = threading.Thread(target=runner.run, name=component)
+            worker.start()
+            while worker.is_alive():
+                worker.join(0.5)   # the main thread stays free for signals
+    except (BlackboardError, *errors) as exc:
+        raise options.fail(str(exc)) from None
+
+
 def router(
     connect: options.Connect = None,
     listen: options.Listen = None,
