@@ -19,7 +19,7 @@ import cv2
 import numpy as np
 
 from aiip_services.core.stabilisation import Stabiliser
-from aiip_services.core.tracker import Tracker, TrackerParams
+from aiip_services.core.tracker import Tracker, TrackerParams, score
 from uav_agents.scenario import load_scenario
 from uav_agents.world import World
 
@@ -41,7 +41,8 @@ def frames(frame_hz: float, seconds: float):
 
 
 def evaluate(sequence, method: str):
-    tracker, previous, hits, wrong, missed, errors, ms = None, None, 0, 0, 0, [], []
+    """Recall, precision, median centre error (px) and median ms a frame of one identification method."""
+    tracker, previous, fixes, ms = None, None, [], []
     for stamp, gray, step, box in sequence:
         if tracker is None:
             x, y, w, h = box
@@ -51,22 +52,10 @@ def evaluate(sequence, method: str):
             continue
         H = np.linalg.inv(step.H_prev_from_cur) if step.H_prev_from_cur is not None else None
         start = time.perf_counter()
-        fix = tracker.step(previous, gray, H, stamp, step.outliers_px)
+        fixes.append((tracker.step(previous, gray, H, stamp, step.outliers_px), box))
         ms.append((time.perf_counter() - start) * 1e3)
         previous = gray
-        truth = None if box is None else np.array([box[0] + box[2] / 2, box[1] + box[3] / 2])
-        if fix.state == "found":
-            error = np.inf if truth is None else float(np.linalg.norm(np.array(fix.centre) - truth))
-            if truth is not None and error < box[2]:
-                hits += 1
-                errors.append(error)
-            else:
-                wrong += 1
-                missed += truth is not None
-        elif truth is not None:
-            missed += 1
-    return (hits / max(hits + missed, 1), hits / max(hits + wrong, 1),
-            float(np.median(errors)) if errors else float("nan"), float(np.median(ms)))
+    return (*score(fixes), float(np.median(ms)))
 
 
 def main() -> None:

@@ -132,6 +132,26 @@ class Tracker:
         return (float(centre[0] - tw / 2), float(centre[1] - th / 2), float(tw), float(th))
 
 
+def score(fixes: list[tuple[TrackFix, tuple[float, float, float, float] | None]]) -> tuple[float, float, float]:
+    """Recall, precision and median centre error (px) of fixes against the true boxes (x, y, w, h) of
+    their frames (None: not in view). A found fix is right when its centre is within the box's width of
+    the true centre; a wrong fix on a frame where the object is in view also counts as a miss."""
+    hits, errors, wrong, missed = 0, [], 0, 0
+    for fix, box in fixes:
+        truth = None if box is None else np.array([box[0] + box[2] / 2, box[1] + box[3] / 2])
+        if fix.state == "found":
+            error = np.inf if truth is None else float(np.linalg.norm(np.array(fix.centre) - truth))
+            if truth is not None and error < box[2]:
+                hits += 1
+                errors.append(error)
+            else:
+                wrong += 1
+                missed += truth is not None
+        elif truth is not None:
+            missed += 1
+    return hits / max(hits + missed, 1), hits / max(hits + wrong, 1), float(np.median(errors)) if errors else np.inf
+
+
 def _inside(point: np.ndarray, box: tuple[int, int, int, int], slack: float) -> bool:
     x, y, w, h = box
     return x - slack <= point[0] <= x + w + slack and y - slack <= point[1] <= y + h + slack

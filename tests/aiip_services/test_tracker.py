@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from aiip_services.core.stabilisation import Stabiliser
-from aiip_services.core.tracker import Tracker
+from aiip_services.core.tracker import Tracker, score
 from uav_agents.scenario import load_scenario
 from uav_agents.world import World
 
@@ -37,32 +37,14 @@ def follow(frame_hz: float, seconds: float = 30.0):
     return out
 
 
-def scores(pairs):
-    """Recall, precision and median centre error (px) of the fixes against the truth boxes."""
-    hits, errors, wrong, missed = 0, [], 0, 0
-    for fix, box in pairs:
-        truth = None if box is None else np.array([box[0] + box[2] / 2, box[1] + box[3] / 2])
-        if fix.state == "found":
-            error = np.inf if truth is None else np.linalg.norm(np.array(fix.centre) - truth)
-            if error < box[2] if truth is not None else False:
-                hits += 1
-                errors.append(error)
-            else:
-                wrong += 1
-                missed += truth is not None
-        elif truth is not None:
-            missed += 1
-    return hits / max(hits + missed, 1), hits / max(hits + wrong, 1), float(np.median(errors)) if errors else np.inf
-
-
 def test_the_helicopter_is_followed_at_five_frames_a_second():
-    recall, precision, error = scores(follow(5.0))
+    recall, precision, error = score(follow(5.0))
     assert recall >= 0.95 and precision >= 0.95 and error <= 2.0
 
 
 @pytest.mark.parametrize("frame_hz", [2.0, 1.0])
 def test_identity_is_kept_at_low_frame_rates(frame_hz):
-    recall, precision, error = scores(follow(frame_hz))
+    recall, precision, error = score(follow(frame_hz))
     assert recall >= 0.9 and precision >= 0.95 and error <= 2.0
 
 
