@@ -20,6 +20,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from aiip_services.core.refinement import parabola_offset
+
 SIDELOBE_EXCLUSION_PX = 5            # half-size of the square around the peak left out of the sidelobes
 
 
@@ -87,8 +89,5 @@ def _parabola(surface: np.ndarray, py: int, px: int, axis: int) -> float:
     if i == 0 or i == n - 1:
         return 0.0
     if axis == 0:
-        left, centre, right = surface[py - 1, px], surface[py, px], surface[py + 1, px]
-    else:
-        left, centre, right = surface[py, px - 1], surface[py, px], surface[py, px + 1]
-    denom = left - 2 * centre + right
-    return 0.0 if abs(denom) < 1e-12 else float(np.clip(0.5 * (left - right) / denom, -0.5, 0.5))
+        return float(parabola_offset(float(surface[py - 1, px]), float(surface[py, px]), float(surface[py + 1, px])))
+    return float(parabola_offset(float(surface[py, px - 1]), float(surface[py, px]), float(surface[py, px + 1])))

@@ -18,6 +18,7 @@ import numpy as np
 from aiip_services.core.geofilter import GeoFilter
 from aiip_services.core.georef import ground_per_pixel, locate
 from aiip_services.core.matching import similarity
+from aiip_services.core.refinement import parabola_offset
 
 
 @dataclass(frozen=True)
@@ -115,8 +116,8 @@ def find(gray: np.ndarray, H_ground_from_image: np.ndarray, centres_m: np.ndarra
         peak = float(score[py, px])
         if peak < min_score or not (0 < px < score.shape[1] - 1 and 0 < py < score.shape[0] - 1):
             continue
-        dx = _parabola(score[py, px - 1], peak, score[py, px + 1])
-        dy = _parabola(score[py - 1, px], peak, score[py + 1, px])
+        dx = float(parabola_offset(float(score[py, px - 1]), peak, float(score[py, px + 1])))
+        dy = float(parabola_offset(float(score[py - 1, px]), peak, float(score[py + 1, px])))
         found.append(Sighting(i, np.array([x0 - radius + px + dx, y0 - radius + py + dy]), predicted, peak, radius,
                               2 * float(min(extent))))
     return consistent(found)
@@ -137,8 +138,3 @@ def _render(H_ground_from_image: np.ndarray, centre: np.ndarray, side: float, x0
     coverage = on_marker.mean(axis=(2, 3))
     template = np.where(on_marker, value, 0.0).sum(axis=(2, 3)) / np.maximum(on_marker.sum(axis=(2, 3)), 1)
     return template.astype(np.float32), (coverage > 0.99).astype(np.float32)
-
-
-def _parabola(left: float, centre: float, right: float) -> float:
-    denom = left - 2 * centre + right
-    return 0.0 if abs(denom) < 1e-9 else float(np.clip(0.5 * (left - right) / denom, -0.5, 0.5))

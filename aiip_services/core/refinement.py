@@ -128,14 +128,15 @@ def _locate(gray_a, gray_b, centres, H_a_from_b, half, window):  # pragma: no co
                     best, by, bx = value, dy, dx
         peak[i] = best
         if 0 < bx < side - 1 and 0 < by < side - 1:
-            offset[i, 0] = bx - window + _parabola(score[by, bx - 1], best, score[by, bx + 1])
-            offset[i, 1] = by - window + _parabola(score[by - 1, bx], best, score[by + 1, bx])
+            offset[i, 0] = bx - window + parabola_offset(score[by, bx - 1], best, score[by, bx + 1])
+            offset[i, 1] = by - window + parabola_offset(score[by - 1, bx], best, score[by + 1, bx])
     return offset, peak, stability, contrast
 
 
 @numba.njit(cache=True, nogil=True)
-def _parabola(left, centre, right):  # pragma: no cover (compiled)
-    """Sub-pixel offset (-0.5..0.5) of the peak of a parabola through three samples."""
+def parabola_offset(left, centre, right):  # pragma: no cover (compiled)
+    """Sub-pixel offset (-0.5..0.5) of the peak of a parabola through three samples (0 when they are
+    flat). Compiled, and callable from Python too: every correlation peak of the AIIP is located by it."""
     denom = left - 2 * centre + right
     if abs(denom) < 1e-9:
         return 0.0
