@@ -25,31 +25,13 @@ from bbcs import keys, messages as m
 from bbcs.board import Blackboard, Entry
 from bbcs.delivery import Buffer, Callback
 from aiip_services.motion_worker import process_each
+from aiip_services.core.georef import locate_by_homography
 from aiip_services.core.gimbal_control import GimbalLimits, angles_towards, next_command
 from aiip_services.core.tracker import Tracker
 from aiip_services.stabilise_service import decode
 
 log = logging.getLogger(__name__)
 FRAMES_KEPT = 8
-
-
-def locate_by_homography(H_ground_from_image: np.ndarray, h_cov: np.ndarray, pixel: tuple[float, float],
-                         centre_px: tuple[float, float]) -> tuple[np.ndarray, np.ndarray] | None:
-    """Ground point (2,) and covariance (2×2) of a pixel under a GeoReference's homography and the
-    covariance (9×9) of its entries; None when the pixel is not on the ground side of the horizon (the
-    side of the image centre, ``centre_px``)."""
-    H = np.asarray(H_ground_from_image, np.float64)
-    p = np.array([pixel[0], pixel[1], 1.0])
-    q = H @ p
-    if q[2] * (H[2] @ np.array([centre_px[0], centre_px[1], 1.0])) <= 0:
-        return None
-    ground = q[:2] / q[2]
-    J = np.zeros((2, 9))                            # ∂ground/∂(row-major entries of H)
-    J[0, 0:3] = p / q[2]
-    J[1, 3:6] = p / q[2]
-    J[0, 6:9] = -ground[0] * p / q[2]
-    J[1, 6:9] = -ground[1] * p / q[2]
-    return ground, J @ np.asarray(h_cov, np.float64) @ J.T
 
 
 class TrackService:

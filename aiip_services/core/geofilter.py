@@ -32,7 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from aiip_services.core.georef import (Camera, GeorefFailure, PoseSample, control_from_pose, ground_per_pixel,
-                                       homography_from_control, pose_jacobian, position_effect, to_ground)
+                                       homography_from_control, jacobian, pose_jacobian, position_effect, to_ground)
 
 
 @dataclass(frozen=True)
@@ -82,12 +82,12 @@ class GeoFilter:
         moved = _transform(H_prev_from_cur, self.camera.control_px)      # control pixels, in the previous frame
 
         def carried(x: np.ndarray) -> np.ndarray:
-            return to_ground(homography_from_control(x, self.camera), moved, self.camera)[0].reshape(-1)
+            return to_ground(homography_from_control(x, self.camera), moved, self.camera.centre_px)[0].reshape(-1)
 
         new_x = carried(self.x)
         if not np.isfinite(new_x).all():
             return                                  # the motion sends a control pixel past the horizon: keep the state
-        F = _jacobian(carried, self.x)
+        F = jacobian(carried, self.x, central=False)
         J_px = ground_per_pixel(previous, moved)                          # (4, 2, 2)
         sigma = max(motion_sigma_px, self.params.motion_floor_px)
         Q = np.zeros((8, 8))
@@ -143,7 +143,7 @@ class GeoFilter:
             return used
 
         def located(x: np.ndarray) -> np.ndarray:
-            return to_ground(homography_from_control(x, self.camera), pixels, self.camera)[0].reshape(-1)
+            return to_ground(homography_from_control(x, self.camera), pixels, self.camera.centre_px)[0].reshape(-1)
 
         predicted = located(self.x)
         if not np.isfinite(predicted).all():
@@ -155,7 +155,7 @@ class GeoFilter:
         R = np.eye(2 * len(pixels)) * survey_sigma_m ** 2
         for i in range(len(pixels)):
             R[2 * i:2 * i + 2, 2 * i:2 * i + 2] += pixel_sigma_px ** 2 * J_px[i] @ J_px[i].T
-        A = _jacobian(located, self.x)                                   # (2M, 8)
+        A = jacobian(located, self.x, central=False)                                   # (2M, 8)
         M = np.hstack([A, A @ J_b])                                      # residual as a function of (w, b error)
         residual = ground_m.reshape(-1) - predicted
         S = M @ prior @ M.T + R
@@ -170,7 +170,7 @@ class GeoFilter:
         delta = np.zeros(11)
         for _ in range(2):
             x = self.x + delta[:8] + J_b @ delta[8:]
-            A = _jacobian(located, x)[rows]
+            A = jacobian(located, x, central=False)[rows]
             M = np.hstack([A, A @ J_b])
             K = np.linalg.solve(M @ prior @ M.T + R, M @ prior).T
             delta = K @ (target - located(x)[rows] + M @ delta)
@@ -197,18 +197,6 @@ def telemetry_only(pose: PoseSample, camera: Camera, params: GeoFilterParams = G
     cov = pose.cov.copy()
     cov[3:, 3:] += np.eye(3) * params.camera_jitter_deg ** 2
     return x, J @ cov @ J.T + np.eye(8) * 1e-4
-
-
-def _jacobian(function, x: np.ndarray, step: float = 0.01) -> np.ndarray:
-    """Forward-difference Jacobian of a vector function at x (the functions here are smooth and
-    nearly linear over ``step`` metres)."""
-    at_x = function(x)
-    columns = []
-    for k in range(len(x)):
-        delta = np.zeros(len(x))
-        delta[k] = step
-        columns.append((function(x + delta) - at_x) / step)
-    return np.column_stack(columns)
 
 
 def _joseph(P: np.ndarray, K: np.ndarray, M: np.ndarray, R: np.ndarray) -> np.ndarray:

@@ -163,29 +163,24 @@ def locate(x: np.ndarray, cov_x: np.ndarray, pixels: np.ndarray, camera: Camera,
     """
     pixels = np.asarray(pixels, np.float64).reshape(-1, 2)
     H = homography_from_control(x, camera)
-    ground, valid = to_ground(H, pixels, camera)
+    ground, valid = to_ground(H, pixels, camera.centre_px)
     n = len(pixels)
     cov = np.full((n, 2, 2), np.nan)
     if not valid.any():
         return ground, cov, valid
-    J_x = np.empty((n, 2, 8))
-    for k in range(8):                           # ∂ground/∂x, one control coordinate at a time
-        step = np.zeros(8)
-        step[k] = 0.01
-        plus, _ = to_ground(homography_from_control(x + step, camera), pixels, camera)
-        minus, _ = to_ground(homography_from_control(x - step, camera), pixels, camera)
-        J_x[:, :, k] = (plus - minus) / 0.02
+    J_x = jacobian(lambda xs: to_ground(homography_from_control(xs, camera), pixels, camera.centre_px)[0].reshape(-1),
+                   x).reshape(n, 2, 8)                    # ∂ground/∂x
     J_px = ground_per_pixel(H, pixels)
     cov = J_x @ cov_x @ J_x.transpose(0, 2, 1) + pixel_sigma_px ** 2 * J_px @ J_px.transpose(0, 2, 1)
     cov[~valid] = np.nan
     return ground, cov, valid
 
 
-def to_ground(H: np.ndarray, pixels: np.ndarray, camera: Camera) -> tuple[np.ndarray, np.ndarray]:
+def to_ground(H: np.ndarray, pixels: np.ndarray, centre_px) -> tuple[np.ndarray, np.ndarray]:
     """Ground points (N, 2) under H_ground_from_image of pixels (N, 2), and the mask (N,) of those on the
-    ground side of the horizon (the others NaN)."""
+    ground side of the horizon: the side of the image centre ``centre_px`` (x, y) (the others NaN)."""
     homogeneous = np.column_stack([pixels, np.ones(len(pixels))]) @ H.T
-    centre_w = H[2, :2] @ camera.centre_px + H[2, 2]
+    centre_w = H[2, :2] @ np.asarray(centre_px, np.float64) + H[2, 2]
     valid = homogeneous[:, 2] * centre_w > 1e-9 * abs(centre_w)
     with np.errstate(divide="ignore", invalid="ignore"):
         ground = homogeneous[:, :2] / homogeneous[:, 2:]
@@ -203,10 +198,39 @@ def ground_per_pixel(H: np.ndarray, pixels: np.ndarray) -> np.ndarray:
 
 def homography_covariance(x: np.ndarray, cov_x: np.ndarray, camera: Camera) -> np.ndarray:
     """Covariance (9×9) of the row-major entries of H_ground_from_image (H[2, 2] = 1) from that of x."""
-    J = np.empty((9, 8))
-    for k in range(8):
-        step = np.zeros(8)
-        step[k] = 0.01
-        J[:, k] = (homography_from_control(x + step, camera) - homography_from_control(x - step, camera)).ravel() / 0.02
+    J = jacobian(lambda xs: homography_from_control(xs, camera).ravel(), x)
     cov = J @ cov_x @ J.T
     return 0.5 * (cov + cov.T)
+
+
+def locate_by_homography(H_ground_from_image: np.ndarray, h_cov: np.ndarray, pixel: tuple[float, float],
+                         centre_px) -> tuple[np.ndarray, np.ndarray] | None:
+    """Ground point (2,) and covariance (2×2) of a pixel under a GeoReference's homography and the
+    covariance (9×9) of its entries; None when the pixel is not on the ground side of the horizon."""
+    H = np.asarray(H_ground_from_image, np.float64)
+    ground, valid = to_ground(H, np.array([pixel], np.float64), centre_px)
+    if not valid[0]:
+        return None
+    p = np.array([pixel[0], pixel[1], 1.0])
+    w = H[2] @ p
+    J = np.zeros((2, 9))                            # ∂ground/∂(row-major entries of H)
+    J[0, 0:3] = p / w
+    J[1, 3:6] = p / w
+    J[0, 6:9] = -ground[0, 0] * p / w
+    J[1, 6:9] = -ground[0, 1] * p / w
+    return ground[0], J @ np.asarray(h_cov, np.float64) @ J.T
+
+
+def jacobian(function, x: np.ndarray, step: float = 0.01, central: bool = True) -> np.ndarray:
+    """Finite-difference Jacobian (M×N) of a vector function (N,) -> (M,) at x: central differences, or
+    forward ones (half the evaluations) where the function is nearly linear over ``step``."""
+    at_x = None if central else function(x)
+    columns = []
+    for k in range(len(x)):
+        delta = np.zeros(len(x))
+        delta[k] = step
+        if central:
+            columns.append((function(x + delta) - function(x - delta)) / (2 * step))
+        else:
+            columns.append((function(x + delta) - at_x) / step)
+    return np.column_stack(columns)
