@@ -93,16 +93,6 @@ def describe(gray: np.ndarray, points: np.ndarray, block_px: int) -> tuple[np.nd
     return blocks[textured], mask
 
 
-def stability(blocks: np.ndarray) -> np.ndarray:
-    """Shi-Tomasi criterion of each block (N, B, B): the smaller eigenvalue of its gradient
-    structure tensor (N,), in squared grey levels; small for flat and edge-only blocks."""
-    b = blocks.astype(np.float32)
-    gx = b[:, 1:-1, 2:] - b[:, 1:-1, :-2]
-    gy = b[:, 2:, 1:-1] - b[:, :-2, 1:-1]
-    sxx, syy, sxy = (gx * gx).sum(axis=(1, 2)), (gy * gy).sum(axis=(1, 2)), (gx * gy).sum(axis=(1, 2))
-    return 0.5 * (sxx + syy - np.sqrt((sxx - syy) ** 2 + 4 * sxy ** 2))
-
-
 def features(gray: np.ndarray, params: FeatureParams = FeatureParams()) -> Features:
     """Select and describe the stable blocks of a grey image (H, W) uint8."""
     points = select(gray, params)

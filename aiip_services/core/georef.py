@@ -117,11 +117,6 @@ def homography_from_control(x: np.ndarray, camera: Camera) -> np.ndarray:
     return H / H[2, 2]
 
 
-def control_from_homography(H_ground_from_image: np.ndarray, camera: Camera) -> np.ndarray:
-    """The control pixels' ground positions (8,) under a homography."""
-    return cv2.perspectiveTransform(camera.control_px.reshape(-1, 1, 2), H_ground_from_image).reshape(-1)
-
-
 def pose_jacobian(pose_vector: np.ndarray, camera: Camera, ground_up_m: float = 0.0) -> np.ndarray:
     """∂x/∂pose (8×6): exact for position (a shift translates the footprint; a height change scales it
     about the point below the camera), central differences (0.01°) for attitude."""
