@@ -8,8 +8,9 @@ and ``aiip/<uav>/<cam>/tracks`` is published: per object its id, box, centre,
 score, state, and its ground position and covariance when the geo-reference of
 that frame (``aiip/<uav>/<cam>/georef``) is known. When the camera has a pan-tilt
 unit (its CameraInfo says so) and ``steer`` is on, the first found track steers
-it: a ``gimbal`` command a frame toward the angles that centre it, within the
-unit's limits and rate.
+it: a ``gimbal`` command a frame along a path, within the unit's limits and rate,
+that brings it to the image centre and keeps it in view
+(:func:`.core.gimbal_control.steer`).
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ from bbcs.board import Blackboard, Entry
 from bbcs.delivery import Buffer, Callback
 from aiip_services.motion_worker import process_each
 from aiip_services.core.georef import locate_by_homography
-from aiip_services.core.gimbal_control import GimbalLimits, angles_towards, next_command
+from aiip_services.core.gimbal_control import GimbalLimits, steer
 from aiip_services.core.tracker import Tracker
 from aiip_services.stabilise_service import decode
 
@@ -156,17 +157,16 @@ class TrackService:
             return kept.get(seq) or next(reversed(kept.values()))
 
     def _steer(self, frame: m.Frame, centre: tuple[float, float], interval_s: float) -> None:
-        """Command the gimbal toward the angles that centre ``centre``, as far as its rate allows until the
-        next frame (``interval_s`` after this one)."""
+        """Command the gimbal along a path that brings ``centre`` to the image centre and keeps it in view,
+        as far as its rate allows until the next frame (``interval_s`` after this one)."""
         info = self.camera_info.get((frame.uav, frame.camera))
         if info is None or not info.has_pan_tilt or frame.pan_deg is None or frame.tilt_deg is None:
             return
         limits = GimbalLimits(tuple(info.pan_limits_deg), tuple(info.tilt_limits_deg), info.max_rate_dps or 30.0)
         if limits.pan_deg == (0.0, 0.0):
             limits = GimbalLimits((-180.0, 180.0), limits.tilt_deg, limits.max_rate_dps)
-        target = angles_towards(np.asarray(info.camera_matrix_px), frame.pan_deg, frame.tilt_deg, centre,
-                                tuple(info.mount_rpy_deg))
-        pan, tilt = next_command((frame.pan_deg, frame.tilt_deg), target, limits, dt_s=interval_s)
+        pan, tilt = steer(np.asarray(info.camera_matrix_px), (frame.width_px, frame.height_px),
+                          (frame.pan_deg, frame.tilt_deg), centre, limits, interval_s, tuple(info.mount_rpy_deg))
         self.gimbal_commands += 1
         self.board.put(keys.command(self.board.mission, frame.uav, "gimbal"), m.Command(
             stamp_ns=frame.stamp_ns, uav=frame.uav, verb=m.CommandVerb.GIMBAL, camera=frame.camera,

@@ -6,30 +6,13 @@ import time
 import cv2
 import numpy as np
 
-from aiip_services.core.gimbal_control import GimbalLimits, angles_towards, next_command
 from aiip_services.stabilise_service import StabiliseService
 from aiip_services.track_service import TrackService
 from bbcs import keys, messages as m
-from bbcs.camera import intrinsics, r_body_from_camera
 from bbcs.delivery import Fifo
 from uav_agents.agent import Agent
 from uav_agents.scenario import load_scenario
 from uav_agents.world import World
-
-
-def test_the_angles_towards_a_pixel_put_it_on_the_optical_axis():
-    K = intrinsics(640, 480, 60)
-    for pan, tilt, pixel in ((0.0, -90.0, (500.0, 100.0)), (30.0, -45.0, (100.0, 400.0)), (-120.0, -20.0, (320.0, 10.0))):
-        ray = r_body_from_camera(pan, tilt) @ np.linalg.solve(K, np.array([*pixel, 1.0]))
-        new_pan, new_tilt = angles_towards(K, pan, tilt, pixel)
-        axis = r_body_from_camera(new_pan, new_tilt) @ np.array([0.0, 0.0, 1.0])
-        assert np.allclose(axis, ray / np.linalg.norm(ray), atol=1e-9)
-
-
-def test_commands_respect_the_rate_and_the_limits():
-    limits = GimbalLimits((-170.0, 170.0), (-90.0, -20.0), 20.0)
-    assert next_command((0.0, -90.0), (90.0, -10.0), limits, dt_s=0.2, gain=1.0) == (4.0, -86.0)
-    assert next_command((160.0, -30.0), (-160.0, -30.0), limits, dt_s=20.0, gain=1.0)[0] == -160.0   # the long way
 
 
 def template_of_marvin():

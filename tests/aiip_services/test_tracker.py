@@ -4,15 +4,20 @@ import cv2
 import numpy as np
 import pytest
 
+from aiip_services.core import gimbal_control
+from aiip_services.core.gimbal_control import GimbalLimits
 from aiip_services.core.stabilisation import Stabiliser
 from aiip_services.core.tracker import Tracker, score
 from uav_agents.scenario import load_scenario
 from uav_agents.world import World
 
 
-def follow(frame_hz: float, seconds: float = 30.0):
-    """(fixes, truth boxes) of karma's camera following marvin from a patch of the first frame."""
+def follow(frame_hz: float, seconds: float = 30.0, steer: bool = False):
+    """(fixes, truth boxes) of karma's camera following marvin from a patch of the first frame; with
+    ``steer``, each found fix steers karma's pan-tilt camera (the loop closed in simulated time)."""
     world = World(load_scenario("tracking"))
+    spec = world.camera_spec("karma", "visual")
+    limits = GimbalLimits(tuple(spec.pan_limits_deg), tuple(spec.tilt_limits_deg), spec.max_rate_dps)
     stabiliser, tracker, previous = Stabiliser(), None, None
     out, t, next_frame, seq = [], 0.0, 0.0, 0
     while t < seconds:
@@ -33,6 +38,11 @@ def follow(frame_hz: float, seconds: float = 30.0):
         else:
             H = np.linalg.inv(step.H_prev_from_cur) if step.H_prev_from_cur is not None else None
             out.append((tracker.step(previous, gray, H, int(t * 1e9), step.outliers_px), box))
+            if steer and out[-1][0].state == "found":
+                command = gimbal_control.steer(world.intrinsics[("karma", "visual")], gray.shape[::-1],
+                                               (rendered.frame.pan_deg, rendered.frame.tilt_deg),
+                                               out[-1][0].centre, limits, 1 / frame_hz)
+                world.vehicles["karma"].point_gimbal("visual", *command)
         previous = gray
     return out
 
@@ -61,3 +71,14 @@ def test_a_template_that_is_not_there_is_never_found():
 def test_a_template_too_small_is_refused():
     with pytest.raises(ValueError, match="at least 8"):
         Tracker(np.zeros((4, 4), np.uint8))
+
+
+def test_gimbal_control_keeps_the_helicopter_in_view():
+    pairs = follow(5.0, seconds=60.0, steer=True)
+    boxes = [box for _, box in pairs]
+    assert all(box is not None for box in boxes)                  # in view in every frame of the minute
+    offsets = np.array([np.hypot(x + w / 2 - 320, y + h / 2 - 240) for x, y, w, h in boxes])
+    assert offsets[0] > 250                                        # it starts near a corner of the nadir view
+    assert np.median(offsets) < 40.0                               # and is brought to the centre and kept there
+    recall, precision, error = score(pairs)
+    assert recall >= 0.9 and precision >= 0.95 and error <= 2.0
