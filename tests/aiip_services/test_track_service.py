@@ -63,23 +63,15 @@ def test_the_service_follows_the_helicopter_and_keeps_it_centred(board_factory):
     got, truth, tracker = run(board_factory, steer=True)
     assert len(got) >= 20                       # of about 70 frames: a busy machine drops some (counted)
     found = [s for s in got if s.tracks and s.tracks[0].state == "found"]
-    # the first swing of the camera costs frames: at nadir the gimbal must pan far to tilt toward the
-    # helicopter, which turns the view and can take it out of the frame for a while (docs/tracking.md)
-    assert len(found) >= 0.5 * len(got)
-    offsets, errors = [], []
-    for s in found:
-        box = next((b.box_px for b in truth[s.seq].boxes if b.name == "marvin"), None)
-        if box is None:                          # a fix where the helicopter is not in view: wrong
-            errors.append(np.inf)
-            continue
-        centre = np.array([box[0] + box[2] / 2, box[1] + box[3] / 2])
-        errors.append(np.linalg.norm(np.array(s.tracks[0].centre_px) - centre))
-        offsets.append(np.linalg.norm(centre - (320, 240)))
-    assert np.median(errors) < 1.0 and np.mean(np.array(errors) < 5.0) >= 0.85
+    assert len(found) >= 0.8 * len(got)
+    boxes = {seq: next((b.box_px for b in t.boxes if b.name == "marvin"), None) for seq, t in truth.items()}
+    errors = [np.inf if boxes[s.seq] is None else            # a fix where the helicopter is not in view: wrong
+              np.hypot(s.tracks[0].centre_px[0] - boxes[s.seq][0] - boxes[s.seq][2] / 2,
+                       s.tracks[0].centre_px[1] - boxes[s.seq][1] - boxes[s.seq][3] / 2) for s in found]
+    assert np.median(errors) < 1.0 and np.mean(np.array(errors) < 5.0) >= 0.9
     assert tracker.gimbal_commands >= 10
-    first, last = (np.asarray(truth[k].R_world_from_cam) for k in (min(truth), max(truth)))
-    turned = np.degrees(np.arccos(np.clip((np.trace(first.T @ last) - 1) / 2, -1, 1)))
-    assert turned > 5.0                                          # the commands moved the camera
-    # and brought the helicopter in from the corner where it started (about 300 px out); keeping it centred
-    # through the whole scenario is not yet reliable near nadir (docs/tracking.md)
-    assert offsets[0] > 250 and np.median(offsets) < 200
+    # the commands brought the helicopter in from the corner where it started (about 300 px out) without
+    # losing it from view, and kept it near the centre
+    assert all(box is not None for box in boxes.values())
+    offsets = [np.hypot(x + w / 2 - 320, y + h / 2 - 240) for _, (x, y, w, h) in sorted(boxes.items())]
+    assert offsets[0] > 250 and np.median(offsets[-len(offsets) // 3:]) < 80
