@@ -11,9 +11,10 @@ WGS84, covariance, 1-σ ellipse) for a pixel of the latest frame or of a recent 
 (by sequence number, or the one exposed nearest a time in nanoseconds).
 
 Landmarks come from ``mission/landmarks`` (or a file given to the service).
-Frames are kept only until their motion arrives (a few per camera); motions
-are processed in order on one worker thread, and when they arrive faster than
-that, the oldest waiting are dropped and counted.
+Frames and motions wait for each other (a few per camera,
+:class:`~aiip_services.motion_worker.FramePairing`); pairs are processed in order on one
+worker thread, and when they arrive faster than that, the oldest waiting are dropped
+and counted.
 """
 
 from __future__ import annotations
@@ -29,8 +30,8 @@ import pymap3d
 
 from bbcs import keys, messages as m
 from bbcs.board import Blackboard, Entry
-from bbcs.delivery import Buffer, Callback
-from aiip_services.motion_worker import process_each
+from bbcs.delivery import Callback
+from aiip_services.motion_worker import FramePairing, process_each
 from bbcs.geodesy import LocalFrame
 from aiip_services.core import landmarks as markers
 from aiip_services.core.geofilter import GeoFilter, GeoFilterParams
@@ -38,7 +39,6 @@ from aiip_services.core.georef import Camera, PoseSample, homography_covariance,
 
 log = logging.getLogger(__name__)
 TELEMETRY_KEPT_S = 10.0
-FRAMES_KEPT = 8
 HISTORY_KEPT = 50
 
 
@@ -100,12 +100,11 @@ class GeorefService:
         self.telemetry: dict[str, deque[PoseSample]] = {}
         self.camera_info: dict[tuple[str, str], m.CameraInfo] = {}
         self.streams: dict[tuple[str, str], Stream] = {}
-        self.frames: dict[tuple[str, str], OrderedDict[int, m.Frame]] = {}   # waiting for their motion
         self.origin: LocalFrame | None = None
         self.skipped: Counter[str] = Counter()
+        self.pairing = FramePairing(self.skipped)
         self.published = 0
         self.sightings = 0
-        self.motions: Buffer[m.FrameMotion] = Buffer(64, drop_oldest=True)
         self.stop_event = threading.Event()
         self._lock = threading.Lock()
 
@@ -126,12 +125,7 @@ class GeorefService:
         self.camera_info[(info.uav, info.camera)] = info
 
     def _on_frame(self, entry: Entry[m.Frame]) -> None:
-        frame = entry.message
-        with self._lock:
-            waiting = self.frames.setdefault((frame.uav, frame.camera), OrderedDict())
-            waiting[frame.seq] = frame
-            while len(waiting) > FRAMES_KEPT:
-                waiting.popitem(last=False)
+        self.pairing.frame(entry.message)
 
     def _on_landmarks(self, entry: Entry[m.Landmarks]) -> None:
         if self.given_landmarks is None:
@@ -139,10 +133,7 @@ class GeorefService:
             log.info("georef: %d landmarks from the blackboard", len(self.landmarks))
 
     def _on_motion(self, entry: Entry[m.FrameMotion]) -> None:
-        dropped = self.motions.dropped
-        self.motions.push(entry.message)
-        if self.motions.dropped > dropped:
-            self.skipped["dropped: motions arrive faster than they are geo-referenced"] += 1
+        self.pairing.motion(entry.message)
 
     def _stream(self, uav: str, camera: str) -> Stream:
         """The camera's stream, created (with its geolocate queryable) on its first motion."""
@@ -170,7 +161,7 @@ class GeorefService:
             return nearest
         return interpolate(before, after, stamp_ns)
 
-    def process(self, motion: m.FrameMotion) -> m.GeoReference | None:
+    def process(self, motion: m.FrameMotion, frame: m.Frame | None) -> m.GeoReference | None:
         """Geo-reference the frame of one motion, publish it, and return it (None when skipped)."""
         stream = self._stream(motion.uav, motion.camera)
         info = self.camera_info.get((motion.uav, motion.camera))
@@ -181,8 +172,6 @@ class GeorefService:
         if pose is None:
             self.skipped["no telemetry near the frame's exposure"] += 1
             return None
-        with self._lock:
-            frame = self.frames.get((motion.uav, motion.camera), {}).pop(motion.seq, None)
         pan = frame.pan_deg if frame is not None and frame.pan_deg is not None else info.pan_deg
         tilt = frame.tilt_deg if frame is not None and frame.tilt_deg is not None else info.tilt_deg
         camera = Camera(np.asarray(info.camera_matrix_px, np.float64), info.width_px, info.height_px, pan, tilt,
@@ -298,9 +287,9 @@ class GeorefService:
                 self._on_landmarks(stored)
         self.board.subscribe(keys.motion(mission, self.uav, self.camera), m.FrameMotion, Callback(self._on_motion))
         self.board.declare_presence("aiip", "georef")
-        process_each(self.motions, self.process, self.skipped, "georef")
+        process_each(self.pairing.pairs, self.process, self.skipped, "georef")
         log.info("georef: %d published, %d landmark sightings used, skipped: %s", self.published, self.sightings,
                  dict(self.skipped))
 
     def stop(self) -> None:
-        self.motions.close()
+        self.pairing.close()

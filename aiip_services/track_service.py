@@ -24,15 +24,15 @@ import numpy as np
 
 from bbcs import keys, messages as m
 from bbcs.board import Blackboard, Entry
-from bbcs.delivery import Buffer, Callback
-from aiip_services.motion_worker import process_each
+from bbcs.delivery import Callback
+from aiip_services.motion_worker import FramePairing, process_each
 from aiip_services.core.georef import locate_by_homography
 from aiip_services.core.gimbal_control import GimbalLimits, steer
 from aiip_services.core.tracker import Tracker
 from aiip_services.stabilise_service import decode
 
 log = logging.getLogger(__name__)
-FRAMES_KEPT = 8
+GEOREFS_KEPT = 16
 
 
 class TrackService:
@@ -43,12 +43,11 @@ class TrackService:
         self.uav, self.camera = uav, camera
         self.steer = steer
         self.tracks: dict[tuple[str, str], OrderedDict[str, tuple[int, Tracker]]] = {}
-        self.frames: dict[tuple[str, str], OrderedDict[int, m.Frame]] = {}
         self.previous: dict[tuple[str, str], tuple[int, np.ndarray]] = {}
         self.georefs: dict[tuple[str, str], OrderedDict[int, m.GeoReference]] = {}
         self.camera_info: dict[tuple[str, str], m.CameraInfo] = {}
-        self.motions: Buffer[m.FrameMotion] = Buffer(64, drop_oldest=True)
         self.skipped: Counter[str] = Counter()
+        self.pairing = FramePairing(self.skipped)
         self.published = 0
         self.gimbal_commands = 0
         self.last_box: dict[int, tuple[float, float, float, float]] = {}
@@ -76,39 +75,31 @@ class TrackService:
             streams[command.command_id] = (track_id, tracker)
         log.info("tracking %s on %s/%s as track %d", command.command_id, command.uav, camera, track_id)
 
-    def _keep(self, store: dict, key: tuple[str, str], seq: int, item) -> None:
-        with self._lock:
-            kept = store.setdefault(key, OrderedDict())
-            kept[seq] = item
-            while len(kept) > FRAMES_KEPT:
-                kept.popitem(last=False)
-
     def _on_frame(self, entry: Entry[m.Frame]) -> None:
-        f = entry.message
-        if (f.uav, f.camera) in self.tracks:              # frames matter only where something is tracked
-            self._keep(self.frames, (f.uav, f.camera), f.seq, f)
+        if (entry.message.uav, entry.message.camera) in self.tracks:     # frames matter only where something is tracked
+            self.pairing.frame(entry.message)
 
     def _on_georef(self, entry: Entry[m.GeoReference]) -> None:
         g = entry.message
-        self._keep(self.georefs, (g.uav, g.camera), g.seq, g)
+        with self._lock:
+            kept = self.georefs.setdefault((g.uav, g.camera), OrderedDict())
+            kept[g.seq] = g
+            while len(kept) > GEOREFS_KEPT:
+                kept.popitem(last=False)
 
     def _on_camera_info(self, entry: Entry[m.CameraInfo]) -> None:
         self.camera_info[(entry.message.uav, entry.message.camera)] = entry.message
 
     def _on_motion(self, entry: Entry[m.FrameMotion]) -> None:
         if (entry.message.uav, entry.message.camera) in self.tracks:
-            dropped = self.motions.dropped
-            self.motions.push(entry.message)
-            if self.motions.dropped > dropped:
-                self.skipped["dropped: motions arrive faster than they are tracked"] += 1
+            self.pairing.motion(entry.message)
 
     # -- work -------------------------------------------------------------------
 
-    def process(self, motion: m.FrameMotion) -> m.TrackSet | None:
+    def process(self, motion: m.FrameMotion, frame: m.Frame | None) -> m.TrackSet | None:
         """Step every track of the motion's camera on its frame; publish and return the TrackSet."""
         stream = (motion.uav, motion.camera)
         with self._lock:
-            frame = self.frames.get(stream, {}).pop(motion.seq, None)
             tracks = list(self.tracks.get(stream, {}).values())
         if frame is None:
             self.skipped["the frame of a motion did not arrive"] += 1
@@ -183,9 +174,9 @@ class TrackService:
         self.board.subscribe(keys.georef(mission, self.uav, self.camera), m.GeoReference, Callback(self._on_georef))
         self.board.subscribe(keys.motion(mission, self.uav, self.camera), m.FrameMotion, Callback(self._on_motion))
         self.board.declare_presence("aiip", "tracker")
-        process_each(self.motions, self.process, self.skipped, "tracking")
+        process_each(self.pairing.pairs, self.process, self.skipped, "tracking")
         log.info("tracker: %d track sets, %d gimbal commands, skipped: %s", self.published, self.gimbal_commands,
                  dict(self.skipped))
 
     def stop(self) -> None:
-        self.motions.close()
+        self.pairing.close()

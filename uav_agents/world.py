@@ -150,6 +150,17 @@ class World:
                         pan_deg=gimbal.pan_deg, tilt_deg=gimbal.tilt_deg)
         return RenderedFrame(frame, pose, homography_image_from_ground(K, pose), boxes)
 
+    def template(self, uav: str, camera: str, target: str) -> bytes:
+        """PNG of the square patch (side the target's box width) around ``target`` in ``uav``'s ``camera``
+        view now: the template a user would cut out to ask for a track."""
+        rendered = self.render(uav, camera, 0, 0)
+        image = cv2.imdecode(np.frombuffer(rendered.frame.data, np.uint8), cv2.IMREAD_UNCHANGED)
+        if target not in rendered.boxes_px:
+            raise ValueError(f"{target} is not in view of {uav}/{camera}")
+        x, y, w, h = rendered.boxes_px[target]
+        cx, cy, half = int(round(x + w / 2)), int(round(y + h / 2)), int(round(w / 2))
+        return cv2.imencode(".png", image[max(cy - half, 0):cy + half + 1, max(cx - half, 0):cx + half + 1])[1].tobytes()
+
     def _flames(self, seq: int, uav: str, camera: str) -> np.ndarray:
         """World triangles of the flames on the front now (about one per metre of front)."""
         if self.fire is None:

@@ -54,11 +54,13 @@ def difference_mask(previous: np.ndarray, current: np.ndarray, H_cur_from_prev: 
     h, w = current.shape
     k = (params.blur_px, params.blur_px)
     warped = cv2.warpPerspective(cv2.GaussianBlur(previous, k, 0), H_cur_from_prev, (w, h), flags=cv2.INTER_LINEAR)
-    covered = cv2.warpPerspective(np.full(previous.shape, 255, np.uint8), H_cur_from_prev, (w, h),
-                                  flags=cv2.INTER_NEAREST) > 0
-    covered = cv2.erode(covered.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
+    corners = cv2.perspectiveTransform(np.float32([[0, 0], [w - 1, 0], [w - 1, h - 1], [0, h - 1]])[None],
+                                       np.asarray(H_cur_from_prev, np.float64))[0]
+    covered = np.zeros((h, w), np.uint8)
+    cv2.fillConvexPoly(covered, np.round(corners).astype(np.int32), 1)
+    covered = cv2.erode(covered, np.ones((5, 5), np.uint8)) > 0
     diff = cv2.absdiff(cv2.GaussianBlur(current, k, 0), warped)
-    values = diff[covered]
+    values = diff[::4, ::4][covered[::4, ::4]]            # the threshold's statistics from every 16th pixel
     if values.size == 0:
         return np.zeros((h, w), bool)
     median = float(np.median(values))

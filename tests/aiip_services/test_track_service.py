@@ -3,7 +3,6 @@
 import threading
 import time
 
-import cv2
 import numpy as np
 
 from aiip_services.stabilise_service import StabiliseService
@@ -13,16 +12,6 @@ from bbcs.delivery import Fifo
 from uav_agents.agent import Agent
 from uav_agents.scenario import load_scenario
 from uav_agents.world import World
-
-
-def template_of_marvin():
-    world = World(load_scenario("tracking"))
-    world.step(0.05)
-    rendered = world.render("karma", "visual", 0, 0)
-    image = cv2.imdecode(np.frombuffer(rendered.frame.data, np.uint8), cv2.IMREAD_COLOR)
-    x, y, w, h = rendered.boxes_px["marvin"]
-    cx, cy, half = int(round(x + w / 2)), int(round(y + h / 2)), int(round(w / 2))
-    return cv2.imencode(".png", image[cy - half:cy + half + 1, cx - half:cx + half + 1])[1].tobytes()
 
 
 def run(board_factory, steer: bool, seconds: float = 14.0, speed: float = 1.0):
@@ -42,7 +31,7 @@ def run(board_factory, steer: bool, seconds: float = 14.0, speed: float = 1.0):
         assert reader.wait_for_presence("aiip", "tracker", 30)
         reader.put(keys.command("demo", "karma", "track"), m.Command(
             stamp_ns=start, uav="karma", verb=m.CommandVerb.TRACK, camera="visual", command_id="heli",
-            issuer="tester", template_png=template_of_marvin()))
+            issuer="tester", template_png=World(scenario).template("karma", "visual", "marvin")))
         threads = [threading.Thread(target=a.run, daemon=True) for a in agents]
         for t in threads:
             t.start()
