@@ -80,6 +80,7 @@ class Stream:
     def __init__(self, uav: str, camera: str) -> None:
         self.uav, self.camera = uav, camera
         self.filter: GeoFilter | None = None
+        self.filtered_seq: int | None = None        # the frame the filter's state is of
         self.history: OrderedDict[int, Located] = OrderedDict()
         self.lock = threading.Lock()
 
@@ -177,8 +178,9 @@ class GeorefService:
         camera = Camera(np.asarray(info.camera_matrix_px, np.float64), info.width_px, info.height_px, pan, tilt,
                         tuple(info.mount_rpy_deg))
         filt = stream.filter
-        tracked = filt is not None and filt.ready and motion.status == "ok" and motion.H_prev_from_cur is not None
-        if not tracked:                              # first frame, or the chain broke: start from telemetry
+        tracked = (filt is not None and filt.ready and motion.status == "ok" and motion.H_prev_from_cur is not None
+                   and motion.prev_seq == stream.filtered_seq)
+        if not tracked:              # first frame, or the chain broke (or skipped a frame): start from telemetry
             filt = stream.filter = GeoFilter(camera, self.params, self.ground_up_m)
         filt.camera = camera
         if tracked:
@@ -190,6 +192,7 @@ class GeorefService:
             stream.filter = None
             self.skipped[failure.reason[:60]] += 1
             return None
+        stream.filtered_seq = motion.seq
         source = "telemetry+tracking" if tracked else "telemetry"
         if self.landmarks and frame is not None and self.origin is not None:
             if self._use_landmarks(filt, frame):

@@ -56,7 +56,7 @@ class Stream:
         self.uav, self.camera = uav, camera
         self.waiting: Buffer[m.Frame] = Buffer(1, drop_oldest=True)
         self.stabiliser = Stabiliser()
-        self.ref_seq: dict[int, int] = {}
+        self.seq_of: dict[int, int] = {}          # frame seq of each stabiliser index
         self.thread = threading.Thread(target=self._work, name=f"stabilise-{uav}-{camera}", daemon=True)
         self.thread.start()
 
@@ -73,14 +73,18 @@ class Stream:
                                      f"frame {frame.seq} does not decode")
                 continue
             step = self.stabiliser.step(cv2.cvtColor(image, cv2.COLOR_BGR2GRAY) if image.ndim == 3 else image)
-            self.ref_seq[step.index] = frame.seq
+            self.seq_of[step.index] = frame.seq
             elapsed = (time.perf_counter() - start) * 1e3
             ok = step.status == "ok"
             if not ok:
                 self.service.skipped[step.status.split(":")[0][:60]] += 1
-            ref_seq = self.ref_seq.get(step.ref_index, frame.seq)
+            ref_seq = self.seq_of.get(step.ref_index, frame.seq)
+            prev_seq = self.seq_of.get(step.prev_index) if ok and step.prev_index is not None else None
+            for index in [i for i in self.seq_of if i < min(step.ref_index, step.index - 8)]:
+                del self.seq_of[index]          # later steps refer only to the reference and the last frames
             motion_pub.put(m.FrameMotion(
                 stamp_ns=frame.stamp_ns, uav=self.uav, camera=self.camera, seq=frame.seq, ref_seq=ref_seq,
+                prev_seq=prev_seq,
                 status=step.status, H_prev_from_cur=step.H_prev_from_cur if ok else None,
                 H_ref_from_cur=step.H_ref_from_cur if ok else None,
                 inliers_px=step.inliers_px.astype(np.float64).reshape(-1, 2) if ok else no_points(2),

@@ -28,7 +28,7 @@ from bbcs.delivery import Callback
 from aiip_services.motion_worker import FramePairing, process_each
 from aiip_services.core.georef import locate_by_homography
 from aiip_services.core.gimbal_control import GimbalLimits, steer
-from aiip_services.core.tracker import Tracker
+from aiip_services.core.tracker import Tracker, warm_up
 from aiip_services.stabilise_service import decode
 
 log = logging.getLogger(__name__)
@@ -43,7 +43,7 @@ class TrackService:
         self.uav, self.camera = uav, camera
         self.steer = steer
         self.tracks: dict[tuple[str, str], OrderedDict[str, tuple[int, Tracker]]] = {}
-        self.previous: dict[tuple[str, str], tuple[int, np.ndarray]] = {}
+        self.previous: dict[tuple[str, str], tuple[int, int, np.ndarray]] = {}   # seq, stamp, grey
         self.georefs: dict[tuple[str, str], OrderedDict[int, m.GeoReference]] = {}
         self.camera_info: dict[tuple[str, str], m.CameraInfo] = {}
         self.skipped: Counter[str] = Counter()
@@ -110,14 +110,15 @@ class TrackService:
             return None
         gray = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY) if image.ndim == 3 else image
         previous = self.previous.get(stream)
-        self.previous[stream] = (motion.stamp_ns, gray)
-        interval_s = 1.0 if previous is None else max((motion.stamp_ns - previous[0]) / 1e9, 1e-3)
-        usable = previous is not None and motion.status == "ok" and motion.H_prev_from_cur is not None
+        self.previous[stream] = (motion.seq, motion.stamp_ns, gray)
+        interval_s = 1.0 if previous is None else max((motion.stamp_ns - previous[1]) / 1e9, 1e-3)
+        usable = (previous is not None and motion.status == "ok" and motion.H_prev_from_cur is not None
+                  and motion.prev_seq == previous[0])      # the homography is to the frame tracked last
         H_cur_from_prev = np.linalg.inv(np.asarray(motion.H_prev_from_cur)) if usable else None
         georef = self._georef(stream, motion.seq)
         results = []
         for track_id, tracker in tracks:
-            fix = tracker.step(previous[1] if usable else None, gray, H_cur_from_prev, motion.stamp_ns,
+            fix = tracker.step(previous[2] if usable else None, gray, H_cur_from_prev, motion.stamp_ns,
                                np.asarray(motion.outliers_px))
             if fix.state == "lost":                  # box and centre: where it was last
                 x, y, w, h = self.last_box.get(track_id, (0.0, 0.0, 1.0, 1.0))
@@ -173,6 +174,7 @@ class TrackService:
         self.board.subscribe(keys.frame(mission, self.uav, self.camera), m.Frame, Callback(self._on_frame))
         self.board.subscribe(keys.georef(mission, self.uav, self.camera), m.GeoReference, Callback(self._on_georef))
         self.board.subscribe(keys.motion(mission, self.uav, self.camera), m.FrameMotion, Callback(self._on_motion))
+        warm_up()
         self.board.declare_presence("aiip", "tracker")
         process_each(self.pairing.pairs, self.process, self.skipped, "tracking")
         log.info("tracker: %d track sets, %d gimbal commands, skipped: %s", self.published, self.gimbal_commands,

@@ -253,13 +253,15 @@ class FrameMotion(Message):
     """Motion of one frame: homographies to the previous and reference frames.
 
     ``status`` is ``"ok"`` or the reason the estimate failed (then the
-    homographies are None).
+    homographies are None). ``prev_seq`` is the frame ``H_prev_from_cur`` maps
+    to: the last one stabilised, not always ``seq - 1`` (frames can be dropped).
     """
 
     uav: Segment
     camera: Segment
     seq: Annotated[int, Field(ge=0)]
     ref_seq: Annotated[int, Field(ge=0)]
+    prev_seq: Annotated[int, Field(ge=0)] | None = None
     status: str = "ok"
     H_prev_from_cur: Matrix3 | None = None
     H_ref_from_cur: Matrix3 | None = None

@@ -5,8 +5,9 @@ it 40 m west and 30 m south), each with a steered pan-tilt visual camera at 5 fr
 its square below them. Agents run in real time as processes on a real router, with the
 stabilisation and tracking services in their own processes; each camera gets a track command with a
 patch of its first view around marvin. Over the run we count frames, motions and track sets per
-camera, found tracks, and the latency from a frame's exposure stamp to its track set's arrival. The
-baseline is the frame rate: keeping up means track sets / frames = 1.
+camera, the latency from a frame's exposure stamp to its track set's arrival, and each camera's
+recall, precision and median centre error against the simulator's truth boxes. The baseline is the
+frame rate: keeping up means track sets / frames = 1.
 
 Run: ``.venv/bin/python bench/bench_track_service.py [--seconds 30]``
 """
@@ -28,6 +29,7 @@ import yaml
 from bbcs import keys, messages as m, testing
 from bbcs.board import Blackboard
 from bbcs.delivery import Callback
+from aiip_services.core.tracker import TrackFix, score
 from uav_agents.scenario import load_scenario, scenario_path
 from uav_agents.world import World
 
@@ -54,7 +56,9 @@ def main() -> None:
     scenario = three_observers()
     world = World(load_scenario(str(scenario)))
     templates = {name: world.template(name, "visual", "marvin") for name in OBSERVERS}
-    frames, sets, found, latency_ms = Counter(), Counter(), Counter(), []
+    frames, sets, latency_ms = Counter(), Counter(), []
+    fixes: dict[tuple[str, int], TrackFix] = {}
+    truth: dict[tuple[str, int], tuple[float, float, float, float] | None] = {}
     lock = threading.Lock()
 
     def on_frame(entry):
@@ -64,16 +68,24 @@ def main() -> None:
     def on_tracks(entry):
         with lock:
             sets[entry.message.uav] += 1
-            found[entry.message.uav] += any(t.state == "found" for t in entry.message.tracks)
+            for t in entry.message.tracks[:1]:
+                fixes[(entry.message.uav, entry.message.seq)] = TrackFix(t.state, t.centre_px, t.box_px, t.score)
             latency_ms.append((time.time_ns() - entry.message.stamp_ns) / 1e6)
+
+    def on_truth(entry):
+        with lock:
+            box = next((b.box_px for b in entry.message.boxes if b.name == "marvin"), None)
+            truth[(entry.message.uav, entry.message.seq)] = box
 
     with testing.local_router(mission="bench") as endpoint:
         common = ["--mission", "bench", "-e", endpoint]
         with Blackboard(testing.client_settings(endpoint, mission="bench"), component="bench") as board:
             board.subscribe(keys.frame("bench", "*", "visual"), m.Frame, Callback(on_frame))
             board.subscribe(keys.tracks("bench", "*", "*"), m.TrackSet, Callback(on_tracks))
+            board.subscribe(keys.truth("bench", "uav", "*", "camera", "visual", "frame"), m.TruthFrame,
+                            Callback(on_truth))
             services = [subprocess.Popen([sys.executable, "-m", "bbcs", "aiip", role, *common],
-                                         stderr=open(f"/tmp/w/{role}.log", "w")) for role in ("stabilise-service", "track-service")]
+                                         stderr=subprocess.DEVNULL) for role in ("stabilise-service", "track-service")]
             for name in ("stabiliser", "tracker"):
                 board.wait_for_presence("aiip", name, 60)
             epoch = time.time_ns() + 5_000_000_000
@@ -94,10 +106,13 @@ def main() -> None:
         total_frames, total_sets = sum(frames[n] for n in OBSERVERS), sum(sets.values())
         p50 = statistics.median(latency_ms) if latency_ms else float("nan")
         p95 = statistics.quantiles(latency_ms, n=20)[18] if len(latency_ms) >= 20 else float("nan")
-        per_camera = ", ".join(f"{n} {sets[n]}/{frames[n]} ({found[n]} found)" for n in OBSERVERS)
+        scores = {n: score([(fix, truth.get(key)) for key, fix in fixes.items() if key[0] == n and key in truth])
+                  for n in OBSERVERS}
+        per_camera = ", ".join(f"{n} {sets[n]}/{frames[n]}, recall {scores[n][0]:.2f} precision {scores[n][1]:.2f} "
+                               f"error {scores[n][2]:.2f} px" for n in OBSERVERS)
     print(f"3 cameras at 5 frames/s for {args.seconds:.0f} s: track sets / frames {total_sets}/{total_frames} = "
-          f"{total_sets / max(total_frames, 1):.2f} [{per_camera}]; exposure-to-tracks latency median "
-          f"{p50:.0f} ms, p95 {p95:.0f} ms")
+          f"{total_sets / max(total_frames, 1):.2f}; exposure-to-tracks latency median {p50:.0f} ms, p95 {p95:.0f} ms")
+    print(f"per camera (track sets/frames; against the truth boxes): {per_camera}")
 
 
 if __name__ == "__main__":

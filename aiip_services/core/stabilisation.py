@@ -48,6 +48,7 @@ class Step:
     residual_px: float
     inliers_px: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
     segment: int = 0                 # counts the times the chain had to start again
+    prev_index: int | None = None    # the frame H_prev_from_cur maps to (the last one that was ok)
 
 
 def has_texture(gray: np.ndarray, min_blocks: int = 8) -> bool:
@@ -122,8 +123,10 @@ class Stabiliser:
         H_first_from_cur /= H_first_from_cur[2, 2]
         H_prev_from_cur = np.linalg.solve(self._prev[2], H_first_from_cur)
         H_prev_from_cur /= H_prev_from_cur[2, 2]
+        prev_index = self._prev[0]
         self._prev = (index, gray, H_first_from_cur, fit.H)
         self._last_motion = H_prev_from_cur
         self._lost = False
         return Step(index, "ok", ref_index, fit.H, H_first_from_cur, H_prev_from_cur, fit.n_inliers,
-                    fit.outliers_a, fit.residual_px, fit.matches.a[fit.inliers], segment=self._segment)
+                    fit.outliers_a, fit.residual_px, fit.matches.a[fit.inliers], segment=self._segment,
+                    prev_index=prev_index)

@@ -14,6 +14,10 @@ Per frame, given the camera's frame-to-frame homography:
 3. **Decide**: the best peak-to-sidelobe ratio over ``min_psr`` is a fix
    (``found``); otherwise the prediction stands (``coasting``) for up to
    ``coast_s``, then the object is ``lost``.
+4. **Scale**: after a fix, the template a step smaller and a step larger is
+   compared with the current one at it, by normalised correlation (comparable
+   between sizes, unlike the PSR); a clearly better one becomes the template, so
+   the track follows slow changes of the object's size (nearer, farther, a zoom).
 
 Pure: frames in, :class:`TrackFix` out.
 """
@@ -22,6 +26,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 
 from aiip_services.core.identification import ncc, pomf
@@ -34,12 +39,14 @@ IDENTIFY = {"pomf": pomf, "ncc": ncc}
 @dataclass(frozen=True)
 class TrackerParams:
     min_psr: float = 5.0             # a fix on a region of independent motion needs this peak-to-sidelobe ratio
-    static_extra_psr: float = 3.0    # ... and this much more where nothing moved and no track leads
+    static_extra_psr: float = 5.0    # ... and this much more where nothing moved and no track leads
     near_prediction_px: float = 6.0  # a fix this close to the track's prediction is expected
     margin_px: float = 24.0          # search margin around a prediction, at the last fix
     margin_growth_px_s: float = 60.0  # ... growing with the time since it
     max_margin_px: float = 120.0
     coast_s: float = 2.0             # how long a prediction stands without a fix
+    scale_step: float = 0.07         # relative size step of the template tried after each fix
+    scale_gain: float = 0.05         # ... taken when its normalised correlation is higher by this much
     motion: MotionParams = MotionParams()
     identify: str = "pomf"           # or "ncc": OpenCV's normalised correlation, for comparison
 
@@ -61,7 +68,9 @@ class Tracker:
     def __init__(self, template: np.ndarray, params: TrackerParams = TrackerParams()) -> None:
         if template.ndim != 2 or min(template.shape) < 8:
             raise ValueError("the template must be a grey image at least 8 × 8 pixels")
-        self.template = template
+        self.original = template
+        self.template = template                    # at the current scale
+        self.scale = 1.0
         self.params = params
         self.centre: np.ndarray | None = None       # last known (or predicted) centre, px
         self.velocity = np.zeros(2)                 # image velocity of the object itself, px/s
@@ -87,7 +96,7 @@ class Tracker:
             windows.append((predicted, None))
         if not windows:
             windows, margin = [(np.array([w / 2, h / 2]), None)], max(w, h)   # nothing to go on: the whole frame
-        best = None
+        best, fresh = None, self.last_fix_ns is None
         for centre, box in windows:
             x0 = int(max(0, centre[0] - tw / 2 - margin))
             y0 = int(max(0, centre[1] - th / 2 - margin))
@@ -97,9 +106,10 @@ class Tracker:
                 continue
             match = IDENTIFY[self.params.identify](current[y0:y1, x0:x1], self.template)
             at = np.array([x0 + match.centre[0], y0 + match.centre[1]])
-            # a fix where something moved on its own, or where the track said it would be, is what the method
-            # looks for; one elsewhere (a look-alike in the scene) must be clearer
-            expected = any(_inside(at, c.box, th / 2) for c in moving) or (
+            # a fix where something moved on its own, or where the track said it would be, or the first of a
+            # new track (its template was just cut from this stream), is what the method looks for; one
+            # elsewhere (a look-alike in the scene) must be clearer
+            expected = fresh or any(_inside(at, c.box, th / 2) for c in moving) or (
                 predicted is not None and np.linalg.norm(at - predicted) <= self.params.near_prediction_px)
             needed = self.params.min_psr if expected else self.params.min_psr + self.params.static_extra_psr
             if match.psr >= needed and (best is None or match.psr > best[0].psr):
@@ -110,6 +120,7 @@ class Tracker:
             if predicted is not None and dt > 0:       # the object's own motion: the camera's taken out
                 carried = predicted - self.velocity * dt
                 self.velocity = 0.5 * self.velocity + 0.5 * (found - carried) / dt
+            self._rescale(current, found)
             self.centre, self.last_fix_ns = found, stamp_ns
             return TrackFix("found", tuple(found), self._box(found), float(match.psr))
         self.centre = predicted
@@ -117,6 +128,28 @@ class Tracker:
             self.centre, self.velocity = None, np.zeros(2)
             return TrackFix("lost", None, None, 0.0)
         return TrackFix("coasting", tuple(predicted), self._box(predicted), 0.0)
+
+    def _rescale(self, current: np.ndarray, at: np.ndarray) -> None:
+        """Compare the template at its scale, a step smaller and a step larger, by normalised correlation
+        within 3 px of the fix ``at`` (a score comparable between sizes, which the PSR is not); move to
+        a neighbour that correlates clearly better."""
+        h, w = current.shape
+        scored = []
+        for scale in (self.scale, self.scale * (1 - self.params.scale_step), self.scale / (1 - self.params.scale_step)):
+            size = int(round(self.original.shape[1] * scale)), int(round(self.original.shape[0] * scale))
+            reach = 3 + max(size) // 2 + 1
+            x0, y0 = int(at[0]) - reach, int(at[1]) - reach
+            x1, y1 = int(at[0]) + reach + 1, int(at[1]) + reach + 1
+            if min(size) < 8 or x0 < 0 or y0 < 0 or x1 > w or y1 > h:
+                continue
+            template = self.template if scale == self.scale else cv2.resize(
+                self.original, size, interpolation=cv2.INTER_AREA if scale < 1 else cv2.INTER_LINEAR)
+            surface = cv2.matchTemplate(current[y0:y1, x0:x1], template, cv2.TM_CCOEFF_NORMED)
+            scored.append((float(np.nan_to_num(surface, nan=-1.0).max()), scale, template))
+        if len(scored) > 1 and scored[0][1] == self.scale:
+            best = max(scored[1:])
+            if best[0] > scored[0][0] + self.params.scale_gain:
+                _, self.scale, self.template = best
 
     def _predict(self, H_cur_from_prev: np.ndarray | None, dt: float) -> np.ndarray | None:
         if self.centre is None:
@@ -130,6 +163,16 @@ class Tracker:
     def _box(self, centre: np.ndarray) -> tuple[float, float, float, float]:
         th, tw = self.template.shape
         return (float(centre[0] - tw / 2), float(centre[1] - th / 2), float(tw), float(th))
+
+
+def warm_up() -> None:
+    """Load the compiled kernels (peak interpolation) on a synthetic sequence, so that a service's first
+    frame is not late."""
+    rng = np.random.default_rng(0)
+    ground = cv2.GaussianBlur(rng.integers(0, 255, (120, 160), dtype=np.uint8), (5, 5), 0)
+    tracker = Tracker(ground[50:70, 70:90].copy())
+    tracker.step(None, ground, None, 0)
+    tracker.step(ground, np.roll(ground, 2, axis=1), np.eye(3), 200_000_000)
 
 
 def score(fixes: list[tuple[TrackFix, tuple[float, float, float, float] | None]]) -> tuple[float, float, float]:

@@ -56,5 +56,7 @@ def test_a_blank_frame_is_a_failure_step_and_the_next_recovers(marvin_sequence):
     stabiliser = Stabiliser()
     stabiliser.step(frames[0])
     blank = stabiliser.step(np.zeros_like(frames[0]))
-    assert blank.status != "ok" and blank.H_ref_from_cur is None
-    assert stabiliser.step(frames[2]).status == "ok"
+    assert blank.status != "ok" and blank.H_ref_from_cur is None and blank.prev_index is None
+    recovered = stabiliser.step(frames[2])
+    assert recovered.status == "ok"
+    assert recovered.prev_index == 0                # its frame-to-frame motion is to frame 0, not the blank one

@@ -7,7 +7,7 @@ import pytest
 from aiip_services.core import gimbal_control
 from aiip_services.core.gimbal_control import GimbalLimits
 from aiip_services.core.stabilisation import Stabiliser
-from aiip_services.core.tracker import Tracker, score
+from aiip_services.core.tracker import Tracker, TrackerParams, score
 from uav_agents.scenario import load_scenario
 from uav_agents.world import World
 
@@ -82,3 +82,31 @@ def test_gimbal_control_keeps_the_helicopter_in_view():
     assert np.median(offsets) < 40.0                               # and is brought to the centre and kept there
     recall, precision, error = score(pairs)
     assert recall >= 0.9 and precision >= 0.95 and error <= 2.0
+
+
+def growing_disc(frames: int = 14, first_radius: float = 9.0, growth: float = 1.04):
+    """Grey frames (480, 640) of a dark disc at (320, 240) on textured ground, growing by ``growth`` a frame."""
+    rng = np.random.default_rng(3)
+    ground = cv2.GaussianBlur(rng.integers(60, 200, (480, 640)).astype(np.uint8), (5, 5), 0)
+    out = []
+    for k in range(frames):
+        frame = ground.copy()
+        cv2.circle(frame, (320 * 16, 240 * 16), int(round(first_radius * growth ** k * 16)), 30, -1, cv2.LINE_AA, 4)
+        out.append(cv2.add(frame, rng.normal(0, 4, frame.shape).astype(np.int8), dtype=cv2.CV_8U))
+    return out
+
+
+def test_the_template_follows_the_object_as_it_grows():
+    frames = growing_disc()
+    template = frames[0][240 - 9:240 + 10, 320 - 9:320 + 10].copy()
+    errors = {}
+    for name, params in (("fixed", TrackerParams(scale_gain=np.inf)), ("adapting", TrackerParams())):
+        tracker, errors[name] = Tracker(template, params), []
+        for k, frame in enumerate(frames):
+            fix = tracker.step(frames[k - 1] if k else None, frame, np.eye(3) if k else None, k * 200_000_000)
+            errors[name].append(np.inf if fix.state != "found" else np.hypot(fix.centre[0] - 320, fix.centre[1] - 240))
+        if name == "adapting":
+            grown = 1.04 ** (len(frames) - 1)                        # 1.66 times the template's size
+            assert abs(tracker.scale - grown) / grown < 0.1
+    assert np.median(errors["adapting"]) < 1.0 and max(errors["adapting"]) < 4.0
+    assert errors["fixed"][-1] > 5.0                                # the fixed-size template has drifted off
