@@ -45,8 +45,8 @@ class TrackerParams:
     margin_growth_px_s: float = 60.0  # ... growing with the time since it
     max_margin_px: float = 120.0
     coast_s: float = 2.0             # how long a prediction stands without a fix
-    scale_step: float = 0.04         # relative size step of the template tried after each fix
-    scale_gain: float = 0.03         # ... taken when its normalised correlation is higher by this much
+    scale_step: float = 0.07         # relative size step of the template tried after each fix
+    scale_gain: float = 0.05         # ... taken when its normalised correlation is higher by this much
     motion: MotionParams = MotionParams()
     identify: str = "pomf"           # or "ncc": OpenCV's normalised correlation, for comparison
 
