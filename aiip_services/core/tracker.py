@@ -47,6 +47,8 @@ class TrackerParams:
     coast_s: float = 2.0             # how long a prediction stands without a fix
     scale_step: float = 0.07         # relative size step of the template tried after each fix
     scale_gain: float = 0.05         # ... taken when its normalised correlation is higher by this much
+    scale_min_ncc: float = 0.6       # ... and at least this (the object's own scale correlates at 0.7-0.9)
+    max_speed_px_s: float = 150.0    # the object's own image velocity is capped at this
     motion: MotionParams = MotionParams()
     identify: str = "pomf"           # or "ncc": OpenCV's normalised correlation, for comparison
 
@@ -119,7 +121,9 @@ class Tracker:
             match, found = best
             if predicted is not None and dt > 0:       # the object's own motion: the camera's taken out
                 carried = predicted - self.velocity * dt
-                self.velocity = 0.5 * self.velocity + 0.5 * (found - carried) / dt
+                velocity = 0.5 * self.velocity + 0.5 * (found - carried) / dt
+                speed = float(np.linalg.norm(velocity))         # a jump to a look-alike must not fling the track
+                self.velocity = velocity * min(1.0, self.params.max_speed_px_s / max(speed, 1e-9))
             self._rescale(current, found)
             self.centre, self.last_fix_ns = found, stamp_ns
             return TrackFix("found", tuple(found), self._box(found), float(match.psr))
@@ -148,7 +152,7 @@ class Tracker:
             scored.append((float(np.nan_to_num(surface, nan=-1.0).max()), scale, template))
         if len(scored) > 1 and scored[0][1] == self.scale:
             best = max(scored[1:])
-            if best[0] > scored[0][0] + self.params.scale_gain:
+            if best[0] > max(scored[0][0] + self.params.scale_gain, self.params.scale_min_ncc):
                 _, self.scale, self.template = best
 
     def _predict(self, H_cur_from_prev: np.ndarray | None, dt: float) -> np.ndarray | None:
