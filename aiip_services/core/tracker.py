@@ -49,6 +49,7 @@ class TrackerParams:
     scale_gain: float = 0.05         # ... taken when its normalised correlation is higher by this much
     scale_min_ncc: float = 0.6       # ... and at least this (the object's own scale correlates at 0.7-0.9)
     max_speed_px_s: float = 150.0    # the object's own image velocity is capped at this
+    verify_ncc: float = 0.5          # a peak is a fix only if the template correlates there (NCC) this well
     motion: MotionParams = MotionParams()
     identify: str = "pomf"           # or "ncc": OpenCV's normalised correlation, for comparison
 
@@ -98,7 +99,7 @@ class Tracker:
             windows.append((predicted, None))
         if not windows:
             windows, margin = [(np.array([w / 2, h / 2]), None)], max(w, h)   # nothing to go on: the whole frame
-        best, fresh = None, self.last_fix_ns is None
+        passed, fresh = [], self.last_fix_ns is None
         for centre, box in windows:
             x0 = int(max(0, centre[0] - tw / 2 - margin))
             y0 = int(max(0, centre[1] - th / 2 - margin))
@@ -114,17 +115,19 @@ class Tracker:
             expected = fresh or any(_inside(at, c.box, th / 2) for c in moving) or (
                 predicted is not None and np.linalg.norm(at - predicted) <= self.params.near_prediction_px)
             needed = self.params.min_psr if expected else self.params.min_psr + self.params.static_extra_psr
-            if match.psr >= needed and (best is None or match.psr > best[0].psr):
-                best = (match, at)
+            if match.psr >= needed:
+                passed.append((match, at))
         self.last_stamp_ns = stamp_ns
-        if best is not None:
-            match, found = best
+        for match, found in sorted(passed, key=lambda p: -p[0].psr):
+            scored = self._correlations(current, found)
+            if not scored or scored[0][0] < self.params.verify_ncc:
+                continue                                # not the template: texture, or the object half out of view
             if predicted is not None and dt > 0:       # the object's own motion: the camera's taken out
                 carried = predicted - self.velocity * dt
                 velocity = 0.5 * self.velocity + 0.5 * (found - carried) / dt
                 speed = float(np.linalg.norm(velocity))         # a jump to a look-alike must not fling the track
                 self.velocity = velocity * min(1.0, self.params.max_speed_px_s / max(speed, 1e-9))
-            self._rescale(current, found)
+            self._rescale(scored)
             self.centre, self.last_fix_ns = found, stamp_ns
             return TrackFix("found", tuple(found), self._box(found), float(match.psr))
         self.centre = predicted
@@ -133,10 +136,10 @@ class Tracker:
             return TrackFix("lost", None, None, 0.0)
         return TrackFix("coasting", tuple(predicted), self._box(predicted), 0.0)
 
-    def _rescale(self, current: np.ndarray, at: np.ndarray) -> None:
-        """Compare the template at its scale, a step smaller and a step larger, by normalised correlation
-        within 3 px of the fix ``at`` (a score comparable between sizes, which the PSR is not); move to
-        a neighbour that correlates clearly better."""
+    def _correlations(self, current: np.ndarray, at: np.ndarray) -> list[tuple[float, float, np.ndarray]]:
+        """(NCC, scale, template) of the template at its scale, then a step smaller and a step larger, each
+        the best normalised correlation within 3 px of ``at``; empty when the current one does not fit
+        inside the frame there."""
         h, w = current.shape
         scored = []
         for scale in (self.scale, self.scale * (1 - self.params.scale_step), self.scale / (1 - self.params.scale_step)):
@@ -145,13 +148,20 @@ class Tracker:
             x0, y0 = int(at[0]) - reach, int(at[1]) - reach
             x1, y1 = int(at[0]) + reach + 1, int(at[1]) + reach + 1
             if min(size) < 8 or x0 < 0 or y0 < 0 or x1 > w or y1 > h:
+                if not scored:
+                    return []
                 continue
             template = self.template if scale == self.scale else cv2.resize(
                 self.original, size, interpolation=cv2.INTER_AREA if scale < 1 else cv2.INTER_LINEAR)
             surface = cv2.matchTemplate(current[y0:y1, x0:x1], template, cv2.TM_CCOEFF_NORMED)
             scored.append((float(np.nan_to_num(surface, nan=-1.0).max()), scale, template))
-        if len(scored) > 1 and scored[0][1] == self.scale:
-            best = max(scored[1:])
+        return scored
+
+    def _rescale(self, scored: list[tuple[float, float, np.ndarray]]) -> None:
+        """Move to the neighbouring scale that correlates clearly better (NCC is comparable between
+        template sizes, which the PSR is not), if one does."""
+        if len(scored) > 1:
+            best = max(scored[1:], key=lambda s: s[0])
             if best[0] > max(scored[0][0] + self.params.scale_gain, self.params.scale_min_ncc):
                 _, self.scale, self.template = best
 

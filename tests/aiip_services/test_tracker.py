@@ -110,3 +110,20 @@ def test_the_template_follows_the_object_as_it_grows():
             assert abs(tracker.scale - grown) / grown < 0.1
     assert np.median(errors["adapting"]) < 1.0 and max(errors["adapting"]) < 4.0
     assert errors["fixed"][-1] > 5.0                                # the fixed-size template has drifted off
+
+
+def test_an_object_is_followed_to_the_edge_of_the_frame_and_not_found_once_it_has_left():
+    rng = np.random.default_rng(5)
+    ground = cv2.GaussianBlur(rng.integers(60, 200, (480, 640)).astype(np.uint8), (5, 5), 0)
+    frames, xs = [], [560 + 8 * k for k in range(16)]                # 8 px a frame, out past x = 650
+    for x in xs:
+        frame = ground.copy()
+        cv2.circle(frame, (x, 240), 9, 30, -1, cv2.LINE_AA)
+        frames.append(cv2.add(frame, rng.normal(0, 4, frame.shape).astype(np.int8), dtype=cv2.CV_8U))
+    tracker = Tracker(frames[0][231:250, xs[0] - 9:xs[0] + 10].copy())
+    states = [tracker.step(frames[k - 1] if k else None, f, np.eye(3) if k else None, k * 200_000_000)
+              for k, f in enumerate(frames)]
+    inside = [k for k, x in enumerate(xs) if x + 9 < 640]
+    gone = [k for k, x in enumerate(xs) if x - 9 > 640]
+    assert all(states[k].state == "found" and abs(states[k].centre[0] - xs[k]) < 2 for k in inside)
+    assert gone and all(states[k].state != "found" for k in gone)
