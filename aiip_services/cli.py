@@ -221,7 +221,8 @@ def georef_service(
 def track_service(
     uav: Annotated[str, typer.Option(help="UAV whose cameras to track in ('*': all).")] = "*",
     camera: Annotated[str, typer.Option(help="Camera to track in ('*': all).")] = "*",
-    steer: Annotated[bool, typer.Option(help="Steer pan-tilt cameras to keep the first found track centred.")] = True,
+    steer: Annotated[bool, typer.Option(help="Steer pan-tilt cameras to keep the first found (else coasting) "
+                                             "track centred.")] = True,
     connect: options.Connect = None, listen: options.Listen = None, mode: options.Mode = None,
     config: options.Config = None, mission: options.Mission = None,
 ) -> None:

@@ -7,8 +7,8 @@ motion for, each track of the camera is stepped (:class:`.core.tracker.Tracker`)
 and ``aiip/<uav>/<cam>/tracks`` is published: per object its id, box, centre,
 score, state, and its ground position and covariance when the geo-reference of
 that frame (``aiip/<uav>/<cam>/georef``) is known. When the camera has a pan-tilt
-unit (its CameraInfo says so) and ``steer`` is on, the first found track steers
-it: a ``gimbal`` command a frame along a path, within the unit's limits and rate,
+unit (its CameraInfo says so) and ``steer`` is on, the first found track (else
+the first coasting on its prediction) steers it: a ``gimbal`` command a frame along a path, within the unit's limits and rate,
 that brings it to the image centre and keeps it in view
 (:func:`.core.gimbal_control.steer`).
 """
@@ -133,8 +133,9 @@ class TrackService:
                 centre_px=fix.centre, score=fix.score, state=m.TrackState(fix.state),
                 ground_enu_m=None if ground is None else (float(ground[0][0]), float(ground[0][1]), georef.ground_up_m),
                 ground_cov_m2=None if ground is None else ground[1]))
-            if fix.state == "found" and self.steer and not any(r.state == "found" for r in results[:-1]):
-                self._steer(frame, fix.centre, interval_s)
+        followed = [r for r in results if r.state == "found"] or [r for r in results if r.state == "coasting"]
+        if self.steer and followed:                 # the first found track, else the first one coasting
+            self._steer(frame, followed[0].centre_px, interval_s)
         track_set = m.TrackSet(stamp_ns=motion.stamp_ns, uav=motion.uav, camera=motion.camera, seq=motion.seq,
                                tracks=results)
         self.board.put(keys.tracks(self.board.mission, motion.uav, motion.camera), track_set)

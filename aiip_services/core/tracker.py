@@ -14,10 +14,12 @@ Per frame, given the camera's frame-to-frame homography:
 3. **Decide**: the best peak-to-sidelobe ratio over ``min_psr`` is a fix
    (``found``); otherwise the prediction stands (``coasting``) for up to
    ``coast_s``, then the object is ``lost``.
-4. **Scale**: after a fix, the template a step smaller and a step larger is
-   compared with the current one at it, by normalised correlation (comparable
-   between sizes, unlike the PSR); a clearly better one becomes the template, so
-   the track follows slow changes of the object's size (nearer, farther, a zoom).
+4. **Verify and scale**: the peak is a fix only where the template also
+   correlates (normalised correlation) and fits inside the frame; the template
+   a step smaller and a step larger is compared there too (NCC is comparable
+   between sizes, unlike the PSR), and one that leads on average over the last
+   fixes becomes the template, so the track follows slow changes of the
+   object's size (nearer, farther, a zoom).
 
 Pure: frames in, :class:`TrackFix` out.
 """
@@ -46,7 +48,8 @@ class TrackerParams:
     max_margin_px: float = 120.0
     coast_s: float = 2.0             # how long a prediction stands without a fix
     scale_step: float = 0.07         # relative size step of the template tried after each fix
-    scale_gain: float = 0.05         # ... taken when its normalised correlation is higher by this much
+    scale_gain: float = 0.02         # ... taken when its normalised correlation leads by this much on average
+    scale_memory: float = 0.5        # ... averaged over the fixes with this weight on the past
     scale_min_ncc: float = 0.6       # ... and at least this (the object's own scale correlates at 0.7-0.9)
     max_speed_px_s: float = 150.0    # the object's own image velocity is capped at this
     verify_ncc: float = 0.5          # a peak is a fix only if the template correlates there (NCC) this well
@@ -74,6 +77,7 @@ class Tracker:
         self.original = template
         self.template = template                    # at the current scale
         self.scale = 1.0
+        self._scale_lead = [0.0, 0.0]               # averaged NCC lead of the smaller and the larger scale
         self.params = params
         self.centre: np.ndarray | None = None       # last known (or predicted) centre, px
         self.velocity = np.zeros(2)                 # image velocity of the object itself, px/s
@@ -158,12 +162,17 @@ class Tracker:
         return scored
 
     def _rescale(self, scored: list[tuple[float, float, np.ndarray]]) -> None:
-        """Move to the neighbouring scale that correlates clearly better (NCC is comparable between
-        template sizes, which the PSR is not), if one does."""
-        if len(scored) > 1:
-            best = max(scored[1:], key=lambda s: s[0])
-            if best[0] > max(scored[0][0] + self.params.scale_gain, self.params.scale_min_ncc):
-                _, self.scale, self.template = best
+        """Move to the neighbouring scale that has correlated better (NCC is comparable between template
+        sizes, which the PSR is not) over the last fixes: each neighbour's lead over the current scale is
+        averaged (exponentially, ``scale_memory``) so that one noisy frame does not move it."""
+        for correlation, scale, template in scored[1:]:
+            i = int(scale > self.scale)                 # 0: the smaller, 1: the larger
+            self._scale_lead[i] = self.params.scale_memory * self._scale_lead[i] + \
+                (1 - self.params.scale_memory) * (correlation - scored[0][0])
+            if self._scale_lead[i] > self.params.scale_gain and correlation >= self.params.scale_min_ncc:
+                self.scale, self.template = scale, template
+                self._scale_lead = [0.0, 0.0]
+                return
 
     def _predict(self, H_cur_from_prev: np.ndarray | None, dt: float) -> np.ndarray | None:
         if self.centre is None:

@@ -38,7 +38,7 @@ def follow(frame_hz: float, seconds: float = 30.0, steer: bool = False):
         else:
             H = np.linalg.inv(step.H_prev_from_cur) if step.H_prev_from_cur is not None else None
             out.append((tracker.step(previous, gray, H, int(t * 1e9), step.outliers_px), box))
-            if steer and out[-1][0].state == "found":
+            if steer and out[-1][0].state in ("found", "coasting"):
                 command = gimbal_control.steer(world.intrinsics[("karma", "visual")], gray.shape[::-1],
                                                (rendered.frame.pan_deg, rendered.frame.tilt_deg),
                                                out[-1][0].centre, limits, 1 / frame_hz)
