@@ -1,0 +1,126 @@
+"""Fire segmentation: infrared by a threshold found in the image itself, visual by flame colour.
+
+**Infrared.** Burning vegetation is a small, very hot minority of the pixels; the
+background (the ground, warm or not) is the dominant mode of the histogram, whose
+upper tail falls steeply and then levels off where the fire's broad distribution
+takes over. The threshold is that knee: on the log-histogram (128 bins from the
+image's minimum to its maximum, smoothed over 5), the bin farthest below the chord
+from the background's mode (the most pixels) to the hottest bin. It needs no temperature constant, works the same
+on radiometric temperatures (any unit) and on 8-bit thermal images (grey levels of
+a palette), and moves with a hot background. A frame has fire only when its
+hottest ``min_area_px`` pixels are extreme: at least ``min_contrast`` robust
+deviations (1.4826 × MAD, at least one quantisation step) above the median;
+otherwise the mask is empty.
+
+**Visual.** Flames are bright and red-to-yellow: R ≥ G > B, R above ``min_red``, and
+saturated enough for their brightness (Chen et al., 2004); then a small opening.
+
+Pure numpy/OpenCV: images in, masks (H, W) bool out.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+
+@dataclass(frozen=True)
+class InfraredParams:
+    bins: int = 128
+    smooth_bins: int = 5
+    min_contrast: float = 10.0       # the hottest pixels, in robust deviations above the median
+    min_area_px: int = 4
+
+
+@dataclass(frozen=True)
+class VisualParams:
+    min_red: int = 150               # grey levels (0-255)
+    saturation_gain: float = 0.45    # S ≥ (255 - R) × gain / min_red × 255, Chen et al.'s rule
+    open_px: int = 3
+
+
+@dataclass(frozen=True)
+class Threshold:
+    """The knee ``value`` (the image's unit), how far it stands out (``contrast``, robust deviations) and
+    whether the frame has fire at all."""
+
+    value: float
+    contrast: float
+    fire: bool
+
+
+@dataclass(frozen=True)
+class Histogram:
+    """Counts of ``values`` in ``bins`` equal bins from their minimum to their maximum."""
+
+    counts: np.ndarray
+    centres: np.ndarray
+
+    @classmethod
+    def of(cls, values: np.ndarray, bins: int) -> Histogram:
+        counts, edges = np.histogram(values, bins=bins, range=(float(values.min()), float(values.max())))
+        return cls(counts, (edges[:-1] + edges[1:]) / 2)
+
+    def mode(self) -> int:
+        """The bin of the background: the most pixels."""
+        return int(np.argmax(self.counts))
+
+    def knee(self, mode: int, smooth_bins: int) -> int:
+        """The bin, above ``mode``, farthest below the chord of the log-histogram from the mode to the last
+        bin: where the background's tail gives way to the fire's broad distribution."""
+        log = np.convolve(np.log1p(self.counts), np.ones(smooth_bins) / smooth_bins, mode="same")
+        last = int(np.flatnonzero(self.counts)[-1])
+        if last <= mode:
+            return last
+        x = np.arange(mode, last + 1)
+        chord = log[mode] + (log[last] - log[mode]) * (x - mode) / (last - mode)
+        return int(x[int(np.argmax(chord - log[mode:last + 1]))])
+
+
+def infrared_threshold(image: np.ndarray, params: InfraredParams = InfraredParams()) -> Threshold:
+    """The fire threshold of an infrared image (H, W): radiometric (float, any unit) or 8/16-bit counts.
+
+    ``contrast`` is how far the hottest ``min_area_px`` pixels stand above the image's median, in robust
+    deviations (1.4826 × MAD, at least one quantisation step): a handful of extreme pixels is what fire
+    looks like, whereas warm ground only widens the distribution."""
+    if image.ndim != 2:
+        raise ValueError(f"an infrared image is one channel, not shape {image.shape}")
+    v = image.ravel().astype(np.float64)
+    v = v[np.isfinite(v)]
+    if v.size == 0:
+        raise ValueError("the infrared image has no finite pixel")
+    if v.max() <= v.min():
+        return Threshold(float(v.max()), 0.0, False)
+    histogram = Histogram.of(v, params.bins)
+    value = float(histogram.centres[histogram.knee(histogram.mode(), params.smooth_bins)])
+    sample = v[::7]                                # the background's statistics from every 7th pixel
+    median = float(np.median(sample))
+    step = 1.0 if np.issubdtype(image.dtype, np.integer) else 1e-6 * float(np.ptp(v))
+    spread = max(1.4826 * float(np.median(np.abs(sample - median))), step)
+    hottest = float(np.partition(v, v.size - min(params.min_area_px, v.size))[v.size - min(params.min_area_px, v.size)])
+    contrast = (hottest - median) / spread
+    return Threshold(value, float(contrast), bool(contrast >= params.min_contrast and value < hottest))
+
+
+def infrared_mask(image: np.ndarray, params: InfraredParams = InfraredParams()) -> tuple[np.ndarray, Threshold]:
+    """Fire pixels (H, W) bool of an infrared image, and the threshold used."""
+    threshold = infrared_threshold(image, params)
+    if not threshold.fire:
+        return np.zeros(image.shape, bool), threshold
+    with np.errstate(invalid="ignore"):
+        return image > threshold.value, threshold
+
+
+def visual_mask(bgr: np.ndarray, params: VisualParams = VisualParams()) -> np.ndarray:
+    """Flame pixels (H, W) bool of a visual image (H, W, 3) BGR uint8, by colour."""
+    if bgr.ndim != 3 or bgr.shape[2] != 3:
+        raise ValueError(f"a visual image is BGR (H, W, 3), not shape {bgr.shape}")
+    b, g, r = (bgr[..., i].astype(np.int16) for i in range(3))
+    saturation = cv2.cvtColor(bgr, cv2.COLOR_BGR2HSV)[..., 1].astype(np.float32)
+    needed = (255 - r).astype(np.float32) * params.saturation_gain * 255.0 / params.min_red
+    mask = ((r >= params.min_red) & (r >= g) & (g > b) & (saturation >= needed)).astype(np.uint8)
+    if params.open_px > 1:
+        mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, np.ones((params.open_px, params.open_px), np.uint8))
+    return mask > 0
