@@ -9,9 +9,11 @@ import json
 import math
 import time
 from pathlib import Path
-from typing import Annotated
+from enum import Enum
+from typing import Annotated, Optional
 
 import cv2
+import numpy as np
 import typer
 
 from aiip_services.core.homography import estimate
@@ -172,6 +174,53 @@ def track(
     (out / "detections.json").write_text(json.dumps(records, indent=1))
     found = sum(r["state"] == "found" for r in records)
     typer.echo(f"found in {found} of {len(records)} frames; detections.json and annotated frames in {out}", err=True)
+
+
+class FireChannel(str, Enum):
+    ir = "ir"
+    visual = "visual"
+
+
+@app.command("fire-mask")
+def fire_mask(
+    image: Annotated[Path, typer.Argument(help="A radiometric TIFF, a thermal image or a visual image.",
+                                          exists=True, dir_okay=False)],
+    out: Annotated[Path, typer.Option("--out", help="The mask to write (PNG, 255 = fire, the image's size).")],
+    channel: Annotated[Optional[FireChannel], typer.Option(
+        help="ir: threshold the temperatures (a colour thermal image is taken as its grey levels); visual: flame "
+             "colour. Default: ir for one-channel images (radiometric TIFF), visual for colour ones.")] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="Print the threshold used and the fire area as JSON.")] = False,
+) -> None:
+    """Segment the fire of one image into a mask."""
+    from aiip_services.core.fire_segmentation import infrared_mask, visual_mask
+
+    pixels = cv2.imread(str(image), cv2.IMREAD_UNCHANGED)
+    if pixels is None or pixels.size == 0:
+        typer.secho(f"error: cannot read the image {image}", err=True, fg=typer.colors.RED)
+        raise typer.Exit(2)
+    colour = pixels.ndim == 3 and pixels.shape[2] >= 3
+    channel = channel or (FireChannel.visual if colour else FireChannel.ir)
+    if channel is FireChannel.visual:
+        if not colour:
+            typer.secho(f"error: {image} has one channel; visual segmentation needs a colour image "
+                        "(use --channel ir)", err=True, fg=typer.colors.RED)
+            raise typer.Exit(2)
+        mask, report = visual_mask(pixels[..., :3].astype(np.uint8) if pixels.dtype != np.uint8 else pixels[..., :3]), {}
+    else:
+        grey = cv2.cvtColor(pixels[..., :3], cv2.COLOR_BGR2GRAY) if colour else pixels
+        mask, threshold = infrared_mask(grey)
+        report = {"threshold": threshold.value, "contrast": round(threshold.contrast, 2), "fire": threshold.fire}
+    out.parent.mkdir(parents=True, exist_ok=True)
+    if not cv2.imwrite(str(out), mask.astype(np.uint8) * 255):
+        typer.secho(f"error: cannot write {out}", err=True, fg=typer.colors.RED)
+        raise typer.Exit(2)
+    report = {"image": str(image), "channel": channel.value, **report, "fire_area_px": int(mask.sum()),
+              "mask": str(out)}
+    if as_json:
+        typer.echo(json.dumps(report))
+    else:
+        typer.echo(f"{image}: {report['fire_area_px']} fire pixels ({channel.value}"
+                   + (f", threshold {report['threshold']:.4g}" if "threshold" in report else "") + f") -> {out}")
 
 
 @app.command("stabilise-service")

@@ -12,8 +12,9 @@ hottest ``min_area_px`` pixels are extreme: at least ``min_contrast`` robust
 deviations (1.4826 × MAD, at least one quantisation step) above the median;
 otherwise the mask is empty.
 
-**Visual.** Flames are bright and red-to-yellow: R ≥ G > B, R above ``min_red``, and
-saturated enough for their brightness (Chen et al., 2004); then a small opening.
+**Visual.** Flames are bright, red to yellow and vivid: R ≥ G > B (after Chen et al.,
+2004), R at least ``min_red`` and HSV saturation at least ``min_saturation`` (which
+dry grass, bare soil and smoke are not); then a small opening.
 
 Pure numpy/OpenCV: images in, masks (H, W) bool out.
 """
@@ -36,9 +37,9 @@ class InfraredParams:
 
 @dataclass(frozen=True)
 class VisualParams:
-    min_red: int = 150               # grey levels (0-255)
-    saturation_gain: float = 0.45    # S ≥ (255 - R) × gain / min_red × 255, Chen et al.'s rule
-    open_px: int = 3
+    min_red: int = 190               # grey levels (0-255): flames are bright
+    min_saturation: float = 0.4      # HSV saturation (0-1): and vivid (dry grass and smoke are not)
+    open_px: int = 1                 # opening of the mask (1: none; flame lines can be a pixel thin)
 
 
 @dataclass(frozen=True)
@@ -118,9 +119,9 @@ def visual_mask(bgr: np.ndarray, params: VisualParams = VisualParams()) -> np.nd
     if bgr.ndim != 3 or bgr.shape[2] != 3:
         raise ValueError(f"a visual image is BGR (H, W, 3), not shape {bgr.shape}")
     b, g, r = (bgr[..., i].astype(np.int16) for i in range(3))
-    saturation = cv2.cvtColor(bgr, cv2.COLOR_BGR2HSV)[..., 1].astype(np.float32)
-    needed = (255 - r).astype(np.float32) * params.saturation_gain * 255.0 / params.min_red
-    mask = ((r >= params.min_red) & (r >= g) & (g > b) & (saturation >= needed)).astype(np.uint8)
+    saturation = cv2.cvtColor(bgr, cv2.COLOR_BGR2HSV)[..., 1]
+    mask = ((r >= params.min_red) & (r >= g) & (g > b)
+            & (saturation >= round(params.min_saturation * 255))).astype(np.uint8)
     if params.open_px > 1:
         mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, np.ones((params.open_px, params.open_px), np.uint8))
     return mask > 0
