@@ -61,8 +61,11 @@ class Histogram:
 
     @classmethod
     def of(cls, values: np.ndarray, bins: int) -> Histogram:
-        counts, edges = np.histogram(values, bins=bins, range=(float(values.min()), float(values.max())))
-        return cls(counts, (edges[:-1] + edges[1:]) / 2)
+        """``values`` (N,) float32, finite, not all equal."""
+        lo, hi = float(values.min()), float(values.max())
+        width = (hi - lo) / bins
+        counts = cv2.calcHist([values.reshape(-1, 1)], [0], None, [bins], [lo, hi + 1e-6 * width]).ravel()
+        return cls(counts, lo + width * (np.arange(bins) + 0.5))
 
     def mode(self) -> int:
         """The bin of the background: the most pixels."""
@@ -88,8 +91,9 @@ def infrared_threshold(image: np.ndarray, params: InfraredParams = InfraredParam
     looks like, whereas warm ground only widens the distribution."""
     if image.ndim != 2:
         raise ValueError(f"an infrared image is one channel, not shape {image.shape}")
-    v = image.ravel().astype(np.float64)
-    v = v[np.isfinite(v)]
+    v = image.ravel().astype(np.float32, copy=False)
+    if np.issubdtype(image.dtype, np.floating):
+        v = v[np.isfinite(v)]
     if v.size == 0:
         raise ValueError("the infrared image has no finite pixel")
     if v.max() <= v.min():
