@@ -7,10 +7,10 @@ takes over. The threshold is that knee: on the log-histogram (128 bins from the
 image's minimum to its maximum, smoothed over 5), the bin farthest below the chord
 from the background's mode (the most pixels) to the hottest bin. It needs no temperature constant, works the same
 on radiometric temperatures (any unit) and on 8-bit thermal images (grey levels of
-a palette), and moves with a hot background. A frame has fire only when its
-hottest ``min_area_px`` pixels are extreme: at least ``min_contrast`` robust
-deviations (1.4826 × MAD, at least one quantisation step) above the median;
-otherwise the mask is empty.
+a palette), and moves with a hot background. A frame has fire only when the knee
+stands well above the background's mode: at least ``min_contrast`` times the
+background's cooler half-range (the mode minus the 2nd percentile), with
+``min_area_px`` pixels above it; otherwise the mask is empty.
 
 **Visual.** Flames are bright, red to yellow and vivid: R ≥ G > B (after Chen et al.,
 2004), R at least ``min_red`` and HSV saturation at least ``min_saturation`` (which
@@ -31,7 +31,7 @@ import numpy as np
 class InfraredParams:
     bins: int = 128
     smooth_bins: int = 5
-    min_contrast: float = 10.0       # the hottest pixels, in robust deviations above the median
+    min_contrast: float = 3.0        # the knee above the mode, in the background's cooler half-ranges
     min_area_px: int = 4
 
 
@@ -86,9 +86,10 @@ class Histogram:
 def infrared_threshold(image: np.ndarray, params: InfraredParams = InfraredParams()) -> Threshold:
     """The fire threshold of an infrared image (H, W): radiometric (float, any unit) or 8/16-bit counts.
 
-    ``contrast`` is how far the hottest ``min_area_px`` pixels stand above the image's median, in robust
-    deviations (1.4826 × MAD, at least one quantisation step): a handful of extreme pixels is what fire
-    looks like, whereas warm ground only widens the distribution."""
+    ``contrast`` is how far the knee stands above the background's mode, in units of the background's
+    cooler half-range (mode minus the 2nd percentile, at least one quantisation step): fire's knee stands
+    several of them above, a frame without fire bends just past its mode; warm ground (on the hot side)
+    and a hot vehicle (a handful of pixels) leave this scale alone."""
     if image.ndim != 2:
         raise ValueError(f"an infrared image is one channel, not shape {image.shape}")
     v = image.ravel().astype(np.float32, copy=False)
@@ -99,14 +100,14 @@ def infrared_threshold(image: np.ndarray, params: InfraredParams = InfraredParam
     if v.max() <= v.min():
         return Threshold(float(v.max()), 0.0, False)
     histogram = Histogram.of(v, params.bins)
-    value = float(histogram.centres[histogram.knee(histogram.mode(), params.smooth_bins)])
-    sample = v[::7]                                # the background's statistics from every 7th pixel
-    median = float(np.median(sample))
+    mode = histogram.mode()
+    value = float(histogram.centres[histogram.knee(mode, params.smooth_bins)])
+    background = float(histogram.centres[mode])
     step = 1.0 if np.issubdtype(image.dtype, np.integer) else 1e-6 * float(np.ptp(v))
-    spread = max(1.4826 * float(np.median(np.abs(sample - median))), step)
-    hottest = float(np.partition(v, v.size - min(params.min_area_px, v.size))[v.size - min(params.min_area_px, v.size)])
-    contrast = (hottest - median) / spread
-    return Threshold(value, float(contrast), bool(contrast >= params.min_contrast and value < hottest))
+    cool = max(background - float(np.percentile(v[::7], 2)), step)
+    contrast = (value - background) / cool
+    above = int(np.count_nonzero(v > value))
+    return Threshold(value, float(contrast), bool(contrast >= params.min_contrast and above >= params.min_area_px))
 
 
 def infrared_mask(image: np.ndarray, params: InfraredParams = InfraredParams()) -> tuple[np.ndarray, Threshold]:

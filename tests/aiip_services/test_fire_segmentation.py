@@ -121,3 +121,33 @@ def test_the_fire_mask_command_refuses_what_it_cannot_read(tmp_path):
     done = subprocess.run([sys.executable, "-m", "bbcs", "aiip", "fire-mask", str(grey), "--channel", "visual",
                            "--out", str(tmp_path / "m.png")], capture_output=True, text=True, timeout=120)
     assert done.returncode == 2 and "colour image" in done.stderr
+
+
+def test_simulated_frames_give_fire_where_the_front_burns_and_none_before():
+    from uav_agents import render
+    from uav_agents.fire import RESIDENCE_S
+    from uav_agents.scenario import load_scenario
+    from uav_agents.world import World
+
+    world = World(load_scenario("gestosa_g520"))
+    seen = {}
+    for t_s in (40.0, 160.0, 200.0):
+        while world.t_s < t_s:
+            world.step(0.5)
+        for camera in ("ir", "visual"):
+            rendered = world.render("marvin", camera, 0, 0)
+            image = cv2.imdecode(np.frombuffer(rendered.frame.data, np.uint8), cv2.IMREAD_UNCHANGED)
+            spec = world.camera_spec("marvin", camera)
+            arrival = render.warp_grid(world.intrinsics[("marvin", camera)], rendered.pose, world.fire.G_ground_from_grid,
+                                       world.fire.arrival_s, (spec.width_px, spec.height_px), np.inf)
+            burning = (arrival <= world.t_s) & (arrival > world.t_s - RESIDENCE_S)
+            mask = infrared_mask(image)[0] if camera == "ir" else visual_mask(image)
+            seen[(t_s, camera)] = (mask, burning)
+    for camera in ("ir", "visual"):
+        mask, burning = seen[(40.0, camera)]
+        assert not burning.any() and not mask.any()                  # the fire is not in view yet
+    ir, burning = seen[(160.0, "ir")]
+    assert burning.sum() > 10_000 and (ir & burning).sum() / burning.sum() > 0.95   # the infrared sees it all
+    for t_s in (160.0, 200.0):                                       # and flame colour where it burns
+        mask, burning = seen[(t_s, "visual")]
+        assert iou(mask, burning) > 0.8
