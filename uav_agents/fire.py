@@ -88,7 +88,8 @@ class Fire:
         return (self.arrival_s <= t_s) & (self.arrival_s > t_s - RESIDENCE_S)
 
     def front_lines(self, t_s: float) -> list[np.ndarray]:
-        """The front at t: outlines (N, 2) east, north of the burnt area, inside the plot."""
+        """The front at t: polylines (N, 2) east, north of the burnt area's outline inside the plot
+        (the outline along the plot's edge left out, each run inside it a line of its own)."""
         mask = self.burnt(t_s).astype(np.uint8)
         if not mask.any():
             return []
@@ -98,8 +99,16 @@ class Fire:
         for contour in contours:
             uv = contour[:, 0, :].astype(np.float64)
             inner = (uv[:, 0] > 0) & (uv[:, 0] < w - 1) & (uv[:, 1] > 0) & (uv[:, 1] < h - 1)
-            if inner.sum() >= 2:
-                lines.append(self.grid_to_ground(uv[inner]))
+            if inner.all():
+                lines.append(self.grid_to_ground(np.vstack([uv, uv[:1]])))     # closed: it burns all round
+                continue
+            # the outline along the plot's edge is not front: the runs of the contour inside it are
+            start = int(np.argmin(inner))                  # begin at an edge point, so no run wraps
+            uv, inner = np.roll(uv, -start, axis=0), np.roll(inner, -start)
+            edges = np.flatnonzero(np.diff(np.r_[0, inner.astype(np.int8), 0]))
+            for a, b in zip(edges[::2], edges[1::2]):
+                if b - a >= 2:
+                    lines.append(self.grid_to_ground(uv[a:b]))
         return lines
 
     def burnt_polygon(self, t_s: float) -> np.ndarray | None:

@@ -34,6 +34,8 @@ def test_the_front_runs_downwind_from_the_ignition_line(fire):
     assert head_east_m(fire, 60) < head_east_m(fire, 200) < head_east_m(fire, 400)
     lines = fire.front_lines(200)
     assert lines and max(line[:, 0].max() for line in lines) == pytest.approx(head_east_m(fire, 200), abs=1.0)
+    step = fire.resolution_m * np.sqrt(2) + 1e-9          # each line runs cell to cell, never across the plot
+    assert all(np.linalg.norm(np.diff(line, axis=0), axis=1).max() <= step for line in lines)
     polygon = fire.burnt_polygon(200)
     assert polygon[:, 0].min() < 5.0 and polygon[:, 0].max() == pytest.approx(head_east_m(fire, 200), abs=1.0)
 

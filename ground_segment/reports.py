@@ -1,0 +1,158 @@
+"""The fire-front report: the front's evolution as a figure, the fronts and alarms as GeoJSON, the
+front metrics as CSV (from ``ems/front`` and ``dacle/alarm/*`` messages, however obtained).
+
+The figure follows the COMETS papers': every front over the plot, one line per report time,
+labelled in seconds since the first, metres east and north on both axes (of a local tangent plane
+at the south-west corner of the fronts, or at a given origin), PNG and SVG. GeoJSON is RFC 7946: WGS84, (lon, lat)
+order, one Feature per front (MultiLineString, with the time and metrics as properties) and per
+burnt area (Polygon), one Point per alarm. The CSV has one row per front.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+from dataclasses import dataclass
+from datetime import datetime, timezone
+from pathlib import Path
+
+import numpy as np
+import pymap3d
+
+from bbcs import messages as m
+from bbcs.geodesy import LocalFrame
+
+METRICS = ("rate_of_spread_mps", "flame_length_m", "flame_height_m", "base_width_m")
+
+
+def iso_time(stamp_ns: int) -> str:
+    return datetime.fromtimestamp(stamp_ns / 1e9, tz=timezone.utc).isoformat().replace("+00:00", "Z")
+
+
+def _ring(points: np.ndarray) -> list[list[float]]:
+    """A closed GeoJSON ring from (N, 2) lon, lat points."""
+    ring = [[float(x), float(y)] for x, y in points]
+    return ring + ring[:1] if ring and ring[0] != ring[-1] else ring
+
+
+def fronts_geojson(fronts: list[m.FireFront]) -> dict:
+    """A FeatureCollection of the fronts (MultiLineString) and burnt areas (Polygon)."""
+    features = []
+    for front in fronts:
+        properties = {"time": iso_time(front.stamp_ns), "stamp_ns": front.stamp_ns, "uavs": list(front.uavs)}
+        for name in METRICS:
+            estimate = getattr(front, name)
+            properties[name], properties[f"{name}_sigma"] = estimate.value, estimate.sigma
+        lines = [[[float(x), float(y)] for x, y in line] for line in front.front_lonlat_deg if len(line) >= 2]
+        if lines:
+            features.append({"type": "Feature", "geometry": {"type": "MultiLineString", "coordinates": lines},
+                             "properties": {"kind": "front", **properties}})
+        if len(front.burnt_lonlat_deg) >= 3:
+            features.append({"type": "Feature",
+                             "geometry": {"type": "Polygon", "coordinates": [_ring(front.burnt_lonlat_deg)]},
+                             "properties": {"kind": "burnt", "time": properties["time"],
+                                            "stamp_ns": front.stamp_ns}})
+    return {"type": "FeatureCollection", "features": features}
+
+
+def alarms_geojson(alarms: list[m.Alarm]) -> dict:
+    """A FeatureCollection of alarm Points (their latest state each)."""
+    latest: dict[str, m.Alarm] = {}
+    for alarm in sorted(alarms, key=lambda a: a.stamp_ns):
+        latest[alarm.alarm_id] = alarm
+    features = [{"type": "Feature", "geometry": {"type": "Point", "coordinates": [a.lon_deg, a.lat_deg]},
+                 "properties": {"alarm_id": a.alarm_id, "state": a.state.value, "time": iso_time(a.stamp_ns),
+                                "first_detected": iso_time(a.first_detected_ns), "uavs": list(a.uavs),
+                                "sigma_east_m": float(np.sqrt(a.cov_m2[0][0])),
+                                "sigma_north_m": float(np.sqrt(a.cov_m2[1][1])), "reason": a.reason}}
+                for a in latest.values()]
+    return {"type": "FeatureCollection", "features": features}
+
+
+def metrics_rows(fronts: list[m.FireFront]) -> list[dict]:
+    """One row per front: its time and each metric's value and 1-σ."""
+    rows = []
+    for front in fronts:
+        row = {"time": iso_time(front.stamp_ns), "stamp_ns": front.stamp_ns,
+               "seconds": (front.stamp_ns - fronts[0].stamp_ns) / 1e9}
+        for name in METRICS:
+            estimate = getattr(front, name)
+            row[name], row[f"{name}_sigma"] = estimate.value, estimate.sigma
+        row["uavs"] = " ".join(front.uavs)
+        rows.append(row)
+    return rows
+
+
+def local_origin(fronts: list[m.FireFront]) -> LocalFrame:
+    """A tangent plane at the south-west corner of every front and burnt area (so the axes start at 0)."""
+    points = np.vstack([np.asarray(p) for f in fronts for p in (*f.front_lonlat_deg, f.burnt_lonlat_deg) if len(p)])
+    lon, lat = points.min(axis=0)
+    return LocalFrame(float(lat), float(lon))
+
+
+def to_metres(lonlat: np.ndarray, origin: LocalFrame) -> np.ndarray:
+    """(N, 2) east, north metres of (N, 2) lon, lat points."""
+    e, n, _ = pymap3d.geodetic2enu(lonlat[:, 1], lonlat[:, 0], np.zeros(len(lonlat)), origin.lat_deg,
+                                   origin.lon_deg, origin.alt_m)
+    return np.column_stack([e, n])
+
+
+def draw_evolution(fronts: list[m.FireFront], origin: LocalFrame, title: str):
+    """The figure (matplotlib) of every front over the plot, metres on both axes."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from matplotlib import pyplot as plt
+
+    figure, axes = plt.subplots(figsize=(7, 6), dpi=120)
+    colours = plt.get_cmap("plasma")(np.linspace(0.05, 0.85, max(len(fronts), 2)))
+    t0 = fronts[0].stamp_ns
+    for colour, front in zip(colours, fronts):
+        label = f"{(front.stamp_ns - t0) / 1e9:.0f} s"
+        for i, line in enumerate(front.front_lonlat_deg):
+            if len(line) < 2:
+                continue
+            xy = to_metres(np.asarray(line), origin)
+            axes.plot(xy[:, 0], xy[:, 1], color=colour, linewidth=1.6, label=label if i == 0 else None)
+    axes.set_xlabel("east (m)")
+    axes.set_ylabel("north (m)")
+    axes.set_aspect("equal", adjustable="datalim")
+    axes.grid(True, linewidth=0.4, alpha=0.5)
+    axes.set_title(title)
+    if len(fronts) <= 20:
+        axes.legend(title="front at", fontsize=8, loc="best")
+    figure.tight_layout()
+    return figure
+
+
+@dataclass(frozen=True)
+class ReportFiles:
+    figure_png: Path
+    figure_svg: Path
+    fronts_geojson: Path
+    alarms_geojson: Path
+    metrics_csv: Path
+
+
+def write_report(fronts: list[m.FireFront], alarms: list[m.Alarm], out: Path, mission: str,
+                 origin: LocalFrame | None = None) -> ReportFiles:
+    """Write the report's five files into ``out`` (created); ``fronts`` must not be empty."""
+    if not fronts:
+        raise ValueError("no fire fronts to report")
+    fronts = sorted(fronts, key=lambda f: f.stamp_ns)
+    out.mkdir(parents=True, exist_ok=True)
+    files = ReportFiles(out / "front_evolution.png", out / "front_evolution.svg", out / "fronts.geojson",
+                        out / "alarms.geojson", out / "front_metrics.csv")
+    figure = draw_evolution(fronts, origin or local_origin(fronts),
+                            f"Fire front, mission {mission}, from "
+                            f"{datetime.fromtimestamp(fronts[0].stamp_ns / 1e9, tz=timezone.utc):%Y-%m-%d %H:%M:%S} UTC")
+    figure.savefig(files.figure_png)
+    figure.savefig(files.figure_svg)
+    files.fronts_geojson.write_text(json.dumps(fronts_geojson(fronts)))
+    files.alarms_geojson.write_text(json.dumps(alarms_geojson(alarms)))
+    rows = metrics_rows(fronts)
+    with files.metrics_csv.open("w", newline="") as stream:
+        writer = csv.DictWriter(stream, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+    return files
