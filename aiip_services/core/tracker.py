@@ -123,15 +123,15 @@ class Tracker:
                 passed.append((match, at))
         self.last_stamp_ns = stamp_ns
         for match, found in sorted(passed, key=lambda p: -p[0].psr):
-            scored = self._correlations(current, found)
-            if not scored or scored[0][0] < self.params.verify_ncc:
+            correlation = self._correlation(current, found, self.template)
+            if correlation is None or correlation < self.params.verify_ncc:
                 continue                                # not the template: texture, or the object half out of view
             if predicted is not None and dt > 0:       # the object's own motion: the camera's taken out
                 carried = predicted - self.velocity * dt
                 velocity = 0.5 * self.velocity + 0.5 * (found - carried) / dt
                 speed = float(np.linalg.norm(velocity))         # a jump to a look-alike must not fling the track
                 self.velocity = velocity * min(1.0, self.params.max_speed_px_s / max(speed, 1e-9))
-            self._rescale(scored)
+            self._rescale(current, found, correlation)
             self.centre, self.last_fix_ns = found, stamp_ns
             return TrackFix("found", tuple(found), self._box(found), float(match.psr))
         self.centre = predicted
@@ -140,36 +140,36 @@ class Tracker:
             return TrackFix("lost", None, None, 0.0)
         return TrackFix("coasting", tuple(predicted), self._box(predicted), 0.0)
 
-    def _correlations(self, current: np.ndarray, at: np.ndarray) -> list[tuple[float, float, np.ndarray]]:
-        """(NCC, scale, template) of the template at its scale, then a step smaller and a step larger, each
-        the best normalised correlation within 3 px of ``at``; empty when the current one does not fit
-        inside the frame there."""
+    @staticmethod
+    def _correlation(current: np.ndarray, at: np.ndarray, template: np.ndarray) -> float | None:
+        """The best normalised correlation of ``template`` within 3 px of ``at``; None when it does not fit
+        inside the frame there (or is under 8 px)."""
         h, w = current.shape
-        scored = []
-        for scale in (self.scale, self.scale * (1 - self.params.scale_step), self.scale / (1 - self.params.scale_step)):
-            size = int(round(self.original.shape[1] * scale)), int(round(self.original.shape[0] * scale))
-            reach = 3 + max(size) // 2 + 1
-            x0, y0 = int(at[0]) - reach, int(at[1]) - reach
-            x1, y1 = int(at[0]) + reach + 1, int(at[1]) + reach + 1
-            if min(size) < 8 or x0 < 0 or y0 < 0 or x1 > w or y1 > h:
-                if not scored:
-                    return []
-                continue
-            template = self.template if scale == self.scale else cv2.resize(
-                self.original, size, interpolation=cv2.INTER_AREA if scale < 1 else cv2.INTER_LINEAR)
-            surface = cv2.matchTemplate(current[y0:y1, x0:x1], template, cv2.TM_CCOEFF_NORMED)
-            scored.append((float(np.nan_to_num(surface, nan=-1.0).max()), scale, template))
-        return scored
+        reach = 3 + max(template.shape) // 2 + 1
+        x0, y0 = int(at[0]) - reach, int(at[1]) - reach
+        x1, y1 = int(at[0]) + reach + 1, int(at[1]) + reach + 1
+        if min(template.shape) < 8 or x0 < 0 or y0 < 0 or x1 > w or y1 > h:
+            return None
+        surface = cv2.matchTemplate(current[y0:y1, x0:x1], template, cv2.TM_CCOEFF_NORMED)
+        return float(np.nan_to_num(surface, nan=-1.0).max())
 
-    def _rescale(self, scored: list[tuple[float, float, np.ndarray]]) -> None:
-        """Move to the neighbouring scale that has correlated better (NCC is comparable between template
-        sizes, which the PSR is not) over the last fixes: each neighbour's lead over the current scale is
-        averaged (exponentially, ``scale_memory``) so that one noisy frame does not move it."""
-        for correlation, scale, template in scored[1:]:
-            i = int(scale > self.scale)                 # 0: the smaller, 1: the larger
+    def _rescale(self, current: np.ndarray, at: np.ndarray, correlation: float) -> None:
+        """Move to the neighbouring scale (a step smaller or larger) that has correlated better at the fixes
+        than the current one's ``correlation`` (NCC is comparable between template sizes, which the PSR is
+        not): each neighbour's lead is averaged (exponentially, ``scale_memory``) so that one noisy frame
+        does not move it."""
+        step = self.params.scale_step
+        for i, scale in enumerate((self.scale * (1 - step), self.scale / (1 - step))):   # 0: smaller, 1: larger
+            size = int(round(self.original.shape[1] * scale)), int(round(self.original.shape[0] * scale))
+            if min(size) < 8:
+                continue
+            template = cv2.resize(self.original, size, interpolation=cv2.INTER_AREA if scale < 1 else cv2.INTER_LINEAR)
+            neighbour = self._correlation(current, at, template)
+            if neighbour is None:
+                continue
             self._scale_lead[i] = self.params.scale_memory * self._scale_lead[i] + \
-                (1 - self.params.scale_memory) * (correlation - scored[0][0])
-            if self._scale_lead[i] > self.params.scale_gain and correlation >= self.params.scale_min_ncc:
+                (1 - self.params.scale_memory) * (neighbour - correlation)
+            if self._scale_lead[i] > self.params.scale_gain and neighbour >= self.params.scale_min_ncc:
                 self.scale, self.template = scale, template
                 self._scale_lead = [0.0, 0.0]
                 return
