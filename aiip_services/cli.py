@@ -196,15 +196,13 @@ def fire_mask(
 
     pixels = cv2.imread(str(image), cv2.IMREAD_UNCHANGED)
     if pixels is None or pixels.size == 0:
-        typer.secho(f"error: cannot read the image {image}", err=True, fg=typer.colors.RED)
-        raise typer.Exit(2)
+        raise options.fail(f"cannot read the image {image}", 2)
     colour = pixels.ndim == 3 and pixels.shape[2] >= 3
     channel = channel or (FireChannel.visual if colour else FireChannel.ir)
     if channel is FireChannel.visual:
         if not colour:
-            typer.secho(f"error: {image} has one channel; visual segmentation needs a colour image "
-                        "(use --channel ir)", err=True, fg=typer.colors.RED)
-            raise typer.Exit(2)
+            raise options.fail(f"{image} has one channel; visual segmentation needs a colour image "
+                               "(use --channel ir)", 2)
         mask, report = visual_mask(pixels[..., :3].astype(np.uint8) if pixels.dtype != np.uint8 else pixels[..., :3]), {}
     else:
         grey = cv2.cvtColor(pixels[..., :3], cv2.COLOR_BGR2GRAY) if colour else pixels
@@ -212,8 +210,7 @@ def fire_mask(
         report = {"threshold": threshold.value, "contrast": round(threshold.contrast, 2), "fire": threshold.fire}
     out.parent.mkdir(parents=True, exist_ok=True)
     if not cv2.imwrite(str(out), mask.astype(np.uint8) * 255):
-        typer.secho(f"error: cannot write {out}", err=True, fg=typer.colors.RED)
-        raise typer.Exit(2)
+        raise options.fail(f"cannot write {out}", 2)
     report = {"image": str(image), "channel": channel.value, **report, "fire_area_px": int(mask.sum()),
               "mask": str(out)}
     if as_json:

@@ -35,14 +35,21 @@ def _ring(points: np.ndarray) -> list[list[float]]:
     return ring + ring[:1] if ring and ring[0] != ring[-1] else ring
 
 
+def metric_fields(front: m.FireFront) -> dict[str, float]:
+    """Each metric's value and 1-σ (``<name>`` and ``<name>_sigma``)."""
+    fields = {}
+    for name in METRICS:
+        estimate = getattr(front, name)
+        fields[name], fields[f"{name}_sigma"] = estimate.value, estimate.sigma
+    return fields
+
+
 def fronts_geojson(fronts: list[m.FireFront]) -> dict:
     """A FeatureCollection of the fronts (MultiLineString) and burnt areas (Polygon)."""
     features = []
     for front in fronts:
-        properties = {"time": iso_time(front.stamp_ns), "stamp_ns": front.stamp_ns, "uavs": list(front.uavs)}
-        for name in METRICS:
-            estimate = getattr(front, name)
-            properties[name], properties[f"{name}_sigma"] = estimate.value, estimate.sigma
+        properties = {"time": iso_time(front.stamp_ns), "stamp_ns": front.stamp_ns, "uavs": list(front.uavs),
+                      **metric_fields(front)}
         lines = [[[float(x), float(y)] for x, y in line] for line in front.front_lonlat_deg if len(line) >= 2]
         if lines:
             features.append({"type": "Feature", "geometry": {"type": "MultiLineString", "coordinates": lines},
@@ -73,13 +80,9 @@ def metrics_rows(fronts: list[m.FireFront]) -> list[dict]:
     """One row per front: its time and each metric's value and 1-σ."""
     rows = []
     for front in fronts:
-        row = {"time": iso_time(front.stamp_ns), "stamp_ns": front.stamp_ns,
-               "seconds": (front.stamp_ns - fronts[0].stamp_ns) / 1e9}
-        for name in METRICS:
-            estimate = getattr(front, name)
-            row[name], row[f"{name}_sigma"] = estimate.value, estimate.sigma
-        row["uavs"] = " ".join(front.uavs)
-        rows.append(row)
+        rows.append({"time": iso_time(front.stamp_ns), "stamp_ns": front.stamp_ns,
+                     "seconds": (front.stamp_ns - fronts[0].stamp_ns) / 1e9, **metric_fields(front),
+                     "uavs": " ".join(front.uavs)})
     return rows
 
 
