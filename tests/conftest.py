@@ -6,6 +6,7 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -63,8 +64,10 @@ class StoreProcess:
                      "-e", endpoint, *extra]
         self.name = name
         self.process: subprocess.Popen | None = None
+        self.board: Blackboard | None = None
 
     def start(self, board: Blackboard, timeout: float = 30.0) -> StoreProcess:
+        self.board = board
         self.process = subprocess.Popen(self.argv, env={**os.environ, "COMETS_LOG": "INFO"},
                                         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
         if not board.wait_for_presence("store", self.name, timeout):
@@ -72,9 +75,15 @@ class StoreProcess:
             raise RuntimeError(f"store {self.name} did not come up: {self.process.stderr.read().decode()[-2000:]}")
         return self
 
-    def kill9(self) -> None:
+    def kill9(self, timeout: float = 20.0) -> None:
+        """SIGKILL, then wait until the router has dropped the dead store's presence
+        (a restarted store would otherwise be "seen" by the old token)."""
         self.process.kill()
         self.process.wait(10)
+        deadline = time.monotonic() + timeout
+        while ("store", self.name) in self.board.presence("store"):
+            if time.monotonic() > deadline:
+                raise TimeoutError(f"the router still lists the killed store {self.name} after {timeout} s")
 
     def stop(self) -> int:
         if self.process and self.process.poll() is None:
