@@ -12,9 +12,10 @@ stands well above the background's mode: at least ``min_contrast`` times the
 background's cooler half-range (the mode minus the 2nd percentile), with
 ``min_area_px`` pixels above it; otherwise the mask is empty.
 
-**Visual.** Flames are bright, red to yellow and vivid: R ≥ G > B (after Chen et al.,
+**Visual.** Fire is bright, red to yellow and vivid: R ≥ G > B (after Chen et al.,
 2004), R at least ``min_red`` and HSV saturation at least ``min_saturation`` (which
-dry grass, bare soil and smoke are not); then a small opening.
+dry grass, bare soil and smoke are not). Of the fire, the flames are the yellow to
+orange part (G ≥ ``flame_green_ratio`` × R); the redder rest is the glowing base.
 
 Pure numpy/OpenCV: images in, masks (H, W) bool out.
 """
@@ -37,9 +38,10 @@ class InfraredParams:
 
 @dataclass(frozen=True)
 class VisualParams:
-    min_red: int = 190               # grey levels (0-255): flames are bright
+    min_red: int = 190               # grey levels (0-255): fire is bright
     min_saturation: float = 0.4      # HSV saturation (0-1): and vivid (dry grass and smoke are not)
     open_px: int = 1                 # opening of the mask (1: none; flame lines can be a pixel thin)
+    flame_green_ratio: float = 0.65  # flames are yellow (G ≥ this × R); the glowing base is redder
 
 
 @dataclass(frozen=True)
@@ -120,7 +122,7 @@ def infrared_mask(image: np.ndarray, params: InfraredParams = InfraredParams()) 
 
 
 def visual_mask(bgr: np.ndarray, params: VisualParams = VisualParams()) -> np.ndarray:
-    """Flame pixels (H, W) bool of a visual image (H, W, 3) BGR uint8, by colour."""
+    """Fire pixels (H, W) bool of a visual image (H, W, 3) BGR uint8, by colour: flames and glowing base."""
     if bgr.ndim != 3 or bgr.shape[2] != 3:
         raise ValueError(f"a visual image is BGR (H, W, 3), not shape {bgr.shape}")
     b, g, r = (bgr[..., i].astype(np.int16) for i in range(3))
@@ -130,3 +132,10 @@ def visual_mask(bgr: np.ndarray, params: VisualParams = VisualParams()) -> np.nd
     if params.open_px > 1:
         mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, np.ones((params.open_px, params.open_px), np.uint8))
     return mask > 0
+
+
+def flame_mask(bgr: np.ndarray, fire: np.ndarray, params: VisualParams = VisualParams()) -> np.ndarray:
+    """The flames (H, W) bool among a visual image's ``fire`` pixels (:func:`visual_mask`): those yellow
+    to orange."""
+    g, r = bgr[..., 1].astype(np.float32), bgr[..., 2].astype(np.float32)
+    return fire & (g >= params.flame_green_ratio * r)

@@ -1,0 +1,1 @@
+"""Pure cores of the ground segment's consumers (no I/O)."""
