@@ -281,6 +281,22 @@ def track_service(
                       "(Ctrl-C to stop)")
 
 
+@app.command("fire-service")
+def fire_service(
+    uav: Annotated[str, typer.Option(help="UAV whose cameras to watch for fire ('*': all).")] = "*",
+    camera: Annotated[str, typer.Option(help="Camera to watch for fire ('*': all).")] = "*",
+    connect: options.Connect = None, listen: options.Listen = None, mode: options.Mode = None,
+    config: options.Config = None, mission: options.Mission = None,
+) -> None:
+    """Segment the fire in every geo-referenced frame: publish aiip/<uav>/<cam>/fire (mask, flame bases and
+    tips, bases on the ground with their covariance, flame height and length)."""
+    from aiip_services.fire_service import FireService
+
+    settings = options.settings(mission=mission, connect=connect, listen=listen, mode=mode, config=config)
+    run_until_stopped(settings, "fire", lambda board: FireService(board, uav=uav, camera=camera),
+                      f"watching {keys.georef(settings.mission, uav, camera)} for fire (Ctrl-C to stop)")
+
+
 def _vector(text: str, n: int, what: str) -> list[float]:
     try:
         values = [float(v) for v in text.split(",")]
@@ -372,10 +388,10 @@ def geolocate(
 
 
 def up_roles(choices: dict) -> list[tuple[str, str, list[str]]]:
-    """The AIIP services ``comets up`` starts: the stabiliser, the geo-reference and the tracker (which
-    waits for track commands) for every camera."""
+    """The AIIP services ``comets up`` starts: the stabiliser, the geo-reference, the tracker (which
+    waits for track commands) and the fire service for every camera."""
     return [("aiip", "stabiliser", ["aiip", "stabilise-service"]), ("aiip", "georef", ["aiip", "georef-service"]),
-            ("aiip", "tracker", ["aiip", "track-service"])]
+            ("aiip", "tracker", ["aiip", "track-service"]), ("aiip", "fire", ["aiip", "fire-service"])]
 
 
 def register(root: typer.Typer) -> None:

@@ -32,7 +32,7 @@ from bbcs import keys, messages as m
 from bbcs.board import Blackboard, Entry
 from bbcs.delivery import Callback
 from aiip_services.motion_worker import FramePairing, process_each
-from bbcs.geodesy import LocalFrame
+from bbcs.geodesy import LocalFrame, origin_from
 from aiip_services.core import landmarks as markers
 from aiip_services.core.geofilter import GeoFilter, GeoFilterParams
 from aiip_services.core.georef import Camera, PoseSample, homography_covariance, interpolate, locate
@@ -60,18 +60,6 @@ def ellipse(cov: np.ndarray) -> tuple[float, float, float]:
     major = vectors[:, 1]
     return (float(np.sqrt(max(values[1], 0))), float(np.sqrt(max(values[0], 0))),
             float(np.degrees(np.arctan2(major[0], major[1])) % 180.0))
-
-
-def origin_from(telemetry: m.Telemetry) -> LocalFrame:
-    """The mission frame's origin, from a telemetry sample that gives both ENU and WGS84 positions."""
-    e, n, u = telemetry.position_enu_m
-    lat, lon, alt = pymap3d.enu2geodetic(-e, -n, -u, telemetry.lat_deg, telemetry.lon_deg, telemetry.alt_m)
-    frame = LocalFrame(float(lat), float(lon), float(alt))
-    for _ in range(3):                       # enu2geodetic is not exactly its own inverse: move the origin by the error
-        error = frame.to_enu(telemetry.lat_deg, telemetry.lon_deg, telemetry.alt_m) - np.array([e, n, u])
-        lat, lon, alt = pymap3d.enu2geodetic(error[0], error[1], error[2], frame.lat_deg, frame.lon_deg, frame.alt_m)
-        frame = LocalFrame(float(lat), float(lon), float(alt))
-    return frame
 
 
 class Stream:
@@ -134,7 +122,7 @@ class GeorefService:
             log.info("georef: %d landmarks from the blackboard", len(self.landmarks))
 
     def _on_motion(self, entry: Entry[m.FrameMotion]) -> None:
-        self.pairing.motion(entry.message)
+        self.pairing.result(entry.message)
 
     def _stream(self, uav: str, camera: str) -> Stream:
         """The camera's stream, created (with its geolocate queryable) on its first motion."""

@@ -1,9 +1,10 @@
-"""What the services that follow the stabiliser share: frames paired with their motions, whichever
-arrives first, and the worker loop that takes the pairs one at a time, in order.
+"""What the services that follow the stabiliser share: frames paired with a result of theirs (the
+stabiliser's motion, the geo-reference), whichever arrives first, and the worker loop that takes the
+pairs one at a time, in order.
 
-A frame and its motion come from different publishers (the agent, the stabiliser) and can arrive in
-either order; each waits for the other (a few per camera). A frame whose motion never comes is
-dropped when newer ones push it out; a motion whose frame never comes is handed on alone.
+A frame and its result come from different publishers (the agent, a service) and can arrive in
+either order; each waits for the other (a few per camera). A frame whose result never comes is
+dropped when newer ones push it out; a result whose frame never comes is handed on alone.
 """
 
 from __future__ import annotations
@@ -17,37 +18,39 @@ from bbcs import messages as m
 from bbcs.delivery import Buffer
 
 log = logging.getLogger(__name__)
-Pair = tuple[m.FrameMotion, m.Frame | None]
+Result = m.FrameMotion | m.GeoReference
+Pair = tuple[Result, m.Frame | None]
 
 
 class FramePairing:
-    """Pairs each motion with its frame by (uav, camera, seq); complete pairs go to ``pairs``."""
+    """Pairs each result (a motion, a geo-reference) with its frame by (uav, camera, seq); complete pairs
+    go to ``pairs``."""
 
     def __init__(self, skipped: Counter[str], kept: int = 16, queued: int = 64) -> None:
         self.kept = kept
         self.skipped = skipped
         self.pairs: Buffer[Pair] = Buffer(queued, drop_oldest=True)
         self.frames: dict[tuple[str, str], OrderedDict[int, m.Frame]] = {}
-        self.motions: dict[tuple[str, str], OrderedDict[int, m.FrameMotion]] = {}
+        self.results: dict[tuple[str, str], OrderedDict[int, Result]] = {}
         self._lock = threading.Lock()
 
     def frame(self, frame: m.Frame) -> None:
         with self._lock:
-            motion = self.motions.get((frame.uav, frame.camera), {}).pop(frame.seq, None)
-            if motion is None:
+            result = self.results.get((frame.uav, frame.camera), {}).pop(frame.seq, None)
+            if result is None:
                 self._wait(self.frames, (frame.uav, frame.camera), frame.seq, frame)
                 return
-        self._push((motion, frame))
+        self._push((result, frame))
 
-    def motion(self, motion: m.FrameMotion) -> None:
+    def result(self, result: Result) -> None:
         with self._lock:
-            frame = self.frames.get((motion.uav, motion.camera), {}).pop(motion.seq, None)
+            frame = self.frames.get((result.uav, result.camera), {}).pop(result.seq, None)
             if frame is None:
-                late = self._wait(self.motions, (motion.uav, motion.camera), motion.seq, motion)
+                late = self._wait(self.results, (result.uav, result.camera), result.seq, result)
                 if late is not None:
                     self._push((late, None))        # its frame never came; it goes on alone
                 return
-        self._push((motion, frame))
+        self._push((result, frame))
 
     def _wait(self, store: dict, stream: tuple[str, str], seq: int, item):
         """Keep ``item`` until its partner comes; return what it pushes out (oldest), if anything."""
@@ -65,14 +68,14 @@ class FramePairing:
         self.pairs.close()
 
 
-def process_each(pairs: Buffer[Pair], process: Callable[[m.FrameMotion, m.Frame | None], object],
+def process_each(pairs: Buffer[Pair], process: Callable[[Result, m.Frame | None], object],
                  skipped: Counter, what: str) -> None:
-    """Call ``process`` on every (motion, frame) until the buffer closes; an exception on one frame is
+    """Call ``process`` on every (result, frame) until the buffer closes; an exception on one frame is
     logged and counted in ``skipped``, never fatal."""
     while (pair := pairs.pop()) is not None:
-        motion = pair[0]
+        result = pair[0]
         try:
             process(*pair)
         except Exception:
-            log.exception("%s of %s/%s frame %d failed", what, motion.uav, motion.camera, motion.seq)
+            log.exception("%s of %s/%s frame %d failed", what, result.uav, result.camera, result.seq)
             skipped["internal error (see the log)"] += 1

@@ -92,7 +92,7 @@ class TrackService:
 
     def _on_motion(self, entry: Entry[m.FrameMotion]) -> None:
         if (entry.message.uav, entry.message.camera) in self.tracks:
-            self.pairing.motion(entry.message)
+            self.pairing.result(entry.message)
 
     # -- work -------------------------------------------------------------------
 
@@ -126,8 +126,11 @@ class TrackService:
                                        centre_px=(x + w / 2, y + h / 2), score=0.0, state=m.TrackState.LOST))
                 continue
             self.last_box[track_id] = fix.box
-            ground = None if georef is None else locate_by_homography(
-                georef.H_ground_from_image, georef.h_cov, fix.centre, (frame.width_px / 2, frame.height_px / 2))
+            ground = None
+            if georef is not None:
+                points, covs, valid = locate_by_homography(georef.H_ground_from_image, georef.h_cov, [fix.centre],
+                                                           (frame.width_px / 2, frame.height_px / 2))
+                ground = (points[0], covs[0]) if valid[0] else None
             results.append(m.Track(
                 track_id=track_id, box_px=tuple(max(0.0, v) if i < 2 else v for i, v in enumerate(fix.box)),
                 centre_px=fix.centre, score=fix.score, state=m.TrackState(fix.state),

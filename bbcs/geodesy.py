@@ -25,3 +25,15 @@ class LocalFrame:
     def to_enu(self, lat_deg: float, lon_deg: float, alt_m: float) -> np.ndarray:
         e, n, u = pymap3d.geodetic2enu(lat_deg, lon_deg, alt_m, self.lat_deg, self.lon_deg, self.alt_m)
         return np.array([e, n, u], dtype=np.float64)
+
+
+def origin_from(telemetry) -> LocalFrame:
+    """The mission frame's origin, from a telemetry sample that gives both ENU and WGS84 positions."""
+    e, n, u = telemetry.position_enu_m
+    lat, lon, alt = pymap3d.enu2geodetic(-e, -n, -u, telemetry.lat_deg, telemetry.lon_deg, telemetry.alt_m)
+    frame = LocalFrame(float(lat), float(lon), float(alt))
+    for _ in range(3):                       # enu2geodetic is not exactly its own inverse: move the origin by the error
+        error = frame.to_enu(telemetry.lat_deg, telemetry.lon_deg, telemetry.alt_m) - np.array([e, n, u])
+        lat, lon, alt = pymap3d.enu2geodetic(error[0], error[1], error[2], frame.lat_deg, frame.lon_deg, frame.alt_m)
+        frame = LocalFrame(float(lat), float(lon), float(alt))
+    return frame

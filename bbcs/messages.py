@@ -369,8 +369,24 @@ class Landmarks(Message):
     landmarks: list[Landmark] = Field(max_length=1000)
 
 
+class Estimate(BaseModel):
+    """A value with its 1-σ uncertainty."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    value: FiniteFloat
+    sigma: NonNegFloat
+
+
 class FireObservation(Message):
-    """Fire seen in one frame: mask, front base and flame tops, geo-located."""
+    """Fire seen in one frame: mask, flame bases and tips, geo-located.
+
+    ``mask_png`` (8-bit, the frame's size): 0 no fire, 1 fire on the ground (hot ground, the glowing
+    base), 2 flames (visual only: what stands above the ground). ``base_px``/``top_px`` are the flame
+    tips' bases and tips, ``base_enu_m`` the bases on the ground (east, north, up) with ``base_cov_m2``
+    (2×2 over east, north each). ``H_ground_from_image`` is the frame's geo-reference; the flame
+    height and length are the frame's medians over its tips (None when the view cannot size them).
+    """
 
     uav: Segment
     camera: Segment
@@ -383,9 +399,14 @@ class FireObservation(Message):
     top_px: Points2 = Field(default_factory=lambda: no_points(2))
     base_enu_m: Points3 = Field(default_factory=lambda: no_points(3))
     base_cov_m2: Covariances2 = Field(default_factory=lambda: no_points(2, 2))
+    H_ground_from_image: Matrix3 | None = None
+    flame_height_m: Estimate | None = None
+    flame_length_m: Estimate | None = None
 
     @model_validator(mode="after")
     def _consistent(self) -> FireObservation:
+        if len(self.base_px) != len(self.top_px):
+            raise ValueError("base_px and top_px must have one row per flame")
         if len(self.base_enu_m) != len(self.base_cov_m2):
             raise ValueError("base_enu_m and base_cov_m2 must have one row per point")
         if self.mask_png is not None:
@@ -415,28 +436,20 @@ class Alarm(Message):
     reason: str = ""
 
 
-class Estimate(BaseModel):
-    """A value with its 1-σ uncertainty."""
-
-    model_config = ConfigDict(extra="forbid", frozen=True)
-
-    value: FiniteFloat
-    sigma: NonNegFloat
-
-
 class FireFront(Message):
     """Fused fire front at ``stamp_ns``.
 
     ``front_lonlat_deg`` is a list of polylines, ``burnt_lonlat_deg`` the
-    burnt polygon's exterior ring, both (lon, lat) in WGS84 (GeoJSON order).
+    burnt polygon's exterior ring, both (lon, lat) in WGS84 (GeoJSON order). A metric is None
+    when nothing measured it in the period (no advance watched, no view that could size the flames).
     """
 
     front_lonlat_deg: list[Points2]
     burnt_lonlat_deg: Points2
-    rate_of_spread_mps: Estimate
-    flame_length_m: Estimate
-    flame_height_m: Estimate
-    base_width_m: Estimate
+    rate_of_spread_mps: Estimate | None = None
+    flame_length_m: Estimate | None = None
+    flame_height_m: Estimate | None = None
+    base_width_m: Estimate | None = None
     uavs: list[Segment] = Field(default_factory=list)
 
 

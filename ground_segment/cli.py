@@ -1,4 +1,5 @@
-"""`comets report`: the fire-front report of a mission, from the store.
+"""`comets report`: the fire-front report of a mission, from the store; `comets ems`: the Event
+Monitoring Service.
 
 Registered through the ``comets.commands`` entry point.
 """
@@ -44,5 +45,43 @@ def report(
         typer.echo(f"  {path}")
 
 
+def ems(
+    period: Annotated[float, typer.Option(help="Seconds of mission time between fronts.", min=1.0)] = 20.0,
+    extent: Annotated[str, typer.Option(help="The ground the fire may cover: EAST_MIN,NORTH_MIN,EAST_MAX,NORTH_MAX "
+                                             "in metres of the mission frame.")] = "-200,-200,300,300",
+    resolution: Annotated[float, typer.Option(help="Cell size of the fire's ground raster, m.", min=0.05)] = 0.25,
+    connect: options.Connect = None, listen: options.Listen = None, mode: options.Mode = None,
+    config: options.Config = None, mission: options.Mission = None,
+) -> None:
+    """Fuse every UAV's fire observations into ems/front: front and burnt area (WGS84), rate of spread, flame
+    height and length, fire base width, each with its 1-sigma, every period."""
+    from bbcs.cli.roles import run_until_stopped
+    from ground_segment.core.event_monitor import MonitorParams
+    from ground_segment.ems import EmsConsumer
+
+    try:
+        bounds = tuple(float(v) for v in extent.split(","))
+    except ValueError:
+        bounds = ()
+    if len(bounds) != 4:
+        raise typer.BadParameter("the extent is four comma-separated numbers, e.g. -200,-200,300,300",
+                                 param_hint="--extent")
+    settings = options.settings(mission=mission, connect=connect, listen=listen, mode=mode, config=config)
+
+    def make(board: Blackboard) -> EmsConsumer:
+        try:
+            return EmsConsumer(board, extent_m=bounds, resolution_m=resolution, params=MonitorParams(period_s=period))
+        except ValueError as exc:
+            raise options.fail(str(exc)) from None
+    run_until_stopped(settings, "ems", make, f"fusing {keys.fire(settings.mission, '*', '*')} into "
+                                             f"{keys.front(settings.mission)} every {period:g} s (Ctrl-C to stop)")
+
+
+def up_roles(choices: dict) -> list[tuple[str, str, list[str]]]:
+    """The ground-segment consumers ``comets up`` starts: EMS."""
+    return [("ground", "ems", ["ems"])]
+
+
 def register(app: typer.Typer) -> None:
     app.command()(report)
+    app.command()(ems)

@@ -35,12 +35,12 @@ def _ring(points: np.ndarray) -> list[list[float]]:
     return ring + ring[:1] if ring and ring[0] != ring[-1] else ring
 
 
-def metric_fields(front: m.FireFront) -> dict[str, float]:
-    """Each metric's value and 1-σ (``<name>`` and ``<name>_sigma``)."""
+def metric_fields(front: m.FireFront) -> dict[str, float | None]:
+    """Each metric's value and 1-σ (``<name>`` and ``<name>_sigma``; None when not measured)."""
     fields = {}
     for name in METRICS:
         estimate = getattr(front, name)
-        fields[name], fields[f"{name}_sigma"] = estimate.value, estimate.sigma
+        fields[name], fields[f"{name}_sigma"] = (estimate.value, estimate.sigma) if estimate else (None, None)
     return fields
 
 

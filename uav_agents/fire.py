@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from bbcs.outline import outline_runs
 from uav_agents.errors import ScenarioError
 from uav_agents.fire_engine import SpreadInputs, arrival_map
 from uav_agents.scenario import FireSpec
@@ -90,26 +91,10 @@ class Fire:
     def front_lines(self, t_s: float) -> list[np.ndarray]:
         """The front at t: polylines (N, 2) east, north of the burnt area's outline inside the plot
         (the outline along the plot's edge left out, each run inside it a line of its own)."""
-        mask = self.burnt(t_s).astype(np.uint8)
-        if not mask.any():
-            return []
-        contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
-        h, w = mask.shape
-        lines = []
-        for contour in contours:
-            uv = contour[:, 0, :].astype(np.float64)
-            inner = (uv[:, 0] > 0) & (uv[:, 0] < w - 1) & (uv[:, 1] > 0) & (uv[:, 1] < h - 1)
-            if inner.all():
-                lines.append(self.grid_to_ground(np.vstack([uv, uv[:1]])))     # closed: it burns all round
-                continue
-            # the outline along the plot's edge is not front: the runs of the contour inside it are
-            start = int(np.argmin(inner))                  # begin at an edge point, so no run wraps
-            uv, inner = np.roll(uv, -start, axis=0), np.roll(inner, -start)
-            edges = np.flatnonzero(np.diff(np.r_[0, inner.astype(np.int8), 0]))
-            for a, b in zip(edges[::2], edges[1::2]):
-                if b - a >= 2:
-                    lines.append(self.grid_to_ground(uv[a:b]))
-        return lines
+        mask = self.burnt(t_s)
+        inner = np.zeros_like(mask)
+        inner[1:-1, 1:-1] = True
+        return [self.grid_to_ground(uv) for uv in outline_runs(mask, inner, min_points=2)]
 
     def burnt_polygon(self, t_s: float) -> np.ndarray | None:
         """Exterior ring (N, 2) east, north of the largest burnt region, or None."""

@@ -31,7 +31,7 @@ class FrontParams:
     gap_px: float = 2.0              # a run of flame pixels ends at a gap wider than this along the slice
     min_run_px: float = 3.0          # a run must span this many pixels (along the vertical) to count
     min_px_per_m: float = 3.0        # below this many pixels per metre of height the frame gives no size
-    tip_window_m: float = 1.0        # a tip is the highest run within this much front either side
+    tip_window_m: float = 0.5        # a tip is the highest run within this much front either side
 
 
 @dataclass(frozen=True)
@@ -152,24 +152,34 @@ def front_normal(base_enu_m: np.ndarray) -> np.ndarray:
     return np.array([-vt[0, 1], vt[0, 0]])
 
 
-def lean_and_height(P: np.ndarray, base_enu_m: np.ndarray, top_px: np.ndarray, normal: np.ndarray,
-                    ground_up_m: float = 0.0) -> np.ndarray:
-    """(a, h) (N, 2) metres: the lean along ``normal`` (2,) and the height that put a flame standing on
-    ``base_enu_m`` (N, 2) with its tip on ``top_px`` (N, 2) (NaN where the view cannot tell)."""
+def lean_and_heights(P: np.ndarray, base_enu_m: np.ndarray, top_px: np.ndarray, normal: np.ndarray,
+                     ground_up_m: float = 0.0, max_residual_px: float = 2.0) -> tuple[float, np.ndarray]:
+    """The lean ``a`` (m, along ``normal`` (2,)) the flames of one front share, and each one's height
+    (N,) m, that put flames standing on ``base_enu_m`` (N, 2) with their tips on ``top_px`` (N, 2):
+    linear least squares over every tip (2 equations each, N + 1 unknowns), then again without the
+    tips it fits worse than ``max_residual_px``. NaN where the view cannot tell."""
     n = len(base_enu_m)
     X = np.column_stack([base_enu_m, np.full(n, ground_up_m), np.ones(n)]) @ P.T        # (N, 3)
-    lean = P @ np.array([normal[0], normal[1], 0.0, 0.0])
-    rise = P[:, 2]
-    # tip × P (X + a n + h up) = 0: rows (0, -1, y) and (1, 0, -x) of the cross product
+    lean, rise = P @ np.array([normal[0], normal[1], 0.0, 0.0]), P[:, 2]
+    # tip × P (X + a n + h up) = 0: rows (0, -1, y) and (1, 0, -x) of the cross product, over the depth
     rows = np.stack([np.column_stack([np.zeros(n), -np.ones(n), top_px[:, 1]]),
-                     np.column_stack([np.ones(n), np.zeros(n), -top_px[:, 0]])], axis=1)   # (N, 2, 3)
-    A = np.stack([rows @ lean, rows @ rise], axis=2)                                     # (N, 2, 2)
-    b = -np.einsum("nij,nj->ni", rows, X)
-    solvable = np.abs(np.linalg.det(A)) > 1e-9 * np.abs(A).max(axis=(1, 2)) ** 2
-    out = np.full((n, 2), np.nan)
-    if solvable.any():
-        out[solvable] = np.linalg.solve(A[solvable], b[solvable][..., None])[..., 0]
-    return out
+                     np.column_stack([np.ones(n), np.zeros(n), -top_px[:, 0]])], axis=1) / X[:, 2, None, None]
+    A = np.zeros((2 * n, n + 1))
+    A[:, 0] = (rows @ lean).ravel()
+    A[np.arange(2 * n), 1 + np.repeat(np.arange(n), 2)] = (rows @ rise).ravel()
+    b = -np.einsum("nij,nj->ni", rows, X).ravel()
+    used = np.ones(n, bool)
+    for _ in range(2):
+        columns = np.r_[True, used]
+        equations = np.repeat(used, 2)
+        if used.sum() < 2:
+            return float("nan"), np.full(n, np.nan)
+        solution = np.full(n + 1, np.nan)
+        solution[columns] = np.linalg.lstsq(A[np.ix_(equations, columns)], b[equations], rcond=None)[0]
+        residual = np.abs(A[:, columns] @ solution[columns] - b).reshape(n, 2).max(axis=1)
+        used = used & (residual <= max_residual_px)
+    heights = np.where(used, solution[1:], np.nan)
+    return float(solution[0]), heights
 
 
 def front_geometry(fire: np.ndarray, flames: np.ndarray, K: np.ndarray, H_ground_from_image: np.ndarray,
@@ -198,8 +208,7 @@ def front_geometry(fire: np.ndarray, flames: np.ndarray, K: np.ndarray, H_ground
     if px_per_m < params.min_px_per_m or len(base_enu) < 2:
         nan = np.full(len(base_px), np.nan)
         return FrontGeometry(base_px, top_px, base_enu, nan, nan.copy(), px_per_m)
-    ah = lean_and_height(P, base_enu, top_px, front_normal(base_enu), ground_up_m)
-    upright = ah[:, 1] > 0
-    height = np.where(upright, ah[:, 1], np.nan)
-    length = np.where(upright, np.hypot(ah[:, 0], ah[:, 1]), np.nan)
+    lean, heights = lean_and_heights(P, base_enu, top_px, front_normal(base_enu), ground_up_m)
+    height = np.where(heights > 0, heights, np.nan)
+    length = np.hypot(lean, height)
     return FrontGeometry(base_px, top_px, base_enu, height, length, px_per_m)

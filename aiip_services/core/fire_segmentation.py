@@ -14,8 +14,12 @@ background's cooler half-range (the mode minus the 2nd percentile), with
 
 **Visual.** Fire is bright, red to yellow and vivid: R ≥ G > B (after Chen et al.,
 2004), R at least ``min_red`` and HSV saturation at least ``min_saturation`` (which
-dry grass, bare soil and smoke are not). Of the fire, the flames are the yellow to
-orange part (G ≥ ``flame_green_ratio`` × R); the redder rest is the glowing base.
+dry grass, bare soil and smoke are not). Of the fire, the flames are the yellow
+part (G ≥ ``flame_green_ratio`` × R); the redder rest is the glowing base (and flames' edges).
+
+**Both.** Where a UAV has both cameras, the visual fire is kept only where it touches the infrared
+fire seen at the same time (warped into the visual image through the ground): the colour finds the
+flames, the heat confirms them.
 
 Pure numpy/OpenCV: images in, masks (H, W) bool out.
 """
@@ -139,3 +143,15 @@ def flame_mask(bgr: np.ndarray, fire: np.ndarray, params: VisualParams = VisualP
     to orange."""
     g, r = bgr[..., 1].astype(np.float32), bgr[..., 2].astype(np.float32)
     return fire & (g >= params.flame_green_ratio * r)
+
+
+def confirmed_by_infrared(fire: np.ndarray, infrared_fire: np.ndarray, reach_px: int = 5) -> np.ndarray:
+    """The regions of a visual ``fire`` mask (H, W) bool that touch (within ``reach_px``) the fire an
+    infrared camera sees, warped into this image (H, W) bool: fire-coloured things that are not hot
+    (a red vehicle, sunlit rock) are left out."""
+    count, labels = cv2.connectedComponents(fire.astype(np.uint8), connectivity=8)
+    near_hot = cv2.dilate(infrared_fire.astype(np.uint8), np.ones((2 * reach_px + 1,) * 2, np.uint8)) > 0
+    hot_labels = np.zeros(count, bool)
+    hot_labels[np.unique(labels[near_hot & fire])] = True
+    hot_labels[0] = False
+    return hot_labels[labels]

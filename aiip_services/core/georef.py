@@ -198,22 +198,23 @@ def homography_covariance(x: np.ndarray, cov_x: np.ndarray, camera: Camera) -> n
     return 0.5 * (cov + cov.T)
 
 
-def locate_by_homography(H_ground_from_image: np.ndarray, h_cov: np.ndarray, pixel: tuple[float, float],
-                         centre_px) -> tuple[np.ndarray, np.ndarray] | None:
-    """Ground point (2,) and covariance (2×2) of a pixel under a GeoReference's homography and the
-    covariance (9×9) of its entries; None when the pixel is not on the ground side of the horizon."""
+def locate_by_homography(H_ground_from_image: np.ndarray, h_cov: np.ndarray, pixels: np.ndarray,
+                         centre_px) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Ground points (N, 2) and covariances (N, 2, 2) of pixels (N, 2) under a GeoReference's homography
+    and the covariance (9×9) of its entries, and the mask (N,) of those on the ground side of the
+    horizon (the others NaN)."""
     H = np.asarray(H_ground_from_image, np.float64)
-    ground, valid = to_ground(H, np.array([pixel], np.float64), centre_px)
-    if not valid[0]:
-        return None
-    p = np.array([pixel[0], pixel[1], 1.0])
-    w = H[2] @ p
-    J = np.zeros((2, 9))                            # ∂ground/∂(row-major entries of H)
-    J[0, 0:3] = p / w
-    J[1, 3:6] = p / w
-    J[0, 6:9] = -ground[0, 0] * p / w
-    J[1, 6:9] = -ground[0, 1] * p / w
-    return ground[0], J @ np.asarray(h_cov, np.float64) @ J.T
+    pixels = np.asarray(pixels, np.float64).reshape(-1, 2)
+    ground, valid = to_ground(H, pixels, centre_px)
+    p = np.column_stack([pixels, np.ones(len(pixels))])
+    pw = p / (p @ H[2])[:, None]
+    J = np.zeros((len(pixels), 2, 9))               # ∂ground/∂(row-major entries of H)
+    J[:, 0, 0:3] = pw
+    J[:, 1, 3:6] = pw
+    J[:, 0, 6:9] = -ground[:, :1] * pw
+    J[:, 1, 6:9] = -ground[:, 1:] * pw
+    cov = J @ np.asarray(h_cov, np.float64) @ J.transpose(0, 2, 1)
+    return ground, cov, valid
 
 
 def jacobian(function, x: np.ndarray, step: float = 0.01, central: bool = True) -> np.ndarray:

@@ -7,7 +7,9 @@ when last, and when it was last seen in view without fire; the burnt area at t i
 first seen on fire by t; the active front is where cells the fire reached within ``active_s``
 meet ground seen unburnt within ``active_s`` (not the edge of a camera's view, nor an edge where
 the fire stopped). The rate of spread at a front cell is its distance to the burnt area of
-``dt_s`` earlier divided by ``dt_s`` (the front's advance along its normal).
+``dt_s`` earlier divided by ``dt_s`` (the front's advance along its normal), where nothing out of
+view then was nearer (else the fire may have come from there unseen). The fire base width is the
+depth of the band on fire now: its area over the front's length.
 
 Pure numpy/OpenCV.
 """
@@ -18,6 +20,8 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
+
+from bbcs.outline import outline_runs
 
 
 @dataclass(frozen=True)
@@ -47,6 +51,23 @@ class GroundGrid:
         return (uv1 @ self.G_ground_from_raster.T)[:, :2]
 
 
+def footprint_box(H_raster_from_image: np.ndarray, image_shape: tuple[int, int],
+                  raster_shape: tuple[int, int]) -> tuple[int, int, int, int] | None:
+    """(u0, v0, u1, v1) cells of the raster an image (rows, cols) covers, clipped to the raster (rows,
+    cols) (all of it when the image sees the horizon); None when it covers none of it."""
+    h, w = image_shape
+    corners = np.array([[0, 0, 1], [w - 1, 0, 1], [w - 1, h - 1, 1], [0, h - 1, 1], [w / 2, h / 2, 1]],
+                       np.float64) @ H_raster_from_image.T
+    corners, centre_w = corners[:4], corners[4, 2]
+    rows, cols = raster_shape
+    if (corners[:, 2] * centre_w <= 1e-12 * centre_w ** 2).any():
+        return 0, 0, cols, rows
+    uv = corners[:, :2] / corners[:, 2:]
+    u0, v0 = np.maximum(np.floor(uv.min(axis=0)).astype(int), 0)
+    u1, v1 = np.minimum(np.ceil(uv.max(axis=0)).astype(int) + 1, (cols, rows))
+    return (int(u0), int(v0), int(u1), int(v1)) if u1 > u0 and v1 > v0 else None
+
+
 class FireMap:
     """What the observations have shown of the fire on ``grid``."""
 
@@ -58,16 +79,25 @@ class FireMap:
         self.clear_s = np.full(grid.shape, -np.inf, np.float32)    # last seen in view and not on fire
         self.viewed_s = np.full(grid.shape, np.inf, np.float32)    # first seen in view at all
 
-    def add(self, mask: np.ndarray, H_ground_from_image: np.ndarray, t_s: float) -> int:
-        """Add one observation: ``mask`` (H, W) bool of fire pixels; returns the cells it put on fire."""
+    def add(self, fire: np.ndarray, H_ground_from_image: np.ndarray, t_s: float) -> int:
+        """Add one observation: ``fire`` (H, W) bool, the pixels of fire on the ground, under the frame's
+        homography, at ``t_s`` seconds; returns how many cells it put on fire."""
         rows, cols = self.grid.shape
         H = np.linalg.inv(self.grid.G_ground_from_raster) @ np.asarray(H_ground_from_image, np.float64)
-        on_fire = cv2.warpPerspective(mask.astype(np.uint8), H, (cols, rows), flags=cv2.INTER_NEAREST) > 0
-        in_view = cv2.warpPerspective(np.ones(mask.shape, np.uint8), H, (cols, rows), flags=cv2.INTER_NEAREST) > 0
-        self.clear_s[in_view & ~on_fire] = t_s
-        self.viewed_s[in_view] = np.minimum(self.viewed_s[in_view], t_s)
-        self.first_s[on_fire] = np.minimum(self.first_s[on_fire], t_s)
-        self.last_s[on_fire] = np.maximum(self.last_s[on_fire], t_s)
+        box = footprint_box(H, fire.shape, (rows, cols))
+        if box is None:
+            return 0
+        u0, v0, u1, v1 = box
+        H_box = np.array([[1.0, 0, -u0], [0, 1.0, -v0], [0, 0, 1.0]]) @ H
+        size = (u1 - u0, v1 - v0)
+        on_fire = cv2.warpPerspective(fire.astype(np.uint8), H_box, size, flags=cv2.INTER_NEAREST) > 0
+        in_view = cv2.warpPerspective(np.ones(fire.shape, np.uint8), H_box, size, flags=cv2.INTER_NEAREST) > 0
+        window = np.s_[v0:v1, u0:u1]
+        clear, first, last, viewed = (a[window] for a in (self.clear_s, self.first_s, self.last_s, self.viewed_s))
+        clear[in_view & ~on_fire] = t_s
+        viewed[in_view] = np.minimum(viewed[in_view], t_s)
+        first[on_fire] = np.minimum(first[on_fire], t_s)
+        last[on_fire] = np.maximum(last[on_fire], t_s)
         return int(on_fire.sum())
 
     def burnt(self, t_s: float) -> np.ndarray:
@@ -88,19 +118,40 @@ class FireMap:
         """(N, 2) east, north of the active front's cells."""
         return self.grid.to_ground(self.front_cells(t_s))
 
-    def rate_of_spread(self, t_s: float, dt_s: float = 20.0) -> np.ndarray:
-        """(N,) m/s at active front cells: the distance to the burnt area ``dt_s`` earlier / ``dt_s``, where
-        that nearest earlier burnt ground was itself seen as front then (else the earlier front was out of
-        view, and the distance would be to wherever the view began)."""
+    def front_lines(self, t_s: float) -> list[np.ndarray]:
+        """The active front at ``t_s``: polylines (N, 2) east, north along the burnt area's outline."""
+        keep = np.zeros(self.grid.shape, bool)
         cells = self.front_cells(t_s)
-        earlier = self.front_cells(t_s - dt_s)
+        keep[cells[:, 0], cells[:, 1]] = True
+        return [self.grid.to_ground(uv[:, ::-1]) for uv in outline_runs(self.burnt(t_s), keep, min_points=4)]
+
+    def burnt_polygon(self, t_s: float) -> np.ndarray:
+        """Exterior ring (N, 2) east, north of the largest burnt region (empty when nothing burnt)."""
+        contours, _ = cv2.findContours(self.burnt(t_s).astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+        if not contours:
+            return np.zeros((0, 2))
+        ring = max(contours, key=cv2.contourArea)[:, 0, ::-1].astype(np.float64)
+        return self.grid.to_ground(np.vstack([ring, ring[:1]]))
+
+    def rate_of_spread(self, t_s: float, dt_s: float = 20.0) -> np.ndarray:
+        """(N,) m/s at the active front's cells whose advance since ``t_s - dt_s`` was watched: the
+        distance to the burnt area then, over ``dt_s``, where no ground out of view then was nearer."""
+        cells = self.front_cells(t_s)
         before = self.burnt(t_s - dt_s)
-        if len(cells) == 0 or len(earlier) == 0:
+        if len(cells) == 0 or not before.any():
             return np.zeros(0)
         r = self.grid.resolution_m
         to_burnt = cv2.distanceTransform((~before).astype(np.uint8), cv2.DIST_L2, 5) * r
-        line = np.full(self.grid.shape, 255, np.uint8)
-        line[earlier[:, 0], earlier[:, 1]] = 0
-        to_front = cv2.distanceTransform(line, cv2.DIST_L2, 5) * r
-        d_burnt, d_front = (a[cells[:, 0], cells[:, 1]] for a in (to_burnt, to_front))
-        return d_burnt[d_front <= d_burnt + 2 * r] / dt_s
+        to_unseen = cv2.distanceTransform((self.viewed_s <= t_s - dt_s).astype(np.uint8), cv2.DIST_L2, 5) * r
+        d_burnt, d_unseen = (a[cells[:, 0], cells[:, 1]] for a in (to_burnt, to_unseen))
+        return d_burnt[d_burnt < d_unseen] / dt_s
+
+    def base_width(self, t_s: float, now_s: float = 2.0) -> float | None:
+        """Metres: the area on fire within ``now_s`` before ``t_s``, over the active front's length (None
+        without a front)."""
+        cells = self.front_cells(t_s)
+        if len(cells) < 2:
+            return None
+        on_fire = (self.last_s >= t_s - now_s) & (self.first_s <= t_s)
+        length_m = sum(float(np.linalg.norm(np.diff(line, axis=0), axis=1).sum()) for line in self.front_lines(t_s))
+        return float(on_fire.sum()) * self.grid.resolution_m ** 2 / length_m if length_m > 0 else None

@@ -21,18 +21,18 @@ def drained(pairing: FramePairing) -> list[tuple[int, int | None]]:
 def test_a_motion_meets_its_frame_in_either_order():
     pairing = FramePairing(Counter())
     pairing.frame(testing.frame(seq=1))
-    pairing.motion(motion(1))                      # the usual order
-    pairing.motion(motion(2))                      # the stabiliser was quicker than the frame's delivery
+    pairing.result(motion(1))                      # the usual order
+    pairing.result(motion(2))                      # the stabiliser was quicker than the frame's delivery
     pairing.frame(testing.frame(seq=2))
     pairing.frame(testing.frame(seq=3, camera="infrared"))
-    pairing.motion(motion(3))                      # another camera's seq 3: not a pair
+    pairing.result(motion(3))                      # another camera's seq 3: not a pair
     assert drained(pairing) == [(1, 1), (2, 2)]
 
 
 def test_a_motion_whose_frame_never_comes_goes_on_alone_and_old_frames_are_dropped():
     pairing = FramePairing(Counter(), kept=2)
     for seq in range(5):
-        pairing.motion(motion(seq))                # no frames at all
+        pairing.result(motion(seq))                # no frames at all
     for seq in range(10, 15):
         pairing.frame(testing.frame(seq=seq))      # never a motion: only the last two are kept
     assert drained(pairing) == [(0, None), (1, None), (2, None)]
@@ -44,7 +44,7 @@ def test_pairs_arriving_faster_than_they_are_processed_are_dropped_and_counted()
     pairing = FramePairing(skipped, queued=2)
     for seq in range(4):
         pairing.frame(testing.frame(seq=seq))
-        pairing.motion(motion(seq))
+        pairing.result(motion(seq))
     assert skipped["dropped: frames arrive faster than they are processed"] == 2
     seen = []
     pairing.close()

@@ -1,0 +1,147 @@
+"""The fire service: fire seen in every geo-referenced frame, its flames sized and their bases placed.
+
+For every frame with a geo-reference (``aiip/<uav>/<cam>/georef``; frames and geo-references wait
+for each other, :class:`~aiip_services.motion_worker.FramePairing`), it segments the fire
+(:mod:`.core.fire_segmentation`: infrared by the image's own threshold, visual by colour, and the
+visual fire confirmed by the same UAV's infrared view when it has one), finds the flame tips and their
+bases (:mod:`.core.fire_front`), places the bases on the ground with their covariance (through the
+geo-reference's homography and its uncertainty) and publishes ``aiip/<uav>/<cam>/fire``
+(:class:`~bbcs.messages.FireObservation`: a PNG mask, 1 fire on the ground, 2 flames).
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+from collections import Counter
+
+import cv2
+import numpy as np
+
+from bbcs import keys, messages as m
+from bbcs.board import Blackboard, Entry
+from bbcs.delivery import Callback
+from aiip_services.motion_worker import FramePairing, process_each
+from aiip_services.core.fire_front import FrontParams, front_geometry
+from aiip_services.core.fire_segmentation import (InfraredParams, VisualParams, confirmed_by_infrared,
+                                                  flame_mask, infrared_mask, visual_mask)
+from aiip_services.core.georef import locate_by_homography
+
+log = logging.getLogger(__name__)
+INFRARED_KEPT_S = 0.5
+"""A visual frame is confirmed by its UAV's infrared mask exposed at most this long before or after."""
+
+
+class FireService:
+    """Fire observations of the streams of ``uav``/``camera`` (wildcards allowed)."""
+
+    def __init__(self, board: Blackboard, *, uav: str = "*", camera: str = "*",
+                 infrared: InfraredParams = InfraredParams(), visual: VisualParams = VisualParams(),
+                 front: FrontParams = FrontParams()) -> None:
+        self.board = board
+        self.uav, self.camera = uav, camera
+        self.infrared, self.visual, self.front = infrared, visual, front
+        self.camera_info: dict[tuple[str, str], m.CameraInfo] = {}
+        self.infrared_seen: dict[str, tuple[int, np.ndarray, np.ndarray]] = {}   # uav: stamp, mask, H_ground
+        self.skipped: Counter[str] = Counter()
+        self.pairing = FramePairing(self.skipped)
+        self.published = 0
+        self.unconfirmed_px = 0
+        self._lock = threading.Lock()
+
+    # -- inputs -----------------------------------------------------------------
+
+    def _on_camera_info(self, entry: Entry[m.CameraInfo]) -> None:
+        self.camera_info[(entry.message.uav, entry.message.camera)] = entry.message
+
+    def _on_frame(self, entry: Entry[m.Frame]) -> None:
+        self.pairing.frame(entry.message)
+
+    def _on_georef(self, entry: Entry[m.GeoReference]) -> None:
+        self.pairing.result(entry.message)
+
+    # -- work -------------------------------------------------------------------
+
+    def process(self, georef: m.GeoReference, frame: m.Frame | None) -> m.FireObservation | None:
+        """Observe the fire in one geo-referenced frame; publish and return the observation."""
+        if frame is None:
+            self.skipped["the frame of a geo-reference did not arrive"] += 1
+            return None
+        info = self.camera_info.get((frame.uav, frame.camera))
+        if info is None:
+            self.skipped["no camera info yet"] += 1
+            return None
+        image = cv2.imdecode(np.frombuffer(frame.data, np.uint8), cv2.IMREAD_UNCHANGED)
+        if image is None:
+            self.skipped["undecodable image"] += 1
+            return None
+        observation = self.observe(frame, image, np.asarray(info.camera_matrix_px), georef)
+        self.board.put(keys.fire(self.board.mission, frame.uav, frame.camera), observation)
+        self.published += 1
+        return observation
+
+    def observe(self, frame: m.Frame, image: np.ndarray, K: np.ndarray, georef: m.GeoReference) -> m.FireObservation:
+        """The fire observation of a decoded frame (H, W) or (H, W, 3) with intrinsics K (3×3)."""
+        H = np.asarray(georef.H_ground_from_image, np.float64)
+        size = (frame.width_px, frame.height_px)
+        flames = None
+        if frame.channel == m.Channel.IR:
+            fire, threshold = infrared_mask(image if image.ndim == 2 else image[..., 0], self.infrared)
+            value = threshold.value
+            with self._lock:
+                self.infrared_seen[frame.uav] = (frame.stamp_ns, fire, H)
+        else:
+            if image.ndim != 3 or image.dtype != np.uint8:
+                raise ValueError(f"a visual frame decodes to 8-bit BGR, not {image.dtype} {image.shape}")
+            fire = visual_mask(image, self.visual)
+            hot = self._infrared_in(frame, H, size)
+            if hot is not None:
+                confirmed = confirmed_by_infrared(fire, hot)
+                self.unconfirmed_px += int(fire.sum() - confirmed.sum())
+                fire = confirmed
+            flames = flame_mask(image, fire, self.visual)
+            value = float(self.visual.min_red)
+        area = int(fire.sum())
+        labels = fire.astype(np.uint8) + (flames if flames is not None else 0)
+        fields: dict = {"mask_png": cv2.imencode(".png", labels)[1].tobytes()}     # a blank one is small
+        height = length = None
+        if flames is not None and flames.any():
+            geometry = front_geometry(fire, flames, K, H, georef.ground_up_m, self.front)
+            ground, cov, valid = locate_by_homography(H, georef.h_cov, geometry.base_px, (size[0] / 2, size[1] / 2))
+            ok = valid & np.isfinite(cov).all(axis=(1, 2))
+            fields.update(base_px=geometry.base_px[ok], top_px=geometry.top_px[ok],
+                          base_enu_m=np.column_stack([ground[ok], np.full(ok.sum(), georef.ground_up_m)]),
+                          base_cov_m2=cov[ok])
+            height = geometry.median_and_sigma(geometry.height_m[ok])
+            length = geometry.median_and_sigma(geometry.length_m[ok])
+        return m.FireObservation(
+            stamp_ns=frame.stamp_ns, uav=frame.uav, camera=frame.camera, seq=frame.seq, channel=frame.channel,
+            threshold=value, fire_area_px=area, H_ground_from_image=H,
+            flame_height_m=None if height is None else m.Estimate(value=height[0], sigma=height[1]),
+            flame_length_m=None if length is None else m.Estimate(value=length[0], sigma=length[1]), **fields)
+
+    def _infrared_in(self, frame: m.Frame, H_ground_from_visual: np.ndarray, size: tuple[int, int]):
+        """The same UAV's infrared fire exposed near this frame, warped into it (H, W) bool, or None."""
+        with self._lock:
+            seen = self.infrared_seen.get(frame.uav)
+        if seen is None or abs(seen[0] - frame.stamp_ns) > INFRARED_KEPT_S * 1e9:
+            return None
+        stamp, hot, H_ground_from_ir = seen
+        H_visual_from_ir = np.linalg.solve(H_ground_from_visual, H_ground_from_ir)
+        return cv2.warpPerspective(hot.astype(np.uint8), H_visual_from_ir, size, flags=cv2.INTER_NEAREST) > 0
+
+    # -- lifecycle --------------------------------------------------------------
+
+    def run(self) -> None:
+        mission = self.board.mission
+        self.board.subscribe(keys.camera_info(mission, self.uav, self.camera), m.CameraInfo,
+                             Callback(self._on_camera_info))
+        self.board.subscribe(keys.frame(mission, self.uav, self.camera), m.Frame, Callback(self._on_frame))
+        self.board.subscribe(keys.georef(mission, self.uav, self.camera), m.GeoReference, Callback(self._on_georef))
+        self.board.declare_presence("aiip", "fire")
+        process_each(self.pairing.pairs, self.process, self.skipped, "fire observation")
+        log.info("fire: %d observations, %d visual fire pixels not confirmed by infrared, skipped: %s",
+                 self.published, self.unconfirmed_px, dict(self.skipped))
+
+    def stop(self) -> None:
+        self.pairing.close()

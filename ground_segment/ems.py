@@ -1,0 +1,96 @@
+"""The Event Monitoring Service (EMS): every UAV's fire observations fused into the fire front.
+
+A ground-segment consumer: it reads ``aiip/*/*/fire`` (FireObservation, FIFO: none dropped) and the
+UAVs' telemetry (once, for the mission's origin), puts each observation on its ground raster
+(:class:`.core.event_monitor.EventMonitor`), and every ``period_s`` of mission time (the
+observations' exposure stamps, so a replay at any speed reports the same fronts) publishes
+``ems/front``: the front lines and burnt polygon in WGS84, the rate of spread, flame height and
+length and fire base width, each with its 1-σ. An observation that cannot be placed is reported
+under ``errors/ems`` and counted; the service goes on.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+
+from bbcs import keys, messages as m
+from bbcs.board import Blackboard, Entry
+from bbcs.delivery import Callback, Fifo
+from bbcs.geodesy import LocalFrame, origin_from
+from ground_segment.core.event_monitor import EventMonitor, MonitorParams
+from ground_segment.core.fire_map import GroundGrid
+
+log = logging.getLogger(__name__)
+DEFAULT_EXTENT_M = (-200.0, -200.0, 300.0, 300.0)
+
+
+class EmsConsumer:
+    """Fuses fire observations into ``ems/front`` every ``params.period_s`` seconds of mission time."""
+
+    name = "ems"
+    reads = ("aiip/*/*/fire", "uav/*/telemetry")
+    writes = ("ems/front",)
+
+    def __init__(self, board: Blackboard, *, extent_m: tuple[float, float, float, float] = DEFAULT_EXTENT_M,
+                 resolution_m: float = 0.25, params: MonitorParams = MonitorParams()) -> None:
+        east_min, north_min, east_max, north_max = extent_m
+        if not (east_max > east_min and north_max > north_min and resolution_m > 0):
+            raise ValueError(f"the extent {extent_m} must run from its minimum to its maximum, and the "
+                             f"resolution ({resolution_m} m) be positive")
+        self.board = board
+        self.params = params
+        self.monitor = EventMonitor(GroundGrid(east_min, north_min, east_max, north_max, resolution_m), params)
+        self.origin: LocalFrame | None = None
+        self.next_report_ns: int | None = None
+        self.observations = 0
+        self.refused = 0
+        self.fronts: list[m.FireFront] = []
+        self._stop = threading.Event()
+
+    def _on_telemetry(self, entry: Entry[m.Telemetry]) -> None:
+        if self.origin is None:
+            self.origin = origin_from(entry.message)
+
+    def handle(self, key: str, observation: m.FireObservation) -> None:
+        """Report the fronts due before this observation, then put it on the map."""
+        period_ns = int(self.params.period_s * 1e9)
+        if self.next_report_ns is None:
+            self.next_report_ns = (observation.stamp_ns // period_ns + 1) * period_ns
+        while observation.stamp_ns >= self.next_report_ns:
+            self.report(self.next_report_ns)
+            self.next_report_ns += period_ns
+        try:
+            self.monitor.add(observation)
+        except ValueError as exc:
+            self.refused += 1
+            self.board.report_problem(key, "invalid_observation", f"{observation.uav}/{observation.camera} frame "
+                                      f"{observation.seq}: {exc}")
+            return
+        self.observations += 1
+
+    def report(self, stamp_ns: int) -> m.FireFront | None:
+        if self.origin is None:
+            log.warning("ems: no telemetry yet, so no origin for the front at %d", stamp_ns)
+            return None
+        front = self.monitor.front(stamp_ns, self.origin)
+        if front is None:
+            return None
+        self.board.put(keys.front(self.board.mission), front)
+        self.fronts.append(front)
+        log.info("ems: front at %d from %s", stamp_ns, ", ".join(front.uavs))
+        return front
+
+    def run(self) -> None:
+        mission = self.board.mission
+        self.board.subscribe(keys.telemetry(mission, "*"), m.Telemetry, Callback(self._on_telemetry))
+        observations = self.board.subscribe(keys.fire(mission, "*", "*"), m.FireObservation, Fifo(4096))
+        self.board.declare_presence("ground", self.name)
+        while not self._stop.is_set():
+            entry = observations.recv(timeout=0.5)
+            if entry is not None:
+                self.handle(entry.key, entry.message)
+        log.info("ems: %d observations, %d refused, %d fronts", self.observations, self.refused, len(self.fronts))
+
+    def stop(self) -> None:
+        self._stop.set()
