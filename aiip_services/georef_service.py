@@ -26,7 +26,6 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
-import pymap3d
 
 from bbcs import keys, messages as m
 from bbcs.board import Blackboard, Entry
