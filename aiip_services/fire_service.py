@@ -22,12 +22,15 @@ from bbcs import keys, messages as m
 from bbcs.board import Blackboard, Entry
 from bbcs.delivery import Callback
 from aiip_services.motion_worker import FramePairing, process_each
-from aiip_services.core.fire_front import FrontParams, front_geometry
+from aiip_services.core.fire_front import FrontParams, front_geometry, standing_edge, vertical_at
 from aiip_services.core.fire_segmentation import (InfraredParams, VisualParams, confirmed_by_infrared,
-                                                  flame_mask, infrared_mask, visual_mask)
+                                                  flame_masks, infrared_mask, visual_mask)
 from aiip_services.core.georef import locate_by_homography
 
 log = logging.getLogger(__name__)
+GROUND_FIRE, FLAMES = 1, 2
+"""Values of the published mask: fire on the ground (hot ground, glowing base, the flames' lower edge
+where the view shows it), flames (above the ground, hiding what is behind them)."""
 INFRARED_KEPT_S = 0.5
 """A visual frame is confirmed by its UAV's infrared mask exposed at most this long before or after."""
 
@@ -99,14 +102,19 @@ class FireService:
                 confirmed = confirmed_by_infrared(fire, hot)
                 self.unconfirmed_px += int(fire.sum() - confirmed.sum())
                 fire = confirmed
-            flames = flame_mask(image, fire, self.visual)
+            flames, yellow = flame_masks(image, fire, self.visual)
             value = float(self.visual.min_red)
         area = int(fire.sum())
-        labels = fire.astype(np.uint8) + (flames if flames is not None else 0)
+        labels = fire.astype(np.uint8)
+        if flames is not None and flames.any():
+            labels[flames] = FLAMES
+            _, up, px_per_m = vertical_at(flames, K, H, georef.ground_up_m)
+            if px_per_m >= self.front.min_px_per_m:      # where flames show their base, it is burning ground
+                labels[standing_edge(flames, up)] = GROUND_FIRE
         fields: dict = {"mask_png": cv2.imencode(".png", labels)[1].tobytes()}     # a blank one is small
         height = length = None
-        if flames is not None and flames.any():
-            geometry = front_geometry(fire, flames, K, H, georef.ground_up_m, self.front)
+        if flames is not None and yellow.any():
+            geometry = front_geometry(fire, yellow, K, H, georef.ground_up_m, self.front)
             ground, cov, valid = locate_by_homography(H, georef.h_cov, geometry.base_px, (size[0] / 2, size[1] / 2))
             ok = valid & np.isfinite(cov).all(axis=(1, 2))
             fields.update(base_px=geometry.base_px[ok], top_px=geometry.top_px[ok],

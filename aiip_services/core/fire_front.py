@@ -93,6 +93,28 @@ def vertical_in_image(P: np.ndarray, ground_enu_m: np.ndarray, ground_up_m: floa
     return d / max(length, 1e-12), length
 
 
+def vertical_at(mask: np.ndarray, K: np.ndarray, H_ground_from_image: np.ndarray, ground_up_m: float = 0.0
+                ) -> tuple[np.ndarray, np.ndarray, float]:
+    """(P, up, px_per_m) at the centre of ``mask`` (H, W) bool, not empty: the camera's projection (3×4),
+    the image direction (2,) of the world's vertical there and the pixels a metre of height spans."""
+    ys, xs = np.nonzero(mask)
+    H = np.asarray(H_ground_from_image, np.float64)
+    P = projection_from_homography(np.linalg.inv(H), K, ground_up_m, visible_px=(xs.mean(), ys.max()))
+    up, px_per_m = vertical_in_image(P, pixels_to_ground(H, np.array([[xs.mean(), ys.mean()]]))[0], ground_up_m)
+    return P, up, px_per_m
+
+
+def standing_edge(flames: np.ndarray, up: np.ndarray) -> np.ndarray:
+    """The pixels (H, W) bool of ``flames`` with no flame just below them along the vertical ``up`` (2,):
+    where flames stand on the ground (and their sides slope down to it)."""
+    dx, dy = int(round(-up[0])), int(round(-up[1]))      # one pixel down the vertical
+    h, w = flames.shape
+    below = np.zeros_like(flames)
+    below[max(0, -dy):h - max(0, dy), max(0, -dx):w - max(0, dx)] = \
+        flames[max(0, dy):h - max(0, -dy), max(0, dx):w - max(0, -dx)]
+    return flames & ~below
+
+
 def flame_runs(fire: np.ndarray, flames: np.ndarray, up: np.ndarray, params: FrontParams = FrontParams()
                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Runs of fire pixels in the slices of ``fire`` (H, W) bool along the image direction ``up`` (2,)
@@ -186,13 +208,10 @@ def front_geometry(fire: np.ndarray, flames: np.ndarray, K: np.ndarray, H_ground
                    ground_up_m: float = 0.0, params: FrontParams = FrontParams()) -> FrontGeometry:
     """The flame tips of one frame's fire and flame masks (H, W) bool, their bases on the ground and
     their size."""
-    ys, xs = np.nonzero(flames)
-    if len(xs) < params.min_run_px:
+    if flames.sum() < params.min_run_px:
         return FrontGeometry.empty()
     H = np.asarray(H_ground_from_image, np.float64)
-    centre = np.array([xs.mean(), ys.mean()])
-    P = projection_from_homography(np.linalg.inv(H), K, ground_up_m, visible_px=(xs.mean(), ys.max()))
-    up, px_per_m = vertical_in_image(P, pixels_to_ground(H, centre[None])[0], ground_up_m)
+    P, up, px_per_m = vertical_at(flames, K, H, ground_up_m)
     base_px, top_px, slices = flame_runs(fire, flames, up, params)
     if len(base_px) == 0:
         return FrontGeometry.empty(px_per_m)

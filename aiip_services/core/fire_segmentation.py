@@ -14,8 +14,10 @@ background's cooler half-range (the mode minus the 2nd percentile), with
 
 **Visual.** Fire is bright, red to yellow and vivid: R ≥ G > B (after Chen et al.,
 2004), R at least ``min_red`` and HSV saturation at least ``min_saturation`` (which
-dry grass, bare soil and smoke are not). Of the fire, the flames are the yellow
-part (G ≥ ``flame_green_ratio`` × R); the redder rest is the glowing base (and flames' edges).
+dry grass, bare soil and smoke are not). Of the fire, the flames are the part that
+glows brightest (R ≥ ``flame_min_red``, near saturation) or yellow (G ≥
+``flame_green_ratio`` × R); the dimmer, redder rest is the glowing base on the ground. The
+yellow flames alone are separate enough to be sized one by one.
 
 **Both.** Where a UAV has both cameras, the visual fire is kept only where it touches the infrared
 fire seen at the same time (warped into the visual image through the ground): the colour finds the
@@ -45,7 +47,8 @@ class VisualParams:
     min_red: int = 190               # grey levels (0-255): fire is bright
     min_saturation: float = 0.4      # HSV saturation (0-1): and vivid (dry grass and smoke are not)
     open_px: int = 1                 # opening of the mask (1: none; flame lines can be a pixel thin)
-    flame_green_ratio: float = 0.65  # flames are yellow (G ≥ this × R); the glowing base is redder
+    flame_min_red: int = 235         # flames glow brighter than the burning ground (R near saturation)
+    flame_green_ratio: float = 0.65  # or are yellow (G ≥ this × R); the glowing base is redder
 
 
 @dataclass(frozen=True)
@@ -138,11 +141,13 @@ def visual_mask(bgr: np.ndarray, params: VisualParams = VisualParams()) -> np.nd
     return mask > 0
 
 
-def flame_mask(bgr: np.ndarray, fire: np.ndarray, params: VisualParams = VisualParams()) -> np.ndarray:
-    """The flames (H, W) bool among a visual image's ``fire`` pixels (:func:`visual_mask`): those yellow
-    to orange."""
+def flame_masks(bgr: np.ndarray, fire: np.ndarray, params: VisualParams = VisualParams()
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """(flames, yellow) (H, W) bool among a visual image's ``fire`` pixels (:func:`visual_mask`): the
+    flames (brightest or yellow: what stands above the ground) and of them the yellow ones."""
     g, r = bgr[..., 1].astype(np.float32), bgr[..., 2].astype(np.float32)
-    return fire & (g >= params.flame_green_ratio * r)
+    yellow = fire & (g >= params.flame_green_ratio * r)
+    return yellow | (fire & (r >= params.flame_min_red)), yellow
 
 
 def confirmed_by_infrared(fire: np.ndarray, infrared_fire: np.ndarray, reach_px: int = 5) -> np.ndarray:

@@ -19,8 +19,8 @@ from bbcs import messages as m
 from bbcs.geodesy import LocalFrame
 from ground_segment.core.fire_map import FireMap, GroundGrid
 
-GROUND_FIRE, FLAMES = 1, 2
-"""Values of a FireObservation's mask: fire on the ground, flames above it."""
+GROUND_FIRE = 1
+"""The value of a FireObservation's mask for fire on the ground (2: flames above it)."""
 
 
 @dataclass(frozen=True)
@@ -28,6 +28,7 @@ class MonitorParams:
     period_s: float = 20.0           # a front every period; the rate of spread is the advance over one
     active_s: float = 10.0           # the front is the ground reached within this, next to ground seen clear
     map_channels: tuple[str, ...] = ("ir", "visual")   # the channels whose ground fire goes on the map
+    ros_window_s: float = 40.0       # the rate of spread is the front's advance over this long
 
 
 def robust(values: np.ndarray, floor: float = 0.0) -> m.Estimate | None:
@@ -68,7 +69,10 @@ class EventMonitor:
             self.flames.append((t_s, observation.flame_height_m.value, observation.flame_length_m.value))
         if observation.channel not in self.params.map_channels:
             return 0
-        cells = self.map.add(labels == GROUND_FIRE, observation.H_ground_from_image, t_s)
+        source = observation.uav      # a UAV's cameras share its viewpoint, and so their errors: one vote
+        cells = self.map.add(labels == GROUND_FIRE, observation.H_ground_from_image, t_s, source)
+        if len(observation.base_enu_m):
+            cells += self.map.add_points(np.asarray(observation.base_enu_m)[:, :2], t_s, source)
         if cells:
             self.uavs[observation.uav] = t_s
         return cells
@@ -81,7 +85,8 @@ class EventMonitor:
             return None
         period = self.params.period_s
         r = self.grid.resolution_m
-        ros = robust(self.map.rate_of_spread(t_s, period), floor=r / period)
+        window = self.params.ros_window_s
+        ros = robust(self.map.rate_of_spread(t_s, window), floor=r / window)
         while self.flames and self.flames[0][0] < t_s - period:
             self.flames.popleft()
         recent = np.array([f for f in self.flames if f[0] <= t_s]).reshape(-1, 3)

@@ -2,9 +2,10 @@
 of spread (the core of the Event Monitoring Service).
 
 Each observation (a fire mask and its frame's ground homography) is warped onto a raster of the
-ground (ENU metres, ``resolution_m`` cells). A cell remembers when it was first seen on fire and
-when last, and when it was last seen in view without fire; the burnt area at t is every cell
-first seen on fire by t; the active front is where cells the fire reached within ``active_s``
+ground (ENU metres, ``resolution_m`` cells), one layer per source (camera). A cell remembers, per
+source, when it was first seen on fire and when last, when it was last seen in view without fire and
+when first seen at all; the burnt area at t is every cell that at least half of the sources that had
+seen it saw on fire by t; the active front is where cells the fire reached within ``active_s``
 meet ground seen unburnt within ``active_s`` (not the edge of a camera's view, nor an edge where
 the fire stopped). The rate of spread at a front cell is its distance to the burnt area of
 ``dt_s`` earlier divided by ``dt_s`` (the front's advance along its normal), where nothing out of
@@ -68,20 +69,44 @@ def footprint_box(H_raster_from_image: np.ndarray, image_shape: tuple[int, int],
     return (int(u0), int(v0), int(u1), int(v1)) if u1 > u0 and v1 > v0 else None
 
 
+SMOOTH = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (5, 5))
+"""The burnt area is opened by this (cells): streaks and specks thinner than it (flames laid on the
+ground by a low view, noise) are not burnt ground."""
+
+
+class Layer:
+    """What one source (a camera) has shown of the fire, per cell: when it first and last saw fire there,
+    when it last saw the ground there clear, when it first saw the cell at all (seconds)."""
+
+    def __init__(self, shape: tuple[int, int]) -> None:
+        self.first_s = np.full(shape, np.inf, np.float32)
+        self.last_s = np.full(shape, -np.inf, np.float32)
+        self.clear_s = np.full(shape, -np.inf, np.float32)
+        self.viewed_s = np.full(shape, np.inf, np.float32)
+
+
 class FireMap:
-    """What the observations have shown of the fire on ``grid``."""
+    """What the observations of every source have shown of the fire on ``grid``.
+
+    A cell is burnt at t when at least half of the sources that had seen it by t saw fire there (one
+    source decides alone; two agreeing with each other are not outvoted by one that looked elsewhere
+    in time): each camera's errors (flames laid on the ground ahead of the front, a view from far
+    away) are its own, and a vote keeps them from adding up the way a union would.
+    """
 
     def __init__(self, grid: GroundGrid, active_s: float = 10.0) -> None:
         self.grid = grid
         self.active_s = active_s
-        self.first_s = np.full(grid.shape, np.inf, np.float32)     # first seen on fire
-        self.last_s = np.full(grid.shape, -np.inf, np.float32)     # last seen on fire
-        self.clear_s = np.full(grid.shape, -np.inf, np.float32)    # last seen in view and not on fire
-        self.viewed_s = np.full(grid.shape, np.inf, np.float32)    # first seen in view at all
+        self.layers: dict[str, Layer] = {}
 
-    def add(self, fire: np.ndarray, H_ground_from_image: np.ndarray, t_s: float) -> int:
-        """Add one observation: ``fire`` (H, W) bool, the pixels of fire on the ground, under the frame's
-        homography, at ``t_s`` seconds; returns how many cells it put on fire."""
+    def layer(self, source: str) -> Layer:
+        if source not in self.layers:
+            self.layers[source] = Layer(self.grid.shape)
+        return self.layers[source]
+
+    def add(self, fire: np.ndarray, H_ground_from_image: np.ndarray, t_s: float, source: str = "") -> int:
+        """Add one observation of ``source``: ``fire`` (H, W) bool, the pixels of fire on the ground,
+        under the frame's homography, at ``t_s`` seconds; returns how many cells it put on fire."""
         rows, cols = self.grid.shape
         H = np.linalg.inv(self.grid.G_ground_from_raster) @ np.asarray(H_ground_from_image, np.float64)
         box = footprint_box(H, fire.shape, (rows, cols))
@@ -92,27 +117,74 @@ class FireMap:
         size = (u1 - u0, v1 - v0)
         on_fire = cv2.warpPerspective(fire.astype(np.uint8), H_box, size, flags=cv2.INTER_NEAREST) > 0
         in_view = cv2.warpPerspective(np.ones(fire.shape, np.uint8), H_box, size, flags=cv2.INTER_NEAREST) > 0
+        layer = self.layer(source)
         window = np.s_[v0:v1, u0:u1]
-        clear, first, last, viewed = (a[window] for a in (self.clear_s, self.first_s, self.last_s, self.viewed_s))
+        clear, first, last, viewed = (a[window] for a in (layer.clear_s, layer.first_s, layer.last_s, layer.viewed_s))
         clear[in_view & ~on_fire] = t_s
         viewed[in_view] = np.minimum(viewed[in_view], t_s)
         first[on_fire] = np.minimum(first[on_fire], t_s)
         last[on_fire] = np.maximum(last[on_fire], t_s)
         return int(on_fire.sum())
 
-    def burnt(self, t_s: float) -> np.ndarray:
-        """Cells (rows, cols) bool first seen on fire by ``t_s``."""
-        return self.first_s <= t_s
+    def add_points(self, points_enu_m: np.ndarray, t_s: float, source: str = "") -> int:
+        """Put ground points (N, 2) on fire at ``t_s`` (flame bases: the front itself, which the flames
+        standing on it hide from the camera); returns how many fell on the raster."""
+        rows, cols = self.grid.shape
+        uv = np.column_stack([points_enu_m, np.ones(len(points_enu_m))]) @ np.linalg.inv(self.grid.G_ground_from_raster).T
+        uv = np.round(uv[:, :2] / uv[:, 2:]).astype(int)
+        uv = uv[(uv[:, 0] >= 0) & (uv[:, 0] < cols) & (uv[:, 1] >= 0) & (uv[:, 1] < rows)]
+        v, u = uv[:, 1], uv[:, 0]
+        layer = self.layer(source)
+        layer.first_s[v, u] = np.minimum(layer.first_s[v, u], t_s)
+        layer.last_s[v, u] = np.maximum(layer.last_s[v, u], t_s)
+        layer.viewed_s[v, u] = np.minimum(layer.viewed_s[v, u], t_s)
+        return len(uv)
 
-    def front_cells(self, t_s: float) -> np.ndarray:
-        """(N, 2) (row, column) of the active front at ``t_s``: cells the fire reached within ``active_s``
-        next to ground seen unburnt within ``active_s`` (not the edge of what a camera saw, nor an edge
-        where the fire stopped: the plot's boundary, a break)."""
+    def viewed(self, t_s: float) -> np.ndarray:
+        """Cells (rows, cols) bool some source had seen by ``t_s``."""
+        seen = np.zeros(self.grid.shape, bool)
+        for layer in self.layers.values():
+            seen |= layer.viewed_s <= t_s
+        return seen
+
+    def burnt(self, t_s: float) -> np.ndarray:
+        """Cells (rows, cols) bool burnt by ``t_s``: at least half of the sources that had seen them by
+        then saw fire there."""
+        fire = np.zeros(self.grid.shape, np.int16)
+        seen = np.zeros(self.grid.shape, np.int16)
+        for layer in self.layers.values():
+            fire += layer.first_s <= t_s
+            seen += layer.viewed_s <= t_s
+        voted = ((fire > 0) & (2 * fire >= seen)).astype(np.uint8)
+        return cv2.morphologyEx(voted, cv2.MORPH_OPEN, SMOOTH) > 0
+
+    def _latest(self, name: str) -> np.ndarray:
+        """The latest time (rows, cols) any source saw ``name`` (``clear_s`` or ``last_s``)."""
+        latest = np.full(self.grid.shape, -np.inf, np.float32)
+        for layer in self.layers.values():
+            np.maximum(latest, getattr(layer, name), out=latest)
+        return latest
+
+    def active(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
+        """(burnt, active) (rows, cols) bool at ``t_s``: the burnt area, and its cells burnt within
+        ``active_s`` next to ground seen unburnt within ``active_s`` (not the edge of what a camera
+        saw, nor an edge where the fire stopped: the plot's boundary, a break)."""
         burnt = self.burnt(t_s)
         recent = t_s - self.active_s
-        clear = ((self.clear_s >= recent) & ~burnt).astype(np.uint8)
+        clear = ((self._latest("clear_s") >= recent) & ~burnt).astype(np.uint8)
         beside_clear = cv2.dilate(clear, np.ones((3, 3), np.uint8)) > 0
-        return np.argwhere(burnt & (self.first_s >= recent) & beside_clear)
+        return burnt, burnt & ~self.burnt(recent) & beside_clear
+
+    def front_runs(self, t_s: float) -> list[np.ndarray]:
+        """The active front at ``t_s``: runs (N, 2) of (row, column) cells along the burnt area's outer
+        outline where it is active, in order."""
+        burnt, active = self.active(t_s)
+        return [uv[:, ::-1].astype(int) for uv in outline_runs(burnt, active, min_points=4)]
+
+    def front_cells(self, t_s: float) -> np.ndarray:
+        """(N, 2) (row, column) of the active front's cells at ``t_s``, along its lines."""
+        runs = self.front_runs(t_s)
+        return np.vstack(runs) if runs else np.zeros((0, 2), int)
 
     def front_enu_m(self, t_s: float) -> np.ndarray:
         """(N, 2) east, north of the active front's cells."""
@@ -120,10 +192,7 @@ class FireMap:
 
     def front_lines(self, t_s: float) -> list[np.ndarray]:
         """The active front at ``t_s``: polylines (N, 2) east, north along the burnt area's outline."""
-        keep = np.zeros(self.grid.shape, bool)
-        cells = self.front_cells(t_s)
-        keep[cells[:, 0], cells[:, 1]] = True
-        return [self.grid.to_ground(uv[:, ::-1]) for uv in outline_runs(self.burnt(t_s), keep, min_points=4)]
+        return [self.grid.to_ground(run.astype(np.float64)) for run in self.front_runs(t_s)]
 
     def burnt_polygon(self, t_s: float) -> np.ndarray:
         """Exterior ring (N, 2) east, north of the largest burnt region (empty when nothing burnt)."""
@@ -142,7 +211,7 @@ class FireMap:
             return np.zeros(0)
         r = self.grid.resolution_m
         to_burnt = cv2.distanceTransform((~before).astype(np.uint8), cv2.DIST_L2, 5) * r
-        to_unseen = cv2.distanceTransform((self.viewed_s <= t_s - dt_s).astype(np.uint8), cv2.DIST_L2, 5) * r
+        to_unseen = cv2.distanceTransform(self.viewed(t_s - dt_s).astype(np.uint8), cv2.DIST_L2, 5) * r
         d_burnt, d_unseen = (a[cells[:, 0], cells[:, 1]] for a in (to_burnt, to_unseen))
         return d_burnt[d_burnt < d_unseen] / dt_s
 
@@ -152,6 +221,6 @@ class FireMap:
         cells = self.front_cells(t_s)
         if len(cells) < 2:
             return None
-        on_fire = (self.last_s >= t_s - now_s) & (self.first_s <= t_s)
+        on_fire = (self._latest("last_s") >= t_s - now_s) & self.burnt(t_s)
         length_m = sum(float(np.linalg.norm(np.diff(line, axis=0), axis=1).sum()) for line in self.front_lines(t_s))
         return float(on_fire.sum()) * self.grid.resolution_m ** 2 / length_m if length_m > 0 else None
