@@ -78,6 +78,9 @@ class FireService:
         if image is None:
             self.skipped["undecodable image"] += 1
             return None
+        if image.shape[:2] != (frame.height_px, frame.width_px):
+            self.skipped["image size differs from the frame's"] += 1
+            return None
         observation = self.observe(frame, image, np.asarray(info.camera_matrix_px), georef)
         self.board.put(keys.fire(self.board.mission, frame.uav, frame.camera), observation)
         self.published += 1
@@ -97,9 +100,9 @@ class FireService:
             if image.ndim != 3 or image.dtype != np.uint8:
                 raise ValueError(f"a visual frame decodes to 8-bit BGR, not {image.dtype} {image.shape}")
             fire = visual_mask(image, self.visual)
-            hot = self._infrared_in(frame, H, size)
-            if hot is not None:
-                confirmed = confirmed_by_infrared(fire, hot)
+            infrared = self._infrared_in(frame, H, size)
+            if infrared is not None:
+                confirmed = confirmed_by_infrared(fire, *infrared)
                 self.unconfirmed_px += int(fire.sum() - confirmed.sum())
                 fire = confirmed
             flames, yellow = flame_masks(image, fire, self.visual)
@@ -129,14 +132,16 @@ class FireService:
             flame_length_m=None if length is None else m.Estimate(value=length[0], sigma=length[1]), **fields)
 
     def _infrared_in(self, frame: m.Frame, H_ground_from_visual: np.ndarray, size: tuple[int, int]):
-        """The same UAV's infrared fire exposed near this frame, warped into it (H, W) bool, or None."""
+        """(fire, view) (H, W) bool: the same UAV's infrared fire exposed near this frame and what that
+        camera saw, warped into this frame; None without one."""
         with self._lock:
             seen = self.infrared_seen.get(frame.uav)
         if seen is None or abs(seen[0] - frame.stamp_ns) > INFRARED_KEPT_S * 1e9:
             return None
         stamp, hot, H_ground_from_ir = seen
         H_visual_from_ir = np.linalg.solve(H_ground_from_visual, H_ground_from_ir)
-        return cv2.warpPerspective(hot.astype(np.uint8), H_visual_from_ir, size, flags=cv2.INTER_NEAREST) > 0
+        return tuple(cv2.warpPerspective(mask.astype(np.uint8), H_visual_from_ir, size, flags=cv2.INTER_NEAREST) > 0
+                     for mask in (hot, np.ones_like(hot)))
 
     # -- lifecycle --------------------------------------------------------------
 

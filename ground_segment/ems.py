@@ -53,11 +53,12 @@ class EmsConsumer:
             self.origin = origin_from(entry.message)
 
     def handle(self, key: str, observation: m.FireObservation) -> None:
-        """Report the fronts due before this observation, then put it on the map."""
+        """Report the fronts due before this observation (those of every period ended before it was
+        exposed), then put it on the map."""
         period_ns = int(self.params.period_s * 1e9)
         if self.next_report_ns is None:
             self.next_report_ns = (observation.stamp_ns // period_ns + 1) * period_ns
-        while observation.stamp_ns >= self.next_report_ns:
+        while observation.stamp_ns > self.next_report_ns:
             self.report(self.next_report_ns)
             self.next_report_ns += period_ns
         try:

@@ -105,6 +105,28 @@ class Fire:
         biggest = max(contours, key=cv2.contourArea)
         return self.grid_to_ground(biggest[:, 0, :].astype(np.float64))
 
+    def active_front(self, t_s: float, active_s: float = 10.0) -> np.ndarray:
+        """Points (N, 2) east, north along the burnt area's outline where the fire arrived within
+        ``active_s`` (the plot's surroundings count as unburnt): the truth for an estimated front."""
+        pad = 2
+        arrival = np.pad(self.arrival_s, pad, constant_values=np.inf)
+        burnt = arrival <= t_s
+        beside_unburnt = cv2.dilate((~burnt).astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
+        runs = outline_runs(burnt, burnt & (arrival >= t_s - active_s) & beside_unburnt, min_points=2)
+        return self.grid_to_ground(np.vstack(runs) - pad) if runs else np.zeros((0, 2))
+
+    def advance(self, points_enu_m: np.ndarray, t_s: float, window_s: float) -> np.ndarray:
+        """(N,) metres from each point to the area burnt ``window_s`` before ``t_s`` (the front's advance
+        over the window, at points on the front at t); NaN before anything had burnt."""
+        pad = int(np.ceil(50.0 / self.resolution_m))
+        before = np.pad(self.arrival_s <= t_s - window_s, pad)
+        if not before.any():
+            return np.full(len(points_enu_m), np.nan)
+        distance = cv2.distanceTransform((~before).astype(np.uint8), cv2.DIST_L2, 5) * self.resolution_m
+        cells = np.round(self.ground_to_grid(points_enu_m)).astype(int) + pad
+        cells = np.clip(cells, 0, np.array(before.shape)[::-1] - 1)
+        return distance[cells[:, 1], cells[:, 0]]
+
     def front_cells(self, t_s: float) -> np.ndarray:
         """Grid indices (N, 2) as (row, col) of the cells the front crossed in the last step."""
         band = (self.arrival_s <= t_s) & (self.arrival_s > t_s - 4.0)

@@ -178,8 +178,8 @@ def lean_and_heights(P: np.ndarray, base_enu_m: np.ndarray, top_px: np.ndarray, 
                      ground_up_m: float = 0.0, max_residual_px: float = 2.0) -> tuple[float, np.ndarray]:
     """The lean ``a`` (m, along ``normal`` (2,)) the flames of one front share, and each one's height
     (N,) m, that put flames standing on ``base_enu_m`` (N, 2) with their tips on ``top_px`` (N, 2):
-    linear least squares over every tip (2 equations each, N + 1 unknowns), then again without the
-    tips it fits worse than ``max_residual_px``. NaN where the view cannot tell."""
+    linear least squares over every tip (2 equations each, N + 1 unknowns), the worst tip left out
+    while one fits worse than ``max_residual_px`` (at most half of them). NaN where it is left out."""
     n = len(base_enu_m)
     X = np.column_stack([base_enu_m, np.full(n, ground_up_m), np.ones(n)]) @ P.T        # (N, 3)
     lean, rise = P @ np.array([normal[0], normal[1], 0.0, 0.0]), P[:, 2]
@@ -191,7 +191,7 @@ def lean_and_heights(P: np.ndarray, base_enu_m: np.ndarray, top_px: np.ndarray, 
     A[np.arange(2 * n), 1 + np.repeat(np.arange(n), 2)] = (rows @ rise).ravel()
     b = -np.einsum("nij,nj->ni", rows, X).ravel()
     used = np.ones(n, bool)
-    for _ in range(2):
+    while True:                                      # drop the worst tip while one fits badly
         columns = np.r_[True, used]
         equations = np.repeat(used, 2)
         if used.sum() < 2:
@@ -199,7 +199,10 @@ def lean_and_heights(P: np.ndarray, base_enu_m: np.ndarray, top_px: np.ndarray, 
         solution = np.full(n + 1, np.nan)
         solution[columns] = np.linalg.lstsq(A[np.ix_(equations, columns)], b[equations], rcond=None)[0]
         residual = np.abs(A[:, columns] @ solution[columns] - b).reshape(n, 2).max(axis=1)
-        used = used & (residual <= max_residual_px)
+        worst = int(np.argmax(np.where(used, residual, -1.0)))
+        if residual[worst] <= max_residual_px or used.sum() <= n // 2:
+            break
+        used[worst] = False
     heights = np.where(used, solution[1:], np.nan)
     return float(solution[0]), heights
 

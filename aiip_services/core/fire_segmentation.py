@@ -150,13 +150,17 @@ def flame_masks(bgr: np.ndarray, fire: np.ndarray, params: VisualParams = Visual
     return yellow | (fire & (r >= params.flame_min_red)), yellow
 
 
-def confirmed_by_infrared(fire: np.ndarray, infrared_fire: np.ndarray, reach_px: int = 5) -> np.ndarray:
+def confirmed_by_infrared(fire: np.ndarray, infrared_fire: np.ndarray, infrared_view: np.ndarray,
+                          reach_px: int = 5) -> np.ndarray:
     """The regions of a visual ``fire`` mask (H, W) bool that touch (within ``reach_px``) the fire an
-    infrared camera sees, warped into this image (H, W) bool: fire-coloured things that are not hot
-    (a red vehicle, sunlit rock) are left out."""
+    infrared camera sees, or lie outside its view, both warped into this image (H, W) bool:
+    fire-coloured things the infrared sees cold (a red vehicle, sunlit rock) are left out."""
     count, labels = cv2.connectedComponents(fire.astype(np.uint8), connectivity=8)
-    near_hot = cv2.dilate(infrared_fire.astype(np.uint8), np.ones((2 * reach_px + 1,) * 2, np.uint8)) > 0
-    hot_labels = np.zeros(count, bool)
-    hot_labels[np.unique(labels[near_hot & fire])] = True
-    hot_labels[0] = False
-    return hot_labels[labels]
+    kernel = np.ones((2 * reach_px + 1,) * 2, np.uint8)
+    near_hot = cv2.dilate(infrared_fire.astype(np.uint8), kernel) > 0
+    watched = cv2.erode(infrared_view.astype(np.uint8), kernel) > 0
+    kept = np.ones(count, bool)
+    kept[np.unique(labels[fire & watched])] = False                # seen by the infrared ...
+    kept[np.unique(labels[fire & near_hot])] = True                # ... and hot there, or not seen
+    kept[0] = False
+    return kept[labels]

@@ -1,0 +1,83 @@
+"""Front geometry: the camera from its ground homography, flame tips, bases and size, on synthetic flames
+and on the simulator's frames against its truth."""
+
+import cv2
+import numpy as np
+import pytest
+
+from aiip_services.core.fire_front import (front_geometry, lean_and_heights, projection_from_homography,
+                                           standing_edge)
+from aiip_services.core.fire_segmentation import flame_masks, visual_mask
+from bbcs.camera import project
+from uav_agents.scenario import load_scenario
+from uav_agents.world import World
+
+
+@pytest.fixture(scope="module")
+def world_at_200():
+    world = World(load_scenario("gestosa_g520"))
+    while world.t_s < 200:
+        world.step(0.5)
+    return world
+
+
+@pytest.mark.parametrize("uav", ["karma", "marvin", "heron"])
+def test_the_camera_comes_back_from_its_ground_homography(world_at_200, uav):
+    rendered = world_at_200.render(uav, "visual", 1, 0)
+    K = world_at_200.intrinsics[(uav, "visual")]
+    P = projection_from_homography(rendered.H_image_from_ground, K, 0.0, (320, 470))
+    points = np.array([[50, 50, 0], [40, 60, 5], [60, 30, 12], [55, 45, 30]], float)
+    expected, _ = project(K, rendered.pose, points)
+    got = np.column_stack([points, np.ones(4)]) @ P.T
+    assert np.abs(got[:, :2] / got[:, 2:] - expected).max() < 1e-6
+
+
+def synthetic_flames(world, uav, lean_m=1.5, heights=(3.0, 4.0, 2.5, 3.5, 5.0)):
+    rendered = world.render(uav, "visual", 1, 0)
+    K = world.intrinsics[(uav, "visual")]
+    bases = np.column_stack([np.full(len(heights), 50.0), np.linspace(30, 70, len(heights)), np.zeros(len(heights))])
+    tops = bases + np.column_stack([np.full(len(heights), lean_m), np.zeros(len(heights)), heights])
+    P = projection_from_homography(rendered.H_image_from_ground, K, 0.0, (320, 470))
+    return P, bases[:, :2], project(K, rendered.pose, tops)[0]
+
+
+def test_a_front_s_shared_lean_and_each_flame_s_height_are_solved(world_at_200):
+    P, bases, tips = synthetic_flames(world_at_200, "heron")
+    lean, heights = lean_and_heights(P, bases, tips, np.array([1.0, 0.0]))
+    assert lean == pytest.approx(1.5, abs=1e-6) and heights == pytest.approx([3.0, 4.0, 2.5, 3.5, 5.0], abs=1e-6)
+    tips[2] += (12.0, 0.0)              # one tip found on something else, aside (up or down is another height)
+    lean, heights = lean_and_heights(P, bases, tips, np.array([1.0, 0.0]))
+    assert np.isnan(heights[2]) and lean == pytest.approx(1.5, abs=1e-3)
+    assert np.delete(heights, 2) == pytest.approx([3.0, 4.0, 3.5, 5.0], abs=1e-3)
+
+
+def test_the_standing_edge_is_the_flames_lower_edge():
+    flames = np.zeros((40, 40), bool)
+    flames[10:30, 15:20] = True
+    edge = standing_edge(flames, np.array([0.0, -1.0]))     # the vertical rises up the image
+    assert np.argwhere(edge).tolist() == [[29, x] for x in range(15, 20)]
+    tilted = standing_edge(flames, np.array([-0.7071, -0.7071]))   # rising up and to the left: lower right edge
+    assert edge.sum() < tilted.sum() and tilted[10:30, 19].all()
+
+
+def test_the_simulated_flames_are_sized_and_stand_on_the_front(world_at_200):
+    world = world_at_200
+    truth = world.fire.metrics(world.t_s)
+    front = world.fire.active_front(world.t_s)
+    heights, lengths, offsets = [], [], []
+    for seq in range(8):                               # eight frames of the heron's view, flickering flames
+        world.step(0.25)
+        rendered = world.render("heron", "visual", seq, 0)
+        image = cv2.imdecode(np.frombuffer(rendered.frame.data, np.uint8), cv2.IMREAD_COLOR)
+        fire = visual_mask(image)
+        flames, yellow = flame_masks(image, fire)
+        assert (yellow <= flames).all() and (flames <= fire).all()
+        geometry = front_geometry(fire, yellow, world.intrinsics[("heron", "visual")],
+                                  np.linalg.inv(rendered.H_image_from_ground))
+        assert len(geometry.base_enu_m) >= 5
+        heights.append(np.nanmedian(geometry.height_m))
+        lengths.append(np.nanmedian(geometry.length_m))
+        offsets.extend(np.linalg.norm(geometry.base_enu_m[:, None] - front[None], axis=2).min(axis=1))
+    assert np.median(heights) == pytest.approx(truth.flame_height_m, rel=0.2)
+    assert np.median(lengths) == pytest.approx(truth.flame_length_m, rel=0.35)
+    assert np.median(offsets) < 1.0                    # the flames stand on the front (within 4 s of it)

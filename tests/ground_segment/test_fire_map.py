@@ -1,0 +1,84 @@
+"""The EMS's ground raster of the fire: the vote of the sources, the active front, its rate of spread and
+the fire base width, on a synthetic straight front moving east at a known speed."""
+
+import numpy as np
+import pytest
+
+from ground_segment.core.fire_map import FireMap, GroundGrid
+
+GRID = GroundGrid(0.0, 0.0, 40.0, 40.0, 0.25)
+SPEED = 0.2          # m/s, the front's east position is 5 + SPEED t
+BAND_S = 20.0        # a cell burns for this long
+
+
+def nadir_view(east_min: float, east_max: float, m_per_px: float = 0.1) -> tuple[np.ndarray, tuple[int, int]]:
+    """H_ground_from_image of a nadir camera covering [east_min, east_max] × [0, 40] m, and its image size."""
+    width, height = int((east_max - east_min) / m_per_px), int(40 / m_per_px)
+    H = np.array([[m_per_px, 0, east_min], [0, -m_per_px, 40.0], [0, 0, 1]])
+    return H, (height, width)
+
+
+def burning(H: np.ndarray, shape: tuple[int, int], t: float, lead_m: float = 0.0) -> np.ndarray:
+    """The fire mask (burning band) of the straight front at t in a nadir view, its edge ``lead_m`` ahead."""
+    east = H[0, 0] * np.arange(shape[1]) + H[0, 2]
+    front = 5.0 + SPEED * t + lead_m
+    row = (east <= front) & (east > front - SPEED * BAND_S - lead_m)
+    return np.broadcast_to(row, shape).copy()
+
+
+def observe(fire_map: FireMap, until: float, views: dict, step: float = 0.5, **lead) -> None:
+    for t in np.arange(0.0, until + 1e-9, step):
+        for name, (H, shape) in views.items():
+            fire_map.add(burning(H, shape, t, lead.get(name, 0.0)), H, t, source=name)
+
+
+def test_the_front_and_its_rate_of_spread_follow_a_straight_front():
+    fire_map = FireMap(GRID)
+    views = {"a": nadir_view(0, 40), "b": nadir_view(0, 40, 0.2)}
+    observe(fire_map, 60.0, views)
+    front = fire_map.front_enu_m(60.0)
+    inner = front[(front[:, 1] > 2) & (front[:, 1] < 38)]            # not the corners of the view
+    assert len(inner) > 100
+    assert np.median(inner[:, 0]) == pytest.approx(5.0 + SPEED * 60.0, abs=0.3)
+    assert np.median(fire_map.rate_of_spread(60.0, 40.0)) == pytest.approx(SPEED, rel=0.05)
+    assert fire_map.base_width(60.0) == pytest.approx(SPEED * BAND_S, rel=0.15)
+    lines = fire_map.front_lines(60.0)
+    assert lines and all(np.abs(line[:, 0] - (5.0 + SPEED * 60.0)).max() < 1.0 for line in lines)
+
+
+def test_one_source_seeing_fire_ahead_is_outvoted_by_two():
+    views = {"a": nadir_view(0, 40), "b": nadir_view(0, 40, 0.2), "c": nadir_view(0, 40)}
+    fire_map = FireMap(GRID)
+    observe(fire_map, 30.0, views, c=3.0)                  # c lays flames 3 m ahead on the ground
+    front_east = np.median(fire_map.front_enu_m(30.0)[:, 0])
+    assert front_east == pytest.approx(5.0 + SPEED * 30.0, abs=0.3)
+    alone = FireMap(GRID)
+    observe(alone, 30.0, {"c": views["c"]}, c=3.0)         # alone, it decides
+    assert np.median(alone.front_enu_m(30.0)[:, 0]) == pytest.approx(8.0 + SPEED * 30.0, abs=0.3)
+
+
+def test_the_edge_of_a_view_is_not_a_front():
+    fire_map = FireMap(GRID)
+    observe(fire_map, 60.0, {"a": nadir_view(14.0, 40)})   # the burnt area runs out of the view at 14 m
+    front = fire_map.front_enu_m(60.0)
+    assert len(front) and (front[:, 0] > 15.0).all()
+    assert len(fire_map.rate_of_spread(60.0, 40.0)) == 0          # nothing in view had burnt 40 s before
+
+
+def test_no_rate_of_spread_across_ground_nobody_saw():
+    fire_map = FireMap(GRID)
+    observe(fire_map, 60.0, {"a": nadir_view(14.0, 40), "b": nadir_view(0, 6)})   # 6-14 m never seen
+    assert fire_map.burnt(20.0)[:, :int(6 / GRID.resolution_m)].any()           # b saw the start burn
+    assert len(fire_map.rate_of_spread(60.0, 40.0)) == 0     # the fire may have come from the gap unseen
+
+
+def test_a_streak_thinner_than_a_metre_is_not_burnt_ground():
+    fire_map = FireMap(GRID)
+    H, shape = nadir_view(0, 40)
+    mask = np.zeros(shape, bool)
+    mask[100:300, 100:104] = True                          # 0.4 m wide, 20 m long
+    mask[100:140, 250:290] = True                          # 4 m square
+    fire_map.add(mask, H, 1.0, source="a")
+    burnt = fire_map.burnt(1.0)
+    area_m2 = burnt.sum() * GRID.resolution_m ** 2
+    assert area_m2 == pytest.approx(16.0, rel=0.15)
