@@ -12,7 +12,8 @@ the EMS's front is compared with the truth:
   where the fire arrived within the last 10 s, the same rule the EMS applies to what it saw);
 - rate of spread: against the true front's advance over the same 40 s window, at the true front
   points nearest the EMS's (and, for reference, the engine's instantaneous median rate of spread);
-- flame height and length: against the fire's (Byram's length, its height with the wind's tilt);
+- flame height and length: against the fire's over the same period (the median of Byram's length and
+  its height with the wind's tilt, each second of the period: the flames the EMS fused);
 - fire base width: against the burning band's depth (rate of spread × 40 s residence).
 
 Time: the fire service's observation per frame (decode excluded), median and 95th percentile, one
@@ -104,7 +105,9 @@ def main() -> int:
         front = monitor.front(stamp, origin)
         report_ms.append((time.perf_counter() - start) * 1e3)
         truth = world.fire.metrics(world.t_s)
-        if front is None or truth is None:
+        period = [world.fire.metrics(t) for t in np.arange(world.t_s - scenario.fire.report_period_s, world.t_s, 1.0)]
+        period = [p for p in period if p is not None]
+        if front is None or truth is None or not period:
             print(f"{world.t_s:5.0f} | no front yet")
             continue
         ours = monitor.map.front_enu_m(monitor.seconds(stamp))
@@ -114,8 +117,10 @@ def main() -> int:
         row = dict(t=world.t_s, mean=distance.mean(), median=np.median(distance),
                    ros=front.rate_of_spread_mps.value if front.rate_of_spread_mps else np.nan,
                    true_ros=float(np.median(advance)), engine_ros=truth.rate_of_spread_mps,
-                   height=front.flame_height_m.value if front.flame_height_m else np.nan, true_height=truth.flame_height_m,
-                   length=front.flame_length_m.value if front.flame_length_m else np.nan, true_length=truth.flame_length_m,
+                   height=front.flame_height_m.value if front.flame_height_m else np.nan,
+                   true_height=float(np.median([p.flame_height_m for p in period])),
+                   length=front.flame_length_m.value if front.flame_length_m else np.nan,
+                   true_length=float(np.median([p.flame_length_m for p in period])),
                    width=front.base_width_m.value if front.base_width_m else np.nan,
                    band=truth.rate_of_spread_mps * RESIDENCE_S)
         rows.append(row)

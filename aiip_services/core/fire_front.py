@@ -175,7 +175,7 @@ def front_normal(base_enu_m: np.ndarray) -> np.ndarray:
 
 
 def lean_and_heights(P: np.ndarray, base_enu_m: np.ndarray, top_px: np.ndarray, normal: np.ndarray,
-                     ground_up_m: float = 0.0, max_residual_px: float = 2.0) -> tuple[float, np.ndarray]:
+                     ground_up_m: float = 0.0, max_residual_px: float = 3.0) -> tuple[float, np.ndarray]:
     """The lean ``a`` (m, along ``normal`` (2,)) the flames of one front share, and each one's height
     (N,) m, that put flames standing on ``base_enu_m`` (N, 2) with their tips on ``top_px`` (N, 2):
     linear least squares over every tip (2 equations each, N + 1 unknowns), the worst tip left out

@@ -70,7 +70,8 @@ class EventMonitor:
         if observation.channel not in self.params.map_channels:
             return 0
         source = observation.uav      # a UAV's cameras share its viewpoint, and so their errors: one vote
-        cells = self.map.add(labels == GROUND_FIRE, observation.H_ground_from_image, t_s, source)
+        cells = self.map.add(labels == GROUND_FIRE, observation.H_ground_from_image, t_s, source,
+                             flaming=observation.channel == m.Channel.VISUAL)
         if len(observation.base_enu_m):
             cells += self.map.add_points(np.asarray(observation.base_enu_m)[:, :2], t_s, source)
         if cells:

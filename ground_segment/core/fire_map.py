@@ -75,12 +75,13 @@ ground by a low view, noise) are not burnt ground."""
 
 
 class Layer:
-    """What one source (a camera) has shown of the fire, per cell: when it first and last saw fire there,
-    when it last saw the ground there clear, when it first saw the cell at all (seconds)."""
+    """What one source (a UAV) has shown of the fire, per cell (seconds): when it first saw fire there,
+    when it last saw it flaming (in visual: infrared sees embers hot long after the flames), when it
+    last saw the ground there clear, when it first saw the cell at all."""
 
     def __init__(self, shape: tuple[int, int]) -> None:
         self.first_s = np.full(shape, np.inf, np.float32)
-        self.last_s = np.full(shape, -np.inf, np.float32)
+        self.flaming_s = np.full(shape, -np.inf, np.float32)
         self.clear_s = np.full(shape, -np.inf, np.float32)
         self.viewed_s = np.full(shape, np.inf, np.float32)
 
@@ -104,9 +105,11 @@ class FireMap:
             self.layers[source] = Layer(self.grid.shape)
         return self.layers[source]
 
-    def add(self, fire: np.ndarray, H_ground_from_image: np.ndarray, t_s: float, source: str = "") -> int:
+    def add(self, fire: np.ndarray, H_ground_from_image: np.ndarray, t_s: float, source: str = "",
+            flaming: bool = True) -> int:
         """Add one observation of ``source``: ``fire`` (H, W) bool, the pixels of fire on the ground,
-        under the frame's homography, at ``t_s`` seconds; returns how many cells it put on fire."""
+        under the frame's homography, at ``t_s`` seconds (``flaming``: the fire it shows is flaming, as
+        in visual, not any hot ground); returns how many cells it put on fire."""
         rows, cols = self.grid.shape
         H = np.linalg.inv(self.grid.G_ground_from_raster) @ np.asarray(H_ground_from_image, np.float64)
         box = footprint_box(H, fire.shape, (rows, cols))
@@ -119,11 +122,13 @@ class FireMap:
         in_view = cv2.warpPerspective(np.ones(fire.shape, np.uint8), H_box, size, flags=cv2.INTER_NEAREST) > 0
         layer = self.layer(source)
         window = np.s_[v0:v1, u0:u1]
-        clear, first, last, viewed = (a[window] for a in (layer.clear_s, layer.first_s, layer.last_s, layer.viewed_s))
+        clear, first, flaming_s, viewed = (a[window] for a in (layer.clear_s, layer.first_s, layer.flaming_s,
+                                                                 layer.viewed_s))
         clear[in_view & ~on_fire] = t_s
         viewed[in_view] = np.minimum(viewed[in_view], t_s)
         first[on_fire] = np.minimum(first[on_fire], t_s)
-        last[on_fire] = np.maximum(last[on_fire], t_s)
+        if flaming:
+            flaming_s[on_fire] = t_s
         return int(on_fire.sum())
 
     def add_points(self, points_enu_m: np.ndarray, t_s: float, source: str = "") -> int:
@@ -136,7 +141,7 @@ class FireMap:
         v, u = uv[:, 1], uv[:, 0]
         layer = self.layer(source)
         layer.first_s[v, u] = np.minimum(layer.first_s[v, u], t_s)
-        layer.last_s[v, u] = np.maximum(layer.last_s[v, u], t_s)
+        layer.flaming_s[v, u] = t_s
         layer.viewed_s[v, u] = np.minimum(layer.viewed_s[v, u], t_s)
         return len(uv)
 
@@ -159,7 +164,7 @@ class FireMap:
         return cv2.morphologyEx(voted, cv2.MORPH_OPEN, SMOOTH) > 0
 
     def _latest(self, name: str) -> np.ndarray:
-        """The latest time (rows, cols) any source saw ``name`` (``clear_s`` or ``last_s``)."""
+        """The latest time (rows, cols) any source saw ``name`` (``clear_s`` or ``flaming_s``)."""
         latest = np.full(self.grid.shape, -np.inf, np.float32)
         for layer in self.layers.values():
             np.maximum(latest, getattr(layer, name), out=latest)
@@ -216,11 +221,11 @@ class FireMap:
         return d_burnt[d_burnt < d_unseen] / dt_s
 
     def base_width(self, t_s: float, now_s: float = 2.0) -> float | None:
-        """Metres: the area on fire within ``now_s`` before ``t_s``, over the active front's length (None
-        without a front)."""
+        """Metres: the area seen flaming within ``now_s`` before ``t_s``, over the active front's length
+        (None without a front)."""
         cells = self.front_cells(t_s)
         if len(cells) < 2:
             return None
-        on_fire = (self._latest("last_s") >= t_s - now_s) & self.burnt(t_s)
+        on_fire = (self._latest("flaming_s") >= t_s - now_s) & self.burnt(t_s)
         length_m = sum(float(np.linalg.norm(np.diff(line, axis=0), axis=1).sum()) for line in self.front_lines(t_s))
         return float(on_fire.sum()) * self.grid.resolution_m ** 2 / length_m if length_m > 0 else None

@@ -82,3 +82,13 @@ def test_a_streak_thinner_than_a_metre_is_not_burnt_ground():
     burnt = fire_map.burnt(1.0)
     area_m2 = burnt.sum() * GRID.resolution_m ** 2
     assert area_m2 == pytest.approx(16.0, rel=0.15)
+
+
+def test_embers_hot_in_infrared_do_not_widen_the_fire_base():
+    fire_map = FireMap(GRID)
+    H, shape = nadir_view(0, 40)
+    for t in np.arange(0.0, 60.01, 0.5):
+        fire_map.add(burning(H, shape, t), H, t, source="visual")
+        hot = burning(H, shape, t, lead_m=0.0) | burning(H, shape, t - BAND_S)        # the band and embers behind
+        fire_map.add(hot, H, t, source="infrared", flaming=False)
+    assert fire_map.base_width(60.0) == pytest.approx(SPEED * BAND_S, rel=0.15)
