@@ -72,7 +72,12 @@ class Stream:
                 board.report_problem(keys.frame(mission, self.uav, self.camera), "corrupt_image",
                                      f"frame {frame.seq} does not decode")
                 continue
-            step = self.stabiliser.step(cv2.cvtColor(image, cv2.COLOR_BGR2GRAY) if image.ndim == 3 else image)
+            try:
+                step = self.stabiliser.step(cv2.cvtColor(image, cv2.COLOR_BGR2GRAY) if image.ndim == 3 else image)
+            except Exception:                     # one frame's failure never ends the stream
+                log.exception("stabilising %s/%s frame %d failed", self.uav, self.camera, frame.seq)
+                self.service.skipped["internal error (see the log)"] += 1
+                continue
             self.seq_of[step.index] = frame.seq
             elapsed = (time.perf_counter() - start) * 1e3
             ok = step.status == "ok"

@@ -83,7 +83,7 @@ def describe(gray: np.ndarray, points: np.ndarray, block_px: int) -> tuple[np.nd
     offsets = np.arange(-half, half + 1)
     rows = centres[inside, 1][:, None, None] + offsets[None, :, None]
     cols = centres[inside, 0][:, None, None] + offsets[None, None, :]
-    blocks = gray[rows, cols].reshape(int(inside.sum()), -1).astype(np.float32)
+    blocks = gray[rows, cols].reshape(int(inside.sum()), block_px * block_px).astype(np.float32)
     blocks -= blocks.mean(axis=1, keepdims=True)
     norms = np.linalg.norm(blocks, axis=1, keepdims=True)
     textured = norms[:, 0] > 1e-3

@@ -153,13 +153,19 @@ class FireMap:
         return seen
 
     def burnt(self, t_s: float) -> np.ndarray:
-        """Cells (rows, cols) bool burnt by ``t_s``: at least half of the sources that had seen them by
-        then saw fire there."""
+        """Cells (rows, cols) bool burnt by ``t_s``: at least half of the sources that could tell saw fire
+        there: those that had seen the cell before any source saw fire there (one that first looked
+        later cannot tell ash from unburnt ground, nor embers gone cold: it abstains)."""
+        first_claim = np.full(self.grid.shape, np.inf, np.float32)
+        for layer in self.layers.values():
+            np.minimum(first_claim, layer.first_s, out=first_claim)
+        np.minimum(first_claim, t_s, out=first_claim)
         fire = np.zeros(self.grid.shape, np.int16)
         seen = np.zeros(self.grid.shape, np.int16)
         for layer in self.layers.values():
-            fire += layer.first_s <= t_s
-            seen += layer.viewed_s <= t_s
+            saw_fire = layer.first_s <= t_s
+            fire += saw_fire
+            seen += saw_fire | (layer.viewed_s <= first_claim)
         voted = ((fire > 0) & (2 * fire >= seen)).astype(np.uint8)
         return cv2.morphologyEx(voted, cv2.MORPH_OPEN, SMOOTH) > 0
 

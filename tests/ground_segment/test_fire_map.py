@@ -92,3 +92,14 @@ def test_embers_hot_in_infrared_do_not_widen_the_fire_base():
         hot = burning(H, shape, t, lead_m=0.0) | burning(H, shape, t - BAND_S)        # the band and embers behind
         fire_map.add(hot, H, t, source="infrared", flaming=False)
     assert fire_map.base_width(60.0) == pytest.approx(SPEED * BAND_S, rel=0.15)
+
+
+def test_a_source_that_looks_only_after_the_fire_passed_does_not_vote():
+    fire_map = FireMap(GRID)
+    a, late = nadir_view(0, 40), nadir_view(0, 40, 0.2)
+    for t in np.arange(0.0, 40.01, 0.5):
+        fire_map.add(burning(*a, t), a[0], t, source="a")
+        if t >= 30:                  # arrives late: sees the band, and the ash behind it as no fire
+            fire_map.add(burning(*late, t), late[0], t, source="late")
+    burnt_east = GRID.to_ground(np.argwhere(fire_map.burnt(40.0)))[:, 0]
+    assert burnt_east.min() < 1.5 and burnt_east.max() == pytest.approx(5.0 + SPEED * 40.0, abs=0.3)
