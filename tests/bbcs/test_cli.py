@@ -84,18 +84,25 @@ def test_up_starts_everything_and_stops_cleanly(tmp_path):
         text = "".join(lines)
         assert endpoint in text, (tmp_path / "up.log").read_text()[-3000:]
         pids = [int(p) for p in re.findall(r"pid (\d+)", text)]
-        assert len(pids) == 8             # store, world, the three UAVs of gestosa_g520, stabiliser, georef, tracker
+        assert len(pids) == 10            # store, world, the three UAVs of gestosa_g520, stabiliser, georef, tracker,
+        #                                   fire service, EMS
         with Blackboard(testing.client_settings(endpoint), component="tester") as board:
             present = board.presence()
             assert {("store", "store"), ("world", "gestosa_g520"), ("agent", "karma"), ("agent", "marvin"),
                     ("agent", "heron"), ("aiip", "stabiliser"), ("aiip", "georef"),
-                    ("aiip", "tracker")} <= set(present)
+                    ("aiip", "tracker"), ("aiip", "fire"), ("ground", "ems")} <= set(present)
+            fronts = board.subscribe(keys.front("demo"), m.FireFront, Fifo(4))
             frame = board.subscribe(keys.frame("demo", "marvin", "ir"), m.Frame, Fifo(4))
             assert frame.recv(timeout=60).message.channel == "ir"
             motion = board.subscribe(keys.motion("demo", "marvin", "visual"), m.FrameMotion, Fifo(4))
             assert motion.recv(timeout=60).message.uav == "marvin"
             georef = board.subscribe(keys.georef("demo", "marvin", "visual"), m.GeoReference, Fifo(4))
             assert georef.recv(timeout=60).message.source.startswith("telemetry")
+            fire = board.subscribe(keys.fire("demo", "marvin", "ir"), m.FireObservation, Fifo(4))
+            assert fire.recv(timeout=60).message.H_ground_from_image is not None
+            front = fronts.recv(timeout=120)                  # within two periods of the start, if not too busy
+            assert front is not None, (tmp_path / "up.log").read_text()[-3000:]
+            assert front.message.front_lonlat_deg and front.message.uavs
             board.put(keys.status("demo"), m.MissionStatus(stamp_ns=1, mission="demo", state="running"))
             testing.wait_durable(board, "store", 1)
             assert board.latest(keys.status("demo"), m.MissionStatus).message.state == "running"
