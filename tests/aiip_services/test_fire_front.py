@@ -9,22 +9,12 @@ from aiip_services.core.fire_front import (front_geometry, lean_and_heights, pro
                                            standing_edge)
 from aiip_services.core.fire_segmentation import flame_masks, visual_mask
 from bbcs.camera import project
-from uav_agents.scenario import load_scenario
-from uav_agents.world import World
-
-
-@pytest.fixture(scope="module")
-def world_at_200():
-    world = World(load_scenario("gestosa_g520"))
-    while world.t_s < 200:
-        world.step(0.5)
-    return world
 
 
 @pytest.mark.parametrize("uav", ["karma", "marvin", "heron"])
-def test_the_camera_comes_back_from_its_ground_homography(world_at_200, uav):
-    rendered = world_at_200.render(uav, "visual", 1, 0)
-    K = world_at_200.intrinsics[(uav, "visual")]
+def test_the_camera_comes_back_from_its_ground_homography(burning_world, uav):
+    rendered = burning_world.render(uav, "visual", 1, 0)
+    K = burning_world.intrinsics[(uav, "visual")]
     P = projection_from_homography(rendered.H_image_from_ground, K, 0.0, (320, 470))
     points = np.array([[50, 50, 0], [40, 60, 5], [60, 30, 12], [55, 45, 30]], float)
     expected, _ = project(K, rendered.pose, points)
@@ -41,8 +31,8 @@ def synthetic_flames(world, uav, lean_m=1.5, heights=(3.0, 4.0, 2.5, 3.5, 5.0)):
     return P, bases[:, :2], project(K, rendered.pose, tops)[0]
 
 
-def test_a_front_s_shared_lean_and_each_flame_s_height_are_solved(world_at_200):
-    P, bases, tips = synthetic_flames(world_at_200, "heron")
+def test_a_front_s_shared_lean_and_each_flame_s_height_are_solved(burning_world):
+    P, bases, tips = synthetic_flames(burning_world, "heron")
     lean, heights = lean_and_heights(P, bases, tips, np.array([1.0, 0.0]))
     assert lean == pytest.approx(1.5, abs=1e-6) and heights == pytest.approx([3.0, 4.0, 2.5, 3.5, 5.0], abs=1e-6)
     tips[2] += (12.0, 0.0)              # one tip found on something else, aside (up or down is another height)
@@ -60,8 +50,8 @@ def test_the_standing_edge_is_the_flames_lower_edge():
     assert edge.sum() < tilted.sum() and tilted[10:30, 19].all()
 
 
-def test_the_simulated_flames_are_sized_and_stand_on_the_front(world_at_200):
-    world = world_at_200
+def test_the_simulated_flames_are_sized_and_stand_on_the_front(burning_world):
+    world = burning_world
     truth = world.fire.metrics(world.t_s)
     front = world.fire.active_front(world.t_s)
     heights, lengths, offsets = [], [], []

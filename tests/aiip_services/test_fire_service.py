@@ -9,16 +9,6 @@ import pytest
 from aiip_services.fire_service import FireService
 from bbcs import keys, messages as m
 from bbcs.delivery import Fifo
-from uav_agents.scenario import load_scenario
-from uav_agents.world import World
-
-
-@pytest.fixture(scope="module")
-def world():
-    world = World(load_scenario("gestosa_g520"))
-    while world.t_s < 200:
-        world.step(0.5)
-    return world
 
 
 def publish(board, world, uav: str, camera: str, seq: int, data: bytes | None = None) -> m.Frame:
@@ -38,12 +28,20 @@ def publish(board, world, uav: str, camera: str, seq: int, data: bytes | None = 
     return frame
 
 
-def test_fire_is_observed_and_its_flames_stand_on_the_true_front(board_factory, world):
+def started(board_factory):
+    """A writer, a reader and a running fire service on the blackboard."""
     writer, reader = board_factory("writer"), board_factory("reader")
     service = FireService(board_factory("fire"))
     threading.Thread(target=service.run, daemon=True).start()
+    assert reader.wait_for_presence("aiip", "fire", 20)
+    return writer, reader, service
+
+
+def test_fire_is_observed_and_its_flames_stand_on_the_true_front(board_factory, burning_world):
+    world = burning_world
+    writer, reader, service = started(board_factory)
     with reader.subscribe(keys.fire("demo", "*", "*"), m.FireObservation, Fifo(16)) as observations:
-        assert reader.wait_for_presence("aiip", "fire", 20)
+        assert service.board.wait_for_subscribers(keys.fire("demo", "marvin", "ir"))
         frames = {}
         for seq, (uav, camera) in enumerate([("heron", "visual"), ("marvin", "ir")], 1):
             frames[uav] = publish(writer, world, uav, camera, seq)
@@ -70,12 +68,11 @@ def test_fire_is_observed_and_its_flames_stand_on_the_true_front(board_factory, 
     assert heron.flame_height_m.value == pytest.approx(world.fire.metrics(world.t_s).flame_height_m, rel=0.35)
 
 
-def test_a_corrupt_frame_is_counted_and_the_next_one_observed(board_factory, world):
-    writer, reader = board_factory("writer"), board_factory("reader")
-    service = FireService(board_factory("fire"))
-    threading.Thread(target=service.run, daemon=True).start()
+def test_a_corrupt_frame_is_counted_and_the_next_one_observed(board_factory, burning_world):
+    world = burning_world
+    writer, reader, service = started(board_factory)
     with reader.subscribe(keys.fire("demo", "heron", "visual"), m.FireObservation, Fifo(16)) as observations:
-        assert reader.wait_for_presence("aiip", "fire", 20)
+        assert service.board.wait_for_subscribers(keys.fire("demo", "heron", "visual"))
         publish(writer, world, "heron", "visual", 1, data=b"\xff\xd8\xff" + b"\x00" * 500)   # a JPEG in name only
         publish(writer, world, "heron", "visual", 2)
         entry = observations.recv(timeout=20)
@@ -83,7 +80,8 @@ def test_a_corrupt_frame_is_counted_and_the_next_one_observed(board_factory, wor
     assert entry.message.seq == 2 and service.skipped["undecodable image"] == 1
 
 
-def test_visual_fire_the_infrared_does_not_see_is_left_out(world):
+def test_visual_fire_the_infrared_does_not_see_is_left_out(burning_world):
+    world = burning_world
     service = FireService(board=None)
     seqs = iter(range(10, 20))
 
