@@ -113,7 +113,7 @@ class FireService:
             labels[flames] = FLAMES
             _, up, px_per_m = vertical_at(flames, K, H, georef.ground_up_m)
             if px_per_m >= self.front.min_px_per_m:      # where flames show their base, it is burning ground
-                labels[standing_edge(flames, up)] = GROUND_FIRE
+                labels[standing_edge(flames, fire, up)] = GROUND_FIRE
         fields: dict = {"mask_png": cv2.imencode(".png", labels)[1].tobytes()}     # a blank one is small
         height = length = None
         if flames is not None and yellow.any():

@@ -16,8 +16,9 @@ the EMS's front is compared with the truth:
   its height with the wind's tilt, each second of the period: the flames the EMS fused);
 - fire base width: against the burning band's depth (rate of spread × 40 s residence).
 
-Time: the fire service's observation per frame (decode excluded), median and 95th percentile, one
-core; the baseline is a grey-level Otsu threshold and its contours on the same frame.
+Time: the fire service's work per frame (decoding the image, the observation, its PNG mask), median
+and 95th percentile, one core; the baseline decodes the same frame and takes a grey-level Otsu
+threshold and its contours.
 
 Run: ``.venv/bin/python bench/bench_fire_front.py [--until S]``
 """
@@ -89,13 +90,13 @@ def main() -> int:
             due[(uav, camera)] += 1.0 / rates[(uav, camera)]
             seq += 1
             rendered = world.render(uav, camera, seq, stamp)
-            image = cv2.imdecode(np.frombuffer(rendered.frame.data, np.uint8), cv2.IMREAD_UNCHANGED)
             georef = true_georef(rendered.frame, rendered.H_image_from_ground)
             start = time.perf_counter()
+            image = cv2.imdecode(np.frombuffer(rendered.frame.data, np.uint8), cv2.IMREAD_UNCHANGED)
             observation = service.observe(rendered.frame, image, world.intrinsics[(uav, camera)], georef)
             ours_ms.append((time.perf_counter() - start) * 1e3)
             start = time.perf_counter()
-            otsu_contours(image)
+            otsu_contours(cv2.imdecode(np.frombuffer(rendered.frame.data, np.uint8), cv2.IMREAD_UNCHANGED))
             otsu_ms.append((time.perf_counter() - start) * 1e3)
             monitor.add(observation)
         if world.t_s + 1e-9 < next_report:
@@ -135,8 +136,8 @@ def main() -> int:
               f"{np.nanmin(error['ros']):+.0%} to {np.nanmax(error['ros']):+.0%} (target within 10 %); flame height "
               f"{np.nanmin(error['height']):+.0%} to {np.nanmax(error['height']):+.0%} (target within 20 %); "
               f"flame length {np.nanmin(error['length']):+.0%} to {np.nanmax(error['length']):+.0%}")
-    print(f"fire service observation: median {np.median(ours_ms):.1f} ms, p95 {np.percentile(ours_ms, 95):.1f} ms a "
-          f"frame ({len(ours_ms)} frames; target < 20 ms); Otsu + contours {np.median(otsu_ms):.2f} ms; ratio "
+    print(f"fire service, decode and observation: median {np.median(ours_ms):.1f} ms, p95 {np.percentile(ours_ms, 95):.1f} ms a "
+          f"frame ({len(ours_ms)} frames; target < 20 ms); decode + Otsu + contours {np.median(otsu_ms):.2f} ms; ratio "
           f"{np.median(ours_ms) / np.median(otsu_ms):.1f}; EMS front {np.median(report_ms):.0f} ms a report")
     return 0
 

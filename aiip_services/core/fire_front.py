@@ -104,14 +104,15 @@ def vertical_at(mask: np.ndarray, K: np.ndarray, H_ground_from_image: np.ndarray
     return P, up, px_per_m
 
 
-def standing_edge(flames: np.ndarray, up: np.ndarray) -> np.ndarray:
-    """The pixels (H, W) bool of ``flames`` with no flame just below them along the vertical ``up`` (2,):
-    where flames stand on the ground (and their sides slope down to it)."""
+def standing_edge(flames: np.ndarray, fire: np.ndarray, up: np.ndarray) -> np.ndarray:
+    """The pixels (H, W) bool of ``flames`` with no fire (``fire`` ⊇ flames) just below them along the
+    vertical ``up`` (2,): where flames stand on the ground seen beside them (and their sides slope down
+    to it); not the gaps inside a wall of flames."""
     dx, dy = int(round(-up[0])), int(round(-up[1]))      # one pixel down the vertical
     h, w = flames.shape
     below = np.zeros_like(flames)
     below[max(0, -dy):h - max(0, dy), max(0, -dx):w - max(0, dx)] = \
-        flames[max(0, dy):h - max(0, -dy), max(0, dx):w - max(0, -dx)]
+        fire[max(0, dy):h - max(0, -dy), max(0, dx):w - max(0, -dx)]
     return flames & ~below
 
 

@@ -44,10 +44,15 @@ def test_a_front_s_shared_lean_and_each_flame_s_height_are_solved(burning_world)
 def test_the_standing_edge_is_the_flames_lower_edge():
     flames = np.zeros((40, 40), bool)
     flames[10:30, 15:20] = True
-    edge = standing_edge(flames, np.array([0.0, -1.0]))     # the vertical rises up the image
+    edge = standing_edge(flames, flames, np.array([0.0, -1.0]))     # the vertical rises up the image
     assert np.argwhere(edge).tolist() == [[29, x] for x in range(15, 20)]
-    tilted = standing_edge(flames, np.array([-0.7071, -0.7071]))   # rising up and to the left: lower right edge
+    tilted = standing_edge(flames, flames, np.array([-0.7071, -0.7071]))   # rising up and left: lower right edge
     assert edge.sum() < tilted.sum() and tilted[10:30, 19].all()
+    wall = flames.copy()
+    wall[20, 15:20] = False                                        # a gap in the wall, glowing fire behind
+    fire = flames.copy()
+    fire[30:33, 15:20] = True                                      # and glowing ground below its base
+    assert not standing_edge(wall, fire | flames, np.array([0.0, -1.0])).any()
 
 
 def test_the_simulated_flames_are_sized_and_stand_on_the_front(burning_world):

@@ -1,0 +1,73 @@
+"""EMS against the simulator's truth on gestosa_g520: every camera's frames through the fire service's
+observation (true geo-references: the perception alone) into the EMS core, fronts compared with the
+fire's (the full run at every camera's rate is bench/bench_fire_front.py)."""
+
+import cv2
+import numpy as np
+import pytest
+
+from bbcs import messages as m
+from bbcs.geodesy import LocalFrame
+from aiip_services.fire_service import FireService
+from ground_segment.core.event_monitor import EventMonitor, MonitorParams
+from ground_segment.core.fire_map import GroundGrid
+from uav_agents.scenario import load_scenario
+from uav_agents.world import World
+
+CAMERAS = (("marvin", "ir"), ("marvin", "visual"), ("heron", "visual"), ("karma", "visual"))
+
+
+@pytest.fixture(scope="module")
+def fronts():
+    """(front, truth) every 20 s from 60 to 140 s, each camera at its frame rate."""
+    scenario = load_scenario("gestosa_g520")
+    world = World(scenario)
+    rates = {(v.name, c.name): c.frame_hz for v in scenario.vehicles for c in v.cameras}
+    due = dict.fromkeys(CAMERAS, 0.0)
+    service, params = FireService(board=None), MonitorParams()
+    monitor = EventMonitor(GroundGrid(-20, -20, 120, 120, 0.25), params)
+    origin = LocalFrame(scenario.origin.lat_deg, scenario.origin.lon_deg, scenario.origin.alt_m)
+    out, seq = [], 0
+    while world.t_s < 140 - 1e-9:
+        world.step(0.05)
+        stamp = 10**12 + int(round(world.t_s * 1e9))
+        for uav, camera in CAMERAS:
+            if world.t_s + 1e-9 < due[(uav, camera)]:
+                continue
+            due[(uav, camera)] += 1.0 / rates[(uav, camera)]
+            seq += 1
+            rendered = world.render(uav, camera, seq, stamp)
+            H = np.linalg.inv(rendered.H_image_from_ground)
+            georef = m.GeoReference(stamp_ns=stamp, uav=uav, camera=camera, seq=seq, H_ground_from_image=H / H[2, 2],
+                                    h_cov=np.eye(9) * 1e-10)
+            image = cv2.imdecode(np.frombuffer(rendered.frame.data, np.uint8), cv2.IMREAD_UNCHANGED)
+            monitor.add(service.observe(rendered.frame, image, world.intrinsics[(uav, camera)], georef))
+        if world.t_s >= 60 - 1e-9 and abs((world.t_s + 1e-9) % 20) < 0.05 - 2e-9:
+            front = monitor.front(stamp, origin)
+            ours = monitor.map.front_enu_m(monitor.seconds(stamp))
+            true_front = world.fire.active_front(world.t_s, params.active_s)
+            distance = np.linalg.norm(ours[:, None] - true_front[None], axis=2)
+            nearest = true_front[distance.argmin(axis=1)]
+            advance = world.fire.advance(nearest, world.t_s, params.ros_window_s) / params.ros_window_s
+            period = [world.fire.metrics(t) for t in np.arange(world.t_s - 20, world.t_s, 1.0)]
+            out.append((front, dict(distance=distance.min(axis=1), ros=np.median(advance),
+                                    height=np.median([p.flame_height_m for p in period if p is not None]))))
+    return out
+
+
+def test_the_front_lies_within_a_metre_of_the_true_front(fronts):
+    assert len(fronts) == 5
+    for front, truth in fronts:
+        assert truth["distance"].mean() <= 1.0
+        assert set(front.uavs) == {"karma", "marvin", "heron"}
+
+
+def test_the_rate_of_spread_is_the_true_front_s_advance_within_10_percent(fronts):
+    for front, truth in fronts:
+        assert front.rate_of_spread_mps.value == pytest.approx(truth["ros"], rel=0.10)
+        assert 0 < front.rate_of_spread_mps.sigma < 0.2 * front.rate_of_spread_mps.value
+
+
+def test_the_flame_height_is_the_fire_s_within_20_percent(fronts):
+    for front, truth in fronts:
+        assert front.flame_height_m.value == pytest.approx(truth["height"], rel=0.20)
