@@ -27,3 +27,19 @@ def outline_runs(mask: np.ndarray, keep: np.ndarray, min_points: int = 2) -> lis
         edges = np.flatnonzero(np.diff(np.r_[0, kept.astype(np.int8), 0]))
         lines.extend(uv[a:b].astype(np.float64) for a, b in zip(edges[::2], edges[1::2]) if b - a >= min_points)
     return lines
+
+
+def smooth_polyline(points: np.ndarray, window: int, spacing: float) -> np.ndarray:
+    """A polyline (N, 2) smoothed by a moving average over ``window`` points (its ends held) and
+    resampled every ``spacing`` along its length (same unit as the points); (M, 2)."""
+    if len(points) < 2:
+        return np.asarray(points, np.float64)
+    half = max(0, min(window, len(points)) // 2)
+    padded = np.vstack([np.repeat(points[:1], half, axis=0), points, np.repeat(points[-1:], half, axis=0)])
+    kernel = np.ones(2 * half + 1) / (2 * half + 1)
+    smooth = np.column_stack([np.convolve(padded[:, i], kernel, mode="valid") for i in range(2)])
+    along = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(smooth, axis=0), axis=1))]
+    if along[-1] <= 0:
+        return smooth[:1]
+    stations = np.linspace(0.0, along[-1], max(2, int(np.ceil(along[-1] / spacing)) + 1))
+    return np.column_stack([np.interp(stations, along, smooth[:, i]) for i in range(2)])

@@ -22,7 +22,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from bbcs.outline import outline_runs
+from aiip_services.core.georef import ground_per_pixel
+from bbcs.outline import outline_runs, smooth_polyline
 
 
 @dataclass(frozen=True)
@@ -50,6 +51,20 @@ class GroundGrid:
         """(N, 2) east, north of cells given as (row, column)."""
         uv1 = np.column_stack([cells_vu[:, 1], cells_vu[:, 0], np.ones(len(cells_vu))])
         return (uv1 @ self.G_ground_from_raster.T)[:, :2]
+
+
+def view_steepness(H_ground_from_image: np.ndarray, shape: tuple[int, int], step_px: int = 16) -> np.ndarray:
+    """(H, W) float32: the sine of the view's elevation over the ground at each pixel, from the
+    homography alone: a pixel's ground footprint is stretched along the line of sight by
+    1 / sin(elevation) (the ratio of the singular values of d ground / d pixel); at least 1e-3."""
+    h, w = shape
+    xs, ys = np.meshgrid(np.arange(0, w + step_px, step_px, dtype=np.float64),
+                         np.arange(0, h + step_px, step_px, dtype=np.float64))
+    J = ground_per_pixel(np.asarray(H_ground_from_image, np.float64), np.column_stack([xs.ravel(), ys.ravel()]))
+    singular = np.linalg.svd(J, compute_uv=False)
+    coarse = (singular[:, 1] / np.maximum(singular[:, 0], 1e-12)).reshape(xs.shape).astype(np.float32)
+    fine = cv2.resize(coarse, (xs.shape[1] * step_px, xs.shape[0] * step_px), interpolation=cv2.INTER_LINEAR)
+    return np.maximum(fine[:h, :w], 1e-3)
 
 
 def footprint_box(H_raster_from_image: np.ndarray, image_shape: tuple[int, int],
@@ -84,6 +99,7 @@ class Layer:
         self.flaming_s = np.full(shape, -np.inf, np.float32)
         self.clear_s = np.full(shape, -np.inf, np.float32)
         self.viewed_s = np.full(shape, np.inf, np.float32)
+        self.steepness = np.zeros(shape, np.float32)      # sine of the latest view's elevation (0 unseen)
 
 
 class FireMap:
@@ -95,9 +111,12 @@ class FireMap:
     away) are its own, and a vote keeps them from adding up the way a union would.
     """
 
-    def __init__(self, grid: GroundGrid, active_s: float = 10.0) -> None:
+    def __init__(self, grid: GroundGrid, active_s: float = 10.0, flaming_reach_m: float = 2.0,
+                 smooth_m: float = 2.0) -> None:
         self.grid = grid
+        self.smooth_m = smooth_m
         self.active_s = active_s
+        self.flaming_reach_m = flaming_reach_m
         self.layers: dict[str, Layer] = {}
 
     def layer(self, source: str) -> Layer:
@@ -119,11 +138,14 @@ class FireMap:
         H_box = np.array([[1.0, 0, -u0], [0, 1.0, -v0], [0, 0, 1.0]]) @ H
         size = (u1 - u0, v1 - v0)
         on_fire = cv2.warpPerspective(fire.astype(np.uint8), H_box, size, flags=cv2.INTER_NEAREST) > 0
-        in_view = cv2.warpPerspective(np.ones(fire.shape, np.uint8), H_box, size, flags=cv2.INTER_NEAREST) > 0
+        steep = cv2.warpPerspective(view_steepness(H_ground_from_image, fire.shape), H_box, size,
+                                    flags=cv2.INTER_LINEAR)
+        in_view = steep > 0
         layer = self.layer(source)
         window = np.s_[v0:v1, u0:u1]
-        clear, first, flaming_s, viewed = (a[window] for a in (layer.clear_s, layer.first_s, layer.flaming_s,
-                                                                 layer.viewed_s))
+        clear, first, flaming_s, viewed, steepness = (a[window] for a in (
+            layer.clear_s, layer.first_s, layer.flaming_s, layer.viewed_s, layer.steepness))
+        steepness[in_view] = steep[in_view]
         clear[in_view & ~on_fire] = t_s
         viewed[in_view] = np.minimum(viewed[in_view], t_s)
         first[on_fire] = np.minimum(first[on_fire], t_s)
@@ -162,11 +184,17 @@ class FireMap:
         np.minimum(first_claim, t_s, out=first_claim)
         fire = np.zeros(self.grid.shape, np.int16)
         seen = np.zeros(self.grid.shape, np.int16)
+        steepest_fire = np.zeros(self.grid.shape, np.float32)
+        steepest_clear = np.zeros(self.grid.shape, np.float32)
         for layer in self.layers.values():
             saw_fire = layer.first_s <= t_s
+            voter = saw_fire | (layer.viewed_s <= first_claim)
             fire += saw_fire
-            seen += saw_fire | (layer.viewed_s <= first_claim)
-        voted = ((fire > 0) & (2 * fire >= seen)).astype(np.uint8)
+            seen += voter
+            np.maximum(steepest_fire, np.where(saw_fire, layer.steepness, 0), out=steepest_fire)
+            np.maximum(steepest_clear, np.where(voter & ~saw_fire, layer.steepness, 0), out=steepest_clear)
+        tie_to_fire = steepest_fire >= steepest_clear       # a tie goes to the steeper view
+        voted = ((fire > 0) & ((2 * fire > seen) | ((2 * fire == seen) & tie_to_fire))).astype(np.uint8)
         return cv2.morphologyEx(voted, cv2.MORPH_OPEN, SMOOTH) > 0
 
     def _latest(self, name: str) -> np.ndarray:
@@ -179,12 +207,17 @@ class FireMap:
     def active(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
         """(burnt, active) (rows, cols) bool at ``t_s``: the burnt area, and its cells burnt within
         ``active_s`` next to ground seen unburnt within ``active_s`` (not the edge of what a camera
-        saw, nor an edge where the fire stopped: the plot's boundary, a break)."""
+        saw, nor an edge where the fire stopped: the plot's boundary, a break) and near ground seen
+        flaming within ``active_s`` (``flaming_reach_m``: the front is where the fire burns, not an
+        old edge some view has just laid fire on)."""
         burnt = self.burnt(t_s)
         recent = t_s - self.active_s
         clear = ((self._latest("clear_s") >= recent) & ~burnt).astype(np.uint8)
         beside_clear = cv2.dilate(clear, np.ones((3, 3), np.uint8)) > 0
-        return burnt, burnt & ~self.burnt(recent) & beside_clear
+        reach = 2 * int(round(self.flaming_reach_m / self.grid.resolution_m)) + 1
+        flaming = (self._latest("flaming_s") >= recent).astype(np.uint8)
+        near_flames = cv2.dilate(flaming, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (reach, reach))) > 0
+        return burnt, burnt & ~self.burnt(recent) & beside_clear & near_flames
 
     def front_runs(self, t_s: float) -> list[np.ndarray]:
         """The active front at ``t_s``: runs (N, 2) of (row, column) cells along the burnt area's outer
@@ -192,18 +225,24 @@ class FireMap:
         burnt, active = self.active(t_s)
         return [uv[:, ::-1].astype(int) for uv in outline_runs(burnt, active, min_points=4)]
 
-    def front_cells(self, t_s: float) -> np.ndarray:
-        """(N, 2) (row, column) of the active front's cells at ``t_s``, along its lines."""
-        runs = self.front_runs(t_s)
-        return np.vstack(runs) if runs else np.zeros((0, 2), int)
+    def front_lines(self, t_s: float) -> list[np.ndarray]:
+        """The active front at ``t_s``: polylines (N, 2) east, north along the burnt area's outline,
+        smoothed over ``smooth_m`` and resampled every half cell (the raster's staircase is not the
+        front's shape, nor should it weigh a ragged stretch more than a straight one)."""
+        window = int(round(self.smooth_m / self.grid.resolution_m)) | 1
+        return [smooth_polyline(self.grid.to_ground(run.astype(np.float64)), window, self.grid.resolution_m / 2)
+                for run in self.front_runs(t_s)]
 
     def front_enu_m(self, t_s: float) -> np.ndarray:
-        """(N, 2) east, north of the active front's cells."""
-        return self.grid.to_ground(self.front_cells(t_s))
+        """(N, 2) east, north of the points of the front's lines."""
+        lines = self.front_lines(t_s)
+        return np.vstack(lines) if lines else np.zeros((0, 2))
 
-    def front_lines(self, t_s: float) -> list[np.ndarray]:
-        """The active front at ``t_s``: polylines (N, 2) east, north along the burnt area's outline."""
-        return [self.grid.to_ground(run.astype(np.float64)) for run in self.front_runs(t_s)]
+    def cells_of(self, points_enu_m: np.ndarray) -> np.ndarray:
+        """(N, 2) (row, column) of ground points (N, 2), clipped to the raster."""
+        uv = np.column_stack([points_enu_m, np.ones(len(points_enu_m))]) @ np.linalg.inv(self.grid.G_ground_from_raster).T
+        cells = np.round(uv[:, 1::-1] / uv[:, 2:]).astype(int)
+        return np.clip(cells, 0, np.array(self.grid.shape) - 1)
 
     def burnt_polygon(self, t_s: float) -> np.ndarray:
         """Exterior ring (N, 2) east, north of the largest burnt region (empty when nothing burnt)."""
@@ -214,9 +253,9 @@ class FireMap:
         return self.grid.to_ground(np.vstack([ring, ring[:1]]))
 
     def rate_of_spread(self, t_s: float, dt_s: float = 20.0) -> np.ndarray:
-        """(N,) m/s at the active front's cells whose advance since ``t_s - dt_s`` was watched: the
+        """(N,) m/s at the active front's points whose advance since ``t_s - dt_s`` was watched: the
         distance to the burnt area then, over ``dt_s``, where no ground out of view then was nearer."""
-        cells = self.front_cells(t_s)
+        cells = self.cells_of(self.front_enu_m(t_s))
         before = self.burnt(t_s - dt_s)
         if len(cells) == 0 or not before.any():
             return np.zeros(0)
@@ -229,9 +268,9 @@ class FireMap:
     def base_width(self, t_s: float, now_s: float = 2.0) -> float | None:
         """Metres: the area seen flaming within ``now_s`` before ``t_s``, over the active front's length
         (None without a front)."""
-        cells = self.front_cells(t_s)
-        if len(cells) < 2:
+        lines = self.front_lines(t_s)
+        if not lines:
             return None
         on_fire = (self._latest("flaming_s") >= t_s - now_s) & self.burnt(t_s)
-        length_m = sum(float(np.linalg.norm(np.diff(line, axis=0), axis=1).sum()) for line in self.front_lines(t_s))
+        length_m = sum(float(np.linalg.norm(np.diff(line, axis=0), axis=1).sum()) for line in lines)
         return float(on_fire.sum()) * self.grid.resolution_m ** 2 / length_m if length_m > 0 else None
