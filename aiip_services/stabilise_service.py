@@ -148,6 +148,8 @@ class StabiliseService:
         self.stop_event.wait()
         for stream in self.streams.values():
             stream.stop()
+        for stream in self.streams.values():
+            stream.thread.join(10)              # each finishes its frame before the board closes
         log.info("stabiliser: %d frames processed, skipped: %s", self.processed, dict(self.skipped))
 
     def stop(self) -> None:

@@ -128,7 +128,7 @@ def main() -> int:
         print(f"{row['t']:5.0f} | {row['mean']:.2f} / {row['median']:.2f} | {row['ros']:.3f} / {row['true_ros']:.3f} / "
               f"{row['engine_ros']:.3f} | {row['height']:.2f} / {row['true_height']:.2f} | {row['length']:.2f} / "
               f"{row['true_length']:.2f} | {row['width']:.1f} / {row['band']:.1f} | {' '.join(front.uavs)}", flush=True)
-    late = [r for r in rows if r["t"] >= 60]
+    late = [r for r in rows if r["t"] >= 60 - 1e-6]
     if late:
         error = {k: np.array([r[k] / r[f"true_{k}"] - 1 for r in late]) for k in ("ros", "height", "length")}
         print(f"\nfrom 60 s ({len(late)} fronts): front mean distance {min(r['mean'] for r in late):.2f}-"
