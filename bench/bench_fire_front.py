@@ -75,21 +75,12 @@ def main() -> int:
     service = FireService(board=None)
     params = MonitorParams()
     monitor = EventMonitor(GroundGrid(-20, -20, 120, 120, 0.25), params)
-    rates = {(c.name, cam.name): cam.frame_hz for c in scenario.vehicles for cam in c.cameras}
-    due = dict.fromkeys(CAMERAS, 0.0)
-    t0_ns, seq, ours_ms, otsu_ms, report_ms, rows = 1_000_000_000_000, 0, [], [], [], []
+    ours_ms, otsu_ms, report_ms, rows = [], [], [], []
     next_report = scenario.fire.report_period_s
     print("t s | front mean / median m | ROS ours / true advance / engine m/s | flame height ours / true m | "
           "length ours / true m | base width ours / band m | UAVs")
-    while world.t_s < args.until:
-        world.step(STEP_S)
-        stamp = t0_ns + int(round(world.t_s * 1e9))
-        for uav, camera in CAMERAS:
-            if world.t_s + 1e-9 < due[(uav, camera)]:
-                continue
-            due[(uav, camera)] += 1.0 / rates[(uav, camera)]
-            seq += 1
-            rendered = world.render(uav, camera, seq, stamp)
+    for stamp, frames in world.frames_at_rates(CAMERAS, args.until, step_s=STEP_S, epoch_ns=10**12):
+        for uav, camera, rendered in frames:
             georef = true_georef(rendered.frame, rendered.H_image_from_ground)
             start = time.perf_counter()
             image = cv2.imdecode(np.frombuffer(rendered.frame.data, np.uint8), cv2.IMREAD_UNCHANGED)

@@ -89,6 +89,23 @@ class World:
             vehicle.step(dt_s)
         self.t_s += dt_s
 
+    def frames_at_rates(self, cameras: list[tuple[str, str]], until_s: float, *, step_s: float = 0.05,
+                        epoch_ns: int = 0):
+        """Step to ``until_s``, yielding each step's ``(stamp_ns, [(uav, camera, RenderedFrame), ...])``:
+        the frames of ``cameras`` due then, each at its frame rate (frame numbers count from 1)."""
+        due = dict.fromkeys(cameras, self.t_s)
+        seq = 0
+        while self.t_s < until_s - 1e-9:
+            self.step(step_s)
+            stamp = epoch_ns + int(round(self.t_s * 1e9))
+            frames = []
+            for uav, camera in cameras:
+                if self.t_s + 1e-9 >= due[(uav, camera)]:
+                    due[(uav, camera)] += 1.0 / self.camera_spec(uav, camera).frame_hz
+                    seq += 1
+                    frames.append((uav, camera, self.render(uav, camera, seq, stamp)))
+            yield stamp, frames
+
     # -- cameras ------------------------------------------------------------
 
     def camera_spec(self, uav: str, camera: str) -> CameraSpec:

@@ -22,24 +22,15 @@ def fronts():
     """(front, truth) every 20 s from 60 to 140 s, each camera at its frame rate."""
     scenario = load_scenario("gestosa_g520")
     world = World(scenario)
-    rates = {(v.name, c.name): c.frame_hz for v in scenario.vehicles for c in v.cameras}
-    due = dict.fromkeys(CAMERAS, 0.0)
     service, params = FireService(board=None), MonitorParams()
     monitor = EventMonitor(GroundGrid(-20, -20, 120, 120, 0.25), params)
     origin = LocalFrame(scenario.origin.lat_deg, scenario.origin.lon_deg, scenario.origin.alt_m)
-    out, seq = [], 0
-    while world.t_s < 140 - 1e-9:
-        world.step(0.05)
-        stamp = 10**12 + int(round(world.t_s * 1e9))
-        for uav, camera in CAMERAS:
-            if world.t_s + 1e-9 < due[(uav, camera)]:
-                continue
-            due[(uav, camera)] += 1.0 / rates[(uav, camera)]
-            seq += 1
-            rendered = world.render(uav, camera, seq, stamp)
+    out = []
+    for stamp, frames in world.frames_at_rates(list(CAMERAS), 140.0, epoch_ns=10**12):
+        for uav, camera, rendered in frames:
             H = np.linalg.inv(rendered.H_image_from_ground)
-            georef = m.GeoReference(stamp_ns=stamp, uav=uav, camera=camera, seq=seq, H_ground_from_image=H / H[2, 2],
-                                    h_cov=np.eye(9) * 1e-10)
+            georef = m.GeoReference(stamp_ns=stamp, uav=uav, camera=camera, seq=rendered.frame.seq,
+                                    H_ground_from_image=H / H[2, 2], h_cov=np.eye(9) * 1e-10)
             image = cv2.imdecode(np.frombuffer(rendered.frame.data, np.uint8), cv2.IMREAD_UNCHANGED)
             monitor.add(service.observe(rendered.frame, image, world.intrinsics[(uav, camera)], georef))
         if world.t_s >= 60 - 1e-9 and abs((world.t_s + 1e-9) % 20) < 0.05 - 2e-9:
