@@ -123,13 +123,11 @@ class FireService:
             fields.update(base_px=geometry.base_px[ok], top_px=geometry.top_px[ok],
                           base_enu_m=np.column_stack([ground[ok], np.full(ok.sum(), georef.ground_up_m)]),
                           base_cov_m2=cov[ok])
-            height = geometry.median_and_sigma(geometry.height_m[ok])
-            length = geometry.median_and_sigma(geometry.length_m[ok])
+            height, length = m.Estimate.median_of(geometry.height_m[ok]), m.Estimate.median_of(geometry.length_m[ok])
         return m.FireObservation(
             stamp_ns=frame.stamp_ns, uav=frame.uav, camera=frame.camera, seq=frame.seq, channel=frame.channel,
             threshold=value, fire_area_px=area, H_ground_from_image=H,
-            flame_height_m=None if height is None else m.Estimate(value=height[0], sigma=height[1]),
-            flame_length_m=None if length is None else m.Estimate(value=length[0], sigma=length[1]), **fields)
+            flame_height_m=height, flame_length_m=length, **fields)
 
     def _infrared_in(self, frame: m.Frame, H_ground_from_visual: np.ndarray, size: tuple[int, int]):
         """(fire, view) (H, W) bool: the same UAV's infrared fire exposed near this frame and what that

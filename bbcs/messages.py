@@ -23,6 +23,7 @@ from collections.abc import Callable
 from enum import StrEnum
 from typing import Annotated, Any, ClassVar
 
+import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, StringConstraints, model_validator
 
 from bbcs.arrays import Covariance, Covariances2, Matrix3, Points2, Points3, no_points
@@ -376,6 +377,17 @@ class Estimate(BaseModel):
 
     value: FiniteFloat
     sigma: NonNegFloat
+
+    @classmethod
+    def median_of(cls, samples, floor: float = 0.0) -> Estimate | None:
+        """The median of the finite ``samples`` and its 1-σ, 1.25 × their spread / √n (at least
+        ``floor``; a single sample is ± itself); None without finite samples."""
+        values = np.asarray(samples, np.float64).ravel()
+        values = values[np.isfinite(values)]
+        if len(values) == 0:
+            return None
+        sigma = 1.25 * float(np.std(values)) / np.sqrt(len(values)) if len(values) > 1 else abs(float(values[0]))
+        return cls(value=float(np.median(values)), sigma=max(sigma, floor))
 
 
 class FireObservation(Message):

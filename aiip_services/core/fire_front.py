@@ -51,15 +51,6 @@ class FrontGeometry:
         none = np.zeros((0, 2))
         return FrontGeometry(none, none, none, np.zeros(0), np.zeros(0), px_per_m)
 
-    def median_and_sigma(self, values: np.ndarray) -> tuple[float, float] | None:
-        """Median of the finite ``values`` and its 1-σ (1.25 × spread / √n), None when there are none."""
-        ok = values[np.isfinite(values)]
-        if len(ok) == 0:
-            return None
-        median = float(np.median(ok))
-        spread = float(np.std(ok)) if len(ok) > 1 else median
-        return median, 1.25 * spread / np.sqrt(len(ok))
-
 
 def projection_from_homography(H_image_from_ground: np.ndarray, K: np.ndarray, ground_up_m: float = 0.0,
                                visible_px: tuple[float, float] = (0.0, 0.0)) -> np.ndarray:

@@ -31,16 +31,6 @@ class MonitorParams:
     ros_window_s: float = 40.0       # the rate of spread is the front's advance over this long
 
 
-def robust(values: np.ndarray, floor: float = 0.0) -> m.Estimate | None:
-    """Median of ``values`` and its 1-σ (1.25 × spread / √n, at least ``floor``); None without values."""
-    values = np.asarray(values, np.float64)
-    values = values[np.isfinite(values)]
-    if len(values) == 0:
-        return None
-    sigma = 1.25 * float(np.std(values)) / np.sqrt(len(values)) if len(values) > 1 else float(abs(values[0]))
-    return m.Estimate(value=float(np.median(values)), sigma=max(sigma, floor))
-
-
 class EventMonitor:
     """The fire as seen so far, on ``grid``; times are seconds after ``t0_ns``."""
 
@@ -87,11 +77,11 @@ class EventMonitor:
         period = self.params.period_s
         r = self.grid.resolution_m
         window = self.params.ros_window_s
-        ros = robust(self.map.rate_of_spread(t_s, window), floor=r / window)
+        ros = m.Estimate.median_of(self.map.rate_of_spread(t_s, window), floor=r / window)
         while self.flames and self.flames[0][0] < t_s - period:
             self.flames.popleft()
         recent = np.array([f for f in self.flames if f[0] <= t_s]).reshape(-1, 3)
-        height, length = robust(recent[:, 1]), robust(recent[:, 2])
+        height, length = m.Estimate.median_of(recent[:, 1]), m.Estimate.median_of(recent[:, 2])
         width = self.map.base_width(t_s)
         return m.FireFront(
             stamp_ns=stamp_ns,

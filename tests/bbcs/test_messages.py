@@ -71,3 +71,11 @@ def test_point_arrays_must_have_rows_of_the_right_width():
 def test_terrain_map_extent():
     _, tmap = next(p for p in testing.one_of_each() if p[1].schema_name == "TerrainMap")
     assert tmap.extent_m == (-50, -50, -49.75, -49.75)
+
+
+def test_an_estimate_is_the_median_of_samples_with_its_standard_error():
+    e = m.Estimate.median_of([1.0, 2.0, 3.0, float("nan"), 10.0])
+    assert e.value == 2.5 and e.sigma == pytest.approx(1.25 * np.std([1, 2, 3, 10]) / 2)
+    assert m.Estimate.median_of([4.0]).sigma == 4.0                 # one sample: as uncertain as itself
+    assert m.Estimate.median_of([0.2, 0.2], floor=0.01).sigma == 0.01
+    assert m.Estimate.median_of([float("nan")]) is None
