@@ -48,7 +48,7 @@ def report(
 def ems(
     period: Annotated[float, typer.Option(help="Seconds of mission time between fronts.", min=1.0)] = 20.0,
     extent: Annotated[str, typer.Option(help="The ground the fire may cover: EAST_MIN,NORTH_MIN,EAST_MAX,NORTH_MAX "
-                                             "in metres of the mission frame.")] = "-200,-200,300,300",
+                                             "in metres of the mission frame.")] = "-150,-150,250,250",
     resolution: Annotated[float, typer.Option(help="Cell size of the fire's ground raster, m.", min=0.05)] = 0.25,
     connect: options.Connect = None, listen: options.Listen = None, mode: options.Mode = None,
     config: options.Config = None, mission: options.Mission = None,
@@ -63,17 +63,13 @@ def ems(
         bounds = tuple(float(v) for v in extent.split(","))
     except ValueError:
         bounds = ()
-    if len(bounds) != 4:
-        raise typer.BadParameter("the extent is four comma-separated numbers, e.g. -200,-200,300,300",
-                                 param_hint="--extent")
+    if len(bounds) != 4 or not (bounds[2] > bounds[0] and bounds[3] > bounds[1]):
+        raise typer.BadParameter("the extent is four comma-separated numbers EAST_MIN,NORTH_MIN,EAST_MAX,NORTH_MAX "
+                                 "with each maximum above its minimum, e.g. -150,-150,250,250", param_hint="--extent")
     settings = options.settings(mission=mission, connect=connect, listen=listen, mode=mode, config=config)
 
-    def make(board: Blackboard) -> EmsConsumer:
-        try:
-            return EmsConsumer(board, extent_m=bounds, resolution_m=resolution, params=MonitorParams(period_s=period))
-        except ValueError as exc:
-            raise options.fail(str(exc)) from None
-    run_until_stopped(settings, "ems", make, f"fusing {keys.fire(settings.mission, '*', '*')} into "
+    run_until_stopped(settings, "ems", lambda board: EmsConsumer(board, extent_m=bounds, resolution_m=resolution,
+                                                               params=MonitorParams(period_s=period)), f"fusing {keys.fire(settings.mission, '*', '*')} into "
                                              f"{keys.front(settings.mission)} every {period:g} s (Ctrl-C to stop)")
 
 

@@ -22,7 +22,9 @@ from ground_segment.core.event_monitor import EventMonitor, MonitorParams
 from ground_segment.core.fire_map import GroundGrid
 
 log = logging.getLogger(__name__)
-DEFAULT_EXTENT_M = (-200.0, -200.0, 300.0, 300.0)
+DEFAULT_EXTENT_M = (-150.0, -150.0, 250.0, 250.0)
+"""The ground the fire may cover by default (m, mission frame): 400 m square around the origin, 1600²
+cells of 0.25 m, about 50 MB a UAV."""
 
 
 class EmsConsumer:

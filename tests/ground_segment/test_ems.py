@@ -1,6 +1,8 @@
 """The EMS consumer on a real blackboard: fire observations in, a front every period out, bad
 observations reported and the service going on."""
 
+import subprocess
+import sys
 import threading
 
 import cv2
@@ -55,3 +57,10 @@ def test_the_ems_publishes_a_front_every_period_and_refuses_what_it_cannot_place
     assert last.rate_of_spread_mps.value == pytest.approx(SPEED, rel=0.05)
     assert last.flame_height_m is None and last.uavs == ["karma"]
     assert got[0].message.rate_of_spread_mps is None          # 20 s in: nothing burnt 40 s before
+
+
+@pytest.mark.parametrize("extent", ["1,2,3", "5,5,1,1", "a,b,c,d"])
+def test_comets_ems_refuses_an_extent_it_cannot_use_before_joining(extent):
+    done = subprocess.run([sys.executable, "-m", "bbcs", "ems", "--extent", extent, "-e", "tcp/127.0.0.1:1"],
+                          capture_output=True, text=True, timeout=60)
+    assert done.returncode == 2 and "maximum above its minimum" in " ".join(done.stderr.split())
