@@ -25,7 +25,7 @@ GROUND_FIRE = 1
 
 @dataclass(frozen=True)
 class MonitorParams:
-    period_s: float = 20.0           # a front every period; the rate of spread is the advance over one
+    period_s: float = 20.0           # a front every period (of the observations' exposure times)
     active_s: float = 10.0           # the front is the ground reached within this, next to ground seen clear
     map_channels: tuple[str, ...] = ("ir", "visual")   # the channels whose ground fire goes on the map
     ros_window_s: float = 40.0       # the rate of spread is the front's advance over this long
