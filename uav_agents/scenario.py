@@ -23,6 +23,7 @@ Finite = Annotated[float, Field(allow_inf_nan=False)]
 Positive = Annotated[float, Field(gt=0, allow_inf_nan=False)]
 NonNeg = Annotated[float, Field(ge=0, allow_inf_nan=False)]
 Vec3 = tuple[Finite, Finite, Finite]
+Vec2 = tuple[Finite, Finite]
 Name = Annotated[str, Field(pattern=r"^[a-z0-9_-]+$")]
 
 
@@ -116,6 +117,16 @@ class VehicleSpec(Strict):
         return self
 
 
+class DecoySpec(Strict):
+    """A false-alarm source on the ground: a sun-heated rock (hot in infrared, dull in visual), a red
+    vehicle (fire-coloured, barely warm) or sun glint on water (fire-coloured, cold)."""
+
+    name: Name
+    kind: Literal["hot_rock", "red_vehicle", "glint"]
+    enu_m: Vec2
+    radius_m: Positive = 1.5
+
+
 class Scenario(Strict):
     name: Name
     seed: int = 0
@@ -125,6 +136,7 @@ class Scenario(Strict):
     fire: FireSpec | None = None
     vehicles: list[VehicleSpec] = Field(min_length=1)
     landmarks: list[Landmark] = Field(default_factory=list)   # markers painted on the ground (ground control)
+    decoys: list[DecoySpec] = Field(default_factory=list)     # false-alarm sources painted on the ground
 
     @model_validator(mode="after")
     def _unique_names(self) -> Scenario:

@@ -103,3 +103,26 @@ def paint_markers(terrain: Terrain, landmarks) -> None:
         if u0 < 0 or v0 < 0 or u0 + n > w or v0 + n > h:
             raise ScenarioError(f"landmark {landmark.name}", "its marker is not inside the terrain")
         terrain.image_bgr[v0:v0 + n, u0:u0 + n] = (255 * pattern[:, :, None]).astype(np.uint8)
+
+
+DECOY_LOOKS = {                     # kind: (visual BGR, temperature K)
+    "hot_rock": ((62, 64, 70), 345.0),      # dull grey rock, sun-heated to about 70 °C
+    "red_vehicle": ((35, 45, 225), 312.0),  # fire-red paint, barely warm
+    "glint": ((120, 220, 255), 290.0),      # the sun's golden glint on water, cold
+}
+"""What each kind of decoy looks like to the visual and infrared cameras."""
+
+
+def paint_decoys(terrain: Terrain, temperature_k: np.ndarray, decoys) -> None:
+    """Paint each decoy as a disc into the texture and the temperature layer (texture-registered), in
+    place."""
+    r = terrain.resolution_m_per_px
+    h, w = terrain.image_bgr.shape[:2]
+    for decoy in decoys:
+        u, v = terrain.ground_to_texture(np.array([decoy.enu_m]))[0]
+        if not (0 <= u < w and 0 <= v < h):
+            raise ScenarioError(f"decoy {decoy.name}", "it is not inside the terrain")
+        colour, kelvin = DECOY_LOOKS[decoy.kind]
+        centre, radius = (int(round(u)), int(round(v))), max(1, int(round(decoy.radius_m / r)))
+        cv2.circle(terrain.image_bgr, centre, radius, colour, -1)
+        cv2.circle(temperature_k, centre, radius, kelvin, -1)

@@ -56,6 +56,7 @@ class World:
                                                   stream(scenario.seed, "terrain"))
         terrain_mod.paint_markers(self.terrain, scenario.landmarks)
         self.ground_temperature_k = render.ground_temperature(self.terrain)
+        terrain_mod.paint_decoys(self.terrain, self.ground_temperature_k, scenario.decoys)
         self.noise_pool = render.NoisePool(stream(scenario.seed, "sensor-noise"))
         self.fire = Fire(scenario.fire, scenario.duration_s) if scenario.fire is not None else None
         if self.fire is not None:   # the plot's ambient temperatures, sampled from the terrain's
