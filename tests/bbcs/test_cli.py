@@ -4,6 +4,7 @@ import json
 import os
 import re
 import signal
+import time
 import subprocess
 import sys
 
@@ -104,8 +105,11 @@ def test_up_starts_everything_and_stops_cleanly(tmp_path):
             assert front is not None, (tmp_path / "up.log").read_text()[-3000:]
             assert front.message.front_lonlat_deg and front.message.uavs
             board.put(keys.status("demo"), m.MissionStatus(stamp_ns=1, mission="demo", state="running"))
-            testing.wait_durable(board, "store", 1)
-            assert board.latest(keys.status("demo"), m.MissionStatus).message.state == "running"
+            deadline = time.monotonic() + 30            # the store is busy with every stream: poll its answer
+            status = None
+            while status is None and time.monotonic() < deadline:
+                status = board.latest(keys.status("demo"), m.MissionStatus, timeout=2)
+            assert status is not None and status.message.state == "running"
         proc.send_signal(signal.SIGINT)
         assert proc.wait(60) == 0
         for pid in pids:
