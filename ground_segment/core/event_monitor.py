@@ -77,12 +77,12 @@ class EventMonitor:
         period = self.params.period_s
         r = self.grid.resolution_m
         window = self.params.ros_window_s
-        ros = m.Estimate.median_of(self.map.rate_of_spread(t_s, window), floor=r / window)
+        ros = m.Estimate.median_of(self.map.rate_of_spread(t_s, window, lines), floor=r / window)
         while self.flames and self.flames[0][0] < t_s - period:
             self.flames.popleft()
         recent = np.array([f for f in self.flames if f[0] <= t_s]).reshape(-1, 3)
         height, length = m.Estimate.median_of(recent[:, 1]), m.Estimate.median_of(recent[:, 2])
-        width = self.map.base_width(t_s)
+        width = self.map.base_width(t_s, lines=lines)
         return m.FireFront(
             stamp_ns=stamp_ns,
             front_lonlat_deg=[lonlat(line, origin) for line in lines],

@@ -2,15 +2,16 @@
 of spread (the core of the Event Monitoring Service).
 
 Each observation (a fire mask and its frame's ground homography) is warped onto a raster of the
-ground (ENU metres, ``resolution_m`` cells), one layer per source (camera). A cell remembers, per
-source, when it was first seen on fire and when last, when it was last seen in view without fire and
-when first seen at all; the burnt area at t is every cell that at least half of the sources that had
-seen it saw on fire by t; the active front is where cells the fire reached within ``active_s``
-meet ground seen unburnt within ``active_s`` (not the edge of a camera's view, nor an edge where
-the fire stopped). The rate of spread at a front cell is its distance to the burnt area of
-``dt_s`` earlier divided by ``dt_s`` (the front's advance along its normal), where nothing out of
-view then was nearer (else the fire may have come from there unseen). The fire base width is the
-depth of the band on fire now: its area over the front's length.
+ground (ENU metres, ``resolution_m`` cells), one layer per source (a UAV). A cell remembers, per
+source, when it was first seen on fire, when last seen flaming, when last seen in view without fire,
+when first seen at all, and how steeply it was last seen. The burnt area at t is a vote of the
+sources (:meth:`FireMap.burnt`); the active front is the burnt area's outline where the fire arrived
+within ``active_s``, next to ground seen unburnt and near ground seen flaming within ``active_s``
+(not the edge of a camera's view, nor an edge where the fire stopped), smoothed. The rate of spread
+at a front point is its distance to the burnt area of ``dt_s`` earlier divided by ``dt_s`` (the
+front's advance along its normal), where nothing out of view then was nearer (else the fire may have
+come from there unseen). The fire base width is the depth of the band seen flaming now: its area over
+the front's length.
 
 Pure numpy/OpenCV.
 """
@@ -51,6 +52,11 @@ class GroundGrid:
         """(N, 2) east, north of cells given as (row, column)."""
         uv1 = np.column_stack([cells_vu[:, 1], cells_vu[:, 0], np.ones(len(cells_vu))])
         return (uv1 @ self.G_ground_from_raster.T)[:, :2]
+
+    def to_cells(self, points_enu_m: np.ndarray) -> np.ndarray:
+        """(N, 2) (row, column) of the cells ground points (N, 2) east, north fall in (maybe off the raster)."""
+        uv1 = np.column_stack([points_enu_m, np.ones(len(points_enu_m))]) @ np.linalg.inv(self.G_ground_from_raster).T
+        return np.round(uv1[:, 1::-1] / uv1[:, 2:]).astype(int)
 
 
 def view_steepness(H_ground_from_image: np.ndarray, shape: tuple[int, int], step_px: int = 16) -> np.ndarray:
@@ -105,10 +111,10 @@ class Layer:
 class FireMap:
     """What the observations of every source have shown of the fire on ``grid``.
 
-    A cell is burnt at t when at least half of the sources that had seen it by t saw fire there (one
-    source decides alone; two agreeing with each other are not outvoted by one that looked elsewhere
-    in time): each camera's errors (flames laid on the ground ahead of the front, a view from far
-    away) are its own, and a vote keeps them from adding up the way a union would.
+    A cell is burnt at t when at least half of the sources that could tell saw fire there (one source
+    decides alone; a tie goes to the steeper view; :meth:`burnt`): each UAV's errors (flames laid on
+    the ground ahead of the front, a grazing view from far away) are its own, and a vote keeps them
+    from adding up the way a union would.
     """
 
     def __init__(self, grid: GroundGrid, active_s: float = 10.0, flaming_reach_m: float = 2.0,
@@ -118,6 +124,7 @@ class FireMap:
         self.active_s = active_s
         self.flaming_reach_m = flaming_reach_m
         self.layers: dict[str, Layer] = {}
+        self._burnt: dict[float, np.ndarray] = {}     # burnt(t) of the reports since the last observation
 
     def layer(self, source: str) -> Layer:
         if source not in self.layers:
@@ -142,6 +149,7 @@ class FireMap:
                                     flags=cv2.INTER_LINEAR)
         in_view = steep > 0
         layer = self.layer(source)
+        self._burnt.clear()
         window = np.s_[v0:v1, u0:u1]
         clear, first, flaming_s, viewed, steepness = (a[window] for a in (
             layer.clear_s, layer.first_s, layer.flaming_s, layer.viewed_s, layer.steepness))
@@ -156,16 +164,15 @@ class FireMap:
     def add_points(self, points_enu_m: np.ndarray, t_s: float, source: str = "") -> int:
         """Put ground points (N, 2) on fire at ``t_s`` (flame bases: the front itself, which the flames
         standing on it hide from the camera); returns how many fell on the raster."""
-        rows, cols = self.grid.shape
-        uv = np.column_stack([points_enu_m, np.ones(len(points_enu_m))]) @ np.linalg.inv(self.grid.G_ground_from_raster).T
-        uv = np.round(uv[:, :2] / uv[:, 2:]).astype(int)
-        uv = uv[(uv[:, 0] >= 0) & (uv[:, 0] < cols) & (uv[:, 1] >= 0) & (uv[:, 1] < rows)]
-        v, u = uv[:, 1], uv[:, 0]
+        cells = self.grid.to_cells(points_enu_m)
+        cells = cells[((cells >= 0) & (cells < self.grid.shape)).all(axis=1)]
+        v, u = cells[:, 0], cells[:, 1]
         layer = self.layer(source)
+        self._burnt.clear()
         layer.first_s[v, u] = np.minimum(layer.first_s[v, u], t_s)
         layer.flaming_s[v, u] = t_s
         layer.viewed_s[v, u] = np.minimum(layer.viewed_s[v, u], t_s)
-        return len(uv)
+        return len(cells)
 
     def viewed(self, t_s: float) -> np.ndarray:
         """Cells (rows, cols) bool some source had seen by ``t_s``."""
@@ -177,7 +184,14 @@ class FireMap:
     def burnt(self, t_s: float) -> np.ndarray:
         """Cells (rows, cols) bool burnt by ``t_s``: at least half of the sources that could tell saw fire
         there: those that had seen the cell before any source saw fire there (one that first looked
-        later cannot tell ash from unburnt ground, nor embers gone cold: it abstains)."""
+        later cannot tell ash from unburnt ground, nor embers gone cold: it abstains); a tie goes to the
+        steeper view. A report asks for the same times several times: the answer is kept until the next
+        observation."""
+        if t_s not in self._burnt:
+            self._burnt[t_s] = self._vote(t_s)
+        return self._burnt[t_s]
+
+    def _vote(self, t_s: float) -> np.ndarray:
         first_claim = np.full(self.grid.shape, np.inf, np.float32)
         for layer in self.layers.values():
             np.minimum(first_claim, layer.first_s, out=first_claim)
@@ -240,9 +254,7 @@ class FireMap:
 
     def cells_of(self, points_enu_m: np.ndarray) -> np.ndarray:
         """(N, 2) (row, column) of ground points (N, 2), clipped to the raster."""
-        uv = np.column_stack([points_enu_m, np.ones(len(points_enu_m))]) @ np.linalg.inv(self.grid.G_ground_from_raster).T
-        cells = np.round(uv[:, 1::-1] / uv[:, 2:]).astype(int)
-        return np.clip(cells, 0, np.array(self.grid.shape) - 1)
+        return np.clip(self.grid.to_cells(points_enu_m), 0, np.array(self.grid.shape) - 1)
 
     def burnt_polygon(self, t_s: float) -> np.ndarray:
         """Exterior ring (N, 2) east, north of the largest burnt region (empty when nothing burnt)."""
@@ -252,10 +264,12 @@ class FireMap:
         ring = max(contours, key=cv2.contourArea)[:, 0, ::-1].astype(np.float64)
         return self.grid.to_ground(np.vstack([ring, ring[:1]]))
 
-    def rate_of_spread(self, t_s: float, dt_s: float = 20.0) -> np.ndarray:
-        """(N,) m/s at the active front's points whose advance since ``t_s - dt_s`` was watched: the
-        distance to the burnt area then, over ``dt_s``, where no ground out of view then was nearer."""
-        cells = self.cells_of(self.front_enu_m(t_s))
+    def rate_of_spread(self, t_s: float, dt_s: float = 20.0, lines: list[np.ndarray] | None = None) -> np.ndarray:
+        """(N,) m/s at the active front's points (``lines``: :meth:`front_lines` of ``t_s``, if at hand) whose
+        advance since ``t_s - dt_s`` was watched: the distance to the burnt area then, over ``dt_s``, where
+        no ground out of view then was nearer."""
+        lines = self.front_lines(t_s) if lines is None else lines
+        cells = self.cells_of(np.vstack(lines) if lines else np.zeros((0, 2)))
         before = self.burnt(t_s - dt_s)
         if len(cells) == 0 or not before.any():
             return np.zeros(0)
@@ -265,10 +279,10 @@ class FireMap:
         d_burnt, d_unseen = (a[cells[:, 0], cells[:, 1]] for a in (to_burnt, to_unseen))
         return d_burnt[d_burnt < d_unseen] / dt_s
 
-    def base_width(self, t_s: float, now_s: float = 2.0) -> float | None:
+    def base_width(self, t_s: float, now_s: float = 2.0, lines: list[np.ndarray] | None = None) -> float | None:
         """Metres: the area seen flaming within ``now_s`` before ``t_s``, over the active front's length
-        (None without a front)."""
-        lines = self.front_lines(t_s)
+        (``lines``: :meth:`front_lines` of ``t_s``, if at hand; None without a front)."""
+        lines = self.front_lines(t_s) if lines is None else lines
         if not lines:
             return None
         on_fire = (self._latest("flaming_s") >= t_s - now_s) & self.burnt(t_s)
