@@ -47,7 +47,7 @@ class EmsConsumer:
         self.next_report_ns: int | None = None
         self.observations = 0
         self.refused = 0
-        self.fronts: list[m.FireFront] = []
+        self.published = 0
         self._stop = threading.Event()
 
     def _on_telemetry(self, entry: Entry[m.Telemetry]) -> None:
@@ -80,7 +80,7 @@ class EmsConsumer:
         if front is None:
             return None
         self.board.put(keys.front(self.board.mission), front)
-        self.fronts.append(front)
+        self.published += 1
         log.info("ems: front at %d from %s", stamp_ns, ", ".join(front.uavs))
         return front
 
@@ -93,7 +93,7 @@ class EmsConsumer:
             entry = observations.recv(timeout=0.5)
             if entry is not None:
                 self.handle(entry.key, entry.message)
-        log.info("ems: %d observations, %d refused, %d fronts", self.observations, self.refused, len(self.fronts))
+        log.info("ems: %d observations, %d refused, %d fronts", self.observations, self.refused, self.published)
 
     def stop(self) -> None:
         self._stop.set()

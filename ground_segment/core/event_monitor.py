@@ -27,7 +27,6 @@ GROUND_FIRE = 1
 class MonitorParams:
     period_s: float = 20.0           # a front every period (of the observations' exposure times)
     active_s: float = 10.0           # the front is the ground reached within this, next to ground seen clear
-    map_channels: tuple[str, ...] = ("ir", "visual")   # the channels whose ground fire goes on the map
     ros_window_s: float = 40.0       # the rate of spread is the front's advance over this long
 
 
@@ -57,8 +56,6 @@ class EventMonitor:
         t_s = self.seconds(observation.stamp_ns)
         if observation.flame_height_m is not None and observation.flame_length_m is not None:
             self.flames.append((t_s, observation.flame_height_m.value, observation.flame_length_m.value))
-        if observation.channel not in self.params.map_channels:
-            return 0
         source = observation.uav      # a UAV's cameras share its viewpoint, and so their errors: one vote
         cells = self.map.add(labels == GROUND_FIRE, observation.H_ground_from_image, t_s, source,
                              flaming=observation.channel == m.Channel.VISUAL)
