@@ -24,6 +24,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from aiip_services.core.georef import to_ground
+
 
 @dataclass(frozen=True)
 class FrontParams:
@@ -68,12 +70,6 @@ def projection_from_homography(H_image_from_ground: np.ndarray, K: np.ndarray, g
     return np.asarray(K, np.float64) @ np.column_stack([R, t - R[:, 2] * ground_up_m])
 
 
-def pixels_to_ground(H_ground_from_image: np.ndarray, pixels: np.ndarray) -> np.ndarray:
-    """Ground points (N, 2) of pixels (N, 2)."""
-    g = np.column_stack([pixels, np.ones(len(pixels))]) @ np.asarray(H_ground_from_image, np.float64).T
-    return g[:, :2] / g[:, 2:]
-
-
 def vertical_in_image(P: np.ndarray, ground_enu_m: np.ndarray, ground_up_m: float) -> tuple[np.ndarray, float]:
     """Unit image direction (2,) in which the world's vertical rises at a ground point (2,), and how many
     pixels a metre of height spans there."""
@@ -91,7 +87,8 @@ def vertical_at(mask: np.ndarray, K: np.ndarray, H_ground_from_image: np.ndarray
     ys, xs = np.nonzero(mask)
     H = np.asarray(H_ground_from_image, np.float64)
     P = projection_from_homography(np.linalg.inv(H), K, ground_up_m, visible_px=(xs.mean(), ys.max()))
-    up, px_per_m = vertical_in_image(P, pixels_to_ground(H, np.array([[xs.mean(), ys.mean()]]))[0], ground_up_m)
+    centre = np.array([[xs.mean(), ys.mean()]])
+    up, px_per_m = vertical_in_image(P, to_ground(H, centre, centre[0])[0][0], ground_up_m)
     return P, up, px_per_m
 
 
@@ -217,8 +214,9 @@ def front_geometry(fire: np.ndarray, flames: np.ndarray, K: np.ndarray, H_ground
     run_base_px, top_px = base_px[tip], top_px[tip]
     base_px = flame_bases(flames, up, top_px)
     standing = np.abs((base_px - run_base_px) @ up) <= params.gap_px
-    base_px, top_px = base_px[standing], top_px[standing]
-    base_enu = pixels_to_ground(H, base_px)
+    base_enu, on_ground = to_ground(H, base_px, (flames.shape[1] / 2, flames.shape[0] / 2))
+    kept = standing & on_ground
+    base_px, top_px, base_enu = base_px[kept], top_px[kept], base_enu[kept]
     if px_per_m < params.min_px_per_m or len(base_enu) < 2:
         nan = np.full(len(base_px), np.nan)
         return FrontGeometry(base_px, top_px, base_enu, nan, nan.copy(), px_per_m)
