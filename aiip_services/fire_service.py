@@ -28,9 +28,6 @@ from aiip_services.core.fire_segmentation import (InfraredParams, VisualParams, 
 from aiip_services.core.georef import locate_by_homography
 
 log = logging.getLogger(__name__)
-GROUND_FIRE, FLAMES = 1, 2
-"""Values of the published mask: fire on the ground (hot ground, glowing base, the flames' lower edge
-where the view shows it), flames (above the ground, hiding what is behind them)."""
 INFRARED_KEPT_S = 0.5
 """A visual frame is confirmed by its UAV's infrared mask exposed at most this long before or after."""
 
@@ -110,10 +107,10 @@ class FireService:
         area = int(fire.sum())
         labels = fire.astype(np.uint8)
         if flames is not None and flames.any():
-            labels[flames] = FLAMES
+            labels[flames] = m.MASK_FLAMES
             _, up, px_per_m = vertical_at(flames, K, H, georef.ground_up_m)
             if px_per_m >= self.front.min_px_per_m:      # where flames show their base, it is burning ground
-                labels[standing_edge(flames, fire, up)] = GROUND_FIRE
+                labels[standing_edge(flames, fire, up)] = m.MASK_GROUND_FIRE
         fields: dict = {"mask_png": cv2.imencode(".png", labels)[1].tobytes()}     # a blank one is small
         height = length = None
         if flames is not None and yellow.any():

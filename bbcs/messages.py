@@ -390,6 +390,12 @@ class Estimate(BaseModel):
         return cls(value=float(np.median(values)), sigma=max(sigma, floor))
 
 
+MASK_GROUND_FIRE, MASK_FLAMES = 1, 2
+"""Values of a FireObservation's ``mask_png`` (0: no fire): fire on the ground (hot ground, the glowing
+base, the flames' lower edge where the view shows it), flames (above the ground, hiding what is
+behind them)."""
+
+
 class FireObservation(Message):
     """Fire seen in one frame: mask, flame bases and tips, geo-located.
 

@@ -19,9 +19,6 @@ from bbcs import messages as m
 from bbcs.geodesy import LocalFrame
 from ground_segment.core.fire_map import FireMap, GroundGrid
 
-GROUND_FIRE = 1
-"""The value of a FireObservation's mask for fire on the ground (2: flames above it)."""
-
 
 @dataclass(frozen=True)
 class MonitorParams:
@@ -57,7 +54,7 @@ class EventMonitor:
         if observation.flame_height_m is not None and observation.flame_length_m is not None:
             self.flames.append((t_s, observation.flame_height_m.value, observation.flame_length_m.value))
         source = observation.uav      # a UAV's cameras share its viewpoint, and so their errors: one vote
-        cells = self.map.add(labels == GROUND_FIRE, observation.H_ground_from_image, t_s, source,
+        cells = self.map.add(labels == m.MASK_GROUND_FIRE, observation.H_ground_from_image, t_s, source,
                              flaming=observation.channel == m.Channel.VISUAL)
         if len(observation.base_enu_m):
             cells += self.map.add_points(np.asarray(observation.base_enu_m)[:, :2], t_s, source)
