@@ -6,7 +6,8 @@ for each other, :class:`~aiip_services.motion_worker.FramePairing`), it segments
 visual fire confirmed by the same UAV's infrared view when it has one), finds the flame tips and their
 bases (:mod:`.core.fire_front`), places the bases on the ground with their covariance (through the
 geo-reference's homography and its uncertainty) and publishes ``aiip/<uav>/<cam>/fire``
-(:class:`~bbcs.messages.FireObservation`: a PNG mask, 1 fire on the ground, 2 flames).
+(:class:`~bbcs.messages.FireObservation`: a PNG mask, 1 fire on the ground, 2 flames, and the mask's
+connected regions located on the ground, infrared ones with their hottest temperature).
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ from bbcs import keys, messages as m
 from bbcs.board import Blackboard, Entry
 from bbcs.delivery import Callback
 from aiip_services.motion_worker import FramePairing, process_each
+from aiip_services.core.fire_regions import fire_regions
 from aiip_services.core.fire_front import FrontParams, front_geometry, standing_edge, vertical_at
 from aiip_services.core.fire_segmentation import (InfraredParams, VisualParams, confirmed_by_infrared,
                                                   flame_masks, infrared_mask, visual_mask)
@@ -87,9 +89,11 @@ class FireService:
         """The fire observation of a decoded frame (H, W) or (H, W, 3) with intrinsics K (3×3)."""
         H = np.asarray(georef.H_ground_from_image, np.float64)
         size = (frame.width_px, frame.height_px)
-        flames = None
+        flames = kelvin = None
         if frame.channel == m.Channel.IR:
-            fire, threshold = infrared_mask(image if image.ndim == 2 else image[..., 0], self.infrared)
+            counts = image if image.ndim == 2 else image[..., 0]
+            fire, threshold = infrared_mask(counts, self.infrared)
+            kelvin = counts * frame.ir_scale_k_per_count + frame.ir_offset_k
             value = threshold.value
             with self._lock:
                 self.infrared_seen[frame.uav] = (frame.stamp_ns, fire, H)
@@ -121,10 +125,15 @@ class FireService:
                           base_enu_m=np.column_stack([ground[ok], np.full(ok.sum(), georef.ground_up_m)]),
                           base_cov_m2=cov[ok])
             height, length = m.Estimate.median_of(geometry.height_m[ok]), m.Estimate.median_of(geometry.length_m[ok])
+        regions = [m.FireRegion(centre_px=tuple(r.centre_px), area_px=r.area_px,
+                                enu_m=(*r.ground_m, georef.ground_up_m), cov_m2=r.cov_m2, outline_enu_m=r.outline_m,
+                                radius_m=r.radius_m,
+                                peak_k=r.peak if kelvin is not None else None)
+                   for r in fire_regions(fire, H, georef.h_cov, kelvin)]
         return m.FireObservation(
             stamp_ns=frame.stamp_ns, uav=frame.uav, camera=frame.camera, seq=frame.seq, channel=frame.channel,
             threshold=value, fire_area_px=area, H_ground_from_image=H,
-            flame_height_m=height, flame_length_m=length, **fields)
+            flame_height_m=height, flame_length_m=length, regions=regions, **fields)
 
     def _infrared_in(self, frame: m.Frame, H_ground_from_visual: np.ndarray, size: tuple[int, int]):
         """(fire, view) (H, W) bool: the same UAV's infrared fire exposed near this frame and what that

@@ -225,7 +225,14 @@ _VERB_NEEDS = {
 
 
 class Command(Message):
-    """A request to a UAV (or to a service acting for it)."""
+    """A request to a UAV (or to a service acting for it).
+
+    ``dwell_s`` (look_at only): look that long, then the camera goes back to what it did before (a
+    second look asked by DACLE); without it the camera keeps looking at the target.
+    """
+
+    schema_version: ClassVar[int] = 2
+    migrations: ClassVar[dict] = {1: lambda body: body}     # 2 added dwell_s
 
     uav: Segment
     verb: CommandVerb
@@ -236,6 +243,7 @@ class Command(Message):
     tilt_deg: FiniteFloat | None = None
     target_enu_m: Vec3 | None = None
     speed_mps: PositiveFloat | None = None
+    dwell_s: PositiveFloat | None = None
     template_png: bytes | None = Field(default=None, repr=False)
 
     @model_validator(mode="after")
@@ -396,6 +404,26 @@ base, the flames' lower edge where the view shows it), flames (above the ground,
 behind them)."""
 
 
+class FireRegion(BaseModel):
+    """One connected fire region of a frame, located on the ground.
+
+    ``enu_m`` is where its pixels' centroid lands (east, north, up) with ``cov_m2`` (2×2 over east, north:
+    the geo-reference's uncertainty and a pixel of the centroid's); ``outline_enu_m`` the convex outline
+    of its pixels on the ground (east, north), ``radius_m`` how far that reaches from ``enu_m``;
+    ``peak_k`` its hottest pixel (infrared only, kelvin).
+    """
+
+    model_config = ConfigDict(extra="forbid", frozen=True, arbitrary_types_allowed=True)
+
+    centre_px: Vec2
+    area_px: Annotated[int, Field(gt=0)]
+    enu_m: Vec3
+    cov_m2: Covariance(2)
+    outline_enu_m: Points2 = Field(default_factory=lambda: no_points(2))
+    radius_m: NonNegFloat
+    peak_k: FiniteFloat | None = None
+
+
 class FireObservation(Message):
     """Fire seen in one frame: mask, flame bases and tips, geo-located.
 
@@ -404,7 +432,11 @@ class FireObservation(Message):
     tips' bases and tips, ``base_enu_m`` the bases on the ground (east, north, up) with ``base_cov_m2``
     (2×2 over east, north each). ``H_ground_from_image`` is the frame's geo-reference; the flame
     height and length are the frame's medians over its tips (None when the view cannot size them).
+    ``regions`` are the mask's connected regions on the ground (the alarms DACLE weighs).
     """
+
+    schema_version: ClassVar[int] = 2
+    migrations: ClassVar[dict] = {1: lambda body: body}     # 2 added regions
 
     uav: Segment
     camera: Segment
@@ -420,6 +452,7 @@ class FireObservation(Message):
     H_ground_from_image: Matrix3 | None = None
     flame_height_m: Estimate | None = None
     flame_length_m: Estimate | None = None
+    regions: list[FireRegion] = Field(default_factory=list, max_length=1024)
 
     @model_validator(mode="after")
     def _consistent(self) -> FireObservation:
@@ -441,16 +474,51 @@ class AlarmState(StrEnum):
     REJECTED = "rejected"
 
 
+class AlarmEvidence(BaseModel):
+    """What one camera made of an alarm's place in the frames it looked at.
+
+    ``looks`` counts the frames whose view held the place, ``fire_looks`` those that saw fire there (in
+    infrared: fire-hot, see ``docs/dacle.md``); ``peak_k`` is the hottest infrared pixel seen there.
+    ``enu_m``/``cov_m2`` are this camera's own location of the alarm (east, north, up; 2×2), None until
+    it saw fire.
+    """
+
+    model_config = ConfigDict(extra="forbid", frozen=True, arbitrary_types_allowed=True)
+
+    uav: Segment
+    camera: Segment
+    channel: Channel
+    looks: Annotated[int, Field(ge=0)]
+    fire_looks: Annotated[int, Field(ge=0)]
+    peak_k: FiniteFloat | None = None
+    enu_m: Vec3 | None = None
+    cov_m2: Covariance(2) | None = None
+
+
 class Alarm(Message):
+    """A possible fire and what DACLE made of it, at ``stamp_ns`` (mission time of its latest evidence).
+
+    ``position_enu_m``/``cov_m2`` fuse the UAVs' locations (an information filter over one estimate per
+    UAV); ``outline_lonlat_deg`` is the convex outline of what was seen there lately (lon, lat; GeoJSON
+    order), ``radius_m`` how far it reaches from the position. ``uavs`` saw fire there, ``frames`` are
+    the latest frames that did (``uav/camera/seq``), ``asked`` the cameras asked to look (``uav/camera``).
+    ``reason`` says why the alarm is in its state.
+    """
+
     alarm_id: Segment
     state: AlarmState
     position_enu_m: Vec3
     lat_deg: Latitude
     lon_deg: Longitude
     cov_m2: Covariance(2)
+    outline_lonlat_deg: Points2 = Field(default_factory=lambda: no_points(2))
+    radius_m: NonNegFloat = 0.0
     uavs: list[Segment] = Field(default_factory=list)
-    frames: list[str] = Field(default_factory=list)
+    frames: list[str] = Field(default_factory=list, max_length=256)
     first_detected_ns: StampNs
+    confirmed_ns: StampNs | None = None
+    evidence: list[AlarmEvidence] = Field(default_factory=list, max_length=256)
+    asked: list[str] = Field(default_factory=list, max_length=256)
     reason: str = ""
 
 
@@ -472,11 +540,25 @@ class FireFront(Message):
 
 
 class TerrainMap(EncodedImage):
-    """Geo-referenced mosaic: pixel (0, 0) is at (east_min_m, north_max_m)."""
+    """Geo-referenced mosaic, north up: pixel (0, 0)'s top-left corner is at (east_min_m, north_max_m) of
+    the mission frame, whose origin is (origin_lat_deg, origin_lon_deg, origin_alt_m). ``coverage_png``
+    (8-bit, the map's size) is 255 where the ground was seen, 0 where not; ``frames`` counts the frames
+    that went into it."""
 
     east_min_m: FiniteFloat
     north_min_m: FiniteFloat
     resolution_m_per_px: PositiveFloat
+    origin_lat_deg: Latitude
+    origin_lon_deg: Longitude
+    origin_alt_m: FiniteFloat = 0.0
+    coverage_png: bytes | None = Field(default=None, repr=False)
+    frames: Annotated[int, Field(ge=0)] = 0
+
+    @model_validator(mode="after")
+    def _coverage(self) -> TerrainMap:
+        if self.coverage_png is not None:
+            _check_image(self.coverage_png, ImageEncoding.PNG)
+        return self
 
     @property
     def extent_m(self) -> tuple[float, float, float, float]:

@@ -1,4 +1,5 @@
-"""Outlines of regions of a raster, cut into the runs that matter (a fire's front, say).
+"""Outlines: of regions of a raster, cut into the runs that matter (a fire's front, say), and convex
+outlines of point sets with the gap between two.
 
 Pure numpy/OpenCV: masks in, pixel polylines out.
 """
@@ -43,3 +44,27 @@ def smooth_polyline(points: np.ndarray, window: int, spacing: float) -> np.ndarr
         return smooth[:1]
     stations = np.linspace(0.0, along[-1], max(2, int(np.ceil(along[-1] / spacing)) + 1))
     return np.column_stack([np.interp(stations, along, smooth[:, i]) for i in range(2)])
+
+
+def convex_outline(points_m: np.ndarray, max_vertices: int = 32) -> np.ndarray:
+    """The convex hull (K, 2), K ≤ ``max_vertices``, of ground points (N, 2) (every n-th vertex when longer)."""
+    hull = cv2.convexHull(np.asarray(points_m, np.float32)).reshape(-1, 2).astype(np.float64)
+    step = -(-len(hull) // max_vertices)
+    return hull[::step]
+
+
+def outline_distance(a_m: np.ndarray, b_m: np.ndarray) -> float:
+    """The gap between two convex outlines (K, 2) and (L, 2), m: 0 when a vertex of one lies inside the
+    other, else the least distance from a vertex of one to the other's outline."""
+    gaps = []
+    for points, polygon in ((a_m, b_m), (b_m, a_m)):
+        if len(polygon) < 3:
+            gaps.extend(float(np.linalg.norm(points - q, axis=1).min()) for q in polygon)
+            continue
+        contour = np.asarray(polygon, np.float32).reshape(-1, 1, 2)
+        for q in points:
+            signed = cv2.pointPolygonTest(contour, (float(q[0]), float(q[1])), True)
+            if signed >= 0:
+                return 0.0
+            gaps.append(-signed)
+    return min(gaps)

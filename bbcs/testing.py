@@ -140,7 +140,8 @@ def one_of_each(mission: str = "demo") -> list[tuple[str, m.Message]]:
                      uavs=["karma"])),
         (keys.terrain_map(mission),
          m.TerrainMap(stamp_ns=t, width_px=1, height_px=1, encoding=m.ImageEncoding.PNG, data=TINY_PNG,
-                      east_min_m=-50, north_min_m=-50, resolution_m_per_px=0.25)),
+                      east_min_m=-50, north_min_m=-50, resolution_m_per_px=0.25, origin_lat_deg=40.2,
+                      origin_lon_deg=-8.4)),
         (keys.plan(mission),
          m.MissionPlan(stamp_ns=t, mission=mission, tasks=[
              m.Task(uav="karma", role="survey", waypoints_enu_m=[(0, 0, 150), (100, 0, 150)])])),

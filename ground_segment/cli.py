@@ -1,5 +1,6 @@
 """`comets report`: the fire-front report of a mission, from the store; `comets ems`: the Event
-Monitoring Service.
+Monitoring Service; `comets dacle run|alarms`: alarm confirmation and the alarms in the store;
+`comets tms run|export`: the terrain map and its GeoTIFF.
 
 Registered through the ``comets.commands`` entry point.
 """
@@ -59,6 +60,117 @@ def ems(
     from ground_segment.core.event_monitor import MonitorParams
     from ground_segment.ems import EmsConsumer
 
+    bounds = parse_extent(extent)
+    settings = options.settings(mission=mission, connect=connect, listen=listen, mode=mode, config=config)
+    run_until_stopped(settings, "ems", lambda board: EmsConsumer(board, extent_m=bounds, resolution_m=resolution,
+                                                               params=MonitorParams(period_s=period)), f"fusing {keys.fire(settings.mission, '*', '*')} into "
+                                             f"{keys.front(settings.mission)} every {period:g} s (Ctrl-C to stop)")
+
+
+dacle_app = typer.Typer(help="DACLE: fire alarms confirmed or rejected by a second UAV's look, and located.",
+                        no_args_is_help=True)
+
+
+@dacle_app.command("run")
+def dacle_run(
+    give_up: Annotated[float, typer.Option(help="Seconds after detection an unconfirmed alarm is rejected.",
+                                           min=1.0)] = 60.0,
+    fire_min: Annotated[float, typer.Option(help="Kelvin: infrared that sees nothing this hot at an alarm rejects "
+                                                 "it.", min=300.0)] = 500.0,
+    connect: options.Connect = None, listen: options.Listen = None, mode: options.Mode = None,
+    config: options.Config = None, mission: options.Mission = None,
+) -> None:
+    """Turn every UAV's fire observations into alarms under dacle/alarm/<id>, ask the best-placed camera for a
+    second look, confirm or reject each alarm and fuse its location."""
+    from bbcs.cli.roles import run_until_stopped
+    from ground_segment.core.alarms import DacleParams
+    from ground_segment.dacle import DacleConsumer
+
+    settings = options.settings(mission=mission, connect=connect, listen=listen, mode=mode, config=config)
+    params = DacleParams(give_up_s=give_up, fire_min_k=fire_min)
+    run_until_stopped(settings, "dacle", lambda board: DacleConsumer(board, params),
+                      f"weighing {keys.fire(settings.mission, '*', '*')} into {keys.alarm(settings.mission, '*')} "
+                      "(Ctrl-C to stop)")
+
+
+@dacle_app.command("alarms")
+def dacle_alarms(
+    history: Annotated[str | None, typer.Option(help="Show every stored state of this alarm instead.")] = None,
+    since: Annotated[str, typer.Option(help="Start of the period (Zenoh time-range syntax).")] = "now(-24h)",
+    connect: options.Connect = None, listen: options.Listen = None, mode: options.Mode = None,
+    config: options.Config = None, mission: options.Mission = None,
+) -> None:
+    """List the mission's alarms from the store, each in its latest state (or one alarm's whole history)."""
+    from ground_segment.reports import alarm_history, alarm_table
+
+    settings = options.settings(mission=mission, connect=connect, listen=listen, mode=mode, config=config)
+    selector = keys.alarm(settings.mission, history if history is not None else "*")
+    try:
+        with Blackboard(settings, component="dacle-alarms") as board:
+            alarms = [e.message for e in board.get(f"{selector}?_time=[{since}..]", m.Alarm)]
+    except (BlackboardError, ValueError) as exc:
+        raise options.fail(str(exc)) from None
+    if not alarms:
+        raise options.fail(f"no alarms under {selector} since {since} (is a store running, and DACLE?)")
+    typer.echo(alarm_history(alarms) if history is not None else alarm_table(alarms))
+
+
+tms_app = typer.Typer(help="TMS: the terrain map (a mosaic of the UAVs' geo-referenced frames) and its GeoTIFF.",
+                      no_args_is_help=True)
+
+
+@tms_app.command("run")
+def tms_run(
+    extent: Annotated[str, typer.Option(help="The ground to map: EAST_MIN,NORTH_MIN,EAST_MAX,NORTH_MAX in metres of "
+                                             "the mission frame.")] = "-150,-150,250,250",
+    resolution: Annotated[float, typer.Option(help="Cell size of the map, m.", min=0.05)] = 0.25,
+    period: Annotated[float, typer.Option(help="Seconds of mission time between published maps.", min=0.5)] = 5.0,
+    connect: options.Connect = None, listen: options.Listen = None, mode: options.Mode = None,
+    config: options.Config = None, mission: options.Mission = None,
+) -> None:
+    """Mosaic every visual camera's geo-referenced frames into the terrain map, published as tms/map."""
+    from bbcs.cli.roles import run_until_stopped
+    from ground_segment.tms import TmsConsumer
+
+    bounds = parse_extent(extent)
+    settings = options.settings(mission=mission, connect=connect, listen=listen, mode=mode, config=config)
+    run_until_stopped(settings, "tms", lambda board: TmsConsumer(board, extent_m=bounds, resolution_m=resolution,
+                                                               period_s=period),
+                      f"mapping into {keys.terrain_map(settings.mission)} every {period:g} s (Ctrl-C to stop)")
+
+
+@tms_app.command("export")
+def tms_export(
+    out: Annotated[Path, typer.Option("--out", help="The file to write: .tif (GeoTIFF) or .png (with .pgw and .prj "
+                                                    "beside it), in UTM.")],
+    connect: options.Connect = None, listen: options.Listen = None, mode: options.Mode = None,
+    config: options.Config = None, mission: options.Mission = None,
+) -> None:
+    """Write the latest terrain map of the mission as a GeoTIFF (or PNG with world file) that QGIS opens."""
+    from ground_segment.gis_export import WRITERS, export
+
+    if out.suffix.lower() not in WRITERS:
+        raise typer.BadParameter(f"{out.name}: write a .tif (GeoTIFF) or a .png (with a world file)", param_hint="--out")
+    settings = options.settings(mission=mission, connect=connect, listen=listen, mode=mode, config=config)
+    try:
+        with Blackboard(settings, component="tms-export") as board:
+            maps = board.get(keys.terrain_map(settings.mission), m.TerrainMap)
+    except BlackboardError as exc:
+        raise options.fail(str(exc)) from None
+    if not maps:
+        raise options.fail(f"no terrain map under {keys.terrain_map(settings.mission)} (is a store running, and TMS?)")
+    terrain = maps[-1].message
+    try:
+        geo = export(terrain, out)
+    except (ValueError, OSError) as exc:
+        raise options.fail(str(exc)) from None
+    seen = float((geo.rgba[..., 3] > 0).mean())
+    typer.echo(f"{out}: {terrain.width_px}x{terrain.height_px} px of {terrain.resolution_m_per_px:g} m, EPSG:{geo.epsg}, "
+               f"{seen:.0%} seen, {terrain.frames} frames (affine fit within {geo.fit_error_m * 1000:.1f} mm)")
+
+
+def parse_extent(extent: str) -> tuple[float, float, float, float]:
+    """EAST_MIN,NORTH_MIN,EAST_MAX,NORTH_MAX as floats, each maximum above its minimum."""
     try:
         bounds = tuple(float(v) for v in extent.split(","))
     except ValueError:
@@ -66,18 +178,16 @@ def ems(
     if len(bounds) != 4 or not (bounds[2] > bounds[0] and bounds[3] > bounds[1]):
         raise typer.BadParameter("the extent is four comma-separated numbers EAST_MIN,NORTH_MIN,EAST_MAX,NORTH_MAX "
                                  "with each maximum above its minimum, e.g. -150,-150,250,250", param_hint="--extent")
-    settings = options.settings(mission=mission, connect=connect, listen=listen, mode=mode, config=config)
-
-    run_until_stopped(settings, "ems", lambda board: EmsConsumer(board, extent_m=bounds, resolution_m=resolution,
-                                                               params=MonitorParams(period_s=period)), f"fusing {keys.fire(settings.mission, '*', '*')} into "
-                                             f"{keys.front(settings.mission)} every {period:g} s (Ctrl-C to stop)")
+    return bounds
 
 
 def up_roles(choices: dict) -> list[tuple[str, str, list[str]]]:
-    """The ground-segment consumers ``comets up`` starts: EMS."""
-    return [("ground", "ems", ["ems"])]
+    """The ground-segment consumers ``comets up`` starts: EMS, DACLE, TMS."""
+    return [("ground", "ems", ["ems"]), ("ground", "dacle", ["dacle", "run"]), ("ground", "tms", ["tms", "run"])]
 
 
 def register(app: typer.Typer) -> None:
     app.command()(report)
     app.command()(ems)
+    app.add_typer(dacle_app, name="dacle")
+    app.add_typer(tms_app, name="tms")

@@ -62,17 +62,40 @@ def fronts_geojson(fronts: list[m.FireFront]) -> dict:
     return {"type": "FeatureCollection", "features": features}
 
 
-def alarms_geojson(alarms: list[m.Alarm]) -> dict:
-    """A FeatureCollection of alarm Points (their latest state each)."""
+def latest_alarms(alarms: list[m.Alarm]) -> list[m.Alarm]:
+    """Each alarm's latest state, in the order they were first detected."""
     latest: dict[str, m.Alarm] = {}
     for alarm in sorted(alarms, key=lambda a: a.stamp_ns):
         latest[alarm.alarm_id] = alarm
+    return sorted(latest.values(), key=lambda a: (a.first_detected_ns, a.alarm_id))
+
+
+def alarm_table(alarms: list[m.Alarm]) -> str:
+    """A text table of each alarm's latest state: where, how sure, who saw it, when, why."""
+    rows = [f"{'alarm':24} {'state':10} {'lat':>10} {'lon':>10} {'1-sigma m':>9} {'detected (UTC)':20} "
+            f"{'confirmed after':>15}  seen by; reason"]
+    for a in latest_alarms(alarms):
+        sigma = float(np.sqrt(max(np.linalg.eigvalsh(np.asarray(a.cov_m2)).max(), 0.0)))
+        after = f"{(a.confirmed_ns - a.first_detected_ns) / 1e9:.1f} s" if a.confirmed_ns is not None else "-"
+        rows.append(f"{a.alarm_id:24} {a.state.value:10} {a.lat_deg:10.6f} {a.lon_deg:10.6f} {sigma:9.1f} "
+                    f"{iso_time(a.first_detected_ns)[:19]:20} {after:>15}  {', '.join(a.uavs) or '-'}; {a.reason}")
+    return "\n".join(rows)
+
+
+def alarm_history(alarms: list[m.Alarm]) -> str:
+    """One line per stored state of an alarm, oldest first."""
+    return "\n".join(f"{iso_time(a.stamp_ns)}  {a.state.value:10} {a.lat_deg:.6f} {a.lon_deg:.6f}  "
+                     f"{', '.join(a.uavs) or '-'}; {a.reason}" for a in sorted(alarms, key=lambda a: a.stamp_ns))
+
+
+def alarms_geojson(alarms: list[m.Alarm]) -> dict:
+    """A FeatureCollection of alarm Points (their latest state each)."""
     features = [{"type": "Feature", "geometry": {"type": "Point", "coordinates": [a.lon_deg, a.lat_deg]},
                  "properties": {"alarm_id": a.alarm_id, "state": a.state.value, "time": iso_time(a.stamp_ns),
                                 "first_detected": iso_time(a.first_detected_ns), "uavs": list(a.uavs),
                                 "sigma_east_m": float(np.sqrt(a.cov_m2[0][0])),
                                 "sigma_north_m": float(np.sqrt(a.cov_m2[1][1])), "reason": a.reason}}
-                for a in latest.values()]
+                for a in latest_alarms(alarms)]
     return {"type": "FeatureCollection", "features": features}
 
 

@@ -11,7 +11,8 @@ rate and publishes, under ``comets/<mission>/``:
   ``truth/uav/<uav>/camera/<cam>/frame`` with every frame.
 
 Commands arriving on ``uav/<uav>/cmd/*`` (gimbal, goto, look_at, hold,
-return) are applied at the next tick, within the vehicle's limits. Simulated
+return) are applied at the next tick, within the vehicle's limits; a look_at
+with ``dwell_s`` is a glance, after which the camera goes back to its task. Simulated
 time runs from the epoch ``start_ns`` (shared by every process of a run) at
 ``speed`` times the wall clock; stamps are ``start_ns + t_sim``.
 """
@@ -75,7 +76,7 @@ class Agent:
                 vehicle.point_gimbal(camera, command.pan_deg, command.tilt_deg)
         elif verb is m.CommandVerb.LOOK_AT:
             if camera in vehicle.gimbals:
-                vehicle.look_at(camera, command.target_enu_m)
+                vehicle.look_at(camera, command.target_enu_m, command.dwell_s)
         elif verb is m.CommandVerb.GOTO:
             vehicle.goto(command.target_enu_m)
         elif verb is m.CommandVerb.HOLD:
@@ -92,15 +93,6 @@ class Agent:
 
     def _stamp(self, t_s: float) -> int:
         return self.start_ns + int(round(t_s * 1e9))
-
-    def _camera_info(self, camera, stamp_ns: int) -> m.CameraInfo:
-        gimbal = self.world.vehicles[self.uav].gimbals[camera.name]
-        return m.CameraInfo(
-            stamp_ns=stamp_ns, uav=self.uav, camera=camera.name, channel=camera.channel,
-            width_px=camera.width_px, height_px=camera.height_px,
-            camera_matrix_px=self.world.intrinsics[(self.uav, camera.name)], pan_deg=gimbal.pan_deg,
-            tilt_deg=gimbal.tilt_deg, has_pan_tilt=camera.has_pan_tilt, pan_limits_deg=camera.pan_limits_deg,
-            tilt_limits_deg=camera.tilt_limits_deg, max_rate_dps=camera.max_rate_dps)
 
     def _state(self, stamp_ns: int) -> m.UavState:
         capabilities = sorted({c.channel for c in self.spec.cameras}
@@ -141,7 +133,7 @@ class Agent:
             if t >= next_info_s:
                 board.put(keys.state(mission, uav), self._state(stamp))
                 for camera in self.spec.cameras:
-                    board.put(keys.camera_info(mission, uav, camera.name), self._camera_info(camera, stamp))
+                    board.put(keys.camera_info(mission, uav, camera.name), self.world.camera_info(uav, camera.name, stamp))
                 next_info_s += 1.0
             for camera in self.spec.cameras:
                 if t + 1e-9 >= next_frame_s[camera.name]:

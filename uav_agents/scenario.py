@@ -137,6 +137,7 @@ class Scenario(Strict):
     vehicles: list[VehicleSpec] = Field(min_length=1)
     landmarks: list[Landmark] = Field(default_factory=list)   # markers painted on the ground (ground control)
     decoys: list[DecoySpec] = Field(default_factory=list)     # false-alarm sources painted on the ground
+    alarm_confirm_within_s: Positive = 30.0   # a real fire's alarm must be confirmed this soon after its detection
 
     @model_validator(mode="after")
     def _unique_names(self) -> Scenario:

@@ -63,6 +63,16 @@ class Gimbal:
 
 
 @dataclass
+class Glance:
+    """A camera looking elsewhere for ``left_s`` more seconds, and what it goes back to after: a world
+    point to keep looking at, else fixed gimbal angles (pan, tilt) deg."""
+
+    left_s: float
+    resume_target_enu_m: np.ndarray | None
+    resume_pan_tilt_deg: tuple[float, float]
+
+
+@dataclass
 class VehicleState:
     position_enu_m: np.ndarray
     velocity_enu_mps: np.ndarray
@@ -84,6 +94,7 @@ class Vehicle:
     gimbals: dict[str, Gimbal] = field(default_factory=dict)
     hold_enu_m: np.ndarray | None = None
     look_targets_enu_m: dict[str, np.ndarray] = field(default_factory=dict)
+    glances: dict[str, Glance] = field(default_factory=dict)
     _gust: np.ndarray = field(default_factory=lambda: np.zeros(3))
     _next_waypoint: int = 0
 
@@ -124,21 +135,44 @@ class Vehicle:
         wobble = m.attitude_wobble_deg * self.rng.normal(0, 1, 2)
         s.roll_deg = 0.8 * s.roll_deg + 0.2 * wobble[0]
         s.pitch_deg = 0.8 * s.pitch_deg + 0.2 * wobble[1]
+        for camera, glance in list(self.glances.items()):
+            glance.left_s -= dt_s
+            if glance.left_s <= 0:
+                self._resume(camera, self.glances.pop(camera))
         for camera, target in self.look_targets_enu_m.items():
             self._aim(camera, target)
         for gimbal in self.gimbals.values():
             gimbal.step(dt_s)
 
     def point_gimbal(self, camera: str, pan_deg: float, tilt_deg: float) -> tuple[float, float]:
-        """Command fixed gimbal angles (ends any look_at of that camera)."""
+        """Command fixed gimbal angles (ends any look_at or glance of that camera)."""
         self.look_targets_enu_m.pop(camera, None)
+        self.glances.pop(camera, None)
         return self.gimbals[camera].command(pan_deg, tilt_deg)
 
-    def look_at(self, camera: str, target_enu_m) -> tuple[float, float]:
-        """Keep a camera pointed at a world point while the vehicle moves and turns."""
+    def look_at(self, camera: str, target_enu_m, dwell_s: float | None = None) -> tuple[float, float]:
+        """Keep a camera pointed at a world point while the vehicle moves and turns; with ``dwell_s``, only
+        that long: then it goes back to what it did before the first of such glances."""
         target = np.asarray(target_enu_m, dtype=np.float64)
+        if dwell_s is None:
+            self.glances.pop(camera, None)
+        else:
+            before = self.glances.get(camera)
+            gimbal = self.gimbals[camera]
+            self.glances[camera] = Glance(dwell_s, *(
+                (before.resume_target_enu_m, before.resume_pan_tilt_deg) if before is not None else
+                (self.look_targets_enu_m.get(camera), (
+                    gimbal.pan_deg if gimbal.target_pan_deg is None else gimbal.target_pan_deg,
+                    gimbal.tilt_deg if gimbal.target_tilt_deg is None else gimbal.target_tilt_deg))))
         self.look_targets_enu_m[camera] = target
         return self._aim(camera, target)
+
+    def _resume(self, camera: str, glance: Glance) -> None:
+        if glance.resume_target_enu_m is not None:
+            self.look_targets_enu_m[camera] = glance.resume_target_enu_m
+        else:
+            self.look_targets_enu_m.pop(camera, None)
+            self.gimbals[camera].command(*glance.resume_pan_tilt_deg)
 
     def _aim(self, camera: str, target: np.ndarray) -> tuple[float, float]:
         d = target - self.state.position_enu_m

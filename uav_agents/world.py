@@ -115,6 +115,15 @@ class World:
                 return spec
         raise KeyError(f"{uav} has no camera {camera!r}")
 
+    def camera_info(self, uav: str, camera: str, stamp_ns: int) -> m.CameraInfo:
+        """The camera's intrinsics, limits and current gimbal angles, as its agent publishes them."""
+        spec, gimbal = self.camera_spec(uav, camera), self.vehicles[uav].gimbals[camera]
+        return m.CameraInfo(
+            stamp_ns=stamp_ns, uav=uav, camera=camera, channel=spec.channel, width_px=spec.width_px,
+            height_px=spec.height_px, camera_matrix_px=self.intrinsics[(uav, camera)], pan_deg=gimbal.pan_deg,
+            tilt_deg=gimbal.tilt_deg, has_pan_tilt=spec.has_pan_tilt, pan_limits_deg=spec.pan_limits_deg,
+            tilt_limits_deg=spec.tilt_limits_deg, max_rate_dps=spec.max_rate_dps)
+
     def camera_pose(self, uav: str, camera: str, seq: int) -> CameraPose:
         """True camera pose, with this frame's vibration about the optical centre."""
         vehicle, spec = self.vehicles[uav], self.camera_spec(uav, camera)

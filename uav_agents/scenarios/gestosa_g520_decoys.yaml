@@ -21,6 +21,7 @@ fire:
   report_period_s: 20
 # Surveyed ground-control markers (3 m white squares with a black centre) around the plot, and two
 # just inside its south edge, in marvin's view (the fire burns them when it gets there).
+alarm_confirm_within_s: 20   # DACLE must confirm the real fire this soon after first detecting it
 decoys:
   - {name: rock, kind: hot_rock, enu_m: [70, 45], radius_m: 1.5}
   - {name: engine, kind: red_vehicle, enu_m: [60, 15], radius_m: 2.0}

@@ -1,0 +1,72 @@
+"""The fire chain in simulated time, without a blackboard: a World's frames at their cameras' rates,
+geo-referenced from the UAVs' noisy telemetry (each frame on its own, as the geo-reference service does
+for a frame it cannot chain) or from the truth, through the fire service's observation.
+
+For tests and benchmarks that need minutes of perception faster than real time. The world is stepped
+between yields, so a caller can command its vehicles (second looks) as the agents would.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from bbcs import messages as m
+from aiip_services.core.geofilter import GeoFilter
+from aiip_services.core.georef import Camera, PoseSample, homography_covariance
+from aiip_services.fire_service import FireService
+
+
+def telemetry_georef(telemetry: m.Telemetry, info: m.CameraInfo, seq: int, stamp_ns: int) -> m.GeoReference | None:
+    """The geo-reference of a frame from its UAV's telemetry alone (None when the view misses the ground)."""
+    camera = Camera(np.asarray(info.camera_matrix_px, np.float64), info.width_px, info.height_px, info.pan_deg,
+                    info.tilt_deg, tuple(info.mount_rpy_deg))
+    geofilter = GeoFilter(camera)
+    if geofilter.update_telemetry(PoseSample.from_telemetry(telemetry)) is not None:
+        return None
+    return m.GeoReference(stamp_ns=stamp_ns, uav=info.uav, camera=info.camera, seq=seq,
+                          H_ground_from_image=geofilter.H_ground_from_image,
+                          h_cov=homography_covariance(geofilter.x, geofilter.cov_x, camera))
+
+
+def true_georef(rendered, uav: str, camera: str, stamp_ns: int) -> m.GeoReference:
+    H = np.linalg.inv(rendered.H_image_from_ground)
+    return m.GeoReference(stamp_ns=stamp_ns, uav=uav, camera=camera, seq=rendered.frame.seq,
+                          H_ground_from_image=H / H[2, 2], h_cov=np.eye(9) * 1e-10, source="truth")
+
+
+@dataclass(frozen=True)
+class Step:
+    """One step of the simulation: its stamp, every UAV's telemetry, the camera infos and the fire
+    observations of the frames exposed then (and the frames, rendered)."""
+
+    stamp_ns: int
+    telemetry: dict[str, m.Telemetry]
+    camera_info: dict[tuple[str, str], m.CameraInfo]
+    observations: list[m.FireObservation]
+    frames: list[tuple[str, str, object]]
+
+
+def fire_chain(world, cameras: list[tuple[str, str]], until_s: float, *, georef: str = "telemetry",
+               step_s: float = 0.05, epoch_ns: int = 10**12) -> Iterator[Step]:
+    """Step ``world`` to ``until_s``; yield each step's :class:`Step`. ``georef`` is ``"telemetry"``
+    or ``"truth"``."""
+    if georef not in ("telemetry", "truth"):
+        raise ValueError(f"georef is 'telemetry' or 'truth', not {georef!r}")
+    service = FireService(board=None)
+    uavs = sorted({uav for uav, _ in cameras})
+    for stamp, frames in world.frames_at_rates(cameras, until_s, step_s=step_s, epoch_ns=epoch_ns):
+        telemetry = {uav: world.telemetry(uav, step_s, stamp) for uav in uavs}
+        infos = {(uav, cam): world.camera_info(uav, cam, stamp) for uav, cam in cameras}
+        observations = []
+        for uav, cam, rendered in frames:
+            ref = (true_georef(rendered, uav, cam, stamp) if georef == "truth"
+                   else telemetry_georef(telemetry[uav], infos[(uav, cam)], rendered.frame.seq, stamp))
+            if ref is None:
+                continue
+            image = cv2.imdecode(np.frombuffer(rendered.frame.data, np.uint8), cv2.IMREAD_UNCHANGED)
+            observations.append(service.observe(rendered.frame, image, world.intrinsics[(uav, cam)], ref))
+        yield Step(stamp, telemetry, infos, observations, frames)

@@ -1,0 +1,127 @@
+"""TMS's core: a geo-referenced mosaic of the ground from the UAVs' geo-referenced frames.
+
+The mosaic is a north-up raster of the mission frame: cell (column, row) covers east
+``east_min + [column, column + 1] × resolution`` and north ``north_max − [row + 1, row] × resolution``.
+Each frame is warped onto it through ``G_grid_from_ground · H_ground_from_image``. Where frames overlap,
+the finest view wins (the ground a source pixel covers, ``√|det ∂ground/∂pixel|`` m), and of views
+about as fine (within ``tolerance``) the latest, so the map shows the fire as it is now. Pure numpy/OpenCV.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+
+@dataclass(frozen=True)
+class MosaicParams:
+    max_m_per_px: float = 2.0     # views coarser than this at a cell leave it alone
+    tolerance: float = 0.25       # a view up to this much coarser than the cell's still replaces it (newer)
+    sample_step_px: int = 16      # the frame's footprint and detail are computed on this grid
+
+
+class Mosaic:
+    """``image`` (H, W, 3) BGR uint8, ``detail_m`` (H, W) float32 (the ground a source pixel covered, m;
+    inf where nothing was seen) over ``extent_m`` (east_min, north_min, east_max, north_max) at
+    ``resolution_m`` per cell."""
+
+    def __init__(self, extent_m: tuple[float, float, float, float], resolution_m: float,
+                 params: MosaicParams = MosaicParams()) -> None:
+        east_min, north_min, east_max, north_max = extent_m
+        if not (east_max > east_min and north_max > north_min and resolution_m > 0):
+            raise ValueError(f"the extent {extent_m} must run from its minimum to its maximum, and the "
+                             f"resolution ({resolution_m} m) be positive")
+        self.resolution_m = float(resolution_m)
+        self.width = int(np.ceil((east_max - east_min) / resolution_m))
+        self.height = int(np.ceil((north_max - north_min) / resolution_m))
+        self.east_min, self.north_max = float(east_min), float(north_min) + self.height * resolution_m
+        self.params = params
+        self.image = np.zeros((self.height, self.width, 3), np.uint8)
+        self.detail_m = np.full((self.height, self.width), np.inf, np.float32)
+        self.frames = 0
+
+    @property
+    def north_min(self) -> float:
+        return self.north_max - self.height * self.resolution_m
+
+    @property
+    def G_grid_from_ground(self) -> np.ndarray:
+        """(east, north, 1) → (column, row, 1) of cell centres."""
+        r = self.resolution_m
+        return np.array([[1 / r, 0, -self.east_min / r - 0.5], [0, -1 / r, self.north_max / r - 0.5], [0, 0, 1]])
+
+    def cell_centres_m(self, columns: np.ndarray, rows: np.ndarray) -> np.ndarray:
+        """Ground (east, north) (N, 2) of cells."""
+        r = self.resolution_m
+        return np.column_stack([self.east_min + (columns + 0.5) * r, self.north_max - (rows + 0.5) * r])
+
+    @property
+    def seen(self) -> np.ndarray:
+        return np.isfinite(self.detail_m)
+
+    def add(self, bgr: np.ndarray, H_ground_from_image: np.ndarray) -> int:
+        """Warp one frame (h, w, 3) onto the mosaic; the number of cells it updated."""
+        p = self.params
+        h, w = bgr.shape[:2]
+        H = np.asarray(H_ground_from_image, np.float64)
+        xs, ys = np.meshgrid(np.arange(0, w + p.sample_step_px, p.sample_step_px, dtype=np.float64).clip(0, w - 1),
+                             np.arange(0, h + p.sample_step_px, p.sample_step_px, dtype=np.float64).clip(0, h - 1))
+        pixels = np.column_stack([xs.ravel(), ys.ravel()])
+        homogeneous = np.column_stack([pixels, np.ones(len(pixels))]) @ H.T
+        centre_w = H[2] @ np.array([w / 2, h / 2, 1.0])
+        ahead = homogeneous[:, 2] * centre_w > 1e-9 * abs(centre_w)
+        detail = np.full(len(pixels), np.inf)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ground = homogeneous[:, :2] / homogeneous[:, 2:]
+            num, wz = pixels @ H[:2, :2].T + H[:2, 2], homogeneous[:, 2]
+            J = (H[None, :2, :2] * wz[:, None, None] - num[:, :, None] * H[None, 2, :2][:, None, :]) / (wz ** 2)[:, None, None]
+            detail[ahead] = np.sqrt(np.abs(np.linalg.det(J[ahead])))
+        useful = ahead & (detail <= p.max_m_per_px)
+        if not useful.any():
+            return 0
+        cells = np.column_stack([ground[useful], np.ones(useful.sum())]) @ self.G_grid_from_ground.T
+        margin = p.sample_step_px * float(detail[useful].max()) / self.resolution_m
+        c0, r0 = np.floor(cells[:, :2].min(axis=0) - margin).astype(int)
+        c1, r1 = np.ceil(cells[:, :2].max(axis=0) + margin).astype(int)
+        c0, r0, c1, r1 = max(c0, 0), max(r0, 0), min(c1, self.width), min(r1, self.height)
+        if c1 <= c0 or r1 <= r0:
+            return 0
+        H_roi = np.array([[1, 0, -c0], [0, 1, -r0], [0, 0, 1]]) @ self.G_grid_from_ground @ H
+        size = (c1 - c0, r1 - r0)
+        warped = cv2.warpPerspective(bgr, H_roi, size, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        detail_image = cv2.resize(np.where(useful, detail, np.inf).reshape(xs.shape).astype(np.float32),
+                                  (xs.shape[1] * p.sample_step_px, xs.shape[0] * p.sample_step_px),
+                                  interpolation=cv2.INTER_NEAREST)[:h, :w]
+        new_detail = cv2.warpPerspective(detail_image, H_roi, size, flags=cv2.INTER_NEAREST,
+                                         borderMode=cv2.BORDER_CONSTANT, borderValue=np.inf)
+        columns, rows = np.meshgrid(np.arange(c0, c1, dtype=np.float64), np.arange(r0, r1, dtype=np.float64))
+        H_image_from_cells = np.linalg.inv(self.G_grid_from_ground @ H)
+        back_w = H_image_from_cells[2, 0] * columns + H_image_from_cells[2, 1] * rows + H_image_from_cells[2, 2]
+        centre_back = H_image_from_cells[2] @ (self.G_grid_from_ground @ H @ np.array([w / 2, h / 2, 1.0]))
+        old = self.detail_m[r0:r1, c0:c1]
+        better = (back_w * centre_back > 0) & np.isfinite(new_detail) & (new_detail <= old * (1 + p.tolerance))
+        self.image[r0:r1, c0:c1][better] = warped[better]
+        old[better] = new_detail[better]
+        self.frames += 1
+        return int(better.sum())
+
+
+def local_shifts_m(image: np.ndarray, reference: np.ndarray, seen: np.ndarray, resolution_m: float, *,
+                   tile_px: int = 64, min_seen: float = 0.95, min_response: float = 0.1) -> np.ndarray:
+    """How far (east, north) m each tile of a mosaic (H, W, 3) lies from a reference of the same grid
+    (where the same ground should be): phase correlation over the tiles seen at least ``min_seen``,
+    those whose correlation peak stands at least ``min_response``. (N, 2)."""
+    grey, ref = (cv2.cvtColor(i, cv2.COLOR_BGR2GRAY).astype(np.float32) for i in (image, reference))
+    window = cv2.createHanningWindow((tile_px, tile_px), cv2.CV_32F)
+    shifts = []
+    for r in range(0, image.shape[0] - tile_px + 1, tile_px):
+        for c in range(0, image.shape[1] - tile_px + 1, tile_px):
+            if seen[r:r + tile_px, c:c + tile_px].mean() < min_seen:
+                continue
+            (dx, dy), response = cv2.phaseCorrelate(ref[r:r + tile_px, c:c + tile_px],
+                                                     grey[r:r + tile_px, c:c + tile_px], window)
+            if response >= min_response:
+                shifts.append((dx * resolution_m, -dy * resolution_m))
+    return np.array(shifts, np.float64).reshape(-1, 2)

@@ -1,0 +1,79 @@
+"""DACLE's closed loop in simulated time, without a blackboard: a World's fire observations
+(:func:`aiip_services.offline.fire_chain`) into the alarm book, its second looks applied to the world's
+vehicles as their agents would. For tests and benchmarks against the simulator's truth.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from bbcs import messages as m
+from aiip_services.offline import fire_chain
+from ground_segment.core.alarms import AlarmBook, DacleParams
+from ground_segment.core.second_look import CameraState, can_turn_to
+
+
+@dataclass(frozen=True)
+class Snapshot:
+    """An alarm at mission time ``t_s``: state, fused position (2,) and covariance (2×2), each UAV's own
+    estimate {uav: (x (2,), P (2×2))}, and the single looks of that second {uav: [(x, P), ...]}."""
+
+    t_s: float
+    alarm_id: str
+    state: m.AlarmState
+    position_m: np.ndarray
+    cov_m2: np.ndarray
+    uav_estimates: dict
+    single_looks: dict
+
+
+@dataclass
+class LoopRun:
+    book: AlarmBook
+    changes: list[tuple[float, str, m.AlarmState, str]] = field(default_factory=list)
+    snapshots: list[Snapshot] = field(default_factory=list)
+    requests: list[tuple[float, str, str]] = field(default_factory=list)
+    seconds_per_observation: list[float] = field(default_factory=list)
+
+
+def closed_loop(world, cameras: list[tuple[str, str]], until_s: float, *, params: DacleParams = DacleParams(),
+                georef: str = "telemetry", snapshot_every_s: float = 1.0) -> LoopRun:
+    """Run the world to ``until_s`` with DACLE in the loop; every state change, second look and a
+    snapshot of every alarm each ``snapshot_every_s``."""
+    import time
+
+    run = LoopRun(AlarmBook(params))
+    views: dict[tuple[str, str], np.ndarray] = {}
+    states: dict[str, m.AlarmState] = {}
+    next_snapshot = snapshot_every_s
+    for step in fire_chain(world, cameras, until_s, georef=georef):
+        states_now = [CameraState.of(step.camera_info[k], step.telemetry[k[0]], views.get(k)) for k in cameras]
+        infrared = [c for c in states_now if c.channel == m.Channel.IR]
+        for observation in step.observations:
+            info = step.camera_info[(observation.uav, observation.camera)]
+            started = time.perf_counter()
+            run.book.add(observation, (info.width_px, info.height_px),
+                         lambda place: any(can_turn_to(c, (*place, 0.0)) for c in infrared))
+            run.seconds_per_observation.append(time.perf_counter() - started)
+            views[(observation.uav, observation.camera)] = np.asarray(observation.H_ground_from_image)
+        states_now = [CameraState.of(step.camera_info[k], step.telemetry[k[0]], views.get(k)) for k in cameras]
+        for request in run.book.requests(step.stamp_ns, states_now):
+            world.vehicles[request.camera.uav].look_at(request.camera.camera, request.target_enu_m, params.dwell_s)
+            run.requests.append((world.t_s, request.alarm_id, request.camera.name))
+        for alarm in run.book.alarms.values():
+            if states.get(alarm.alarm_id) is not alarm.state:
+                states[alarm.alarm_id] = alarm.state
+                run.changes.append((world.t_s, alarm.alarm_id, alarm.state, alarm.reason))
+        if world.t_s + 1e-9 >= next_snapshot:
+            next_snapshot += snapshot_every_s
+            now = step.stamp_ns
+            for alarm in run.book.alarms.values():
+                single: dict[str, list] = {}
+                for (uav, _), evidence in alarm.evidence.items():
+                    single.setdefault(uav, []).extend((look.ground_m, look.cov_m2) for look in evidence.located
+                                                      if now - look.stamp_ns < snapshot_every_s * 1e9)
+                run.snapshots.append(Snapshot(world.t_s, alarm.alarm_id, alarm.state, alarm.position_m.copy(),
+                                              alarm.cov_m2.copy(), alarm.uav_estimates(), single))
+    return run
