@@ -270,7 +270,7 @@ class AlarmBook:
                 continue
             alarm = self._join(region, closed=False) or self._join(region, closed=True)
             if alarm is None:
-                alarm = AlarmTrack(f"{uav}-{cam}-{observation.seq}-{len(joined)}", now,
+                alarm = AlarmTrack(f"{uav}-{cam}-{now // 10**6}-{len(joined)}", now,     # camera, ms, region
                                    np.asarray(region.enu_m[:2], np.float64), np.asarray(region.cov_m2), _outline(region))
                 self.alarms[alarm.alarm_id] = alarm
             joined.setdefault(alarm.alarm_id, []).append(region)
@@ -303,9 +303,8 @@ class AlarmBook:
         a camera that would do already has the place in view."""
         p = self.params
         out = []
-        for alarm in self.alarms.values():
-            if alarm.state not in (m.AlarmState.DETECTED, m.AlarmState.CONFIRMING):
-                continue
+        open_alarms = [a for a in self.alarms.values() if a.state in (m.AlarmState.DETECTED, m.AlarmState.CONFIRMING)]
+        for alarm in sorted(open_alarms, key=lambda a: (len(a.asked), a.first_ns)):     # the least asked first
             sayings = alarm.sayings(p)
             fire_uavs = frozenset(uav for (uav, _), say in sayings.items() if say)
             has_infrared = any(alarm.evidence[n].channel == m.Channel.IR for n in sayings)

@@ -85,14 +85,17 @@ def test_up_starts_everything_and_stops_cleanly(tmp_path):
         text = "".join(lines)
         assert endpoint in text, (tmp_path / "up.log").read_text()[-3000:]
         pids = [int(p) for p in re.findall(r"pid (\d+)", text)]
-        assert len(pids) == 10            # store, world, the three UAVs of gestosa_g520, stabiliser, georef, tracker,
-        #                                   fire service, EMS
+        assert len(pids) == 12            # store, world, the three UAVs of gestosa_g520, stabiliser, georef, tracker,
+        #                                   fire service, EMS, DACLE, TMS
         with Blackboard(testing.client_settings(endpoint), component="tester") as board:
             present = board.presence()
             assert {("store", "store"), ("world", "gestosa_g520"), ("agent", "karma"), ("agent", "marvin"),
                     ("agent", "heron"), ("aiip", "stabiliser"), ("aiip", "georef"),
-                    ("aiip", "tracker"), ("aiip", "fire"), ("ground", "ems")} <= set(present)
+                    ("aiip", "tracker"), ("aiip", "fire"), ("ground", "ems"), ("ground", "dacle"),
+                    ("ground", "tms")} <= set(present)
             fronts = board.subscribe(keys.front("demo"), m.FireFront, Fifo(4))
+            alarms = board.subscribe(keys.alarm("demo", "*"), m.Alarm, Fifo(256))
+            maps = board.subscribe(keys.terrain_map("demo"), m.TerrainMap, Fifo(4))
             frame = board.subscribe(keys.frame("demo", "marvin", "ir"), m.Frame, Fifo(4))
             assert frame.recv(timeout=60).message.channel == "ir"
             motion = board.subscribe(keys.motion("demo", "marvin", "visual"), m.FrameMotion, Fifo(4))
@@ -104,6 +107,13 @@ def test_up_starts_everything_and_stops_cleanly(tmp_path):
             front = fronts.recv(timeout=120)                  # within two periods of the start, if not too busy
             assert front is not None, (tmp_path / "up.log").read_text()[-3000:]
             assert front.message.front_lonlat_deg and front.message.uavs
+            terrain = maps.recv(timeout=60)
+            assert terrain is not None and terrain.message.frames > 0
+            confirmed = None                                  # the fire, ignited 10 s in, confirmed by a second UAV
+            while confirmed is None and (entry := alarms.recv(timeout=60)) is not None:
+                if entry.message.state == "confirmed":
+                    confirmed = entry.message
+            assert confirmed is not None and len(confirmed.uavs) >= 2
             board.put(keys.status("demo"), m.MissionStatus(stamp_ns=1, mission="demo", state="running"))
             deadline = time.monotonic() + 30            # the store is busy with every stream: poll its answer
             status = None

@@ -24,3 +24,17 @@ def test_a_staircase_is_smoothed_onto_its_line_and_resampled_evenly():
     assert spacing == pytest.approx(np.full(len(spacing), spacing.mean()), rel=0.02) and spacing.mean() <= 0.5
     inner = line[5:-5]
     assert np.abs(inner[:, 0] - inner[:, 1] - 0.5).max() < 0.15       # on the staircase's mid-line x = y + 0.5
+
+
+def test_convex_outlines_and_the_gap_between_two():
+    from bbcs.outline import convex_outline, outline_distance
+    square = convex_outline(np.array([[0, 0], [2, 0], [2, 2], [0, 2], [1, 1]], float))
+    assert len(square) == 4                                        # the inner point is not on the hull
+    circle = np.column_stack([np.cos(np.linspace(0, 2 * np.pi, 100)), np.sin(np.linspace(0, 2 * np.pi, 100))])
+    assert len(convex_outline(circle, max_vertices=32)) <= 32
+    beside = square + [5.0, 0.5]
+    assert outline_distance(square, beside) == pytest.approx(3.0)
+    assert outline_distance(square, square + [1.0, 1.0]) == 0.0     # overlapping
+    assert outline_distance(square, np.array([[1.0, 1.0]])) == 0.0  # a point inside
+    assert outline_distance(np.array([[4.0, 1.0]]), square) == pytest.approx(2.0)
+    assert outline_distance(np.array([[0.0, 5.0]]), np.array([[3.0, 9.0]])) == pytest.approx(5.0)

@@ -127,3 +127,40 @@ def test_goto_flies_the_vehicle_there(gestosa):
     for _ in range(600):
         world.step(0.1)
     assert np.linalg.norm(marvin.state.position_enu_m - [0, 0, 30]) < 2.0
+
+
+def angle_to_deg(world: World, uav: str, camera: str, target) -> float:
+    axis = world.camera_pose(uav, camera, 0).R_world_from_cam[:, 2]
+    to_target = np.asarray(target, float) - world.vehicles[uav].state.position_enu_m
+    return float(np.degrees(np.arccos(axis @ to_target / np.linalg.norm(to_target))))
+
+
+def test_a_glance_looks_for_its_dwell_then_goes_back_to_the_camera_s_task(gestosa):
+    world = World(gestosa)
+    marvin = world.vehicles["marvin"]
+    task, elsewhere, other = (50.0, 25.0, 0.0), (10.0, 60.0, 0.0), (80.0, 40.0, 0.0)
+
+    def closest_deg(target, seconds: float) -> float:           # the gimbal lags while the helicopter turns
+        angles = []
+        for _ in range(int(round(seconds / 0.1))):
+            world.step(0.1)
+            angles.append(angle_to_deg(world, "marvin", "ir", target))
+        return min(angles)
+
+    assert closest_deg(task, 2.0) < 3.0
+    marvin.look_at("ir", elsewhere, dwell_s=8.0)
+    assert closest_deg(elsewhere, 6.0) < 3.0
+    marvin.look_at("ir", other, dwell_s=4.0)             # a second glance before the first ends
+    assert closest_deg(other, 3.9) < 3.0
+    assert tuple(marvin.look_targets_enu_m["ir"]) == other
+    world.step(0.2)                                      # its 4 s are over: back to the task, not to the first glance
+    assert tuple(marvin.look_targets_enu_m["ir"]) == task and "ir" not in marvin.glances
+    assert closest_deg(task, 6.0) < 3.0
+    assert tuple(marvin.look_targets_enu_m["visual"]) == task          # the other camera never left it
+    heron = world.vehicles["heron"]
+    heron.point_gimbal("visual", 20.0, -40.0)
+    heron.look_at("visual", elsewhere, dwell_s=2.0)
+    for _ in range(30):
+        world.step(0.1)
+    assert "visual" not in heron.look_targets_enu_m                  # fixed angles before, fixed angles after
+    assert (heron.gimbals["visual"].target_pan_deg, heron.gimbals["visual"].target_tilt_deg) == (20.0, -40.0)
