@@ -258,8 +258,12 @@ class AlarmBook:
             infrared_can_look: Callable[[np.ndarray], bool] = lambda place: False) -> list[AlarmTrack]:
         """Weigh one fire observation (its view of size ``size_px``, or None when unknown: then only its
         regions count); ``infrared_can_look(place)`` says whether an infrared camera can look at a
-        place (2,). Returns the alarms it touched."""
+        place (2,). Returns the alarms it touched. Raises ValueError, weighing nothing, when a region's
+        covariance is not positive definite."""
         p, uav, cam = self.params, observation.uav, observation.camera
+        for k, region in enumerate(observation.regions):
+            if np.linalg.eigvalsh(np.asarray(region.cov_m2)).min() <= 0:
+                raise ValueError(f"region {k}'s covariance {np.asarray(region.cov_m2).tolist()} is not positive definite")
         frame = f"{uav}/{cam}/{observation.seq}"
         now = observation.stamp_ns
         infrared = observation.channel == m.Channel.IR

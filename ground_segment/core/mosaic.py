@@ -98,10 +98,10 @@ class Mosaic:
                                          borderMode=cv2.BORDER_CONSTANT, borderValue=np.inf)
         columns, rows = np.meshgrid(np.arange(c0, c1, dtype=np.float64), np.arange(r0, r1, dtype=np.float64))
         H_image_from_cells = np.linalg.inv(self.G_grid_from_ground @ H)
+        # a cell in front of the camera maps back with w = 1 / (H p)_w, of the sign the image centre has
         back_w = H_image_from_cells[2, 0] * columns + H_image_from_cells[2, 1] * rows + H_image_from_cells[2, 2]
-        centre_back = H_image_from_cells[2] @ (self.G_grid_from_ground @ H @ np.array([w / 2, h / 2, 1.0]))
         old = self.detail_m[r0:r1, c0:c1]
-        better = (back_w * centre_back > 0) & np.isfinite(new_detail) & (new_detail <= old * (1 + p.tolerance))
+        better = (back_w * centre_w > 0) & np.isfinite(new_detail) & (new_detail <= old * (1 + p.tolerance))
         self.image[r0:r1, c0:c1][better] = warped[better]
         old[better] = new_detail[better]
         self.frames += 1
