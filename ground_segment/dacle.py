@@ -21,7 +21,7 @@ from bbcs.board import Blackboard, Entry
 from bbcs.delivery import Callback, Fifo
 from bbcs.geodesy import LocalFrame, origin_from
 from ground_segment.core.alarms import AlarmBook, AlarmTrack, DacleParams
-from ground_segment.core.second_look import CameraState, can_turn_to, in_view
+from ground_segment.core.second_look import CameraState, could_look
 
 log = logging.getLogger(__name__)
 
@@ -68,15 +68,9 @@ class DacleConsumer:
         """Weigh one observation; send the second looks it calls for; publish and return the alarms due."""
         info = self.camera_info.get((observation.uav, observation.camera))
         size = None if info is None else (info.width_px, info.height_px)
-        cameras = self.cameras()
-        infrared = [c for c in cameras if c.channel == m.Channel.IR]
-
-        def infrared_can_look(place: np.ndarray) -> bool:
-            return any(can_turn_to(c, (*place, 0.0)) or (c.view is not None and in_view(c.view, c.size_px, place))
-                       for c in infrared)
-
+        infrared = [c for c in self.cameras() if c.channel == m.Channel.IR]
         try:
-            self.book.add(observation, size, infrared_can_look)
+            self.book.add(observation, size, lambda place: could_look(infrared, place))
         except (ValueError, np.linalg.LinAlgError) as exc:
             self.refused += 1
             self.board.report_problem(key, "invalid_observation", f"{observation.uav}/{observation.camera} frame "

@@ -12,7 +12,7 @@ import numpy as np
 from bbcs import messages as m
 from aiip_services.offline import fire_chain
 from ground_segment.core.alarms import AlarmBook, DacleParams
-from ground_segment.core.second_look import CameraState, can_turn_to
+from ground_segment.core.second_look import CameraState, could_look
 
 
 @dataclass(frozen=True)
@@ -49,13 +49,12 @@ def closed_loop(world, cameras: list[tuple[str, str]], until_s: float, *, params
     states: dict[str, m.AlarmState] = {}
     next_snapshot = snapshot_every_s
     for step in fire_chain(world, cameras, until_s, georef=georef):
-        states_now = [CameraState.of(step.camera_info[k], step.telemetry[k[0]], views.get(k)) for k in cameras]
-        infrared = [c for c in states_now if c.channel == m.Channel.IR]
+        infrared = [CameraState.of(step.camera_info[k], step.telemetry[k[0]], views.get(k)) for k in cameras
+                    if step.camera_info[k].channel == m.Channel.IR]
         for observation in step.observations:
             info = step.camera_info[(observation.uav, observation.camera)]
             started = time.perf_counter()
-            run.book.add(observation, (info.width_px, info.height_px),
-                         lambda place: any(can_turn_to(c, (*place, 0.0)) for c in infrared))
+            run.book.add(observation, (info.width_px, info.height_px), lambda place: could_look(infrared, place))
             run.seconds_per_observation.append(time.perf_counter() - started)
             views[(observation.uav, observation.camera)] = np.asarray(observation.H_ground_from_image)
         states_now = [CameraState.of(step.camera_info[k], step.telemetry[k[0]], views.get(k)) for k in cameras]
@@ -71,8 +70,9 @@ def closed_loop(world, cameras: list[tuple[str, str]], until_s: float, *, params
             now = step.stamp_ns
             for alarm in run.book.alarms.values():
                 single: dict[str, list] = {}
+                fire_only = alarm.fire_seen
                 for (uav, _), evidence in alarm.evidence.items():
-                    single.setdefault(uav, []).extend((look.ground_m, look.cov_m2) for look in evidence.located
+                    single.setdefault(uav, []).extend((look.ground_m, look.cov_m2) for look in evidence.placing(fire_only)
                                                       if now - look.stamp_ns < snapshot_every_s * 1e9)
                 run.snapshots.append(Snapshot(world.t_s, alarm.alarm_id, alarm.state, alarm.position_m.copy(),
                                               alarm.cov_m2.copy(), alarm.uav_estimates(), single))

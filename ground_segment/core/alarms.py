@@ -10,14 +10,15 @@ The rule (``docs/dacle.md``):
   them saw fire and they are at least half; *no fire* when it has ``min_looks`` looks and fewer than
   half saw fire; else it has none yet.
 - **Confirmed** when cameras of two UAVs say fire and an infrared camera says fire; when no infrared
-  camera can look at the place, two UAVs' visual cameras suffice.
+  camera can be brought to look at the place (none has a pan-tilt unit or the place in view), two UAVs'
+  visual cameras suffice.
 - **Rejected** when an infrared camera says no fire and none says fire (the place is not fire-hot), or
   when ``give_up_s`` pass without confirmation.
 - A rejected alarm comes back only on infrared fire (a fire that reaches the place later); a confirmed
   one stays confirmed.
 
-The location: each UAV's estimate is the mean of its looks' ground points over the window with the mean
-of their covariances (one UAV's errors are shared by all its frames, so its frames are not counted as
+The location: each UAV's estimate is the mean of its looks' ground points over the window (those that
+saw fire, when any did) with the mean of their covariances (one UAV's errors are shared by all its frames, so its frames are not counted as
 independent); the UAVs' estimates, independent of each other, are fused by an information filter.
 """
 
@@ -88,14 +89,18 @@ class CameraEvidence:
     def located(self) -> list[Look]:
         return [look for look in self.looks if look.ground_m is not None]
 
+    def placing(self, fire_only: bool) -> list[Look]:
+        """The looks that place the alarm: those that saw fire, when ``fire_only``; else every located one."""
+        return [look for look in self.located if look.fire or not fire_only]
+
     @property
     def peak_k(self) -> float | None:
         peaks = [look.peak_k for look in self.looks if look.peak_k is not None]
         return max(peaks) if peaks else None
 
-    def location(self) -> tuple[np.ndarray, np.ndarray] | None:
-        """Mean ground point (2,) and mean covariance (2×2) of the looks that placed the alarm."""
-        looks = self.located
+    def location(self, fire_only: bool = False) -> tuple[np.ndarray, np.ndarray] | None:
+        """Mean ground point (2,) and mean covariance (2×2) of the looks that place the alarm."""
+        looks = self.placing(fire_only)
         if not looks:
             return None
         return (np.mean([look.ground_m for look in looks], axis=0), np.mean([look.cov_m2 for look in looks], axis=0))
@@ -142,12 +147,19 @@ class AlarmTrack:
         for evidence in self.evidence.values():
             evidence.forget(before_ns)
 
+    @property
+    def fire_seen(self) -> bool:
+        """Whether a look of the window saw fire: then only such looks place the alarm (a region that
+        joined it without being fire is less likely to be the same thing)."""
+        return any(look.fire for e in self.evidence.values() for look in e.located)
+
     def uav_estimates(self) -> dict[str, tuple[np.ndarray, np.ndarray]]:
-        """Each UAV's location of the alarm over all its cameras' looks that placed it: mean point (2,),
+        """Each UAV's location of the alarm over all its cameras' looks that place it: mean point (2,),
         mean covariance (2×2)."""
+        fire_only = self.fire_seen
         by_uav: dict[str, list[Look]] = {}
         for (uav, _), evidence in self.evidence.items():
-            by_uav.setdefault(uav, []).extend(evidence.located)
+            by_uav.setdefault(uav, []).extend(evidence.placing(fire_only))
         return {uav: (np.mean([look.ground_m for look in looks], axis=0), np.mean([look.cov_m2 for look in looks], axis=0))
                 for uav, looks in by_uav.items() if looks}
 
@@ -157,7 +169,9 @@ class AlarmTrack:
         if not estimates:
             return
         self.position_m, self.cov_m2 = information_fusion(list(estimates.values()))
-        self.outline_m = convex_outline(np.vstack([look.outline_m for e in self.evidence.values() for look in e.located]))
+        fire_only = self.fire_seen
+        self.outline_m = convex_outline(np.vstack([look.outline_m for e in self.evidence.values()
+                                                   for look in e.placing(fire_only)]))
 
     @property
     def radius_m(self) -> float:
@@ -203,9 +217,9 @@ class AlarmTrack:
     def to_message(self, origin: LocalFrame) -> m.Alarm:
         lat, lon, _ = origin.to_geodetic((*self.position_m, 0.0))
         outline = [origin.to_geodetic((east, north, 0.0))[1::-1] for east, north in self.outline_m]
-        evidence = []
+        evidence, fire_only = [], self.fire_seen
         for (uav, cam), e in self.evidence.items():
-            location = e.location()
+            location = e.location(fire_only)
             evidence.append(m.AlarmEvidence(
                 uav=uav, camera=cam, channel=e.channel, looks=len(e.looks), fire_looks=sum(look.fire for look in e.looks),
                 peak_k=e.peak_k, enu_m=None if location is None else (*location[0], 0.0),

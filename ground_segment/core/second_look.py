@@ -93,3 +93,9 @@ def best_camera(cameras: list[CameraState], target_enu_m, *, channel: str | None
     able = [c for c in cameras if (channel is None or c.channel == channel) and c.uav not in uavs_excluded
             and can_turn_to(c, target_enu_m)]
     return min(able, key=lambda c: metres_per_pixel(c, target_enu_m), default=None)
+
+
+def could_look(cameras: list[CameraState], place_m) -> bool:
+    """Whether any of the cameras can be brought to look at a ground place (2,): it has a pan-tilt unit
+    (its limits may forbid the angles now, not once its UAV has turned), or its latest view holds it."""
+    return any(c.has_pan_tilt or (c.view is not None and in_view(c.view, c.size_px, place_m)) for c in cameras)
