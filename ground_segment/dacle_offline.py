@@ -77,3 +77,20 @@ def closed_loop(world, cameras: list[tuple[str, str]], until_s: float, *, params
                 run.snapshots.append(Snapshot(world.t_s, alarm.alarm_id, alarm.state, alarm.position_m.copy(),
                                               alarm.cov_m2.copy(), alarm.uav_estimates(), single))
     return run
+
+
+def paired_errors(snapshots: list[Snapshot], truth_m) -> dict[str, dict[str, np.ndarray]]:
+    """Per UAV, over the snapshots in which it placed the alarm: the fused location's error, its single
+    looks' mean error and its own estimate's error (m), each (N,), paired snapshot by snapshot."""
+    truth = np.asarray(truth_m, np.float64)
+    out: dict[str, dict[str, list]] = {}
+    for s in snapshots:
+        fused = float(np.linalg.norm(s.position_m - truth))
+        for uav, looks in s.single_looks.items():
+            if not looks or uav not in s.uav_estimates:
+                continue
+            row = out.setdefault(uav, {"fused": [], "single": [], "own": []})
+            row["fused"].append(fused)
+            row["single"].append(float(np.mean([np.linalg.norm(x - truth) for x, _ in looks])))
+            row["own"].append(float(np.linalg.norm(s.uav_estimates[uav][0] - truth)))
+    return {uav: {k: np.array(v) for k, v in row.items()} for uav, row in out.items()}

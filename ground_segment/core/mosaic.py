@@ -96,14 +96,18 @@ class Mosaic:
                                   interpolation=cv2.INTER_NEAREST)[:h, :w]
         new_detail = cv2.warpPerspective(detail_image, H_roi, size, flags=cv2.INTER_NEAREST,
                                          borderMode=cv2.BORDER_CONSTANT, borderValue=np.inf)
-        columns, rows = np.meshgrid(np.arange(c0, c1, dtype=np.float64), np.arange(r0, r1, dtype=np.float64))
-        H_image_from_cells = np.linalg.inv(self.G_grid_from_ground @ H)
-        # a cell in front of the camera maps back with w = 1 / (H p)_w, of the sign the image centre has
-        back_w = H_image_from_cells[2, 0] * columns + H_image_from_cells[2, 1] * rows + H_image_from_cells[2, 2]
         old = self.detail_m[r0:r1, c0:c1]
-        better = (back_w * centre_w > 0) & np.isfinite(new_detail) & (new_detail <= old * (1 + p.tolerance))
-        self.image[r0:r1, c0:c1][better] = warped[better]
-        old[better] = new_detail[better]
+        better = np.isfinite(new_detail) & (new_detail <= old * (1 + p.tolerance))   # inf: the frame does not reach
+        # a cell in front of the camera maps back with w = 1 / (H p)_w, of the sign the image centre has; w is
+        # affine in the cell, so when the box's corners are in front every cell is
+        back = np.linalg.inv(self.G_grid_from_ground @ H)[2] * np.sign(centre_w)
+        corners = np.array([[c0, r0, 1], [c1 - 1, r0, 1], [c0, r1 - 1, 1], [c1 - 1, r1 - 1, 1]], np.float64) @ back
+        if (corners <= 0).any():
+            columns = np.arange(c0, c1, dtype=np.float32)[None, :]
+            rows = np.arange(r0, r1, dtype=np.float32)[:, None]
+            better &= back[0] * columns + back[1] * rows + back[2] > 0
+        np.copyto(self.image[r0:r1, c0:c1], warped, where=better[..., None])
+        np.copyto(old, new_detail, where=better)
         self.frames += 1
         return int(better.sum())
 

@@ -8,7 +8,7 @@ vehicles (the full 120 s run is bench/bench_dacle.py)."""
 import numpy as np
 import pytest
 
-from ground_segment.dacle_offline import closed_loop
+from ground_segment.dacle_offline import closed_loop, paired_errors
 from uav_agents.scenario import load_scenario
 from uav_agents.world import World
 
@@ -72,15 +72,10 @@ def test_the_fused_location_is_closer_than_any_single_uav_s_and_its_covariance_h
     scenario, _, run = loop
     truth, snapshots = decoy_snapshots(scenario, run, name)
     assert len(snapshots) >= 30
-    fused = np.array([np.linalg.norm(s.position_m - truth) for s in snapshots])
-    single = {}
-    for s in snapshots:
-        for uav, looks in s.single_looks.items():
-            single.setdefault(uav, []).extend(np.linalg.norm(x - truth) for x, _ in looks)
-    single = {uav: errors for uav, errors in single.items() if errors}
-    assert len(single) >= 2                                                        # a fusion of several UAVs
-    for uav, errors in single.items():
-        assert fused.mean() < np.mean(errors), (uav, fused.mean(), np.mean(errors))
+    paired = paired_errors(snapshots, truth)
+    assert len(paired) >= 2                                                        # a fusion of several UAVs
+    for uav, errors in paired.items():                 # the same instants: fused against this UAV's own looks
+        assert errors["fused"].mean() < errors["single"].mean(), (uav, errors["fused"].mean(), errors["single"].mean())
     nees = np.array([(s.position_m - truth) @ np.linalg.solve(s.cov_m2, s.position_m - truth) for s in snapshots])
     assert np.percentile(nees, 95) < CHI2_2DOF_95           # the stated 1-σ is not overconfident ...
     assert nees.mean() > 0.2                               # ... nor uselessly wide (2 if exactly right)
