@@ -1,7 +1,7 @@
 """DACLE, the Detection, Alarm Confirmation, Localisation and Evaluation service.
 
 A ground-segment consumer: it reads every fire observation (``aiip/*/*/fire``, FIFO: none dropped),
-the UAVs' telemetry and camera infos, weighs each observation's fire regions into alarms
+the UAVs' telemetry, states (which cameras each has) and camera infos, weighs each observation's fire regions into alarms
 (:class:`.core.alarms.AlarmBook`: the rule is in its docstring and ``docs/dacle.md``), asks the
 best-placed camera for a second look (``uav/<uav>/cmd/look_at`` with ``dwell_s``: a glance, after
 which the camera goes back to its task) and publishes every alarm under ``dacle/alarm/<id>`` when its
@@ -30,7 +30,7 @@ class DacleConsumer:
     """Alarms from fire observations, confirmed or rejected by second looks."""
 
     name = "dacle"
-    reads = ("aiip/*/*/fire", "uav/*/telemetry", "uav/*/camera/*/info")
+    reads = ("aiip/*/*/fire", "uav/*/telemetry", "uav/*/state", "uav/*/camera/*/info")
     writes = ("dacle/alarm/*", "uav/*/cmd/look_at")
 
     def __init__(self, board: Blackboard, params: DacleParams = DacleParams()) -> None:
@@ -39,6 +39,7 @@ class DacleConsumer:
         self.origin: LocalFrame | None = None
         self.telemetry: dict[str, m.Telemetry] = {}
         self.camera_info: dict[tuple[str, str], m.CameraInfo] = {}
+        self.states: dict[str, m.UavState] = {}
         self.views: dict[tuple[str, str], np.ndarray] = {}
         self.observations = self.refused = self.published = self.asked = 0
         self._lock = threading.Lock()
@@ -56,6 +57,18 @@ class DacleConsumer:
         with self._lock:
             self.camera_info[(entry.message.uav, entry.message.camera)] = entry.message
 
+    def _on_state(self, entry: Entry[m.UavState]) -> None:
+        with self._lock:
+            self.states[entry.message.uav] = entry.message
+
+    def fleet_known(self) -> bool:
+        """Whether every UAV heard from has said which cameras it has, and each of them its info: until
+        then DACLE cannot tell that no infrared camera could look."""
+        with self._lock:
+            uavs = set(self.telemetry) | {uav for uav, _ in self.camera_info}
+            return all(uav in self.states and all((uav, cam) in self.camera_info for cam in self.states[uav].cameras)
+                       for uav in uavs)
+
     def cameras(self) -> list[CameraState]:
         """Every camera with both its info and its UAV's telemetry, with its latest view."""
         with self._lock:
@@ -69,8 +82,9 @@ class DacleConsumer:
         info = self.camera_info.get((observation.uav, observation.camera))
         size = None if info is None else (info.width_px, info.height_px)
         infrared = [c for c in self.cameras() if c.channel == m.Channel.IR]
+        known = self.fleet_known()
         try:
-            self.book.add(observation, size, lambda place: could_look(infrared, place))
+            self.book.add(observation, size, lambda place: not known or could_look(infrared, place))
         except (ValueError, np.linalg.LinAlgError) as exc:
             self.refused += 1
             self.board.report_problem(key, "invalid_observation", f"{observation.uav}/{observation.camera} frame "
@@ -106,6 +120,7 @@ class DacleConsumer:
         mission = self.board.mission
         self.board.subscribe(keys.telemetry(mission, "*"), m.Telemetry, Callback(self._on_telemetry))
         self.board.subscribe(keys.camera_info(mission, "*", "*"), m.CameraInfo, Callback(self._on_camera_info))
+        self.board.subscribe(keys.state(mission, "*"), m.UavState, Callback(self._on_state))
         observations = self.board.subscribe(keys.fire(mission, "*", "*"), m.FireObservation, Fifo(4096))
         self.board.declare_presence("ground", self.name)
         while not self._stop.is_set():

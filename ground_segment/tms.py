@@ -2,7 +2,8 @@
 
 A ground-segment consumer: it pairs each visual frame (``uav/*/camera/*/frame``) with its
 geo-reference (``aiip/*/*/georef``), warps it onto the mosaic (:class:`.core.mosaic.Mosaic`: the
-finest view wins, the latest among equals), and every ``period_s`` of mission time (the frames'
+surest view wins, by its pixels' ground size and the geo-reference's uncertainty at the frame's centre;
+the latest among equals), and every ``period_s`` of mission time (the frames'
 exposure stamps) publishes ``tms/map``: a JPEG of the map with its extent, the mission frame's origin
 and a PNG of where the ground was seen. ``comets tms export`` writes it as a GeoTIFF for QGIS.
 """
@@ -20,6 +21,7 @@ from bbcs import keys, messages as m
 from bbcs.board import Blackboard, Entry
 from bbcs.delivery import Callback
 from bbcs.geodesy import LocalFrame, origin_from
+from aiip_services.core.georef import locate_by_homography
 from aiip_services.motion_worker import FramePairing, process_each
 from ground_segment.core.mosaic import Mosaic, MosaicParams
 
@@ -73,8 +75,15 @@ class TmsConsumer:
         if image is None or image.shape[:2] != (frame.height_px, frame.width_px):
             self.skipped["undecodable image, or not of the frame's size"] += 1
             return False
+        H = np.asarray(georef.H_ground_from_image)
+        _, cov, valid = locate_by_homography(H, georef.h_cov, [(frame.width_px / 2, frame.height_px / 2)],
+                                             (frame.width_px / 2, frame.height_px / 2))
+        if not valid[0] or not np.isfinite(cov).all():
+            self.skipped["the frame's centre is not on the ground"] += 1
+            return False
+        sigma = float(np.sqrt(max(np.linalg.eigvalsh(cov[0]).max(), 0.0)))
         with self._lock:
-            self.mosaic.add(image, np.asarray(georef.H_ground_from_image))
+            self.mosaic.add(image, H, sigma)
         self.last_added_ns[stream] = frame.stamp_ns
         if self.next_publish_ns is None:
             self.next_publish_ns = frame.stamp_ns + self.period_ns

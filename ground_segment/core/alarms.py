@@ -49,6 +49,7 @@ class DacleParams:
     dwell_s: float = 8.0           # how long a camera asked for a second look looks
     publish_period_s: float = 1.0  # an alarm whose state holds is republished at most this often
     frames_kept: int = 32
+    retire_after_s: float = 300.0  # a rejected alarm with no look this long is left to the store's history
 
 
 @dataclass(frozen=True)
@@ -254,6 +255,7 @@ class AlarmBook:
         self.alarms: dict[str, AlarmTrack] = {}
         self.busy_until_ns: dict[str, int] = {}        # camera asked for a look: until its glance ends
         self.unplaced = 0                               # regions too uncertain on the ground to weigh
+        self.retired = 0                                # rejected alarms no longer looked at, let go
 
     def _gate(self, alarm: AlarmTrack, region: m.FireRegion) -> float:
         """The gap between the region's and the alarm's outlines over the gate (≤ 1 joins)."""
@@ -308,11 +310,14 @@ class AlarmBook:
                             outline_m=convex_outline(np.vstack([_outline(r) for r in regions])), peak_k=peak)
             alarm.add(uav, cam, observation.channel, look, p)
             touched.append(alarm)
-        for alarm in self.alarms.values():
+        for alarm in list(self.alarms.values()):
             alarm.forget(now - int(p.window_s * 1e9))
             if alarm in touched:
                 alarm.fuse()
             alarm.decide(now, p, infrared_can_look(alarm.position_m))
+            if alarm.state is m.AlarmState.REJECTED and now - alarm.updated_ns > p.retire_after_s * 1e9:
+                del self.alarms[alarm.alarm_id]
+                self.retired += 1
         return touched
 
     def requests(self, now_ns: int, cameras: list[CameraState]) -> list[LookRequest]:

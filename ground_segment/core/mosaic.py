@@ -3,8 +3,10 @@
 The mosaic is a north-up raster of the mission frame: cell (column, row) covers east
 ``east_min + [column, column + 1] × resolution`` and north ``north_max − [row + 1, row] × resolution``.
 Each frame is warped onto it through ``G_grid_from_ground · H_ground_from_image``. Where frames overlap,
-the finest view wins (the ground a source pixel covers, ``√|det ∂ground/∂pixel|`` m), and of views
-about as fine (within ``tolerance``) the latest, so the map shows the fire as it is now. Pure numpy/OpenCV.
+the surest view wins: the one whose cell may be least wrong, ``√(d² + σ²)`` m, with ``d`` the ground a
+source pixel covers there (``√|det ∂ground/∂pixel|``) and ``σ`` the frame's placement 1-σ (from its
+geo-reference); of views about as sure (within ``tolerance``) the latest, so the map shows the fire
+as it is now. Pure numpy/OpenCV.
 """
 
 from __future__ import annotations
@@ -23,8 +25,8 @@ class MosaicParams:
 
 
 class Mosaic:
-    """``image`` (H, W, 3) BGR uint8, ``detail_m`` (H, W) float32 (the ground a source pixel covered, m;
-    inf where nothing was seen) over ``extent_m`` (east_min, north_min, east_max, north_max) at
+    """``image`` (H, W, 3) BGR uint8, ``error_m`` (H, W) float32 (how wrong each cell may be, m: its source
+    pixel's ground size and its frame's placement 1-σ; inf where nothing was seen) over ``extent_m`` (east_min, north_min, east_max, north_max) at
     ``resolution_m`` per cell."""
 
     def __init__(self, extent_m: tuple[float, float, float, float], resolution_m: float,
@@ -39,7 +41,7 @@ class Mosaic:
         self.east_min, self.north_max = float(east_min), float(north_min) + self.height * resolution_m
         self.params = params
         self.image = np.zeros((self.height, self.width, 3), np.uint8)
-        self.detail_m = np.full((self.height, self.width), np.inf, np.float32)
+        self.error_m = np.full((self.height, self.width), np.inf, np.float32)
         self.frames = 0
 
     @property
@@ -59,10 +61,11 @@ class Mosaic:
 
     @property
     def seen(self) -> np.ndarray:
-        return np.isfinite(self.detail_m)
+        return np.isfinite(self.error_m)
 
-    def add(self, bgr: np.ndarray, H_ground_from_image: np.ndarray) -> int:
-        """Warp one frame (h, w, 3) onto the mosaic; the number of cells it updated."""
+    def add(self, bgr: np.ndarray, H_ground_from_image: np.ndarray, placement_sigma_m: float = 0.0) -> int:
+        """Warp one frame (h, w, 3) onto the mosaic, placed by its geo-reference within
+        ``placement_sigma_m`` (1-σ); the number of cells it updated."""
         p = self.params
         h, w = bgr.shape[:2]
         H = np.asarray(H_ground_from_image, np.float64)
@@ -91,12 +94,13 @@ class Mosaic:
         H_roi = np.array([[1, 0, -c0], [0, 1, -r0], [0, 0, 1]]) @ self.G_grid_from_ground @ H
         size = (c1 - c0, r1 - r0)
         warped = cv2.warpPerspective(bgr, H_roi, size, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-        detail_image = cv2.resize(np.where(useful, detail, np.inf).reshape(xs.shape).astype(np.float32),
+        error = np.hypot(detail, placement_sigma_m)
+        detail_image = cv2.resize(np.where(useful, error, np.inf).reshape(xs.shape).astype(np.float32),
                                   (xs.shape[1] * p.sample_step_px, xs.shape[0] * p.sample_step_px),
                                   interpolation=cv2.INTER_NEAREST)[:h, :w]
         new_detail = cv2.warpPerspective(detail_image, H_roi, size, flags=cv2.INTER_NEAREST,
                                          borderMode=cv2.BORDER_CONSTANT, borderValue=np.inf)
-        old = self.detail_m[r0:r1, c0:c1]
+        old = self.error_m[r0:r1, c0:c1]
         better = np.isfinite(new_detail) & (new_detail <= old * (1 + p.tolerance))   # inf: the frame does not reach
         # a cell in front of the camera maps back with w = 1 / (H p)_w, of the sign the image centre has; w is
         # affine in the cell, so when the box's corners are in front every cell is

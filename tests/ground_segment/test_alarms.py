@@ -106,6 +106,18 @@ def test_an_alarm_not_confirmed_in_time_is_rejected_and_comes_back_only_on_infra
     assert first.state is m.AlarmState.CONFIRMED
 
 
+def test_a_rejected_alarm_nobody_looks_at_any_more_is_let_go():
+    book = feed(AlarmBook(DacleParams(retire_after_s=100.0)), [(0.0, "marvin", "ir", [region(70, 45, peak=345.0)]),
+                                                               (0.2, "marvin", "ir", [region(70, 45, peak=345.0)])])
+    far = np.array([[0.01, 0, 500.0], [0, -0.01, 500.0], [0, 0, 1]])        # looking elsewhere
+    feed(book, [(t, "karma", "visual", []) for t in (50.0, 99.0)])
+    assert len(book.alarms) == 1                                            # karma still looks at it
+    book.add(observation("karma", "visual", 150.0, H=far), SIZE)
+    assert len(book.alarms) == 1
+    book.add(observation("karma", "visual", 301.0, H=far), SIZE)
+    assert not book.alarms and book.retired == 1
+
+
 def test_regions_join_an_alarm_by_their_outlines_so_a_long_fire_is_one_alarm():
     line = m.FireRegion(centre_px=(4, 200), area_px=800, enu_m=(1.0, 50.0, 0.0), cov_m2=np.eye(2),
                         outline_enu_m=np.array([[0, 5], [2, 5], [2, 95], [0, 95]], float), radius_m=45.0)

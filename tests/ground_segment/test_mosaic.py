@@ -49,7 +49,7 @@ def nadir(east_min: float, north_max: float, m_per_px: float) -> np.ndarray:
     return np.array([[m_per_px, 0, east_min], [0, -m_per_px, north_max], [0, 0, 1]])
 
 
-def test_the_finest_view_wins_and_the_latest_of_equals():
+def test_the_surest_view_wins_and_the_latest_of_equals():
     mosaic = Mosaic((0, 0, 40, 40), 0.25)
     grey = np.full((100, 100, 3), 100, np.uint8)
     covered = 159 * 159                  # pixel centres from 0 to 39.6 m: cells centred up to 39.8 m east
@@ -64,7 +64,14 @@ def test_the_finest_view_wins_and_the_latest_of_equals():
     blue[..., 0] = 255
     mosaic.add(blue, nadir(10, 30, 0.11))                                # about as fine, newer: it replaces
     assert (mosaic.image[42:82, 42:82] == (255, 0, 0)).all()
-    assert mosaic.detail_m[60, 60] == pytest.approx(0.11, rel=1e-5)
+    assert mosaic.error_m[60, 60] == pytest.approx(0.11, rel=1e-5)
+    green = np.zeros((100, 100, 3), np.uint8)
+    green[..., 1] = 255
+    mosaic.add(green, nadir(10, 30, 0.05), placement_sigma_m=2.0)        # finer, but placed less surely
+    assert (mosaic.image[42:82, 42:82] == (255, 0, 0)).all()
+    assert mosaic.add(green, nadir(10, 30, 0.05), placement_sigma_m=0.05) == 20 * 20    # surely placed: it wins
+    assert (mosaic.image[40:60, 40:60] == (0, 255, 0)).all()
+    assert mosaic.error_m[50, 50] == pytest.approx(np.hypot(0.05, 0.05), rel=1e-5)
 
 
 def test_nothing_comes_from_beyond_the_horizon():
