@@ -28,7 +28,7 @@ from aiip_services.fire_service import FireService
 from aiip_services.offline import telemetry_georef, true_georef
 from ground_segment.core.mosaic import Mosaic, local_shifts_m
 from ground_segment.dacle_offline import closed_loop, paired_errors
-from ground_segment.tms import DEFAULT_EXTENT_M
+from ground_segment.tms import DEFAULT_EXTENT_M, placement_sigma_m
 from uav_agents.scenario import load_scenario
 from uav_agents.world import World
 
@@ -107,7 +107,7 @@ def bench_tms() -> None:
                 image = cv2.imdecode(np.frombuffer(rendered.frame.data, np.uint8), cv2.IMREAD_COLOR)
                 H = np.asarray(ref.H_ground_from_image)
                 t0 = time.perf_counter()
-                mosaic.add(image, H)
+                mosaic.add(image, H, placement_sigma_m(ref, rendered.frame.width_px, rendered.frame.height_px))
                 t1 = time.perf_counter()
                 cv2.warpPerspective(image, mosaic.G_grid_from_ground @ H, (mosaic.width, mosaic.height))
                 ours.append(t1 - t0)

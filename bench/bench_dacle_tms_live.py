@@ -18,14 +18,8 @@ Run: ``.venv/bin/python bench/bench_dacle_tms_live.py [--seconds S]``
 from __future__ import annotations
 
 import argparse
-import os
-import signal
-import subprocess
 import sys
-import tempfile
-import threading
 import time
-from pathlib import Path
 
 import cv2
 import numpy as np
@@ -33,6 +27,7 @@ import numpy as np
 from bbcs import keys, messages as m, testing
 from bbcs.board import Blackboard
 from bbcs.delivery import Fifo
+from live_system import comets_up
 from ground_segment.core.mosaic import Mosaic, local_shifts_m
 from uav_agents.scenario import load_scenario
 from uav_agents.world import World
@@ -74,40 +69,26 @@ def main() -> int:
     parser.add_argument("--seconds", type=float, default=150.0, help="wall-clock seconds of the run")
     args = parser.parse_args()
     scenario = load_scenario(SCENARIO)
-    endpoint = f"tcp/127.0.0.1:{testing.free_port()}"
     alarms: dict[str, list[m.Alarm]] = {}
     truth: dict[int, m.TruthFire] = {}
     terrain = None
-    with tempfile.TemporaryDirectory() as data:
-        log = open(Path(data) / "up.log", "w")
-        up = subprocess.Popen([sys.executable, "-m", "bbcs", "up", "--scenario", SCENARIO, "-l", endpoint,
-                               "--data", str(Path(data) / "store")],
-                              stdout=subprocess.PIPE, stderr=log, text=True, env={**os.environ, "COMETS_LOG": "INFO"})
-        try:
-            for line in up.stdout:
-                if "Ctrl-C stops everything" in line:
-                    break
-            threading.Thread(target=up.stdout.read, daemon=True).start()     # never let its output block it
-            with Blackboard(testing.client_settings(endpoint), component="bench") as board, \
-                    board.subscribe(keys.alarm("demo", "*"), m.Alarm, Fifo(4096)) as alarm_sub, \
-                    board.subscribe(keys.truth("demo", "fire"), m.TruthFire, Fifo(4096)) as truths, \
-                    board.subscribe(keys.terrain_map("demo"), m.TerrainMap, Fifo(4)) as maps:
-                deadline = time.monotonic() + args.seconds
-                while time.monotonic() < deadline:
-                    if (entry := alarm_sub.recv(timeout=0.5)) is not None:
-                        alarms.setdefault(entry.message.alarm_id, []).append(entry.message)
-                    while (t := truths.recv(timeout=0)) is not None:
-                        truth[t.message.stamp_ns] = t.message
-                    while (t := maps.recv(timeout=0)) is not None:
-                        terrain = t.message
-                while (entry := alarm_sub.recv(timeout=0)) is not None:
+    with comets_up(SCENARIO) as system:
+        with Blackboard(testing.client_settings(system.endpoint), component="bench") as board, \
+                board.subscribe(keys.alarm("demo", "*"), m.Alarm, Fifo(4096)) as alarm_sub, \
+                board.subscribe(keys.truth("demo", "fire"), m.TruthFire, Fifo(4096)) as truths, \
+                board.subscribe(keys.terrain_map("demo"), m.TerrainMap, Fifo(4)) as maps:
+            deadline = time.monotonic() + args.seconds
+            while time.monotonic() < deadline:
+                if (entry := alarm_sub.recv(timeout=0.5)) is not None:
                     alarms.setdefault(entry.message.alarm_id, []).append(entry.message)
-        finally:
-            up.send_signal(signal.SIGINT)
-            up.wait(60)
-            log.close()
-            if not alarms:
-                print((Path(data) / "up.log").read_text()[-4000:], file=sys.stderr)
+                while (t := truths.recv(timeout=0)) is not None:
+                    truth[t.message.stamp_ns] = t.message
+                while (t := maps.recv(timeout=0)) is not None:
+                    terrain = t.message
+            while (entry := alarm_sub.recv(timeout=0)) is not None:
+                alarms.setdefault(entry.message.alarm_id, []).append(entry.message)
+        if not alarms:
+            print(system.log_tail(), file=sys.stderr)
 
     def truth_at(stamp_ns: int) -> m.TruthFire | None:
         return truth[min(truth, key=lambda s: abs(s - stamp_ns))] if truth else None

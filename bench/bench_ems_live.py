@@ -13,14 +13,8 @@ Run: ``.venv/bin/python bench/bench_ems_live.py [--seconds S]``
 from __future__ import annotations
 
 import argparse
-import os
-import signal
-import subprocess
 import sys
-import tempfile
-import threading
 import time
-from pathlib import Path
 
 import numpy as np
 
@@ -28,6 +22,7 @@ from bbcs import keys, messages as m, testing
 from bbcs.board import Blackboard
 from bbcs.delivery import Fifo
 from bbcs.geodesy import origin_from
+from live_system import comets_up
 
 
 def distance_to_lines(points: np.ndarray, lines: list[np.ndarray]) -> np.ndarray:
@@ -46,36 +41,23 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=200.0, help="wall-clock seconds of the run")
     args = parser.parse_args()
-    endpoint = f"tcp/127.0.0.1:{testing.free_port()}"
-    with tempfile.TemporaryDirectory() as data:
-        log = open(Path(data) / "up.log", "w")
-        up = subprocess.Popen([sys.executable, "-m", "bbcs", "up", "-l", endpoint, "--data", str(Path(data) / "store")],
-                              stdout=subprocess.PIPE, stderr=log, text=True, env={**os.environ, "COMETS_LOG": "INFO"})
-        try:
-            for line in up.stdout:
-                if "Ctrl-C stops everything" in line:
-                    break
-            threading.Thread(target=up.stdout.read, daemon=True).start()     # never let its output block it
-            with Blackboard(testing.client_settings(endpoint), component="bench") as board, \
-                    board.subscribe(keys.front("demo"), m.FireFront, Fifo(64)) as fronts, \
-                    board.subscribe(keys.truth("demo", "fire"), m.TruthFire, Fifo(4096)) as truths:
-                with board.subscribe(keys.telemetry("demo", "karma"), m.Telemetry, Fifo(4)) as telemetry:
-                    origin = origin_from(telemetry.recv(timeout=60).message)   # then closed: a full FIFO
-                got, truth = [], {}                                              # would hold the publisher back
-                deadline = time.monotonic() + args.seconds
-                while time.monotonic() < deadline:
-                    if (entry := fronts.recv(timeout=1.0)) is not None:
-                        got.append(entry.message)
-                    while (t := truths.recv(timeout=0)) is not None:
-                        truth[t.message.stamp_ns] = t.message
-                while (t := truths.recv(timeout=0)) is not None:       # what is queued (it never ends)
+    with comets_up() as system:
+        with Blackboard(testing.client_settings(system.endpoint), component="bench") as board, \
+                board.subscribe(keys.front("demo"), m.FireFront, Fifo(64)) as fronts, \
+                board.subscribe(keys.truth("demo", "fire"), m.TruthFire, Fifo(4096)) as truths:
+            with board.subscribe(keys.telemetry("demo", "karma"), m.Telemetry, Fifo(4)) as telemetry:
+                origin = origin_from(telemetry.recv(timeout=60).message)   # then closed: a full FIFO
+            got, truth = [], {}                                              # would hold the publisher back
+            deadline = time.monotonic() + args.seconds
+            while time.monotonic() < deadline:
+                if (entry := fronts.recv(timeout=1.0)) is not None:
+                    got.append(entry.message)
+                while (t := truths.recv(timeout=0)) is not None:
                     truth[t.message.stamp_ns] = t.message
-        finally:
-            up.send_signal(signal.SIGINT)
-            up.wait(60)
-            log.close()
-            if not got:
-                print((Path(data) / "up.log").read_text()[-4000:], file=sys.stderr)
+            while (t := truths.recv(timeout=0)) is not None:       # what is queued (it never ends)
+                truth[t.message.stamp_ns] = t.message
+        if not got:
+            print(system.log_tail(), file=sys.stderr)
     print("front time | mean / median distance to the true front, m | ROS ours / engine m/s | "
           "flame height ours / true m | UAVs")
     rows = []

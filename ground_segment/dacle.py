@@ -20,6 +20,7 @@ from bbcs import keys, messages as m
 from bbcs.board import Blackboard, Entry
 from bbcs.delivery import Callback, Fifo
 from bbcs.geodesy import LocalFrame, origin_from
+from ground_segment.consumer import handle_until
 from ground_segment.core.alarms import AlarmBook, AlarmTrack, DacleParams
 from ground_segment.core.second_look import CameraState, could_look
 
@@ -123,10 +124,7 @@ class DacleConsumer:
         self.board.subscribe(keys.state(mission, "*"), m.UavState, Callback(self._on_state))
         observations = self.board.subscribe(keys.fire(mission, "*", "*"), m.FireObservation, Fifo(4096))
         self.board.declare_presence("ground", self.name)
-        while not self._stop.is_set():
-            entry = observations.recv(timeout=0.5)
-            if entry is not None:
-                self.handle(entry.key, entry.message)
+        handle_until(observations, self.handle, self._stop)
         states = [a.state.value for a in self.book.alarms.values()]
         log.info("dacle: %d observations, %d refused, %d alarms (%s), %d second looks asked", self.observations,
                  self.refused, len(states), ", ".join(f"{states.count(s)} {s}" for s in sorted(set(states))), self.asked)

@@ -18,6 +18,7 @@ from bbcs import keys, messages as m
 from bbcs.board import Blackboard, Entry
 from bbcs.delivery import Callback, Fifo
 from bbcs.geodesy import LocalFrame, origin_from
+from ground_segment.consumer import handle_until
 from ground_segment.core.event_monitor import EventMonitor, MonitorParams
 from ground_segment.core.fire_map import GroundGrid
 
@@ -89,10 +90,7 @@ class EmsConsumer:
         self.board.subscribe(keys.telemetry(mission, "*"), m.Telemetry, Callback(self._on_telemetry))
         observations = self.board.subscribe(keys.fire(mission, "*", "*"), m.FireObservation, Fifo(4096))
         self.board.declare_presence("ground", self.name)
-        while not self._stop.is_set():
-            entry = observations.recv(timeout=0.5)
-            if entry is not None:
-                self.handle(entry.key, entry.message)
+        handle_until(observations, self.handle, self._stop)
         log.info("ems: %d observations, %d refused, %d fronts", self.observations, self.refused, self.published)
 
     def stop(self) -> None:

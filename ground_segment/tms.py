@@ -30,6 +30,16 @@ DEFAULT_EXTENT_M = (-150.0, -150.0, 250.0, 250.0)
 """The ground mapped by default (m, mission frame): 400 m square around the origin."""
 
 
+def placement_sigma_m(georef: m.GeoReference, width_px: int, height_px: int) -> float | None:
+    """How surely a geo-reference places its frame: the 1-σ (largest axis, m) of the frame's centre on
+    the ground; None when the centre is not on the ground."""
+    centre = (width_px / 2, height_px / 2)
+    _, cov, valid = locate_by_homography(np.asarray(georef.H_ground_from_image), georef.h_cov, [centre], centre)
+    if not valid[0] or not np.isfinite(cov).all():
+        return None
+    return float(np.sqrt(max(np.linalg.eigvalsh(cov[0]).max(), 0.0)))
+
+
 class TmsConsumer:
     """Keeps the mosaic of every visual camera's geo-referenced frames; publishes ``tms/map``."""
 
@@ -75,15 +85,12 @@ class TmsConsumer:
         if image is None or image.shape[:2] != (frame.height_px, frame.width_px):
             self.skipped["undecodable image, or not of the frame's size"] += 1
             return False
-        H = np.asarray(georef.H_ground_from_image)
-        _, cov, valid = locate_by_homography(H, georef.h_cov, [(frame.width_px / 2, frame.height_px / 2)],
-                                             (frame.width_px / 2, frame.height_px / 2))
-        if not valid[0] or not np.isfinite(cov).all():
+        sigma = placement_sigma_m(georef, frame.width_px, frame.height_px)
+        if sigma is None:
             self.skipped["the frame's centre is not on the ground"] += 1
             return False
-        sigma = float(np.sqrt(max(np.linalg.eigvalsh(cov[0]).max(), 0.0)))
         with self._lock:
-            self.mosaic.add(image, H, sigma)
+            self.mosaic.add(image, np.asarray(georef.H_ground_from_image), sigma)
         self.last_added_ns[stream] = frame.stamp_ns
         if self.next_publish_ns is None:
             self.next_publish_ns = frame.stamp_ns + self.period_ns

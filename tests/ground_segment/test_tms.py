@@ -66,6 +66,14 @@ def utm_of(origin, east, north):
     return pyproj.Transformer.from_crs(4326, utm_epsg(origin.lat_deg, origin.lon_deg), always_xy=True).transform(lon, lat)
 
 
+def export(out, endpoint) -> subprocess.CompletedProcess:
+    """``comets tms export --out out`` from the blackboard at ``endpoint``; it must succeed."""
+    done = subprocess.run([sys.executable, "-m", "bbcs", "tms", "export", "--out", str(out), "-e", endpoint,
+                           "--mode", "client"], capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0, done.stderr
+    return done
+
+
 def test_the_map_holds_the_frames_where_their_geo_references_put_them(stored_map):
     terrain, origin = stored_map
     assert (terrain.width_px, terrain.height_px, terrain.east_min_m, terrain.north_min_m) == (160, 160, 0.0, 0.0)
@@ -81,9 +89,7 @@ def test_the_map_holds_the_frames_where_their_geo_references_put_them(stored_map
 def test_the_geotiff_puts_every_pixel_where_it_is_in_utm(stored_map, endpoint, tmp_path):
     terrain, origin = stored_map
     out = tmp_path / "map.tif"
-    done = subprocess.run([sys.executable, "-m", "bbcs", "tms", "export", "--out", str(out), "-e", endpoint,
-                           "--mode", "client"], capture_output=True, text=True, timeout=60)
-    assert done.returncode == 0, done.stderr
+    done = export(out, endpoint)
     assert f"EPSG:{utm_epsg(origin.lat_deg, origin.lon_deg)}" in done.stdout
     with rasterio.open(out) as tif:
         assert tif.crs.to_epsg() == 32629 and tif.count == 4 and (tif.width, tif.height) == (160, 160)
@@ -100,9 +106,7 @@ def test_the_geotiff_puts_every_pixel_where_it_is_in_utm(stored_map, endpoint, t
 def test_the_png_comes_with_a_world_file_and_a_projection(stored_map, endpoint, tmp_path):
     terrain, origin = stored_map
     out = tmp_path / "map.png"
-    done = subprocess.run([sys.executable, "-m", "bbcs", "tms", "export", "--out", str(out), "-e", endpoint,
-                           "--mode", "client"], capture_output=True, text=True, timeout=60)
-    assert done.returncode == 0, done.stderr
+    export(out, endpoint)
     a, d, b, e, c, f = (float(v) for v in (tmp_path / "map.pgw").read_text().split())
     x, y = a * 68 + b * 60 + c, d * 68 + e * 60 + f                  # the centre of pixel (68, 60)
     assert (x, y) == pytest.approx(utm_of(origin, 17.125, 24.875), abs=0.01)
