@@ -27,7 +27,7 @@ import numpy as np
 from aiip_services.fire_service import FireService
 from aiip_services.offline import telemetry_georef, true_georef
 from ground_segment.core.mosaic import Mosaic, local_shifts_m
-from ground_segment.dacle_offline import closed_loop, paired_errors
+from ground_segment.dacle_offline import closed_loop, paired_errors, snapshots_at
 from ground_segment.tms import DEFAULT_EXTENT_M, placement_sigma_m
 from uav_agents.scenario import load_scenario
 from uav_agents.world import World
@@ -66,11 +66,11 @@ def bench_dacle(seconds: float) -> None:
               f"{fire_ok} | {alarm.reason}")
     print(f"confirmed {len(delays)}, false among them {false_confirmed}; time to confirmation "
           + (f"{min(delays):.2f}-{max(delays):.2f} s (bound {scenario.alarm_confirm_within_s:g} s)" if delays else "-"))
-    print("decoy | fused error mean m | NEES mean / p95 | per UAV, over the instants it placed the alarm: fused / "
+    print("decoy | seconds placed | fused error mean m | NEES mean / p95 | per UAV, over the instants it placed the alarm: fused / "
           "its own estimate / its single looks, mean error m")
     for decoy in scenario.decoys:
         truth = np.asarray(decoy.enu_m, float)
-        snaps = [s for s in run.snapshots if np.linalg.norm(s.position_m - truth) < decoy.radius_m + 8.0]
+        snaps = snapshots_at(run, truth, decoy.radius_m + 8.0)
         if not snaps:
             print(f"{decoy.name} | no alarm")
             continue
@@ -78,7 +78,7 @@ def bench_dacle(seconds: float) -> None:
         nees = np.array([(s.position_m - truth) @ np.linalg.solve(s.cov_m2, s.position_m - truth) for s in snaps])
         parts = [f"{uav} ({len(e['fused'])}) {e['fused'].mean():.2f} / {e['own'].mean():.2f} / {e['single'].mean():.2f}"
                  for uav, e in sorted(paired_errors(snaps, truth).items())]
-        print(f"{decoy.name} | {fused:.2f} | {nees.mean():.2f} / {np.percentile(nees, 95):.2f} | " + ", ".join(parts))
+        print(f"{decoy.name} | {len(snaps)} | {fused:.2f} | {nees.mean():.2f} / {np.percentile(nees, 95):.2f} | " + ", ".join(parts))
     service = FireService(board=None)
     world = World(scenario)
     observe_s = []

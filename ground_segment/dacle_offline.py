@@ -18,7 +18,12 @@ from ground_segment.core.second_look import CameraState, could_look
 @dataclass(frozen=True)
 class Snapshot:
     """An alarm at mission time ``t_s``: state, fused position (2,) and covariance (2×2), each UAV's own
-    estimate {uav: (x (2,), P (2×2))}, and the single looks of that second {uav: [(x, P), ...]}."""
+    estimate {uav: (x (2,), P (2×2))}, and the single looks of that second {uav: [(x, P), ...]}
+    (none: the position is an older one, kept)."""
+
+    @property
+    def fresh(self) -> bool:
+        return any(self.single_looks.values())
 
     t_s: float
     alarm_id: str
@@ -94,3 +99,14 @@ def paired_errors(snapshots: list[Snapshot], truth_m) -> dict[str, dict[str, np.
             row["single"].append(float(np.mean([np.linalg.norm(x - truth) for x, _ in looks])))
             row["own"].append(float(np.linalg.norm(s.uav_estimates[uav][0] - truth)))
     return {uav: {k: np.array(v) for k, v in row.items()} for uav, row in out.items()}
+
+
+def snapshots_at(run: LoopRun, place_m, within_m: float) -> list[Snapshot]:
+    """The fresh snapshots of the alarm that stood longest within ``within_m`` of a place (2,): the
+    alarm raised there (another passing by, as a fire's centroid may, is left out)."""
+    near = [s for s in run.snapshots if s.fresh and np.linalg.norm(s.position_m - np.asarray(place_m)) < within_m]
+    if not near:
+        return []
+    ids = [s.alarm_id for s in near]
+    chosen = max(set(ids), key=ids.count)
+    return [s for s in near if s.alarm_id == chosen]

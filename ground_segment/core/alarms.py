@@ -40,7 +40,8 @@ from ground_segment.core.second_look import CameraState, best_camera, in_view
 class DacleParams:
     gate_sigma: float = 3.0        # a region joins an alarm within this many σ of both, plus both reaches
     gate_margin_m: float = 2.0
-    flame_margin_m: float = 6.0    # more for visual regions: flames seen from the side land this much beyond
+    flame_margin_m: float = 6.0    # more for visual regions near a confirmed fire: its flames, seen from the
+    #                                side, land this much beyond the ground they stand on
     max_sigma_m: float = 20.0      # a region placed less surely than this (1 σ, m; near the horizon) raises nothing
     window_s: float = 10.0         # a camera's say is over its looks of this long
     min_looks: int = 2
@@ -258,14 +259,16 @@ class AlarmBook:
         self.unplaced = 0                               # regions too uncertain on the ground to weigh
         self.retired = 0                                # rejected alarms no longer looked at, let go
 
-    def _gate(self, alarm: AlarmTrack, region: m.FireRegion, margin_m: float) -> float:
+    def _gate(self, alarm: AlarmTrack, region: m.FireRegion, visual: bool) -> float:
         """The gap between the region's and the alarm's outlines over the gate (≤ 1 joins)."""
+        p = self.params
         cov = np.asarray(region.cov_m2) + alarm.cov_m2
         sigma = float(np.sqrt(max(np.linalg.eigvalsh(cov).max(), 0.0)))
-        return outline_distance(_outline(region), alarm.outline_m) / (self.params.gate_sigma * sigma + margin_m)
+        margin = p.gate_margin_m + (p.flame_margin_m if visual and alarm.state is m.AlarmState.CONFIRMED else 0.0)
+        return outline_distance(_outline(region), alarm.outline_m) / (p.gate_sigma * sigma + margin)
 
-    def _join(self, region: m.FireRegion, closed: bool, margin_m: float) -> AlarmTrack | None:
-        candidates = [(self._gate(a, region, margin_m), a) for a in self.alarms.values()
+    def _join(self, region: m.FireRegion, closed: bool, visual: bool) -> AlarmTrack | None:
+        candidates = [(self._gate(a, region, visual), a) for a in self.alarms.values()
                       if (a.state is m.AlarmState.REJECTED) == closed]
         best = min(candidates, key=lambda c: c[0], default=None)
         return best[1] if best is not None and best[0] <= 1.0 else None
@@ -283,13 +286,12 @@ class AlarmBook:
         frame = f"{uav}/{cam}/{observation.seq}"
         now = observation.stamp_ns
         infrared = observation.channel == m.Channel.IR
-        margin = p.gate_margin_m + (0.0 if infrared else p.flame_margin_m)
         joined: dict[str, list[m.FireRegion]] = {}
         for region in observation.regions:
             if np.linalg.eigvalsh(np.asarray(region.cov_m2)).max() > p.max_sigma_m ** 2:
                 self.unplaced += 1
                 continue
-            alarm = self._join(region, False, margin) or self._join(region, True, margin)
+            alarm = self._join(region, False, not infrared) or self._join(region, True, not infrared)
             if alarm is None:
                 alarm = AlarmTrack(f"{uav}-{cam}-{now // 10**6}-{len(joined)}", now,     # camera, ms, region
                                    np.asarray(region.enu_m[:2], np.float64), np.asarray(region.cov_m2), _outline(region))

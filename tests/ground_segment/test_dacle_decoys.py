@@ -8,7 +8,7 @@ vehicles (the full 120 s run is bench/bench_dacle.py)."""
 import numpy as np
 import pytest
 
-from ground_segment.dacle_offline import closed_loop, paired_errors
+from ground_segment.dacle_offline import closed_loop, paired_errors, snapshots_at
 from uav_agents.scenario import load_scenario
 from uav_agents.world import World
 
@@ -64,7 +64,7 @@ def test_every_decoy_raises_an_alarm_that_a_second_look_rejects(loop):
 def decoy_snapshots(scenario, run, name):
     decoy = next(d for d in scenario.decoys if d.name == name)
     truth = np.asarray(decoy.enu_m, float)
-    return truth, [s for s in run.snapshots if np.linalg.norm(s.position_m - truth) < decoy.radius_m + 8.0]
+    return truth, snapshots_at(run, truth, decoy.radius_m + 8.0)
 
 
 @pytest.mark.parametrize("name", ["engine", "pond"])
