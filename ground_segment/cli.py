@@ -181,6 +181,47 @@ def parse_extent(extent: str) -> tuple[float, float, float, float]:
     return bounds
 
 
+consumers_app = typer.Typer(help="The blackboard consumers installed (entry-point group comets.consumers).",
+                            no_args_is_help=True)
+
+
+@consumers_app.command("list")
+def consumers_list() -> None:
+    """List every consumer offered by the installed packages: its API version, what it reads and writes, where
+    it comes from, and why it cannot be used if it cannot."""
+    from ground_segment.consumer import discover
+
+    found = discover()
+    if not found:
+        raise options.fail("no consumers installed (entry-point group comets.consumers)")
+    for d in found:
+        if d.consumer is None:
+            typer.echo(f"{d.name:20} unusable  {d.target}: {d.problem}")
+        else:
+            c = d.consumer
+            typer.echo(f"{d.name:20} api {getattr(c, 'api_version', 1)}     {d.target}\n{'':20} reads  "
+                       f"{', '.join(c.reads) or '-'}\n{'':20} writes {', '.join(c.writes) or '-'}")
+
+
+def station(
+    consumer: Annotated[list[str] | None, typer.Option("--consumer", help="A consumer to run (repeatable); all the "
+                                                                        "usable ones when not given.")] = None,
+    connect: options.Connect = None, listen: options.Listen = None, mode: options.Mode = None,
+    config: options.Config = None, mission: options.Mission = None,
+) -> None:
+    """Run blackboard consumers in one process, each isolated: one that fails to load or raises is reported
+    under errors/station and the others go on."""
+    from bbcs.cli.roles import run_until_stopped
+    from ground_segment.consumer import discover
+    from ground_segment.station import Station
+
+    found = discover()
+    names = consumer or [d.name for d in found if d.consumer is not None]
+    settings = options.settings(mission=mission, connect=connect, listen=listen, mode=mode, config=config)
+    run_until_stopped(settings, "station", lambda board: Station(board, found, names),
+                      f"station running {', '.join(names) or 'no consumer'} (Ctrl-C to stop)")
+
+
 def up_roles(choices: dict) -> list[tuple[str, str, list[str]]]:
     """The ground-segment consumers ``comets up`` starts: EMS, DACLE, TMS."""
     return [("ground", "ems", ["ems"]), ("ground", "dacle", ["dacle", "run"]), ("ground", "tms", ["tms", "run"])]
@@ -191,3 +232,5 @@ def register(app: typer.Typer) -> None:
     app.command()(ems)
     app.add_typer(dacle_app, name="dacle")
     app.add_typer(tms_app, name="tms")
+    app.add_typer(consumers_app, name="consumers")
+    app.command()(station)

@@ -1,10 +1,39 @@
-"""What the ground segment's consumers share: handing each entry of a subscription to the consumer
-until it is told to stop."""
+"""The consumer plug-in API, version 1: how a consumer of the blackboard is written, found and run.
+
+A consumer is a class with
+
+- ``name`` (a key segment: ``[a-z0-9_-]+``), ``reads`` and ``writes``: key expressions under
+  ``comets/<mission>/`` (``"aiip/*/*/fire"``), what it subscribes to and what it publishes;
+- ``api_version``: the version of this API it was written for (``API_VERSION`` or older);
+- a constructor taking the :class:`~bbcs.board.Blackboard` (other arguments with defaults);
+- ``run()``, which blocks until ``stop()`` is called (from another thread).
+
+Subclassing :class:`Consumer` gives all of that: override :meth:`Consumer.handle` and the base class
+subscribes to every ``reads`` (FIFO: nothing dropped) and hands each message over in arrival order;
+:meth:`Consumer.setup` and :meth:`Consumer.teardown` run before and after. DACLE, EMS and TMS are
+consumers (they override ``run``).
+
+A package offers its consumers through the entry-point group ``comets.consumers``
+(``[project.entry-points."comets.consumers"] name = "package.module:Class"``). :func:`discover`
+lists them, with the reason for each that cannot be used (it does not import, it is not a consumer,
+its API is newer); ``comets consumers list`` prints that, and ``comets station --consumer NAME`` runs
+them, each isolated (:mod:`ground_segment.station`).
+"""
 
 from __future__ import annotations
 
+import queue
 import threading
 from collections.abc import Callable
+from dataclasses import dataclass
+from importlib.metadata import entry_points
+from typing import ClassVar
+
+from bbcs import keys
+from bbcs.delivery import Callback
+
+API_VERSION = 1
+ENTRY_POINT_GROUP = "comets.consumers"
 
 
 def handle_until(subscription, handle: Callable[[str, object], object], stop: threading.Event,
@@ -15,3 +44,89 @@ def handle_until(subscription, handle: Callable[[str, object], object], stop: th
         entry = subscription.recv(timeout=poll_s)
         if entry is not None:
             handle(entry.key, entry.message)
+
+
+class Consumer:
+    """Base class of a consumer: subscribe to ``reads``, hand each message to :meth:`handle`."""
+
+    api_version: ClassVar[int] = API_VERSION
+    name: ClassVar[str] = ""
+    reads: ClassVar[tuple[str, ...]] = ()
+    writes: ClassVar[tuple[str, ...]] = ()
+    queue_size: ClassVar[int] = 4096
+
+    def __init__(self, board) -> None:
+        self.board = board
+        self._stop = threading.Event()
+
+    def setup(self) -> None:
+        """Called once before the first message (subscribe to more, declare what you need)."""
+
+    def handle(self, key: str, message) -> None:
+        """One message of ``reads``, with its full key; raise to report it as failed (the station goes on)."""
+        raise NotImplementedError(f"{type(self).__name__} reads {self.reads} but does not handle them")
+
+    def teardown(self) -> None:
+        """Called once after the last message."""
+
+    def run(self) -> None:
+        inbox: queue.Queue = queue.Queue(self.queue_size)       # bounded: a slow consumer holds its writers back
+        for read in self.reads:
+            self.board.subscribe(f"{keys.mission_root(self.board.mission)}/{read}", None,
+                                 Callback(lambda entry: inbox.put(entry)))
+        self.setup()
+        self.board.declare_presence("consumer", self.name)
+        try:
+            while not self._stop.is_set():
+                try:
+                    entry = inbox.get(timeout=0.5)
+                except queue.Empty:
+                    continue
+                self.handle(entry.key, entry.message)
+        finally:
+            self.teardown()
+
+    def stop(self) -> None:
+        self._stop.set()
+
+
+@dataclass(frozen=True)
+class Discovered:
+    """An entry of ``comets.consumers``: its name, where it points, the class when it can be used, else
+    why not."""
+
+    name: str
+    target: str
+    consumer: type | None
+    problem: str | None = None
+
+
+def check(candidate) -> str | None:
+    """Why an object is not a consumer this API can run, or None."""
+    if not isinstance(candidate, type):
+        return f"it is a {type(candidate).__name__}, not a class"
+    missing = [attribute for attribute in ("name", "reads", "writes", "run", "stop") if not hasattr(candidate, attribute)]
+    if missing:
+        return f"it lacks {', '.join(missing)}"
+    version = getattr(candidate, "api_version", API_VERSION)
+    if not isinstance(version, int) or version > API_VERSION:
+        return f"it needs consumer API {version}; this is API {API_VERSION}"
+    try:
+        keys.validate_segment(candidate.name, what="consumer name")
+    except ValueError as exc:
+        return str(exc).splitlines()[0]
+    return None
+
+
+def discover() -> list[Discovered]:
+    """Every consumer offered under ``comets.consumers``, loaded; each that cannot be used says why."""
+    found = []
+    for ep in sorted(entry_points(group=ENTRY_POINT_GROUP), key=lambda e: e.name):
+        try:
+            candidate = ep.load()
+        except Exception as exc:                      # a third party's import error must not stop the listing
+            found.append(Discovered(ep.name, ep.value, None, f"does not load: {type(exc).__name__}: {exc}"))
+            continue
+        problem = check(candidate)
+        found.append(Discovered(ep.name, ep.value, None if problem else candidate, problem))
+    return found

@@ -20,14 +20,14 @@ from bbcs import keys, messages as m
 from bbcs.board import Blackboard, Entry
 from bbcs.delivery import Callback, Fifo
 from bbcs.geodesy import LocalFrame, origin_from
-from ground_segment.consumer import handle_until
+from ground_segment.consumer import Consumer, handle_until
 from ground_segment.core.alarms import AlarmBook, AlarmTrack, DacleParams
 from ground_segment.core.second_look import CameraState, could_look
 
 log = logging.getLogger(__name__)
 
 
-class DacleConsumer:
+class DacleConsumer(Consumer):
     """Alarms from fire observations, confirmed or rejected by second looks."""
 
     name = "dacle"
@@ -35,7 +35,7 @@ class DacleConsumer:
     writes = ("dacle/alarm/*", "uav/*/cmd/look_at")
 
     def __init__(self, board: Blackboard, params: DacleParams = DacleParams()) -> None:
-        self.board = board
+        super().__init__(board)
         self.book = AlarmBook(params)
         self.origin: LocalFrame | None = None
         self.telemetry: dict[str, m.Telemetry] = {}
@@ -44,7 +44,6 @@ class DacleConsumer:
         self.views: dict[tuple[str, str], np.ndarray] = {}
         self.observations = self.refused = self.published = self.asked = 0
         self._lock = threading.Lock()
-        self._stop = threading.Event()
 
     # -- inputs -----------------------------------------------------------------
 
@@ -128,6 +127,3 @@ class DacleConsumer:
         states = [a.state.value for a in self.book.alarms.values()]
         log.info("dacle: %d observations, %d refused, %d alarms (%s), %d second looks asked", self.observations,
                  self.refused, len(states), ", ".join(f"{states.count(s)} {s}" for s in sorted(set(states))), self.asked)
-
-    def stop(self) -> None:
-        self._stop.set()

@@ -12,13 +12,12 @@ under ``errors/ems`` and counted; the service goes on.
 from __future__ import annotations
 
 import logging
-import threading
 
 from bbcs import keys, messages as m
 from bbcs.board import Blackboard, Entry
 from bbcs.delivery import Callback, Fifo
 from bbcs.geodesy import LocalFrame, origin_from
-from ground_segment.consumer import handle_until
+from ground_segment.consumer import Consumer, handle_until
 from ground_segment.core.event_monitor import EventMonitor, MonitorParams
 from ground_segment.core.fire_map import GroundGrid
 
@@ -28,7 +27,7 @@ DEFAULT_EXTENT_M = (-150.0, -150.0, 250.0, 250.0)
 cells of 0.25 m, about 50 MB a UAV."""
 
 
-class EmsConsumer:
+class EmsConsumer(Consumer):
     """Fuses fire observations into ``ems/front`` every ``params.period_s`` seconds of mission time."""
 
     name = "ems"
@@ -41,7 +40,7 @@ class EmsConsumer:
         if not (east_max > east_min and north_max > north_min and resolution_m > 0):
             raise ValueError(f"the extent {extent_m} must run from its minimum to its maximum, and the "
                              f"resolution ({resolution_m} m) be positive")
-        self.board = board
+        super().__init__(board)
         self.params = params
         self.monitor = EventMonitor(GroundGrid(east_min, north_min, east_max, north_max, resolution_m), params)
         self.origin: LocalFrame | None = None
@@ -49,7 +48,6 @@ class EmsConsumer:
         self.observations = 0
         self.refused = 0
         self.published = 0
-        self._stop = threading.Event()
 
     def _on_telemetry(self, entry: Entry[m.Telemetry]) -> None:
         if self.origin is None:
@@ -92,6 +90,3 @@ class EmsConsumer:
         self.board.declare_presence("ground", self.name)
         handle_until(observations, self.handle, self._stop)
         log.info("ems: %d observations, %d refused, %d fronts", self.observations, self.refused, self.published)
-
-    def stop(self) -> None:
-        self._stop.set()

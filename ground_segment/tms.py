@@ -23,6 +23,7 @@ from bbcs.delivery import Callback
 from bbcs.geodesy import LocalFrame, origin_from
 from aiip_services.core.georef import locate_by_homography
 from aiip_services.motion_worker import FramePairing, process_each
+from ground_segment.consumer import Consumer
 from ground_segment.core.mosaic import Mosaic, MosaicParams
 
 log = logging.getLogger(__name__)
@@ -40,7 +41,7 @@ def placement_sigma_m(georef: m.GeoReference, width_px: int, height_px: int) -> 
     return float(np.sqrt(max(np.linalg.eigvalsh(cov[0]).max(), 0.0)))
 
 
-class TmsConsumer:
+class TmsConsumer(Consumer):
     """Keeps the mosaic of every visual camera's geo-referenced frames; publishes ``tms/map``."""
 
     name = "tms"
@@ -50,7 +51,7 @@ class TmsConsumer:
     def __init__(self, board: Blackboard, *, extent_m: tuple[float, float, float, float] = DEFAULT_EXTENT_M,
                  resolution_m: float = 0.25, period_s: float = 5.0, min_interval_s: float = 0.5,
                  params: MosaicParams = MosaicParams()) -> None:
-        self.board = board
+        super().__init__(board)
         self.mosaic = Mosaic(extent_m, resolution_m, params)
         self.period_ns = int(period_s * 1e9)
         self.min_interval_ns = int(min_interval_s * 1e9)
@@ -130,4 +131,5 @@ class TmsConsumer:
                  dict(self.skipped))
 
     def stop(self) -> None:
+        super().stop()
         self.pairing.close()
