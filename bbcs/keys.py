@@ -34,6 +34,7 @@ class KeyKind(StrEnum):
     CAMERA_INFO = "camera_info"
     FRAME = "frame"
     COMMAND = "command"
+    ACK = "ack"
     MOTION = "motion"
     STABILISED = "stabilised"
     TRACKS = "tracks"
@@ -73,6 +74,7 @@ PATTERNS: tuple[KeyPattern, ...] = (
     KeyPattern(KeyKind.CAMERA_INFO, ("uav", "{uav}", "camera", "{camera}", "info"), "CameraInfo"),
     KeyPattern(KeyKind.FRAME, ("uav", "{uav}", "camera", "{camera}", "frame"), "Frame"),
     KeyPattern(KeyKind.COMMAND, ("uav", "{uav}", "cmd", "{verb}"), "Command"),
+    KeyPattern(KeyKind.ACK, ("uav", "{uav}", "ack"), "CommandAck"),
     KeyPattern(KeyKind.MOTION, ("aiip", "{uav}", "{camera}", "motion"), "FrameMotion"),
     KeyPattern(KeyKind.STABILISED, ("aiip", "{uav}", "{camera}", "stabilised"), "StabilisedFrame"),
     KeyPattern(KeyKind.TRACKS, ("aiip", "{uav}", "{camera}", "tracks"), "TrackSet"),
@@ -186,6 +188,10 @@ def frame(mission: str, uav: str, camera: str) -> str:
 
 def command(mission: str, uav: str, verb: str) -> str:
     return _build(KeyKind.COMMAND, mission, uav=uav, verb=verb)
+
+
+def ack(mission: str, uav: str) -> str:
+    return _build(KeyKind.ACK, mission, uav=uav)
 
 
 def motion(mission: str, uav: str, camera: str) -> str:

@@ -256,6 +256,22 @@ class Command(Message):
         return self
 
 
+class AckStatus(StrEnum):
+    APPLIED = "applied"
+    REJECTED = "rejected"
+
+
+class CommandAck(Message):
+    """A UAV's answer to a command: applied (at ``stamp_ns``, its mission time) or rejected, and why."""
+
+    uav: Segment
+    command_id: Annotated[str, Field(min_length=1, max_length=64)]
+    verb: CommandVerb
+    issuer: Segment
+    status: AckStatus
+    reason: str = ""
+
+
 # -- AIIP results ------------------------------------------------------------
 
 class FrameMotion(Message):
@@ -668,7 +684,7 @@ class TruthFire(Message):
 
 
 ALL_MESSAGES: tuple[type[Message], ...] = (
-    Telemetry, UavState, CameraInfo, Frame, Command, FrameMotion, StabilisedFrame,
+    Telemetry, UavState, CameraInfo, Frame, Command, CommandAck, FrameMotion, StabilisedFrame,
     TrackSet, GeoReference, GeoPoint, Landmarks, FireObservation, Alarm, FireFront, TerrainMap,
     MissionPlan, MissionStatus, ErrorReport, StoreStats, TruthPose, TruthFrame, TruthFire,
 )

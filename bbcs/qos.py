@@ -30,6 +30,7 @@ IMAGE_RESULT = Qos(zenoh.Priority.DATA_LOW, zenoh.CongestionControl.BLOCK, bulky
 
 BY_SCHEMA: dict[str, Qos] = {
     "Command": COMMAND,
+    "CommandAck": COMMAND,
     "Telemetry": TELEMETRY,
     "UavState": TELEMETRY,
     "Frame": IMAGE_STREAM,

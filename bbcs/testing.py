@@ -142,6 +142,8 @@ def one_of_each(mission: str = "demo") -> list[tuple[str, m.Message]]:
          m.TerrainMap(stamp_ns=t, width_px=1, height_px=1, encoding=m.ImageEncoding.PNG, data=TINY_PNG,
                       east_min_m=-50, north_min_m=-50, resolution_m_per_px=0.25, origin_lat_deg=40.2,
                       origin_lon_deg=-8.4)),
+        (keys.ack(mission, "karma"),
+         m.CommandAck(stamp_ns=t, uav="karma", command_id="c1", verb="gimbal", issuer="tester", status="applied")),
         (keys.plan(mission),
          m.MissionPlan(stamp_ns=t, mission=mission, tasks=[
              m.Task(uav="karma", role="survey", waypoints_enu_m=[(0, 0, 150), (100, 0, 150)])])),

@@ -222,6 +222,63 @@ def station(
                       f"station running {', '.join(names) or 'no consumer'} (Ctrl-C to stop)")
 
 
+def command(
+    uav: Annotated[str, typer.Argument(help="The UAV, e.g. heron.")],
+    verb: Annotated[str, typer.Argument(help="gimbal, look_at, goto, hold or return.")],
+    camera: Annotated[str | None, typer.Option(help="The camera (gimbal, look_at); the UAV's first by default.")] = None,
+    pan: Annotated[float | None, typer.Option(help="gimbal: pan from the heading, deg.")] = None,
+    tilt: Annotated[float | None, typer.Option(help="gimbal: tilt, deg (negative looks down).")] = None,
+    target: Annotated[str | None, typer.Option(help="look_at, goto: EAST,NORTH,UP in metres of the mission frame.")] = None,
+    dwell: Annotated[float | None, typer.Option(help="look_at: look this long (s), then go back to the task.")] = None,
+    wait: Annotated[float, typer.Option(help="Seconds to wait for the UAV's acknowledgement.", min=0.1)] = 10.0,
+    connect: options.Connect = None, listen: options.Listen = None, mode: options.Mode = None,
+    config: options.Config = None, mission: options.Mission = None,
+) -> None:
+    """Send a command to a UAV and wait for its acknowledgement (applied, with what was done, or rejected, with
+    why). Exit 1 when rejected, 3 when no acknowledgement came in time."""
+    import time
+    import uuid
+
+    from pydantic import ValidationError
+
+    from bbcs.codec import validation_summary
+    from bbcs.delivery import Fifo
+
+    position = None
+    if target is not None:
+        try:
+            position = tuple(float(v) for v in target.split(","))
+        except ValueError:
+            position = ()
+        if len(position) != 3:
+            raise typer.BadParameter("the target is EAST,NORTH,UP in metres, e.g. 50,50,0", param_hint="--target")
+    try:
+        message = m.Command(stamp_ns=time.time_ns(), uav=uav, verb=verb, command_id=f"cli-{uuid.uuid4().hex[:12]}",
+                            issuer="cli", camera=camera, pan_deg=pan, tilt_deg=tilt, target_enu_m=position, dwell_s=dwell)
+    except ValidationError as exc:
+        raise typer.BadParameter(validation_summary(exc)) from None
+    settings = options.settings(mission=mission, connect=connect, listen=listen, mode=mode, config=config)
+    try:
+        with Blackboard(settings, component="command") as board, \
+                board.subscribe(keys.ack(settings.mission, uav), m.CommandAck, Fifo(64)) as acks:
+            key = keys.command(settings.mission, uav, message.verb.value)
+            if not board.wait_for_subscribers(key, timeout=min(wait, 5.0)):
+                raise options.fail(f"nobody listens on {key}: is {uav}'s agent running?", code=3)
+            board.put(key, message)
+            deadline = time.monotonic() + wait
+            while (left := deadline - time.monotonic()) > 0:
+                entry = acks.recv(timeout=left)
+                if entry is not None and entry.message.command_id == message.command_id:
+                    answer = entry.message
+                    typer.echo(f"{uav} {answer.status.value} {message.verb.value} ({message.command_id}): {answer.reason}")
+                    if answer.status is m.AckStatus.REJECTED:
+                        raise typer.Exit(1)
+                    return
+    except BlackboardError as exc:
+        raise options.fail(str(exc)) from None
+    raise options.fail(f"no acknowledgement from {uav} within {wait:g} s", code=3)
+
+
 def up_roles(choices: dict) -> list[tuple[str, str, list[str]]]:
     """The ground-segment consumers ``comets up`` starts: EMS, DACLE, TMS."""
     return [("ground", "ems", ["ems"]), ("ground", "dacle", ["dacle", "run"]), ("ground", "tms", ["tms", "run"])]
@@ -234,3 +291,4 @@ def register(app: typer.Typer) -> None:
     app.add_typer(tms_app, name="tms")
     app.add_typer(consumers_app, name="consumers")
     app.command()(station)
+    app.command()(command)

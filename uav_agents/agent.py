@@ -11,8 +11,10 @@ rate and publishes, under ``comets/<mission>/``:
   ``truth/uav/<uav>/camera/<cam>/frame`` with every frame.
 
 Commands arriving on ``uav/<uav>/cmd/*`` (gimbal, goto, look_at, hold,
-return) are applied at the next tick, within the vehicle's limits; a look_at
-with ``dwell_s`` is a glance, after which the camera goes back to its task. Simulated
+return) are applied at the next tick, within the vehicle's limits, and answered
+on ``uav/<uav>/ack`` (applied, with what was done, or rejected, with why); a
+look_at with ``dwell_s`` is a glance, after which the camera goes back to its
+task. ``track`` commands are the tracker's. Simulated
 time runs from the epoch ``start_ns`` (shared by every process of a run) at
 ``speed`` times the wall clock; stamps are ``start_ns + t_sim``.
 """
@@ -67,27 +69,36 @@ class Agent:
     def _on_command(self, entry: Entry[m.Command]) -> None:
         self._commands.append(entry.message)
 
-    def _apply(self, command: m.Command) -> None:
+    def _apply(self, command: m.Command) -> tuple[m.AckStatus, str]:
+        """Apply a command within the vehicle's limits: (applied, what was done) or (rejected, why)."""
         vehicle = self.world.vehicles[self.uav]
         camera = command.camera or self.spec.cameras[0].name
         verb = command.verb
-        if verb is m.CommandVerb.GIMBAL:
-            if camera in vehicle.gimbals:
-                vehicle.point_gimbal(camera, command.pan_deg, command.tilt_deg)
-        elif verb is m.CommandVerb.LOOK_AT:
-            if camera in vehicle.gimbals:
-                vehicle.look_at(camera, command.target_enu_m, command.dwell_s)
+        if verb in (m.CommandVerb.GIMBAL, m.CommandVerb.LOOK_AT):
+            spec = next((c for c in self.spec.cameras if c.name == camera), None)
+            if spec is None:
+                return m.AckStatus.REJECTED, f"{self.uav} has no camera {camera!r} (it has {', '.join(c.name for c in self.spec.cameras)})"
+            if not spec.has_pan_tilt:
+                return m.AckStatus.REJECTED, f"{self.uav}/{camera} has no pan-tilt unit"
+            if verb is m.CommandVerb.GIMBAL:
+                pan, tilt = vehicle.point_gimbal(camera, command.pan_deg, command.tilt_deg)
+            else:
+                pan, tilt = vehicle.look_at(camera, command.target_enu_m, command.dwell_s)
+            done = f"{camera} to pan {pan:.1f}, tilt {tilt:.1f} deg (within its limits)"
         elif verb is m.CommandVerb.GOTO:
             vehicle.goto(command.target_enu_m)
+            done = f"flying to {tuple(round(v, 1) for v in command.target_enu_m)}"
         elif verb is m.CommandVerb.HOLD:
             vehicle.goto(vehicle.state.position_enu_m.copy())
+            done = "holding here"
         elif verb is m.CommandVerb.RETURN:
             vehicle.goto(self.spec.start_enu_m)
+            done = "returning to the start point"
         else:
-            log.info("%s ignores command %s", self.uav, verb.value)
-            return
+            return m.AckStatus.REJECTED, f"{verb.value} is not a vehicle command"
         self.commands_applied += 1
-        log.info("%s applied %s (%s)", self.uav, verb.value, command.command_id)
+        log.info("%s applied %s (%s): %s", self.uav, verb.value, command.command_id, done)
+        return m.AckStatus.APPLIED, done
 
     # -- publishing -----------------------------------------------------------
 
@@ -109,6 +120,7 @@ class Agent:
         frame_pubs = {c.name: board.publisher(keys.frame(mission, uav, c.name), m.Frame) for c in self.spec.cameras}
         truth_frame_pubs = {c.name: board.publisher(keys.truth(mission, "uav", uav, "camera", c.name, "frame"),
                                                     m.TruthFrame) for c in self.spec.cameras}
+        ack_pub = board.publisher(keys.ack(mission, uav), m.CommandAck)
         board.subscribe(keys.command(mission, uav, "*"), m.Command, Callback(self._on_command))
         board.declare_presence("agent", uav)
         dt = 1.0 / self.spec.telemetry_hz
@@ -119,7 +131,12 @@ class Agent:
         t = 0.0
         while not self.stop_event.is_set() and self.ticks < total_ticks:
             while self._commands:
-                self._apply(self._commands.popleft())
+                command = self._commands.popleft()
+                if command.verb is m.CommandVerb.TRACK:
+                    continue                              # for the tracker, which answers it
+                status, reason = self._apply(command)
+                ack_pub.put(m.CommandAck(stamp_ns=self._stamp(t), uav=uav, command_id=command.command_id,
+                                         verb=command.verb, issuer=command.issuer, status=status, reason=reason))
             self.world.step(dt)
             t = (self.ticks + 1) * dt            # counted, not accumulated: no drift of the stamps
             stamp = self._stamp(t)

@@ -85,19 +85,28 @@ def test_published_homography_truth_maps_the_ground_into_the_frame(board_factory
     assert ((mapped > 0) & (mapped < [640, 480])).all()          # the plot is in the airship's view
 
 
-def test_commands_through_the_blackboard_move_the_gimbal(board_factory, running_agent):
+def test_commands_through_the_blackboard_move_the_gimbal_and_are_acknowledged(board_factory, running_agent):
     station = board_factory("station")
     agent, thread = running_agent("heron", duration_s=6.0, speed=5.0)
-    with station.subscribe(keys.camera_info("demo", "heron", "visual"), m.CameraInfo, Fifo(100)) as infos:
+    with station.subscribe(keys.camera_info("demo", "heron", "visual"), m.CameraInfo, Fifo(100)) as infos, \
+            station.subscribe(keys.ack("demo", "heron"), m.CommandAck, Fifo(16)) as acks:
         thread.start()
         first = infos.recv(timeout=30).message
         assert station.wait_for_subscribers(keys.command("demo", "heron", "gimbal"))
         station.put(keys.command("demo", "heron", "gimbal"),
                     m.Command(stamp_ns=1, uav="heron", verb="gimbal", command_id="c1", issuer="station",
                               camera="visual", pan_deg=first.pan_deg + 60, tilt_deg=-20))
+        station.put(keys.command("demo", "heron", "look_at"),
+                    m.Command(stamp_ns=1, uav="heron", verb="look_at", command_id="c2", issuer="station",
+                              camera="ir", target_enu_m=(0, 0, 0)))
+        answers = {a.message.command_id: a.message for a in (acks.recv(timeout=30), acks.recv(timeout=30))}
         thread.join(120)
         last = None
         while (entry := infos.recv(timeout=1)) is not None:
             last = entry.message
     assert agent.commands_applied == 1
     assert last.pan_deg == pytest.approx(first.pan_deg + 60) and last.tilt_deg == pytest.approx(-20)
+    applied, rejected = answers["c1"], answers["c2"]
+    assert (applied.status, applied.verb, applied.issuer) == ("applied", "gimbal", "station")
+    assert f"pan {first.pan_deg + 60:.1f}, tilt -20.0" in applied.reason
+    assert rejected.status == "rejected" and "heron has no camera 'ir'" in rejected.reason
