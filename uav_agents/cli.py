@@ -30,8 +30,9 @@ ScenarioOpt = Annotated[str, typer.Option(help="Scenario name (shipped) or YAML 
 Speed = Annotated[float, typer.Option(help="Simulated seconds per wall-clock second.", min=0.01)]
 Duration = Annotated[Optional[float], typer.Option(help="Simulated seconds to run (default: the scenario's).",
                                                     min=0.1)]
-Epoch = Annotated[Optional[int], typer.Option("--epoch-ns", help="UTC ns of simulated t = 0 (default: now); "
-                                              "processes of one run share it.")]
+Epoch = Annotated[Optional[int], typer.Option("--epoch-ns", envvar="COMETS_EPOCH_NS",
+                                              help="UTC ns of simulated t = 0 (default: now); processes of one "
+                                                   "run share it.")]
 
 
 def _scenario(name: str) -> Scenario:
