@@ -279,6 +279,36 @@ def command(
     raise options.fail(f"no acknowledgement from {uav} within {wait:g} s", code=3)
 
 
+def status(
+    once: Annotated[bool, typer.Option("--once", help="Listen for --interval seconds, print the table once, exit.")] = False,
+    interval: Annotated[float, typer.Option(help="Seconds between tables.", min=0.2)] = 2.0,
+    connect: options.Connect = None, listen: options.Listen = None, mode: options.Mode = None,
+    config: options.Config = None, mission: options.Mission = None,
+) -> None:
+    """Every UAV's status, live: presence and link, position, heading, battery, mode, telemetry rate, each
+    camera's frame rate and latency from exposure to arrival here."""
+    import signal
+    import sys
+    import threading
+
+    from ground_segment.core.fleet import status_table
+    from ground_segment.monitor import FleetWatch
+
+    settings = options.settings(mission=mission, connect=connect, listen=listen, mode=mode, config=config)
+    stop = threading.Event()
+    signal.signal(signal.SIGINT, lambda *_: stop.set())
+    try:
+        with Blackboard(settings, component="status") as board, FleetWatch(board) as watch:
+            while not stop.wait(interval):
+                table = status_table(watch.status())
+                if once:
+                    typer.echo(table)
+                    return
+                typer.echo(("\033[H\033[J" if sys.stdout.isatty() else "") + table + "\n", nl=False)
+    except BlackboardError as exc:
+        raise options.fail(str(exc)) from None
+
+
 def up_roles(choices: dict) -> list[tuple[str, str, list[str]]]:
     """The ground-segment consumers ``comets up`` starts: EMS, DACLE, TMS."""
     return [("ground", "ems", ["ems"]), ("ground", "dacle", ["dacle", "run"]), ("ground", "tms", ["tms", "run"])]
@@ -292,3 +322,4 @@ def register(app: typer.Typer) -> None:
     app.add_typer(consumers_app, name="consumers")
     app.command()(station)
     app.command()(command)
+    app.command()(status)

@@ -56,8 +56,8 @@ class Agent:
         self.uav = uav
         self.speed = speed
         self.duration_s = scenario.duration_s if duration_s is None else duration_s
-        self.start_ns = time.time_ns() if start_ns is None else start_ns
         self.world = World(scenario)
+        self.start_ns = time.time_ns() if start_ns is None else start_ns      # after the world is built
         self.stop_event = threading.Event()
         self.frames_sent = 0
         self.ticks = 0

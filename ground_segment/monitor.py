@@ -1,0 +1,60 @@
+"""The station's view of the fleet on the blackboard: telemetry, states, frame stamps and presence into a
+:class:`.core.fleet.FleetMonitor`; ``comets status`` prints it."""
+
+from __future__ import annotations
+
+import threading
+import time
+
+from bbcs import keys, messages as m
+from bbcs.board import Blackboard
+from bbcs.delivery import Callback
+from ground_segment.core.fleet import FleetMonitor, FleetParams, UavStatus
+
+
+class FleetWatch:
+    """Feeds a FleetMonitor from the blackboard until closed (``with FleetWatch(board) as watch: ...``)."""
+
+    def __init__(self, board: Blackboard, params: FleetParams = FleetParams()) -> None:
+        self.board = board
+        self.monitor = FleetMonitor(params)
+        self._lock = threading.Lock()
+        mission = board.mission
+        self._subscriptions = [
+            board.subscribe(keys.telemetry(mission, "*"), m.Telemetry, Callback(self._on_telemetry)),
+            board.subscribe(keys.state(mission, "*"), m.UavState, Callback(self._on_state)),
+            board.subscribe(keys.frame(mission, "*", "*"), m.Frame, Callback(self._on_frame)),
+        ]
+        self._presence = board.watch_presence(self._on_presence, role="agent")
+
+    def _on_telemetry(self, entry) -> None:
+        with self._lock:
+            self.monitor.telemetry(entry.message, time.time_ns())
+
+    def _on_state(self, entry) -> None:
+        with self._lock:
+            self.monitor.state(entry.message)
+
+    def _on_frame(self, entry) -> None:
+        frame = entry.message
+        with self._lock:
+            self.monitor.frame(frame.uav, frame.camera, frame.stamp_ns, time.time_ns())
+
+    def _on_presence(self, role: str, name: str, alive: bool) -> None:
+        with self._lock:
+            self.monitor.presence(name, alive)
+
+    def status(self) -> list[UavStatus]:
+        with self._lock:
+            return self.monitor.status(time.time_ns())
+
+    def close(self) -> None:
+        for subscription in self._subscriptions:
+            subscription.close()
+        self._presence.undeclare()
+
+    def __enter__(self) -> FleetWatch:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
