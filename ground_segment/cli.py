@@ -309,6 +309,43 @@ def status(
         raise options.fail(str(exc)) from None
 
 
+def plan(
+    mission_file: Annotated[Path, typer.Argument(help="The mission file (YAML): area, targets, UAVs and roles.")],
+    dry_run: Annotated[bool, typer.Option("--dry-run", help="Print the plan; do not publish it.")] = False,
+    connect: options.Connect = None, listen: options.Listen = None, mode: options.Mode = None,
+    config: options.Config = None, mission: options.Mission = None,
+) -> None:
+    """Plan a mission: one task per UAV that fits the vehicle (the airship's survey loop, the helicopters'
+    close views, the teleoperated one's instructions), published as mission/plan for the agents to fly."""
+    import time
+
+    import yaml
+
+    from ground_segment.core.planning import PlanError, plan as make_plan, read_mission
+
+    try:
+        data = yaml.safe_load(mission_file.read_text())
+        the_plan = make_plan(read_mission(data if isinstance(data, dict) else {}))
+    except OSError as exc:
+        raise options.fail(f"cannot read {mission_file}: {exc.strerror}", code=2) from None
+    except (yaml.YAMLError, PlanError) as exc:
+        raise options.fail(f"{mission_file.name}: {exc}", code=2) from None
+    the_plan = the_plan.model_copy(update={"stamp_ns": time.time_ns()})
+    for task in the_plan.tasks:
+        where = " -> ".join(f"({e:.0f}, {n:.0f}, {u:.0f})" for e, n, u in task.waypoints_enu_m)
+        typer.echo(f"{task.uav:8} {task.role:10} {where}" + (f"\n{'':19} {task.instructions}" if task.instructions else ""))
+    if dry_run:
+        return
+    settings = options.settings(mission=mission or the_plan.mission, connect=connect, listen=listen, mode=mode,
+                                config=config)
+    try:
+        with Blackboard(settings, component="planner") as board:
+            board.put(keys.plan(settings.mission), the_plan)
+    except BlackboardError as exc:
+        raise options.fail(str(exc)) from None
+    typer.echo(f"published {keys.plan(settings.mission)}: {len(the_plan.tasks)} tasks")
+
+
 def up_roles(choices: dict) -> list[tuple[str, str, list[str]]]:
     """The ground-segment consumers ``comets up`` starts: EMS, DACLE, TMS."""
     return [("ground", "ems", ["ems"]), ("ground", "dacle", ["dacle", "run"]), ("ground", "tms", ["tms", "run"])]
@@ -323,3 +360,4 @@ def register(app: typer.Typer) -> None:
     app.command()(station)
     app.command()(command)
     app.command()(status)
+    app.command()(plan)

@@ -14,8 +14,11 @@ Commands arriving on ``uav/<uav>/cmd/*`` (gimbal, goto, look_at, hold,
 return) are applied at the next tick, within the vehicle's limits, and answered
 on ``uav/<uav>/ack`` (applied, with what was done, or rejected, with why); a
 look_at with ``dwell_s`` is a glance, after which the camera goes back to its
-task. ``track`` commands are the tracker's. Simulated
-time runs from the epoch ``start_ns`` (shared by every process of a run) at
+task. ``track`` commands are the tracker's. A mission plan on ``mission/plan``
+gives the UAV its task: its waypoints, and the point its pan-tilt cameras keep
+in view.
+
+Simulated time runs from the epoch ``start_ns`` (shared by every process of a run) at
 ``speed`` times the wall clock; stamps are ``start_ns + t_sim``.
 """
 
@@ -63,11 +66,32 @@ class Agent:
         self.ticks = 0
         self.commands_applied = 0
         self._commands: deque[m.Command] = deque()
+        self._plans: deque[m.MissionPlan] = deque()
+        self.tasks_followed = 0
 
     # -- commands -------------------------------------------------------------
 
     def _on_command(self, entry: Entry[m.Command]) -> None:
         self._commands.append(entry.message)
+
+    def _on_plan(self, entry: Entry[m.MissionPlan]) -> None:
+        self._plans.append(entry.message)
+
+    def _follow(self, plan: m.MissionPlan) -> None:
+        """Fly this UAV's task of a mission plan: its waypoints, every pan-tilt camera on its point."""
+        task = next((t for t in plan.tasks if t.uav == self.uav), None)
+        if task is None:
+            return
+        vehicle = self.world.vehicles[self.uav]
+        if task.waypoints_enu_m:
+            vehicle.follow(task.waypoints_enu_m)
+        if task.look_at_enu_m is not None:
+            for camera in self.spec.cameras:
+                if camera.has_pan_tilt:
+                    vehicle.look_at(camera.name, task.look_at_enu_m)
+        self.tasks_followed += 1
+        log.info("%s follows its %s task of mission %s (%d waypoints)%s", self.uav, task.role, plan.mission,
+                 len(task.waypoints_enu_m), f": {task.instructions}" if task.instructions else "")
 
     def _apply(self, command: m.Command) -> tuple[m.AckStatus, str]:
         """Apply a command within the vehicle's limits: (applied, what was done) or (rejected, why)."""
@@ -122,6 +146,7 @@ class Agent:
                                                     m.TruthFrame) for c in self.spec.cameras}
         ack_pub = board.publisher(keys.ack(mission, uav), m.CommandAck)
         board.subscribe(keys.command(mission, uav, "*"), m.Command, Callback(self._on_command))
+        board.subscribe(keys.plan(mission), m.MissionPlan, Callback(self._on_plan))
         board.declare_presence("agent", uav)
         dt = 1.0 / self.spec.telemetry_hz
         next_frame_s = {c.name: 0.0 for c in self.spec.cameras}
@@ -130,6 +155,8 @@ class Agent:
         total_ticks = int(round(self.duration_s * self.spec.telemetry_hz))
         t = 0.0
         while not self.stop_event.is_set() and self.ticks < total_ticks:
+            while self._plans:
+                self._follow(self._plans.popleft())
             while self._commands:
                 command = self._commands.popleft()
                 if command.verb is m.CommandVerb.TRACK:

@@ -102,6 +102,11 @@ class Vehicle:
         if self.hold_enu_m is None:
             self.hold_enu_m = self.state.position_enu_m.copy()
 
+    def follow(self, waypoints_enu_m) -> None:
+        """Fly the waypoints (N, 3) in a loop, from the first."""
+        self.waypoints_enu_m = [np.asarray(w, dtype=np.float64) for w in waypoints_enu_m]
+        self._next_waypoint = 0
+
     def goto(self, target_enu_m) -> None:
         """Fly to a point and hold there (cancels the waypoint loop)."""
         self.waypoints_enu_m = []
