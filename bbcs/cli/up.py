@@ -129,5 +129,9 @@ def _print_welcome(mission: str, endpoint: str, data_dir: Path, store_pid: int,
         f"  .venv/bin/comets bb sub 'comets/{mission}/uav/*/telemetry'\n"
         f"  .venv/bin/comets bb get 'comets/{mission}/**'\n"
         f"  .venv/bin/comets bb sub 'comets/{mission}/**'\n"
+        f"  .venv/bin/comets status                        # every UAV, live\n"
+        f"  .venv/bin/comets dacle alarms                  # the fire alarms so far\n"
+        f"  .venv/bin/comets tms export --out map.tif      # the terrain map, for QGIS\n"
+        f"  .venv/bin/comets command heron look_at --target 50,50,0 --dwell 10\n"
         f"Ctrl-C stops everything."
     )
