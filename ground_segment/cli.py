@@ -286,12 +286,12 @@ def status(
     config: options.Config = None, mission: options.Mission = None,
 ) -> None:
     """Every UAV's status, live: presence and link, position, heading, battery, mode, telemetry rate, each
-    camera's frame rate and latency from exposure to arrival here."""
+    camera's frame rate and latency from exposure to arrival here; and which services are present."""
     import signal
     import sys
     import threading
 
-    from ground_segment.core.fleet import status_table
+    from ground_segment.core.fleet import services_line, status_table
     from ground_segment.monitor import FleetWatch
 
     settings = options.settings(mission=mission, connect=connect, listen=listen, mode=mode, config=config)
@@ -300,7 +300,7 @@ def status(
     try:
         with Blackboard(settings, component="status") as board, FleetWatch(board) as watch:
             while not stop.wait(interval):
-                table = status_table(watch.status())
+                table = status_table(watch.status()) + "\n" + services_line(watch.services())
                 if once:
                     typer.echo(table)
                     return

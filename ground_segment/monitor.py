@@ -1,5 +1,5 @@
 """The station's view of the fleet on the blackboard: telemetry, states, frame stamps and presence into a
-:class:`.core.fleet.FleetMonitor`; ``comets status`` prints it."""
+:class:`.core.fleet.FleetMonitor`, and the presence of every service; ``comets status`` prints them."""
 
 from __future__ import annotations
 
@@ -25,7 +25,8 @@ class FleetWatch:
             board.subscribe(keys.state(mission, "*"), m.UavState, Callback(self._on_state)),
             board.subscribe(keys.frame(mission, "*", "*"), m.Frame, Callback(self._on_frame)),
         ]
-        self._presence = board.watch_presence(self._on_presence, role="agent")
+        self.participants: dict[tuple[str, str], bool] = {}       # (role, name): present now
+        self._presence = board.watch_presence(self._on_presence)
 
     def _on_telemetry(self, entry) -> None:
         with self._lock:
@@ -42,7 +43,14 @@ class FleetWatch:
 
     def _on_presence(self, role: str, name: str, alive: bool) -> None:
         with self._lock:
-            self.monitor.presence(name, alive)
+            self.participants[(role, name)] = alive
+            if role == "agent":
+                self.monitor.presence(name, alive)
+
+    def services(self) -> dict[tuple[str, str], bool]:
+        """Every participant heard of but the agents, (role, name): whether it is present now."""
+        with self._lock:
+            return {who: alive for who, alive in sorted(self.participants.items()) if who[0] != "agent"}
 
     def status(self) -> list[UavStatus]:
         with self._lock:

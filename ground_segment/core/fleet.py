@@ -131,3 +131,9 @@ def status_table(statuses: list[UavStatus]) -> str:
         rows.append(f"{s.uav:8} {s.link:5} {e:7.1f} {n:7.1f} {u:6.1f} {heading:>4} {battery:>5} {s.mode or '-':8} "
                     f"{s.telemetry_hz:6.1f}  {cams}")
     return "\n".join(rows)
+
+
+def services_line(services: dict[tuple[str, str], bool]) -> str:
+    """The services heard of, as ``role/name``, those gone marked so."""
+    return "services: " + (", ".join(f"{role}/{name}" + ("" if alive else " (gone)")
+                                      for (role, name), alive in services.items()) or "none heard of")

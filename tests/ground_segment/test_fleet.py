@@ -30,3 +30,10 @@ def test_link_rates_and_latency_follow_what_arrives():
     assert fleet.status(11 * S)[0].link == "gone"
     table = status_table(fleet.status(11 * S)).splitlines()
     assert table[1].startswith("heron    gone") and "80%" in table[1] and "visual -" in table[1]
+
+
+def test_the_services_line_marks_those_gone():
+    from ground_segment.core.fleet import services_line
+    assert services_line({("store", "store"): True, ("ground", "dacle"): False}) == \
+        "services: store/store, ground/dacle (gone)"
+    assert services_line({}) == "services: none heard of"

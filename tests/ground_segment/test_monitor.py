@@ -43,6 +43,9 @@ def test_a_running_agent_s_status_and_a_killed_one_gone_within_the_lease(board, 
                                      endpoint, "--mode", "client"], capture_output=True, text=True, timeout=60)
             row, = [line for line in listed.stdout.splitlines() if line.startswith("heron")]
             assert row.split()[1] == "ok"
+            services, = [line for line in listed.stdout.splitlines() if line.startswith("services:")]
+            assert services == "services: router/router"         # the test's router; the agent is in the table
+            assert ("agent", "heron") in watch.participants and watch.participants[("agent", "heron")]
             killed = time.monotonic()
             agent.send_signal(signal.SIGKILL)
             agent.wait(10)
@@ -50,6 +53,7 @@ def test_a_running_agent_s_status_and_a_killed_one_gone_within_the_lease(board, 
             took = time.monotonic() - killed
             print(f"killed agent shown gone after {took:.1f} s (lease {LEASE_S:g} s)")
             assert gone, watch.status()
+            assert watch.participants[("agent", "heron")] is False
             assert took <= LEASE_S + 5.0
     finally:
         if agent.poll() is None:
