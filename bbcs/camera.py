@@ -84,6 +84,15 @@ class CameraPose:
         return -self.R_cam_from_world @ self.centre_enu_m
 
 
+def pan_tilt_towards(position_enu_m, yaw_deg: float, target_enu_m) -> tuple[float, float]:
+    """(pan, tilt) deg that point a gimbal camera at a world point (3,) from a vehicle at
+    ``position_enu_m`` (3,) heading ``yaw_deg``: pan from the heading, clockwise, in (-180, 180]; tilt
+    from the horizontal, negative down (the mount taken as level)."""
+    d = np.asarray(target_enu_m, np.float64) - np.asarray(position_enu_m, np.float64)
+    pan = (np.degrees(np.arctan2(d[0], d[1])) - yaw_deg + 180) % 360 - 180
+    return float(pan), float(np.degrees(np.arctan2(d[2], np.hypot(d[0], d[1]))))
+
+
 def intrinsics(width_px: int, height_px: int, hfov_deg: float) -> np.ndarray:
     """Camera matrix K (3×3) of a centred pinhole with a horizontal field of view."""
     f = (width_px / 2.0) / np.tan(np.radians(hfov_deg) / 2.0)

@@ -5,6 +5,7 @@ vehicles as their agents would. For tests and benchmarks against the simulator's
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -47,8 +48,6 @@ def closed_loop(world, cameras: list[tuple[str, str]], until_s: float, *, params
                 georef: str = "telemetry", snapshot_every_s: float = 1.0) -> LoopRun:
     """Run the world to ``until_s`` with DACLE in the loop; every state change, second look and a
     snapshot of every alarm each ``snapshot_every_s``."""
-    import time
-
     run = LoopRun(AlarmBook(params))
     views: dict[tuple[str, str], np.ndarray] = {}
     states: dict[str, m.AlarmState] = {}

@@ -11,6 +11,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from bbcs.camera import pan_tilt_towards
+
 
 @dataclass(frozen=True)
 class MotionSpec:
@@ -180,8 +182,4 @@ class Vehicle:
             self.gimbals[camera].command(*glance.resume_pan_tilt_deg)
 
     def _aim(self, camera: str, target: np.ndarray) -> tuple[float, float]:
-        d = target - self.state.position_enu_m
-        bearing = np.degrees(np.arctan2(d[0], d[1]))
-        pan = ((bearing - self.state.yaw_deg + 180) % 360) - 180
-        tilt = np.degrees(np.arctan2(d[2], np.hypot(d[0], d[1])))
-        return self.gimbals[camera].command(pan, tilt)
+        return self.gimbals[camera].command(*pan_tilt_towards(self.state.position_enu_m, self.state.yaw_deg, target))

@@ -16,6 +16,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from aiip_services.core.georef import ground_per_pixel, to_ground
+
 
 @dataclass(frozen=True)
 class MosaicParams:
@@ -72,15 +74,10 @@ class Mosaic:
         xs, ys = np.meshgrid(np.arange(0, w + p.sample_step_px, p.sample_step_px, dtype=np.float64).clip(0, w - 1),
                              np.arange(0, h + p.sample_step_px, p.sample_step_px, dtype=np.float64).clip(0, h - 1))
         pixels = np.column_stack([xs.ravel(), ys.ravel()])
-        homogeneous = np.column_stack([pixels, np.ones(len(pixels))]) @ H.T
         centre_w = H[2] @ np.array([w / 2, h / 2, 1.0])
-        ahead = homogeneous[:, 2] * centre_w > 1e-9 * abs(centre_w)
+        ground, ahead = to_ground(H, pixels, (w / 2, h / 2))
         detail = np.full(len(pixels), np.inf)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            ground = homogeneous[:, :2] / homogeneous[:, 2:]
-            num, wz = pixels @ H[:2, :2].T + H[:2, 2], homogeneous[:, 2]
-            J = (H[None, :2, :2] * wz[:, None, None] - num[:, :, None] * H[None, 2, :2][:, None, :]) / (wz ** 2)[:, None, None]
-            detail[ahead] = np.sqrt(np.abs(np.linalg.det(J[ahead])))
+        detail[ahead] = np.sqrt(np.abs(np.linalg.det(ground_per_pixel(H, pixels[ahead]))))
         useful = ahead & (detail <= p.max_m_per_px)
         if not useful.any():
             return 0

@@ -14,6 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from bbcs.camera import pan_tilt_towards
+
 
 @dataclass(frozen=True)
 class CameraState:
@@ -63,9 +65,7 @@ def in_view(H_ground_from_image: np.ndarray, size_px: tuple[int, int], point_enu
 
 def aim_deg(camera: CameraState, target_enu_m) -> tuple[float, float]:
     """(pan, tilt) that point the camera at a world point (3,) from its UAV's position and heading."""
-    d = np.asarray(target_enu_m, np.float64) - camera.position_enu_m
-    pan = (np.degrees(np.arctan2(d[0], d[1])) - camera.yaw_deg + 180) % 360 - 180
-    return float(pan), float(np.degrees(np.arctan2(d[2], np.hypot(d[0], d[1]))))
+    return pan_tilt_towards(camera.position_enu_m, camera.yaw_deg, target_enu_m)
 
 
 def can_turn_to(camera: CameraState, target_enu_m, tolerance_deg: float = 1.0) -> bool:
