@@ -242,7 +242,7 @@ def command(
     from pydantic import ValidationError
 
     from bbcs.codec import validation_summary
-    from bbcs.delivery import Fifo
+    from ground_segment.control import NobodyListens, send_command
 
     position = None
     if target is not None:
@@ -259,23 +259,17 @@ def command(
         raise typer.BadParameter(validation_summary(exc)) from None
     settings = options.settings(mission=mission, connect=connect, listen=listen, mode=mode, config=config)
     try:
-        with Blackboard(settings, component="command") as board, \
-                board.subscribe(keys.ack(settings.mission, uav), m.CommandAck, Fifo(64)) as acks:
-            key = keys.command(settings.mission, uav, message.verb.value)
-            if not board.wait_for_subscribers(key, timeout=min(wait, 5.0)):
-                raise options.fail(f"nobody listens on {key}: is {uav}'s agent running?", code=3)
-            board.put(key, message)
-            deadline = time.monotonic() + wait
-            while (left := deadline - time.monotonic()) > 0:
-                entry = acks.recv(timeout=left)
-                if entry is not None and entry.message.command_id == message.command_id:
-                    answer = entry.message
-                    typer.echo(f"{uav} {answer.status.value} {message.verb.value} ({message.command_id}): {answer.reason}")
-                    if answer.status is m.AckStatus.REJECTED:
-                        raise typer.Exit(1)
-                    return
+        with Blackboard(settings, component="command") as board:
+            answer = send_command(board, message, wait)
+    except NobodyListens as exc:
+        raise options.fail(str(exc), code=3) from None
     except BlackboardError as exc:
         raise options.fail(str(exc)) from None
+    if answer is not None:
+        typer.echo(f"{uav} {answer.status.value} {message.verb.value} ({message.command_id}): {answer.reason}")
+        if answer.status is m.AckStatus.REJECTED:
+            raise typer.Exit(1)
+        return
     raise options.fail(f"no acknowledgement from {uav} within {wait:g} s", code=3)
 
 
@@ -291,7 +285,6 @@ def status(
     import sys
     import threading
 
-    from ground_segment.core.fleet import services_line, status_table
     from ground_segment.monitor import FleetWatch
 
     settings = options.settings(mission=mission, connect=connect, listen=listen, mode=mode, config=config)
@@ -300,7 +293,7 @@ def status(
     try:
         with Blackboard(settings, component="status") as board, FleetWatch(board) as watch:
             while not stop.wait(interval):
-                table = status_table(watch.status()) + "\n" + services_line(watch.services())
+                table = watch.table()
                 if once:
                     typer.echo(table)
                     return
@@ -346,9 +339,29 @@ def plan(
     typer.echo(f"published {keys.plan(settings.mission)}: {len(the_plan.tasks)} tasks")
 
 
+def dashboard(
+    host: Annotated[str, typer.Option(help="Address to listen on; 0.0.0.0 opens it to the network.")] = "127.0.0.1",
+    port: Annotated[int, typer.Option(help="TCP port to listen on.", min=1, max=65535)] = 8080,
+    connect: options.Connect = None, listen: options.Listen = None, mode: options.Mode = None,
+    config: options.Config = None, mission: options.Mission = None,
+) -> None:
+    """Serve the web dashboard: the map (terrain mosaic, UAVs, tracks, alarms, fire front and its history),
+    each camera's raw and stabilised video, the fleet's status, commands and the latency from exposure."""
+    from bbcs.cli.roles import run_until_stopped
+    from ground_segment.dashboard.server import DashboardServer, PortInUse
+
+    settings = options.settings(mission=mission, connect=connect, listen=listen, mode=mode, config=config)
+    run_until_stopped(settings, "dashboard", lambda board: DashboardServer(board, host, port),
+                      f"dashboard on http://{host}:{port}/ (Ctrl-C to stop)", errors=(PortInUse,))
+
+
 def up_roles(choices: dict) -> list[tuple[str, str, list[str]]]:
-    """The ground-segment consumers ``comets up`` starts: EMS, DACLE, TMS."""
-    return [("ground", "ems", ["ems"]), ("ground", "dacle", ["dacle", "run"]), ("ground", "tms", ["tms", "run"])]
+    """What of the ground segment ``comets up`` starts: EMS, DACLE, TMS, and the dashboard on
+    ``choices["dashboard_port"]`` unless it is None."""
+    roles = [("ground", "ems", ["ems"]), ("ground", "dacle", ["dacle", "run"]), ("ground", "tms", ["tms", "run"])]
+    if choices.get("dashboard_port") is not None:
+        roles.append(("station", "dashboard", ["dashboard", "--port", str(choices["dashboard_port"])]))
+    return roles
 
 
 def register(app: typer.Typer) -> None:
@@ -361,3 +374,4 @@ def register(app: typer.Typer) -> None:
     app.command()(command)
     app.command()(status)
     app.command()(plan)
+    app.command()(dashboard)

@@ -1,5 +1,6 @@
 """The station's view of the fleet on the blackboard: telemetry, states, frame stamps and presence into a
-:class:`.core.fleet.FleetMonitor`, and the presence of every service; ``comets status`` prints them."""
+:class:`.core.fleet.FleetMonitor`, and the presence of every service; ``comets status`` prints them, and
+``comets up`` too in a terminal (entry point ``comets.status``)."""
 
 from __future__ import annotations
 
@@ -9,7 +10,7 @@ import time
 from bbcs import keys, messages as m
 from bbcs.board import Blackboard
 from bbcs.delivery import Callback
-from ground_segment.core.fleet import FleetMonitor, FleetParams, UavStatus
+from ground_segment.core.fleet import FleetMonitor, FleetParams, UavStatus, services_line, status_table
 
 
 class FleetWatch:
@@ -55,6 +56,10 @@ class FleetWatch:
     def status(self) -> list[UavStatus]:
         with self._lock:
             return self.monitor.status(time.time_ns())
+
+    def table(self) -> str:
+        """The fleet's status table and the services line, as ``comets status`` and ``comets up`` print them."""
+        return status_table(self.status()) + "\n" + services_line(self.services())
 
     def close(self) -> None:
         for subscription in self._subscriptions:

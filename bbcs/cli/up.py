@@ -4,14 +4,18 @@ It starts the embedded router (in this process) and a store, then the roles
 that other packages contribute through the ``comets.up`` entry points (each a
 function of the command's choices returning ``(role, name, argv)`` triples:
 the UAV agents of ``--scenario``, ...), waits until each is present on the
-blackboard, prints where to look, and stops everything on Ctrl-C, SIGINT or
-SIGTERM.
+blackboard, prints where to look (the dashboard's URL among it), and stops
+everything on Ctrl-C, SIGINT or SIGTERM. In a terminal it then redraws the live
+status tables of the ``comets.status`` entry points (the fleet) every
+STATUS_EVERY_S.
 """
 
 from __future__ import annotations
 
 import logging
 import signal
+import socket
+import sys
 import threading
 from importlib.metadata import entry_points
 from pathlib import Path
@@ -29,6 +33,9 @@ from bbcs.settings import ZenohSettings
 
 log = logging.getLogger(__name__)
 
+STATUS_EVERY_S = 2.0
+"""Seconds between redraws of the live status table (in a terminal only)."""
+
 
 def contributed_roles(choices: dict) -> list[tuple[str, str, list[str]]]:
     """Roles from the ``comets.up`` entry points; one that fails is logged and skipped."""
@@ -40,6 +47,25 @@ def contributed_roles(choices: dict) -> list[tuple[str, str, list[str]]]:
             log.error("comets.up plug-in %s failed: %s", ep.name, exc)
             typer.secho(f"warning: {ep.name} roles not started: {exc}", err=True, fg=typer.colors.YELLOW)
     return roles
+
+
+def status_watchers(board: Blackboard) -> list:
+    """Live status tables from the ``comets.status`` entry points (each built on ``board``, with ``table()``
+    and ``close()``); one that fails is logged and skipped. Closed with the board."""
+    watchers = []
+    for ep in entry_points(group="comets.status"):
+        try:
+            watchers.append(board.own(ep.load()(board)))
+        except Exception as exc:
+            log.error("comets.status plug-in %s failed: %s", ep.name, exc)
+    return watchers
+
+
+def _redraw_status(watchers: list, shown: int) -> int:
+    """Print the status tables over the ``shown`` lines printed last time; the lines printed now."""
+    text = "\n".join(watcher.table() for watcher in watchers)
+    typer.echo((f"\033[{shown}F\033[J" if shown else "\n") + text)
+    return text.count("\n") + 1
 
 
 def local_endpoint(listen: str) -> str:
@@ -60,8 +86,12 @@ def up(
     mode: options.Mode = None,
     config: options.Config = None,
     mission: options.Mission = None,
+    dashboard: Annotated[bool, typer.Option("--dashboard/--no-dashboard",
+                                            help="Serve the web dashboard (--no-dashboard runs headless).")] = True,
+    dashboard_port: Annotated[int, typer.Option(help="The dashboard's port on 127.0.0.1.", min=1, max=65535)] = 8080,
 ) -> None:
-    """Start router, store and the scenario's UAV agents on this machine; Ctrl-C stops them.
+    """Start router, store, world, UAV agents, AIIP services, ground segment and dashboard on this machine;
+    Ctrl-C stops them all.
 
     The embedded router listens on ``-l`` (default tcp/127.0.0.1:7447) and may
     join other routers with ``-e``.
@@ -70,6 +100,9 @@ def up(
         raise options.fail("comets up embeds the router: its mode is router", 2)
     settings = options.settings(mission=mission, connect=connect, listen=listen, mode="router", config=config,
                                 data_dir=data)
+    if dashboard and not port_free(dashboard_port):
+        raise options.fail(f"port {dashboard_port} is in use: choose another with --dashboard-port, "
+                           "or run headless with --no-dashboard", 2)
     wake = threading.Event()
     interrupted = threading.Event()
 
@@ -85,7 +118,8 @@ def up(
             store = children.start("store", "store", "--data", str(settings.data_dir), "--mission",
                                    settings.mission, "-e", endpoint)
             common = ["--mission", settings.mission, "-e", endpoint]
-            roles = contributed_roles({"scenario": scenario, "speed": speed, "duration": duration})
+            roles = contributed_roles({"scenario": scenario, "speed": speed, "duration": duration,
+                                       "dashboard_port": dashboard_port if dashboard else None})
             started = [(role, name, children.start(f"{role} {name}", *argv, *common)) for role, name, argv in roles]
             with Blackboard(client, component="up") as board:
                 if not board.wait_for_presence("store", "store", ready_timeout):
@@ -93,11 +127,17 @@ def up(
                 for role, name, child in started:
                     if not board.wait_for_presence(role, name, ready_timeout):
                         raise options.fail(f"{role} {name} did not come up within {ready_timeout:.0f} s")
+                url = (f"http://127.0.0.1:{dashboard_port}/"
+                       if any(role == "station" and name == "dashboard" for role, name, _ in started) else None)
                 _print_welcome(settings.mission, endpoint, settings.data_dir, store.process.pid,
-                               [(f"{role} {name}", child.process.pid) for role, name, child in started])
+                               [(f"{role} {name}", child.process.pid) for role, name, child in started], url)
                 finished: set[str] = set()
+                watchers = status_watchers(board) if sys.stdout.isatty() else []
+                shown = 0                                         # lines of the status table on the screen
                 while True:
-                    wake.wait()
+                    if not wake.wait(STATUS_EVERY_S if watchers else None):
+                        shown = _redraw_status(watchers, shown)
+                        continue
                     wake.clear()
                     if interrupted.is_set():
                         break
@@ -109,18 +149,30 @@ def up(
                         if child.name not in finished:
                             finished.add(child.name)
                             typer.echo(f"{child.name} finished; the rest stays up (Ctrl-C to stop)", err=True)
+                            shown = 0                             # the table goes on below the message
     except BlackboardError as exc:
         raise options.fail(str(exc)) from None
     typer.echo("stopped", err=True)
 
 
+def port_free(port: int, host: str = "127.0.0.1") -> bool:
+    """Whether a server could listen on ``host:port`` now."""
+    with socket.socket() as probe:
+        try:
+            probe.bind((host, port))
+        except OSError:
+            return False
+    return True
+
+
 def _print_welcome(mission: str, endpoint: str, data_dir: Path, store_pid: int,
-                   others: list[tuple[str, int]]) -> None:
-    roles = "".join(f"  {label:14s} pid {pid}\n" for label, pid in others)
+                   others: list[tuple[str, int]], dashboard_url: str | None) -> None:
+    roles = "".join(f"  {label:18s} pid {pid}\n" for label, pid in others)
     typer.echo(
         f"COMETS-Z is up (mission {mission})\n"
-        f"  router         {endpoint}\n"
-        f"  store          {data_dir} (pid {store_pid})\n"
+        + (f"  dashboard          {dashboard_url}\n" if dashboard_url else "")
+        + f"  router             {endpoint}\n"
+        f"  store              {data_dir} (pid {store_pid})\n"
         f"{roles}"
         f"Try, in another terminal:\n"
         f"  .venv/bin/comets bb put comets/{mission}/mission/status --schema MissionStatus "
