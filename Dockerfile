@@ -16,5 +16,7 @@ USER comets
 ENV COMETS_ZENOH__MODE=client \
     COMETS_ZENOH__CONNECT='["tcp/router:7447"]' \
     COMETS_LOG=INFO
+# The dashboard role listens on 8080.
+EXPOSE 8080
 ENTRYPOINT ["comets"]
 CMD ["--help"]

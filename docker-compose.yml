@@ -4,7 +4,8 @@
 #
 # Environment (all optional): COMETS_MISSION (default demo), COMETS_SCENARIO (gestosa_g520),
 # COMETS_EPOCH_NS (simulated t = 0 shared by the world and the agents; set it as above, else each
-# starts its own clock), COMETS_ROUTER_PORT (7447 on the host). The store's database is on the
+# starts its own clock), COMETS_ROUTER_PORT (7447 on the host), COMETS_DASHBOARD_PORT (8080 on the
+# host's loopback). The store's database is on the
 # `store-data` volume. Running roles on several hosts: docs/deploy.md.
 
 x-comets: &comets
@@ -74,6 +75,11 @@ services:
   tms:
     <<: *comets
     command: ["tms", "run"]
+
+  dashboard:
+    <<: *comets
+    command: ["dashboard", "--host", "0.0.0.0", "--port", "8080"]
+    ports: ["127.0.0.1:${COMETS_DASHBOARD_PORT:-8080}:8080"]     # this host only: the page commands the UAVs
 
 volumes:
   store-data:

@@ -35,18 +35,22 @@ INFRARED_KEPT_S = 0.5
 
 
 class FireService:
-    """Fire observations of the streams of ``uav``/``camera`` (wildcards allowed)."""
+    """Fire observations of the streams of ``uav``/``camera`` (wildcards allowed).
+
+    At most ``backlog`` geo-referenced frames wait to be observed; when frames come faster than they
+    are observed, the oldest waiting one is dropped (and counted in ``skipped``), so an observation
+    is never older than the backlog's worth of work."""
 
     def __init__(self, board: Blackboard, *, uav: str = "*", camera: str = "*",
                  infrared: InfraredParams = InfraredParams(), visual: VisualParams = VisualParams(),
-                 front: FrontParams = FrontParams()) -> None:
+                 front: FrontParams = FrontParams(), backlog: int = 5) -> None:
         self.board = board
         self.uav, self.camera = uav, camera
         self.infrared, self.visual, self.front = infrared, visual, front
         self.camera_info: dict[tuple[str, str], m.CameraInfo] = {}
         self.infrared_seen: dict[str, tuple[int, np.ndarray, np.ndarray]] = {}   # uav: stamp, mask, H_ground
         self.skipped: Counter[str] = Counter()
-        self.pairing = FramePairing(self.skipped)
+        self.pairing = FramePairing(self.skipped, queued=backlog)
         self.published = 0
         self.unconfirmed_px = 0
         self._lock = threading.Lock()

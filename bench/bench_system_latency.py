@@ -2,7 +2,8 @@
 
 For ``--seconds`` (default 120) after a 20-s warm-up, every stabilised frame (``aiip/*/*/stabilised``)
 and every fire observation (``aiip/*/*/fire``) is timed from its frame's exposure stamp to its arrival
-here; the raw frames (``uav/*/camera/*/frame``) are timed the same way, the baseline (what the agents'
+here, and so are the stages between (the frame's motion, ``aiip/*/*/motion``, and its geo-reference,
+``aiip/*/*/georef``, which the fire observation waits for); the raw frames (``uav/*/camera/*/frame``) are timed the same way, the baseline (what the agents'
 own publication costs before any processing). The real-time factor is the simulated time the UAVs'
 telemetry advanced over the wall-clock time it took. Target: p95 under 250 ms with all three UAVs.
 
@@ -28,7 +29,7 @@ def main() -> int:
     parser.add_argument("--seconds", type=float, default=120.0, help="wall-clock seconds measured")
     parser.add_argument("--warm-up", type=float, default=20.0, help="wall-clock seconds before measuring")
     args = parser.parse_args()
-    latencies: dict[str, list[float]] = {"frame": [], "stabilised": [], "fire": []}
+    latencies: dict[str, list[float]] = {"frame": [], "motion": [], "stabilised": [], "georef": [], "fire": []}
     telemetry: list[tuple[float, int]] = []
     measuring = False
 
@@ -49,6 +50,8 @@ def main() -> int:
             board.subscribe(keys.stabilised(mission, "*", "*"), m.StabilisedFrame,
                             Callback(timer("stabilised"), direct=True))
             board.subscribe(keys.fire(mission, "*", "*"), m.FireObservation, Callback(timer("fire"), direct=True))
+            board.subscribe(keys.motion(mission, "*", "*"), m.FrameMotion, Callback(timer("motion"), direct=True))
+            board.subscribe(keys.georef(mission, "*", "*"), m.GeoReference, Callback(timer("georef"), direct=True))
             board.subscribe(keys.telemetry(mission, "*"), m.Telemetry, Callback(on_telemetry, direct=True))
             time.sleep(args.warm_up)                  # pacing the benchmark, not synchronising
             measuring = True

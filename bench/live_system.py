@@ -28,14 +28,15 @@ class LiveSystem:
 
 @contextmanager
 def comets_up(scenario: str = "gestosa_g520") -> Iterator[LiveSystem]:
-    """Start `comets up --scenario scenario` (log at INFO in its data folder) and wait until it says
-    everything is up; yield it; stop it."""
+    """Start `comets up --scenario scenario` (its dashboard on a fresh port, log at INFO in its data folder)
+    and wait until it says everything is up; yield it; stop it."""
     endpoint = f"tcp/127.0.0.1:{testing.free_port()}"
     with tempfile.TemporaryDirectory() as data:
         log_path = Path(data) / "up.log"
         with open(log_path, "w") as log:
             up = subprocess.Popen([sys.executable, "-m", "bbcs", "up", "--scenario", scenario, "-l", endpoint,
-                                   "--data", str(Path(data) / "store")], stdout=subprocess.PIPE, stderr=log, text=True,
+                                   "--data", str(Path(data) / "store"), "--dashboard-port", str(testing.free_port())],
+                                  stdout=subprocess.PIPE, stderr=log, text=True,
                                   env={**os.environ, "COMETS_LOG": "INFO"})
             try:
                 for line in up.stdout:

@@ -51,6 +51,8 @@ def ems(
     extent: Annotated[str, typer.Option(help="The ground the fire may cover: EAST_MIN,NORTH_MIN,EAST_MAX,NORTH_MAX "
                                              "in metres of the mission frame.")] = "-150,-150,250,250",
     resolution: Annotated[float, typer.Option(help="Cell size of the fire's ground raster, m.", min=0.05)] = 0.25,
+    min_interval: Annotated[float, typer.Option(help="Seconds between a camera's observations put on the map "
+                                                     "(those in between are skipped).", min=0.0)] = 0.5,
     connect: options.Connect = None, listen: options.Listen = None, mode: options.Mode = None,
     config: options.Config = None, mission: options.Mission = None,
 ) -> None:
@@ -63,7 +65,8 @@ def ems(
     bounds = parse_extent(extent)
     settings = options.settings(mission=mission, connect=connect, listen=listen, mode=mode, config=config)
     run_until_stopped(settings, "ems", lambda board: EmsConsumer(board, extent_m=bounds, resolution_m=resolution,
-                                                               params=MonitorParams(period_s=period)), f"fusing {keys.fire(settings.mission, '*', '*')} into "
+                                                               params=MonitorParams(period_s=period),
+                                                               min_interval_s=min_interval), f"fusing {keys.fire(settings.mission, '*', '*')} into "
                                              f"{keys.front(settings.mission)} every {period:g} s (Ctrl-C to stop)")
 
 

@@ -28,14 +28,19 @@ cells of 0.25 m, about 50 MB a UAV."""
 
 
 class EmsConsumer(Consumer):
-    """Fuses fire observations into ``ems/front`` every ``params.period_s`` seconds of mission time."""
+    """Fuses fire observations into ``ems/front`` every ``params.period_s`` seconds of mission time.
+
+    Of each camera's observations, one every ``min_interval_s`` (of exposure time) goes on the map; those
+    in between are counted in ``thinned``: the fire moves centimetres in that time, and every observation
+    costs a warp of the camera's whole footprint."""
 
     name = "ems"
     reads = ("aiip/*/*/fire", "uav/*/telemetry")
     writes = ("ems/front",)
 
     def __init__(self, board: Blackboard, *, extent_m: tuple[float, float, float, float] = DEFAULT_EXTENT_M,
-                 resolution_m: float = 0.25, params: MonitorParams = MonitorParams()) -> None:
+                 resolution_m: float = 0.25, params: MonitorParams = MonitorParams(),
+                 min_interval_s: float = 0.5) -> None:
         east_min, north_min, east_max, north_max = extent_m
         if not (east_max > east_min and north_max > north_min and resolution_m > 0):
             raise ValueError(f"the extent {extent_m} must run from its minimum to its maximum, and the "
@@ -45,7 +50,10 @@ class EmsConsumer(Consumer):
         self.monitor = EventMonitor(GroundGrid(east_min, north_min, east_max, north_max, resolution_m), params)
         self.origin: LocalFrame | None = None
         self.next_report_ns: int | None = None
+        self.min_interval_ns = int(min_interval_s * 1e9)
+        self.last_ns: dict[tuple[str, str], int] = {}      # (uav, camera): exposure of the last one mapped
         self.observations = 0
+        self.thinned = 0
         self.refused = 0
         self.published = 0
 
@@ -62,13 +70,20 @@ class EmsConsumer(Consumer):
         while observation.stamp_ns > self.next_report_ns:
             self.report(self.next_report_ns)
             self.next_report_ns += period_ns
+        stream = (observation.uav, observation.camera)
         try:
+            self.monitor.check(observation)
+            last = self.last_ns.get(stream)
+            if last is not None and 0 <= observation.stamp_ns - last < self.min_interval_ns:
+                self.thinned += 1                 # the same view again, too soon to add anything
+                return
             self.monitor.add(observation)
         except ValueError as exc:
             self.refused += 1
             self.board.report_problem(key, "invalid_observation", f"{observation.uav}/{observation.camera} frame "
                                       f"{observation.seq}: {exc}")
             return
+        self.last_ns[stream] = observation.stamp_ns
         self.observations += 1
 
     def report(self, stamp_ns: int) -> m.FireFront | None:
@@ -89,4 +104,5 @@ class EmsConsumer(Consumer):
         observations = self.board.subscribe(keys.fire(mission, "*", "*"), m.FireObservation, Fifo(4096))
         self.board.declare_presence("ground", self.name)
         handle_until(observations, self.handle, self._stop)
-        log.info("ems: %d observations, %d refused, %d fronts", self.observations, self.refused, self.published)
+        log.info("ems: %d observations, %d thinned, %d refused, %d fronts", self.observations, self.thinned,
+                 self.refused, self.published)

@@ -49,7 +49,7 @@ class TmsConsumer(Consumer):
     writes = ("tms/map",)
 
     def __init__(self, board: Blackboard, *, extent_m: tuple[float, float, float, float] = DEFAULT_EXTENT_M,
-                 resolution_m: float = 0.25, period_s: float = 5.0, min_interval_s: float = 0.5,
+                 resolution_m: float = 0.25, period_s: float = 5.0, min_interval_s: float = 1.0,
                  params: MosaicParams = MosaicParams()) -> None:
         super().__init__(board)
         self.mosaic = Mosaic(extent_m, resolution_m, params)

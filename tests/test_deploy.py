@@ -30,10 +30,12 @@ def without_options(argv, *names):
 
 def test_the_services_are_the_roles_of_comets_up():
     from bbcs.cli.up import contributed_roles
-    roles = {without_options(argv, "--scenario", "--epoch-ns") for _, _, argv in contributed_roles({})}
+    roles = {without_options(argv, "--scenario", "--epoch-ns", "--port")
+             for _, _, argv in contributed_roles({"dashboard_port": 8080})}
     services = {name: s for name, s in COMPOSE["services"].items() if name != "router"}
-    commands = {without_options(s["command"], "--scenario", "--data") for s in services.values()}
+    commands = {without_options(s["command"], "--scenario", "--data", "--host", "--port") for s in services.values()}
     assert commands == roles | {("store",)}
+    assert services["dashboard"]["command"][-4:] == ["--host", "0.0.0.0", "--port", "8080"]   # reachable in its container
     assert services["store"]["volumes"] == ["store-data:/data"] and "store-data" in COMPOSE["volumes"]
 
 

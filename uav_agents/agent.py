@@ -19,7 +19,10 @@ gives the UAV its task: its waypoints, and the point its pan-tilt cameras keep
 in view.
 
 Simulated time runs from the epoch ``start_ns`` (shared by every process of a run) at
-``speed`` times the wall clock; stamps are ``start_ns + t_sim``.
+``speed`` times the wall clock; stamps are ``start_ns + t_sim``. When the machine is
+too busy to render in time, a frame already a frame period late is dropped (its seq
+skipped, ``frames_dropped`` counted), as a real camera's would be, so the simulated
+clock keeps up with the wall clock; ``drop_late_frames=False`` renders every frame.
 """
 
 from __future__ import annotations
@@ -50,7 +53,7 @@ class Agent:
     """One UAV of a scenario on the blackboard (``run()`` until stopped or done)."""
 
     def __init__(self, board: Blackboard, scenario: Scenario, uav: str, *, speed: float = 1.0,
-                 duration_s: float | None = None, start_ns: int | None = None) -> None:
+                 duration_s: float | None = None, start_ns: int | None = None, drop_late_frames: bool = True) -> None:
         if speed <= 0:
             raise ValueError("speed must be positive")
         self.board = board
@@ -62,7 +65,9 @@ class Agent:
         self.world = World(scenario)
         self.start_ns = time.time_ns() if start_ns is None else start_ns      # after the world is built
         self.stop_event = threading.Event()
+        self.drop_late_frames = drop_late_frames
         self.frames_sent = 0
+        self.frames_dropped = 0
         self.ticks = 0
         self.commands_applied = 0
         self._commands: deque[m.Command] = deque()
@@ -181,10 +186,18 @@ class Agent:
                 next_info_s += 1.0
             for camera in self.spec.cameras:
                 if t + 1e-9 >= next_frame_s[camera.name]:
-                    self._publish_frame(camera.name, seq[camera.name], stamp, frame_pubs, truth_frame_pubs)
+                    if self.drop_late_frames and self._behind_s(t) > 1.0 / camera.frame_hz:
+                        self.frames_dropped += 1                  # a frame period late already: skip it
+                    else:
+                        self._publish_frame(camera.name, seq[camera.name], stamp, frame_pubs, truth_frame_pubs)
                     seq[camera.name] += 1
                     next_frame_s[camera.name] += 1.0 / camera.frame_hz
-        log.info("agent %s done: %d ticks, %d frames, %.1f s simulated", uav, self.ticks, self.frames_sent, t)
+        log.info("agent %s done: %d ticks, %d frames, %d dropped late, %.1f s simulated", uav, self.ticks,
+                 self.frames_sent, self.frames_dropped, t)
+
+    def _behind_s(self, t_s: float) -> float:
+        """How far (simulated s) the wall clock is past simulated time ``t_s``."""
+        return (time.time_ns() - self.start_ns) / 1e9 * self.speed - t_s
 
     def _publish_frame(self, camera: str, seq: int, stamp: int, frame_pubs, truth_frame_pubs) -> None:
         rendered = self.world.render(self.uav, camera, seq, stamp)

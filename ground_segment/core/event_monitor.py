@@ -43,10 +43,15 @@ class EventMonitor:
             self.t0_ns = stamp_ns
         return (stamp_ns - self.t0_ns) / 1e9
 
-    def add(self, observation: m.FireObservation) -> int:
-        """Put one observation on the map (its mask and geo-reference); how many cells it showed on fire."""
+    @staticmethod
+    def check(observation: m.FireObservation) -> None:
+        """Raise ValueError when the observation cannot be placed on the map."""
         if observation.H_ground_from_image is None or observation.mask_png is None:
             raise ValueError("a fire observation needs its mask and geo-reference to be placed")
+
+    def add(self, observation: m.FireObservation) -> int:
+        """Put one observation on the map (its mask and geo-reference); how many cells it showed on fire."""
+        self.check(observation)
         labels = cv2.imdecode(np.frombuffer(observation.mask_png, np.uint8), cv2.IMREAD_UNCHANGED)
         if labels is None or labels.ndim != 2:
             raise ValueError("the fire mask is not a one-channel PNG")

@@ -74,7 +74,7 @@ def test_sub_streams_json_lines(board, endpoint):
 def test_up_starts_everything_and_stops_cleanly(tmp_path):
     endpoint = f"tcp/127.0.0.1:{testing.free_port()}"
     log = (tmp_path / "up.log").open("w")
-    proc = subprocess.Popen([*COMETS, "up", "-l", endpoint, "--data", str(tmp_path / "store")],
+    proc = subprocess.Popen([*COMETS, "up", "-l", endpoint, "--data", str(tmp_path / "store"), "--no-dashboard"],
                             stdout=subprocess.PIPE, stderr=log, text=True)
     try:
         lines = []
@@ -84,6 +84,7 @@ def test_up_starts_everything_and_stops_cleanly(tmp_path):
                 break
         text = "".join(lines)
         assert endpoint in text, (tmp_path / "up.log").read_text()[-3000:]
+        assert "dashboard" not in text                   # headless
         pids = [int(p) for p in re.findall(r"pid (\d+)", text)]
         assert len(pids) == 12            # store, world, the three UAVs of gestosa_g520, stabiliser, georef, tracker,
         #                                   fire service, EMS, DACLE, TMS
@@ -93,6 +94,7 @@ def test_up_starts_everything_and_stops_cleanly(tmp_path):
                     ("agent", "heron"), ("aiip", "stabiliser"), ("aiip", "georef"),
                     ("aiip", "tracker"), ("aiip", "fire"), ("ground", "ems"), ("ground", "dacle"),
                     ("ground", "tms")} <= set(present)
+            assert ("station", "dashboard") not in present
             fronts = board.subscribe(keys.front("demo"), m.FireFront, Fifo(4))
             alarms = board.subscribe(keys.alarm("demo", "*"), m.Alarm, Fifo(256))
             maps = board.subscribe(keys.terrain_map("demo"), m.TerrainMap, Fifo(4))

@@ -64,3 +64,13 @@ def test_comets_ems_refuses_an_extent_it_cannot_use_before_joining(extent):
     done = subprocess.run([sys.executable, "-m", "bbcs", "ems", "--extent", extent, "-e", "tcp/127.0.0.1:1"],
                           capture_output=True, text=True, timeout=60)
     assert done.returncode == 2 and "maximum above its minimum" in " ".join(done.stderr.split())
+
+
+def test_one_observation_a_camera_every_interval_goes_on_the_map(board):
+    ems = EmsConsumer(board, extent_m=(-10, -10, 50, 50), min_interval_s=0.5)
+    key = keys.fire("demo", "karma", "visual")
+    for seq, t in enumerate(np.arange(0.0, 3.05, 0.1)):
+        ems.handle(key, observation(float(t), seq))
+    ems.handle(key, observation(1.0, 99, camera="ir", channel="ir"))    # another camera has its own interval
+    ems.handle(key, observation(3.0, 100, H_ground_from_image=None))   # bad input is refused, never thinned
+    assert ems.observations == 7 + 1 and ems.thinned == 31 - 7 and ems.refused == 1

@@ -19,7 +19,7 @@ def running_agent(board_factory):
 
     def start(uav, duration_s=3.0, speed=10.0):
         board = board_factory(f"agent-{uav}")
-        agent = Agent(board, load_scenario("gestosa_g520"), uav, speed=speed, duration_s=duration_s,
+        agent = Agent(board, load_scenario("gestosa_g520"), uav, speed=speed, duration_s=duration_s, drop_late_frames=False,
                       start_ns=time.time_ns())
         thread = threading.Thread(target=agent.run, daemon=True)
         started.append((agent, thread))
@@ -110,3 +110,23 @@ def test_commands_through_the_blackboard_move_the_gimbal_and_are_acknowledged(bo
     assert (applied.status, applied.verb, applied.issuer) == ("applied", "gimbal", "station")
     assert f"pan {first.pan_deg + 60:.1f}, tilt -20.0" in applied.reason
     assert rejected.status == "rejected" and "heron has no camera 'ir'" in rejected.reason
+
+
+def test_a_busy_agent_drops_late_frames_and_keeps_its_clock(board_factory):
+    """At 40 times real time a 640x480 render takes longer than a frame period: frames are dropped (their
+    seq skipped), never sent late, while every telemetry tick still goes out."""
+    reader = board_factory("reader")
+    agent = Agent(board_factory("agent-marvin"), load_scenario("gestosa_g520"), "marvin", speed=40.0, duration_s=3.0,
+                  start_ns=time.time_ns())
+    with reader.subscribe(keys.frame("demo", "marvin", "*"), m.Frame, Fifo(1000)) as frames:
+        thread = threading.Thread(target=agent.run, daemon=True)
+        thread.start()
+        thread.join(120)
+        assert not thread.is_alive()
+        got = [frames.recv(timeout=10).message for _ in range(agent.frames_sent)]
+    assert agent.ticks == 60
+    assert agent.frames_dropped > 0 and agent.frames_sent + agent.frames_dropped == 2 * 16
+    for camera in ("visual", "ir"):
+        seqs = [f.seq for f in got if f.camera == camera]
+        assert seqs == sorted(set(seqs)) and all(0 <= s <= 15 for s in seqs)
+    assert all(f.stamp_ns - agent.start_ns == pytest.approx(f.seq * 0.2e9, abs=1e6) for f in got)
