@@ -21,7 +21,8 @@ def run(board_factory, steer: bool, seconds: float = 14.0, speed: float = 1.0):
     stabiliser = StabiliseService(board_factory("stabiliser"), uav="karma", camera="visual")
     tracker = TrackService(board_factory("tracker"), uav="karma", camera="visual", steer=steer)
     start = time.time_ns()
-    agents = [Agent(board_factory(f"agent-{u}"), scenario, u, duration_s=seconds, start_ns=start, speed=speed)
+    agents = [Agent(board_factory(f"agent-{u}"), scenario, u, duration_s=seconds, start_ns=start, speed=speed,
+                    drop_late_frames=False)        # every frame from the start, however late the worlds were built
               for u in ("karma", "marvin")]
     with reader.subscribe(keys.tracks("demo", "karma", "visual"), m.TrackSet, Fifo(500)) as sets, \
             reader.subscribe(keys.truth("demo", "uav", "karma", "camera", "visual", "frame"), m.TruthFrame,
