@@ -118,20 +118,17 @@ class LiveView:
                     _en([sample.position_enu_m[:2]])[0])
 
     def _on_frame(self, entry: Entry[m.Frame]) -> None:
-        frame = entry.message
-        with self._lock:
-            self._latency_sample("frame", frame.stamp_ns)
-            if (frame.uav, frame.camera) not in self.frames:
-                self._changed("cameras")
-            self.frames[(frame.uav, frame.camera)] = frame
+        self._keep_image(self.frames, "frame", entry.message)
 
     def _on_stabilised(self, entry: Entry[m.StabilisedFrame]) -> None:
-        frame = entry.message
+        self._keep_image(self.stabilised, "stabilised", entry.message)
+
+    def _keep_image(self, latest: dict, kind: str, image: m.Frame | m.StabilisedFrame) -> None:
         with self._lock:
-            self._latency_sample("stabilised", frame.stamp_ns)
-            if (frame.uav, frame.camera) not in self.stabilised:
+            self._latency_sample(kind, image.stamp_ns)
+            if (image.uav, image.camera) not in latest:
                 self._changed("cameras")
-            self.stabilised[(frame.uav, frame.camera)] = frame
+            latest[(image.uav, image.camera)] = image
 
     def _on_tracks(self, entry: Entry[m.TrackSet]) -> None:
         found = entry.message
