@@ -157,18 +157,21 @@ class Blackboard:
                 f"over the {self.settings.max_payload_bytes}-byte limit")
         return payload
 
-    def put(self, key: str, message: Message) -> None:
-        """Write one message under ``key`` with its schema's delivery quality."""
+    def put(self, key: str, message: Message, *, timestamp: zenoh.Timestamp | None = None) -> zenoh.Timestamp:
+        """Write one message under ``key`` with its schema's delivery quality; the Zenoh timestamp it went
+        with (``timestamp``, to re-send the same sample, else a new one)."""
         payload = self.encode_checked(key, message)
         quality = qos.for_schema(message.schema_name)
+        timestamp = timestamp or self.session.new_timestamp()
         self.session.put(
             key, payload,
             encoding=codec.encoding_of(type(message)),
             priority=quality.priority,
             congestion_control=quality.congestion,
             express=quality.express,
-            timestamp=self.session.new_timestamp(),
+            timestamp=timestamp,
         )
+        return timestamp
 
     def wait_for_subscribers(self, key: str, timeout: float = 10.0) -> bool:
         """Block until some subscriber anywhere matches ``key``; False on timeout.

@@ -1,7 +1,8 @@
 """The store's on-disk memory: an SQLite database in WAL mode.
 
 One table of samples (key, Zenoh timestamp, encoding, payload), indexed by
-key and time. Writes arrive in batches, one transaction each. With
+key and time; a sample is identified by its key and timestamp, so one re-sent
+is stored once. Writes arrive in batches, one transaction each. With
 ``synchronous=NORMAL`` a committed batch survives the death of the process
 (``kill -9``); with ``fsync=True`` (``synchronous=FULL``) it also survives
 a power loss. History is bounded per key, with a separate bound for bulky
@@ -10,6 +11,7 @@ payloads (images).
 
 from __future__ import annotations
 
+import logging
 import sqlite3
 import threading
 from collections.abc import Iterable
@@ -17,6 +19,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from bbcs.errors import StoreError
+
+log = logging.getLogger(__name__)
 
 SCHEMA_VERSION = 1
 
@@ -66,6 +70,11 @@ class Database:
                 " encoding TEXT NOT NULL, payload BLOB NOT NULL,"
                 " bulky INTEGER NOT NULL DEFAULT 0, deleted INTEGER NOT NULL DEFAULT 0)")
             conn.execute("CREATE INDEX IF NOT EXISTS samples_key_time ON samples (key, time_ns)")
+            try:                 # a sample re-sent (same key and timestamp) is stored once
+                conn.execute("CREATE UNIQUE INDEX IF NOT EXISTS samples_identity ON samples (key, time_ns, ts_id)")
+            except sqlite3.IntegrityError:
+                log.warning("%s holds duplicate samples from before re-sent samples were recognised: "
+                            "a re-sent one may be stored twice", self.path)
             conn.execute("CREATE TABLE IF NOT EXISTS meta (name TEXT PRIMARY KEY, value TEXT NOT NULL)")
             conn.execute("INSERT OR IGNORE INTO meta VALUES ('schema_version', ?)", (str(SCHEMA_VERSION),))
             version = int(conn.execute("SELECT value FROM meta WHERE name='schema_version'").fetchone()[0])
@@ -104,7 +113,7 @@ class Database:
             conn = self.conn
             try:
                 conn.execute("BEGIN")
-                conn.executemany(f"INSERT INTO samples ({_COLUMNS}) VALUES (?, ?, ?, ?, ?, ?, ?)", rows)
+                conn.executemany(f"INSERT OR IGNORE INTO samples ({_COLUMNS}) VALUES (?, ?, ?, ?, ?, ?, ?)", rows)
                 touched: dict[str, bool] = {}
                 for key, *_, bulky, _deleted in rows:
                     self._counts[key] = self._counts.get(key, 0) + 1
@@ -147,6 +156,12 @@ class Database:
                     " ORDER BY time_ns, seq", (key, low_ns, high_ns)).fetchall()
                 out.extend(map(_row, rows))
         return out
+
+    def has(self, key: str, time_ns: int, ts_id: bytes) -> bool:
+        """Whether the sample put under ``key`` with that Zenoh timestamp is on disk."""
+        with self._lock:
+            return self.conn.execute("SELECT 1 FROM samples WHERE key = ? AND time_ns = ? AND ts_id = ?",
+                                     (key, time_ns, ts_id)).fetchone() is not None
 
     def known_keys(self) -> list[str]:
         """Every key with samples on disk (deleted ones included)."""

@@ -51,6 +51,7 @@ class KeyKind(StrEnum):
     ERRORS = "errors"
     ALIVE = "alive"
     STORE_STATS = "store_stats"
+    DURABLE = "durable"
 
 
 @dataclass(frozen=True)
@@ -91,6 +92,7 @@ PATTERNS: tuple[KeyPattern, ...] = (
     KeyPattern(KeyKind.ERRORS, ("errors", "{component}"), "ErrorReport"),
     KeyPattern(KeyKind.ALIVE, ("alive", "{role}", "{name}"), None),
     KeyPattern(KeyKind.STORE_STATS, ("store", "{name}", "stats"), "StoreStats"),
+    KeyPattern(KeyKind.DURABLE, ("store", "{name}", "durable"), "DurableReceipt"),
 )
 
 
@@ -258,6 +260,11 @@ def alive(mission: str, role: str, name: str) -> str:
 
 def store_stats(mission: str, name: str) -> str:
     return _build(KeyKind.STORE_STATS, mission, name=name)
+
+
+def durable(mission: str, name: str) -> str:
+    """Where store ``name`` answers whether it has a sample on disk (a queryable; ``*`` asks every store)."""
+    return _build(KeyKind.DURABLE, mission, name=name)
 
 
 def mission_root(mission: str) -> str:

@@ -639,6 +639,18 @@ class StoreStats(Message):
     samples_on_disk: Annotated[int, Field(ge=0)]
 
 
+class DurableReceipt(Message):
+    """A store's answer to a query on ``store/<name>/durable?key=K;t=TIME_NS;id=TS_ID_HEX;wait=S`` (is
+    the sample put under K with that Zenoh timestamp on disk?): ``durable`` once it is committed there,
+    waiting up to S seconds for it; else ``reason`` says why not."""
+
+    name: Segment
+    key: Annotated[str, Field(min_length=1, max_length=1024)]
+    time_ns: Annotated[int, Field(ge=0)]
+    durable: bool
+    reason: str = ""
+
+
 # -- simulator truth (under truth/, for evaluation only) ---------------------
 
 class TruthPose(Message):
@@ -686,6 +698,6 @@ class TruthFire(Message):
 ALL_MESSAGES: tuple[type[Message], ...] = (
     Telemetry, UavState, CameraInfo, Frame, Command, CommandAck, FrameMotion, StabilisedFrame,
     TrackSet, GeoReference, GeoPoint, Landmarks, FireObservation, Alarm, FireFront, TerrainMap,
-    MissionPlan, MissionStatus, ErrorReport, StoreStats, TruthPose, TruthFrame, TruthFire,
+    MissionPlan, MissionStatus, ErrorReport, StoreStats, DurableReceipt, TruthPose, TruthFrame, TruthFire,
 )
 BY_SCHEMA: dict[str, type[Message]] = {m.schema_name: m for m in ALL_MESSAGES}

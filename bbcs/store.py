@@ -14,6 +14,9 @@ from __future__ import annotations
 import logging
 import queue
 import threading
+import time
+from collections import OrderedDict
+from dataclasses import dataclass
 from pathlib import Path
 
 import zenoh
@@ -22,7 +25,7 @@ from bbcs import codec, keys, qos
 from bbcs.board import Blackboard, now_ns
 from bbcs.database import Database, StoredSample
 from bbcs.errors import StoreError
-from bbcs.messages import StoreStats
+from bbcs.messages import DurableReceipt, StoreStats
 from bbcs.timerange import TimeRangeError, parse_time_range
 
 log = logging.getLogger(__name__)
@@ -30,6 +33,23 @@ log = logging.getLogger(__name__)
 QUEUE_CAPACITY = 10_000
 """Accepted samples waiting for the disk; when full, the store's subscriber
 waits (back-pressure) rather than dropping."""
+
+
+RECENT_COMMITTED = 100_000
+"""Identities of the latest committed samples kept in memory, to answer durability queries and recognise
+re-sent samples without the disk; older ones are looked up on disk."""
+MAX_WAIT_S = 30.0
+
+Identity = tuple[str, int, bytes]       # key, Zenoh time (ns), Zenoh timestamp id
+
+
+@dataclass
+class _Awaiting:
+    """A durability query waiting for its sample to be committed."""
+
+    identity: Identity
+    query: zenoh.Query
+    deadline: float                     # time.monotonic()
 
 
 def _timestamp(sample: StoredSample) -> zenoh.Timestamp:
@@ -61,6 +81,11 @@ class Store:
         self._pending: queue.Queue[StoredSample | None] = queue.Queue(QUEUE_CAPACITY)
         self._durable_cond = threading.Condition()
         self._writer: threading.Thread | None = None
+        self._committed: OrderedDict[Identity, None] = OrderedDict()
+        self._queued: set[Identity] = set()
+        self._awaiting: list[_Awaiting] = []
+        self._identity_lock = threading.Lock()
+        self.resent = 0
         self._declared: list = []
         self._ke_cache: dict[str, zenoh.KeyExpr] = {}
 
@@ -79,6 +104,7 @@ class Store:
             # hiding the other stores and every other queryable under comets/**.
             session.declare_queryable(f"{keys.ROOT}/**", self._on_query, complete=False),
             session.declare_queryable(keys.store_stats(self.board.mission, self.name), self._on_stats_query),
+            session.declare_queryable(keys.durable(self.board.mission, self.name), self._on_durable_query),
         ]
         self._declared.append(self.board.declare_presence("store", self.name))
         log.info("store %s ready: %d keys from %s", self.name, len(self._latest), self.db.path)
@@ -95,6 +121,7 @@ class Store:
             self._pending.put(None)
             self._writer.join()
             self._writer = None
+        self._answer_awaiting(everyone=True)
         self.db.close()
 
     def __enter__(self) -> Store:
@@ -106,17 +133,29 @@ class Store:
     # -- accepting ------------------------------------------------------------
 
     def _on_sample(self, sample: zenoh.Sample) -> None:
-        key = str(sample.key_expr)
         ts = sample.timestamp or self.board.session.new_timestamp()
-        time_ns, ts_id = ts.get_time_as_ntp64().as_nanos(), bytes(ts.get_id())
-        if sample.kind == zenoh.SampleKind.DELETE:
+        deleted = sample.kind == zenoh.SampleKind.DELETE
+        self._accept((str(sample.key_expr), ts.get_time_as_ntp64().as_nanos(), bytes(ts.get_id())),
+                     None if deleted else sample.payload.to_bytes(), str(sample.encoding))
+
+    def _accept(self, identity: Identity, payload: bytes | None, encoding: str) -> bool:
+        """Take one sample (``payload`` None: a deletion) for memory and disk unless it is already here or
+        refused (counted and reported); whether the store now has it."""
+        key, time_ns, ts_id = identity
+        with self._identity_lock:
+            if identity in self._queued or identity in self._committed:
+                self.resent += 1                  # a writer re-sent it, not sure we had it: we do
+                return True
+            self._queued.add(identity)
+        if payload is None:
             stored = StoredSample(key, time_ns, ts_id, "", b"", deleted=True)
         else:
-            payload = sample.payload.to_bytes()
             message = self.board.decode_payload(key, payload)
             if message is None:
-                return
-            stored = StoredSample(key, time_ns, ts_id, str(sample.encoding) or codec.encoding_of(type(message)),
+                with self._identity_lock:
+                    self._queued.discard(identity)
+                return False
+            stored = StoredSample(key, time_ns, ts_id, encoding or codec.encoding_of(type(message)),
                                   payload, bulky=qos.for_schema(message.schema_name).bulky)
         with self._latest_lock:
             current = self._latest.get(key)
@@ -127,11 +166,16 @@ class Store:
                     self._latest[key] = stored
             self.accepted += 1
         self._pending.put(stored)
+        return True
 
     def _write_loop(self) -> None:
         stopping = False
         while not stopping:
-            batch = [self._pending.get()]
+            try:
+                batch = [self._pending.get(timeout=0.25)]
+            except queue.Empty:
+                self._answer_awaiting()           # the waits that ran out
+                continue
             while len(batch) < 1000:
                 try:
                     batch.append(self._pending.get_nowait())
@@ -146,9 +190,17 @@ class Store:
                 for s in batch:
                     self._pending.put(s)
                 continue
+            with self._identity_lock:
+                for s in batch:
+                    identity = (s.key, s.time_ns, s.ts_id)
+                    self._queued.discard(identity)
+                    self._committed[identity] = None
+                while len(self._committed) > RECENT_COMMITTED:
+                    self._committed.popitem(last=False)
             with self._durable_cond:
                 self.durable += written
                 self._durable_cond.notify_all()
+            self._answer_awaiting()
 
     def flush(self, timeout: float = 10.0) -> bool:
         """Wait until every sample accepted so far is committed to disk."""
@@ -189,6 +241,61 @@ class Store:
         except Exception:
             log.exception("store %s failed to answer %s", self.name, query.selector)
             query.reply_err("the store failed to answer; see its log")
+        finally:
+            query.drop()
+
+    # -- durability ---------------------------------------------------------
+
+    def _on_durable_query(self, query: zenoh.Query) -> None:
+        """``store/<name>/durable?key=K;t=NS;id=HEX;wait=S``, the sample as the query's payload: take it
+        if it did not arrive as a put, answer once it is committed, or when the wait runs out."""
+        try:
+            params = query.parameters
+            identity = (keys.validate_selector(params.get("key") or ""), int(params.get("t") or ""),
+                        bytes.fromhex(params.get("id") or ""))
+            wait_s = min(max(float(params.get("wait") or 2.0), 0.0), MAX_WAIT_S)
+        except (ValueError, TypeError) as exc:
+            query.reply_err(f"a durability query needs key=K;t=TIME_NS;id=HEX[;wait=S]: {exc}")
+            query.drop()
+            return
+        with self._identity_lock:
+            committed = identity in self._committed
+            known = committed or identity in self._queued
+        if not known and self.db.has(*identity):         # committed before a restart, or long ago
+            committed = known = True
+        if not known and query.payload is not None:      # the put did not reach this store (yet): here it is
+            if not self._accept(identity, query.payload.to_bytes(), str(query.encoding or "")):
+                query.reply_err(f"store {self.name} refused the sample for {identity[0]} (see errors/{self.name})")
+                query.drop()
+                return
+        if not committed:
+            with self._identity_lock:
+                self._awaiting.append(_Awaiting(identity, query, time.monotonic() + wait_s))
+            self._answer_awaiting()                      # committed in between
+            return
+        self._reply_durable(query, identity, True)
+
+    def _answer_awaiting(self, everyone: bool = False) -> None:
+        """Answer the waiting queries whose sample is committed, whose wait ran out (or all)."""
+        now = time.monotonic()
+        done, still = [], []
+        with self._identity_lock:
+            for waiting in self._awaiting:
+                durable = waiting.identity in self._committed
+                (done if durable or everyone or waiting.deadline <= now else still).append((waiting, durable))
+            self._awaiting = [waiting for waiting, _ in still]
+        for waiting, durable in done:
+            self._reply_durable(waiting.query, waiting.identity, durable)
+
+    def _reply_durable(self, query: zenoh.Query, identity: Identity, durable: bool) -> None:
+        key, time_ns, _ = identity
+        receipt = DurableReceipt(stamp_ns=now_ns(), name=self.name, key=key, time_ns=time_ns, durable=durable,
+                                 reason="" if durable else "not received (yet) within the wait")
+        try:
+            query.reply(keys.durable(self.board.mission, self.name), codec.encode(receipt),
+                        encoding=codec.encoding_of(DurableReceipt), timestamp=self.board.session.new_timestamp())
+        except Exception:
+            log.exception("store %s could not answer a durability query", self.name)
         finally:
             query.drop()
 

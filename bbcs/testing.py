@@ -165,4 +165,6 @@ def one_of_each(mission: str = "demo") -> list[tuple[str, m.Message]]:
                      flame_tilt_deg=28)),
         (keys.store_stats(mission, "store"), m.StoreStats(stamp_ns=t, name="store", keys=1, accepted=1,
                                                           durable=1, rejected=0, samples_on_disk=1)),
+        (keys.durable(mission, "store"), m.DurableReceipt(stamp_ns=t, name="store", key=keys.alarm(mission, "a1"),
+                                                          time_ns=t, durable=True)),
     ]

@@ -308,6 +308,7 @@ def status(
 def plan(
     mission_file: Annotated[Path, typer.Argument(help="The mission file (YAML): area, targets, UAVs and roles.")],
     dry_run: Annotated[bool, typer.Option("--dry-run", help="Print the plan; do not publish it.")] = False,
+    wait: Annotated[float, typer.Option(help="Seconds to wait for a store to have the plan on disk.", min=0.1)] = 10.0,
     connect: options.Connect = None, listen: options.Listen = None, mode: options.Mode = None,
     config: options.Config = None, mission: options.Mission = None,
 ) -> None:
@@ -334,12 +335,17 @@ def plan(
         return
     settings = options.settings(mission=mission or the_plan.mission, connect=connect, listen=listen, mode=mode,
                                 config=config)
+    from bbcs.durable import NotDurable, put_durable
+
+    key = keys.plan(settings.mission)
     try:
         with Blackboard(settings, component="planner") as board:
-            board.put(keys.plan(settings.mission), the_plan)
+            stores = put_durable(board, key, the_plan, timeout=wait)
+    except NotDurable as exc:
+        raise options.fail(f"published {key} to the agents, but it is not on disk: {exc}") from None
     except BlackboardError as exc:
         raise options.fail(str(exc)) from None
-    typer.echo(f"published {keys.plan(settings.mission)}: {len(the_plan.tasks)} tasks")
+    typer.echo(f"published {key}: {len(the_plan.tasks)} tasks (on disk in {', '.join(stores)})")
 
 
 def dashboard(

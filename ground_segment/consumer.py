@@ -10,7 +10,8 @@ A consumer is a class with
 
 Subclassing :class:`Consumer` gives all of that: override :meth:`Consumer.handle` and the base class
 subscribes to every ``reads`` (FIFO: nothing dropped) and hands each message over in arrival order;
-:meth:`Consumer.setup` and :meth:`Consumer.teardown` run before and after. DACLE, EMS and TMS are
+:meth:`Consumer.setup` and :meth:`Consumer.teardown` run before and after. :meth:`Consumer.put_record`
+writes a record that must not be lost (acknowledged by a store's disk, :mod:`bbcs.durable`). DACLE, EMS and TMS are
 consumers (they override ``run``).
 
 A package offers its consumers through the entry-point group ``comets.consumers``
@@ -31,6 +32,7 @@ from typing import ClassVar
 
 from bbcs import keys
 from bbcs.delivery import Callback
+from bbcs.durable import Outbox
 
 API_VERSION = 1
 ENTRY_POINT_GROUP = "comets.consumers"
@@ -58,6 +60,18 @@ class Consumer:
     def __init__(self, board) -> None:
         self.board = board
         self._stop = threading.Event()
+        self._outbox: Outbox | None = None
+
+    def put_record(self, key: str, message) -> None:
+        """Write a record that must not be lost (an alarm, a front): sent at once, then confirmed on a store's
+        disk in the background, re-sent until it is (:class:`bbcs.durable.Outbox`)."""
+        if self._outbox is None:
+            self._outbox = Outbox(self.board)
+        self._outbox.put(key, message)
+
+    def finish_records(self, timeout: float = 5.0) -> bool:
+        """Wait up to ``timeout`` s for the records put to be on disk (at the end of ``run``); whether they are."""
+        return self._outbox is None or self._outbox.close(timeout)
 
     def setup(self) -> None:
         """Called once before the first message (subscribe to more, declare what you need)."""
@@ -85,6 +99,7 @@ class Consumer:
                 self.handle(entry.key, entry.message)
         finally:
             self.teardown()
+            self.finish_records()
 
     def stop(self) -> None:
         self._stop.set()

@@ -108,7 +108,7 @@ class DacleConsumer(Consumer):
 
     def _publish(self, alarm: AlarmTrack) -> m.Alarm:
         message = alarm.to_message(self.origin)
-        self.board.put(keys.alarm(self.board.mission, alarm.alarm_id), message)
+        self.put_record(keys.alarm(self.board.mission, alarm.alarm_id), message)
         self.published += 1
         if alarm.state is not m.AlarmState.DETECTED:
             log.info("dacle: alarm %s %s: %s", alarm.alarm_id, alarm.state.value, alarm.reason)
@@ -124,6 +124,7 @@ class DacleConsumer(Consumer):
         observations = self.board.subscribe(keys.fire(mission, "*", "*"), m.FireObservation, Fifo(4096))
         self.board.declare_presence("ground", self.name)
         handle_until(observations, self.handle, self._stop)
+        self.finish_records()
         states = [a.state.value for a in self.book.alarms.values()]
         log.info("dacle: %d observations, %d refused, %d alarms (%s), %d second looks asked", self.observations,
                  self.refused, len(states), ", ".join(f"{states.count(s)} {s}" for s in sorted(set(states))), self.asked)

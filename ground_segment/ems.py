@@ -93,7 +93,7 @@ class EmsConsumer(Consumer):
         front = self.monitor.front(stamp_ns, self.origin)
         if front is None:
             return None
-        self.board.put(keys.front(self.board.mission), front)
+        self.put_record(keys.front(self.board.mission), front)
         self.published += 1
         log.info("ems: front at %d from %s", stamp_ns, ", ".join(front.uavs))
         return front
@@ -104,5 +104,6 @@ class EmsConsumer(Consumer):
         observations = self.board.subscribe(keys.fire(mission, "*", "*"), m.FireObservation, Fifo(4096))
         self.board.declare_presence("ground", self.name)
         handle_until(observations, self.handle, self._stop)
+        self.finish_records()
         log.info("ems: %d observations, %d thinned, %d refused, %d fronts", self.observations, self.thinned,
                  self.refused, self.published)

@@ -88,7 +88,7 @@ def test_comets_dacle_alarms_says_when_there_are_none(board, store_factory, endp
 
 
 class Board:
-    """Stands in for the blackboard where only put is used: what DACLE publishes, kept."""
+    """Stands in for the blackboard where only put is used: what DACLE publishes (plain or as a record), kept."""
     mission = "demo"
 
     def __init__(self):
@@ -98,13 +98,19 @@ class Board:
         self.puts.append((key, message))
 
 
+def offline(dacle: DacleConsumer) -> DacleConsumer:
+    """DACLE on the stand-in board: its records kept there too, not confirmed with a store."""
+    dacle.put_record = dacle.board.put
+    return dacle
+
+
 def uav_state(uav: str, cameras: list[str]) -> m.UavState:
     return m.UavState(stamp_ns=1, uav=uav, kind="helicopter", mode="mission", cameras=cameras)
 
 
 def test_two_visual_uavs_confirm_only_once_dacle_knows_the_fleet_has_no_infrared():
     from bbcs.board import Entry
-    dacle = DacleConsumer(Board())
+    dacle = offline(DacleConsumer(Board()))
     for uav, east in (("karma", 10.0), ("heron", 140.0)):
         dacle._on_telemetry(Entry(keys.telemetry("demo", uav), testing.telemetry(uav, east_m=east), 0))
     looks = [("karma", 0.0), ("heron", 0.1), ("karma", 0.5), ("heron", 0.6)]

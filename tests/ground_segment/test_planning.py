@@ -64,7 +64,7 @@ def test_a_malformed_mission_file_says_where(tmp_path):
     assert done.returncode == 2 and "bad.yaml: uavs: List should have at least 1 item" in " ".join(done.stderr.split())
 
 
-def test_an_agent_flies_its_task_once_the_plan_is_published(board_factory, endpoint):
+def test_an_agent_flies_its_task_once_the_plan_is_published(board_factory, endpoint, store_factory):
     agent = Agent(board_factory("agent-marvin"), load_scenario("gestosa_g520"), "marvin", speed=4.0,
                   duration_s=400.0, start_ns=time.time_ns())
     thread = threading.Thread(target=agent.run, daemon=True)
@@ -73,10 +73,14 @@ def test_an_agent_flies_its_task_once_the_plan_is_published(board_factory, endpo
     try:
         assert watcher.wait_for_presence("agent", "marvin", 20)
         assert watcher.wait_for_subscribers(keys.plan("demo"))
-        done = subprocess.run([sys.executable, "-m", "bbcs", "plan", str(MISSION_FILE), "-e", endpoint, "--mode",
-                               "client"], capture_output=True, text=True, timeout=60)
+        planning = [sys.executable, "-m", "bbcs", "plan", str(MISSION_FILE), "-e", endpoint, "--mode", "client"]
+        no_store = subprocess.run([*planning, "--wait", "1"], capture_output=True, text=True, timeout=60)
+        assert no_store.returncode == 1 and "published comets/demo/mission/plan to the agents, but it is not on " \
+            "disk" in " ".join(no_store.stderr.split())
+        store_factory(watcher)
+        done = subprocess.run(planning, capture_output=True, text=True, timeout=60)
         assert done.returncode == 0, done.stderr
-        assert "published comets/demo/mission/plan: 3 tasks" in done.stdout
+        assert "published comets/demo/mission/plan: 3 tasks (on disk in store)" in done.stdout
         task = next(t for t in plan(mission()).tasks if t.uav == "marvin")
         with watcher.subscribe(keys.telemetry("demo", "marvin"), m.Telemetry, Fifo(16)) as telemetry:
             deadline, near = time.monotonic() + 60, False
@@ -84,7 +88,7 @@ def test_an_agent_flies_its_task_once_the_plan_is_published(board_factory, endpo
                 entry = telemetry.recv(timeout=5)
                 station = np.array(task.waypoints_enu_m)[:, :2].mean(axis=0)
                 near = entry is not None and np.linalg.norm(np.array(entry.message.position_enu_m[:2]) - station) < 8
-        assert near and agent.tasks_followed == 1
+        assert near and agent.tasks_followed == 2          # the same plan twice: without a store, then with
         vehicle = agent.world.vehicles["marvin"]
         assert [tuple(w) for w in vehicle.waypoints_enu_m] == task.waypoints_enu_m
         assert tuple(vehicle.look_targets_enu_m["ir"]) == task.look_at_enu_m
