@@ -16,6 +16,7 @@ import zenoh
 from pydantic import BaseModel, Field
 from pydantic_settings import BaseSettings, PydanticBaseSettingsSource, SettingsConfigDict, YamlConfigSettingsSource
 
+from bbcs.access import read_access
 from bbcs.codec import DEFAULT_MAX_PAYLOAD_BYTES
 from bbcs.errors import SessionError
 from bbcs.messages import Segment
@@ -37,6 +38,12 @@ class ZenohSettings(BaseModel):
     listen: list[str] | None = None
     config_file: Path | None = None
     multicast_scouting: bool | None = None
+    user: str | None = None
+    """Who this process is to the router (``bbcs.access``: ``uav-karma``, ``ground``, ...)."""
+    password: str | None = Field(None, repr=False)
+    access: Path | None = None
+    """A router's folder of users and rules (``comets access init``): it then authenticates every client
+    and filters what each may do."""
 
     def to_config(self, *, default_mode: Mode = "client") -> zenoh.Config:
         """Build the Zenoh configuration these settings describe."""
@@ -62,6 +69,15 @@ class ZenohSettings(BaseModel):
             if scouting is not None:
                 config.insert_json5("scouting/multicast/enabled", json.dumps(scouting))
             config.insert_json5("scouting/gossip/enabled", json.dumps(mode != "client"))
+            if self.user is not None:
+                config.insert_json5("transport/auth/usrpwd/user", json.dumps(self.user))
+                config.insert_json5("transport/auth/usrpwd/password", json.dumps(self.password or ""))
+            if self.access is not None:
+                credentials, rules = read_access(self.access)
+                config.insert_json5("transport/auth/usrpwd/dictionary_file", json.dumps(str(credentials)))
+                config.insert_json5("access_control", json.dumps(rules))
+        except FileNotFoundError as exc:
+            raise SessionError(str(exc)) from exc
         except Exception as exc:
             raise SessionError(f"invalid Zenoh setting: {exc}") from exc
         return config
@@ -97,7 +113,7 @@ class Settings(BaseSettings):
 def load_settings(**flags: Any) -> Settings:
     """Settings from flags (None means: not given), environment, file, defaults."""
     given = {k: v for k, v in flags.items() if v is not None}
-    zenoh_flags = {k: given.pop(k) for k in ("mode", "connect", "listen", "config_file") if k in given}
+    zenoh_flags = {k: given.pop(k) for k in ("mode", "connect", "listen", "config_file", "access") if k in given}
     settings = Settings(**given)
     if zenoh_flags:
         merged = settings.zenoh.model_dump(exclude_none=True) | zenoh_flags

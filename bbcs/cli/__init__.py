@@ -14,7 +14,7 @@ from importlib.metadata import entry_points
 
 import typer
 
-from bbcs.cli import bb, roles, up
+from bbcs.cli import access, bb, roles, up
 
 log = logging.getLogger("comets")
 
@@ -24,6 +24,7 @@ app.command()(roles.router)
 app.command()(roles.store)
 app.command()(up.up)
 app.add_typer(bb.app, name="bb")
+app.add_typer(access.app, name="access")
 
 
 def _load_plugins() -> None:

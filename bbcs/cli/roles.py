@@ -5,7 +5,8 @@ from __future__ import annotations
 import logging
 import signal
 import threading
-from typing import Annotated
+from pathlib import Path
+from typing import Annotated, Optional
 
 import typer
 
@@ -51,10 +52,13 @@ def router(
     config: options.Config = None,
     mission: options.Mission = None,
     name: Annotated[str, typer.Option(help="Name of this router in presence.")] = "router",
+    access: Annotated[Optional[Path], typer.Option(
+        help="Folder of users and rules (comets access init): authenticate every client, filter what it may do.",
+        exists=True, file_okay=False)] = None,
 ) -> None:
     """Run an embedded Zenoh router (default: listen on tcp/127.0.0.1:7447)."""
     settings = options.settings(mission=mission, connect=connect, listen=listen, mode=mode or "router",
-                                config=config)
+                                config=config, access=access)
     try:
         with Router(settings, name=name) as hub:
             typer.echo(f"router {name} listening on {', '.join(hub.endpoints)} (Ctrl-C to stop)", err=True)
