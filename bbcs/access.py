@@ -46,9 +46,8 @@ def _rule(rule_id: str, flows: list[str], messages: list[str], key_exprs: list[s
 
 
 def _writes(rule_id: str, key_exprs: list[str]) -> list[dict]:
-    """Put and delete under ``key_exprs``, and hear of the subscribers there: a Zenoh publisher that is told
-    of no subscriber sends nothing."""
-    return [_rule(rule_id, ["ingress"], PUT, key_exprs), _rule(f"{rule_id}-readers", ["egress"], READ, key_exprs)]
+    """Put and delete under ``key_exprs``."""
+    return [_rule(rule_id, ["ingress"], PUT, key_exprs)]
 
 
 def users(uavs: list[str]) -> list[str]:
@@ -64,6 +63,9 @@ def _rules_of(user: str, mission: str) -> list[dict]:
               [f"{root}/alive/**"]),
         _rule(f"{user}:presence-seen", ["egress"], ["liveliness_token", "reply"], [f"{root}/alive/**"]),
         *_writes(f"{user}:report", [f"{root}/errors/**"]),
+        # hear of every subscriber and queryable (their key expressions, no data): a Zenoh publisher told of
+        # no subscriber sends nothing, and a subscriber's wildcard (uav/*/telemetry) is no UAV's own key
+        _rule(f"{user}:hear-readers", ["egress"], ["declare_subscriber", "declare_queryable"], everything),
     ]
     if user.startswith("uav-"):
         uav = user[len("uav-"):]

@@ -44,6 +44,10 @@ class ZenohSettings(BaseModel):
     access: Path | None = None
     """A router's folder of users and rules (``comets access init``): it then authenticates every client
     and filters what each may do."""
+    tls: Path | None = None
+    """A folder of certificates (``comets certs``) for ``tls/`` endpoints, both sides verified (mutual TLS)."""
+    tls_name: str | None = None
+    """Whose certificate in ``tls`` is this process's (default: ``user``, or ``router`` for a router)."""
 
     def to_config(self, *, default_mode: Mode = "client") -> zenoh.Config:
         """Build the Zenoh configuration these settings describe."""
@@ -72,6 +76,8 @@ class ZenohSettings(BaseModel):
             if self.user is not None:
                 config.insert_json5("transport/auth/usrpwd/user", json.dumps(self.user))
                 config.insert_json5("transport/auth/usrpwd/password", json.dumps(self.password or ""))
+            if self.tls is not None:
+                self._insert_tls(config, mode)
             if self.access is not None:
                 credentials, rules = read_access(self.access)
                 config.insert_json5("transport/auth/usrpwd/dictionary_file", json.dumps(str(credentials)))
@@ -81,6 +87,21 @@ class ZenohSettings(BaseModel):
         except Exception as exc:
             raise SessionError(f"invalid Zenoh setting: {exc}") from exc
         return config
+
+
+    def _insert_tls(self, config: zenoh.Config, mode: Mode | None) -> None:
+        name = self.tls_name or ("router" if mode == "router" else self.user or "client")
+        files = {"root_ca_certificate": self.tls / "ca.pem", "key": self.tls / f"{name}-key.pem",
+                 "certificate": self.tls / f"{name}.pem"}
+        for path in files.values():
+            if not path.is_file():
+                raise FileNotFoundError(f"{path} is missing: create it with `comets certs --out {self.tls}`")
+        tls = "transport/link/tls"
+        config.insert_json5(f"{tls}/root_ca_certificate", json.dumps(str(files["root_ca_certificate"])))
+        config.insert_json5(f"{tls}/enable_mtls", "true")
+        for side in ("listen", "connect"):          # a router also connects to other routers
+            config.insert_json5(f"{tls}/{side}_private_key", json.dumps(str(files["key"])))
+            config.insert_json5(f"{tls}/{side}_certificate", json.dumps(str(files["certificate"])))
 
 
 class Settings(BaseSettings):
@@ -113,7 +134,8 @@ class Settings(BaseSettings):
 def load_settings(**flags: Any) -> Settings:
     """Settings from flags (None means: not given), environment, file, defaults."""
     given = {k: v for k, v in flags.items() if v is not None}
-    zenoh_flags = {k: given.pop(k) for k in ("mode", "connect", "listen", "config_file", "access") if k in given}
+    zenoh_flags = {k: given.pop(k) for k in ("mode", "connect", "listen", "config_file", "access", "tls")
+                   if k in given}
     settings = Settings(**given)
     if zenoh_flags:
         merged = settings.zenoh.model_dump(exclude_none=True) | zenoh_flags

@@ -14,7 +14,7 @@ from importlib.metadata import entry_points
 
 import typer
 
-from bbcs.cli import access, bb, roles, up
+from bbcs.cli import access, bb, certs, roles, up
 
 log = logging.getLogger("comets")
 
@@ -25,6 +25,7 @@ app.command()(roles.store)
 app.command()(up.up)
 app.add_typer(bb.app, name="bb")
 app.add_typer(access.app, name="access")
+app.command()(certs.certs)
 
 
 def _load_plugins() -> None:

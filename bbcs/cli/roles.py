@@ -55,10 +55,13 @@ def router(
     access: Annotated[Optional[Path], typer.Option(
         help="Folder of users and rules (comets access init): authenticate every client, filter what it may do.",
         exists=True, file_okay=False)] = None,
+    tls: Annotated[Optional[Path], typer.Option(
+        help="Folder of certificates (comets certs) for tls/ endpoints, clients' certificates checked.",
+        exists=True, file_okay=False)] = None,
 ) -> None:
     """Run an embedded Zenoh router (default: listen on tcp/127.0.0.1:7447)."""
     settings = options.settings(mission=mission, connect=connect, listen=listen, mode=mode or "router",
-                                config=config, access=access)
+                                config=config, access=access, tls=tls)
     try:
         with Router(settings, name=name) as hub:
             typer.echo(f"router {name} listening on {', '.join(hub.endpoints)} (Ctrl-C to stop)", err=True)
