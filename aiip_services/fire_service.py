@@ -22,7 +22,7 @@ import numpy as np
 from bbcs import keys, messages as m
 from bbcs.board import Blackboard, Entry
 from bbcs.delivery import Callback
-from aiip_services.motion_worker import FramePairing, process_each
+from aiip_services.motion_worker import FramePairing, process_each, refuse_frame
 from aiip_services.core.fire_regions import fire_regions
 from aiip_services.core.fire_front import FrontParams, front_geometry, standing_edge, vertical_at
 from aiip_services.core.fire_segmentation import (InfraredParams, VisualParams, confirmed_by_infrared,
@@ -79,10 +79,10 @@ class FireService:
             return None
         image = cv2.imdecode(np.frombuffer(frame.data, np.uint8), cv2.IMREAD_UNCHANGED)
         if image is None:
-            self.skipped["undecodable image"] += 1
+            refuse_frame(self.board, self.skipped, frame, "undecodable image")
             return None
         if image.shape[:2] != (frame.height_px, frame.width_px):
-            self.skipped["image size differs from the frame's"] += 1
+            refuse_frame(self.board, self.skipped, frame, "image size differs from the frame's")
             return None
         observation = self.observe(frame, image, np.asarray(info.camera_matrix_px), georef)
         self.board.put(keys.fire(self.board.mission, frame.uav, frame.camera), observation)

@@ -14,7 +14,7 @@ import threading
 from collections import Counter, OrderedDict
 from collections.abc import Callable
 
-from bbcs import messages as m
+from bbcs import keys, messages as m
 from bbcs.delivery import Buffer
 
 log = logging.getLogger(__name__)
@@ -66,6 +66,15 @@ class FramePairing:
 
     def close(self) -> None:
         self.pairs.close()
+
+
+def refuse_frame(board, skipped: Counter, frame: m.Frame, reason: str) -> None:
+    """Count a frame that cannot be used (``reason``: why) and report it under ``errors/<component>``
+    (kind ``corrupt_image``); ``board`` None (offline): counted only."""
+    skipped[reason] += 1
+    if board is not None:
+        board.report_problem(keys.frame(board.mission, frame.uav, frame.camera), "corrupt_image",
+                             f"{frame.uav}/{frame.camera} frame {frame.seq}: {reason}")
 
 
 def process_each(pairs: Buffer[Pair], process: Callable[[Result, m.Frame | None], object],

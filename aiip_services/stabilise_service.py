@@ -31,6 +31,7 @@ from bbcs.arrays import no_points
 from bbcs.board import Blackboard, Entry
 from bbcs.delivery import Buffer, Callback
 from aiip_services.core.homography import warm_up
+from aiip_services.motion_worker import refuse_frame
 from aiip_services.core.stabilisation import Stabiliser
 
 log = logging.getLogger(__name__)
@@ -67,10 +68,8 @@ class Stream:
         while (frame := self.waiting.pop()) is not None:
             start = time.perf_counter()
             image = decode(frame)
-            if image is None:
-                self.service.skipped["undecodable image"] += 1
-                board.report_problem(keys.frame(mission, self.uav, self.camera), "corrupt_image",
-                                     f"frame {frame.seq} does not decode")
+            if image is None or image.shape[:2] != (frame.height_px, frame.width_px):
+                refuse_frame(board, self.service.skipped, frame, "undecodable image, or not of the frame's size")
                 continue
             try:
                 step = self.stabiliser.step(cv2.cvtColor(image, cv2.COLOR_BGR2GRAY) if image.ndim == 3 else image)

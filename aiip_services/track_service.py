@@ -25,7 +25,7 @@ import numpy as np
 from bbcs import keys, messages as m
 from bbcs.board import Blackboard, Entry
 from bbcs.delivery import Callback
-from aiip_services.motion_worker import FramePairing, process_each
+from aiip_services.motion_worker import FramePairing, process_each, refuse_frame
 from aiip_services.core.georef import locate_by_homography
 from aiip_services.core.gimbal_control import GimbalLimits, steer
 from aiip_services.core.tracker import Tracker, warm_up
@@ -106,7 +106,7 @@ class TrackService:
             return None
         image = decode(frame)
         if image is None:
-            self.skipped["undecodable image"] += 1
+            refuse_frame(self.board, self.skipped, frame, "undecodable image")
             return None
         gray = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY) if image.ndim == 3 else image
         previous = self.previous.get(stream)

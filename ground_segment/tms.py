@@ -22,7 +22,7 @@ from bbcs.board import Blackboard, Entry
 from bbcs.delivery import Callback
 from bbcs.geodesy import LocalFrame, origin_from
 from aiip_services.core.georef import locate_by_homography
-from aiip_services.motion_worker import FramePairing, process_each
+from aiip_services.motion_worker import FramePairing, process_each, refuse_frame
 from ground_segment.consumer import Consumer
 from ground_segment.core.mosaic import Mosaic, MosaicParams
 
@@ -84,7 +84,7 @@ class TmsConsumer(Consumer):
             return False
         image = cv2.imdecode(np.frombuffer(frame.data, np.uint8), cv2.IMREAD_COLOR)
         if image is None or image.shape[:2] != (frame.height_px, frame.width_px):
-            self.skipped["undecodable image, or not of the frame's size"] += 1
+            refuse_frame(self.board, self.skipped, frame, "undecodable image, or not of the frame's size")
             return False
         sigma = placement_sigma_m(georef, frame.width_px, frame.height_px)
         if sigma is None:

@@ -24,7 +24,8 @@ def test_frames_are_placed_on_the_ground_and_pixels_answered(board_factory):
     georef = GeorefService(board_factory("georef"), uav="marvin", camera="visual")
     start = time.time_ns()
     world = WorldService(board_factory("world"), scenario, duration_s=1.0, start_ns=start)
-    agent = Agent(board_factory("agent-marvin"), scenario, "marvin", duration_s=8.0, start_ns=start)
+    agent = Agent(board_factory("agent-marvin"), scenario, "marvin", duration_s=8.0, start_ns=start,
+                  drop_late_frames=False)      # every frame, however long the world took to build
     with reader.subscribe(keys.georef("demo", "marvin", "visual"), m.GeoReference, Fifo(200)) as georefs, \
             reader.subscribe(keys.truth("demo", "uav", "marvin", "camera", "visual", "frame"), m.TruthFrame,
                              Fifo(200)) as truths:

@@ -1,7 +1,6 @@
 """The stabilisation service on a real blackboard, fed by a simulated helicopter."""
 
 import threading
-import time
 
 import cv2
 import numpy as np
@@ -19,7 +18,7 @@ def test_service_publishes_motion_that_agrees_with_the_truth(board_factory):
     service = StabiliseService(board_factory("stabiliser"), uav="marvin", camera="visual", scale=0.5)
     service_thread = threading.Thread(target=service.run, daemon=True)
     agent = Agent(board_factory("agent-marvin"), load_scenario("gestosa_g520"), "marvin", speed=1.0,
-                  duration_s=5.0, start_ns=time.time_ns())
+                  duration_s=5.0)          # its clock starts once its world is built
     with reader.subscribe(keys.motion("demo", "marvin", "visual"), m.FrameMotion, Fifo(200)) as motions, \
             reader.subscribe(keys.stabilised("demo", "marvin", "visual"), m.StabilisedFrame, Fifo(200)) as stab, \
             reader.subscribe(keys.truth("demo", "uav", "marvin", "camera", "visual", "frame"), m.TruthFrame,
