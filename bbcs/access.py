@@ -83,6 +83,8 @@ def _rules_of(user: str, mission: str) -> list[dict]:
         _rule(f"{user}:presence", ["ingress"], ["liveliness_token"],
               [f"{root}/alive/{role}/*" for role in PRESENCE_ROLE[user]]),
     ]
+    if user == "store":                              # the store keeps every mission's samples
+        everything = [f"{keys.ROOT}/**"]
     if user in ("aiip", "ground", "store"):
         rules.append(_rule(f"{user}:read", ["ingress"], READ, everything))
         rules.append(_rule(f"{user}:read-in", ["egress"], PUT, everything))
@@ -139,3 +141,21 @@ def read_access(folder: Path) -> tuple[Path, dict]:
         if not path.is_file():
             raise FileNotFoundError(f"{path} is missing: create the folder with `comets access init --out {folder}`")
     return credentials, json.loads(rules.read_text())
+
+
+def router_config(*, access: str, certs: str, listen: str, mission: str, uavs: list[str]) -> str:
+    """A Zenoh router's whole configuration (JSON, which JSON5 readers take) enforcing users, rules and
+    mutual TLS, its files named as the router will see them (``access``, ``certs``: folders)."""
+    config = {
+        "mode": "router",
+        "listen": {"endpoints": [listen]},
+        "scouting": {"multicast": {"enabled": False}},
+        "transport": {
+            "auth": {"usrpwd": {"dictionary_file": f"{access}/credentials.txt"}},
+            "link": {"tls": {"root_ca_certificate": f"{certs}/ca.pem", "enable_mtls": True,
+                             "listen_private_key": f"{certs}/router-key.pem",
+                             "listen_certificate": f"{certs}/router.pem"}},
+        },
+        "access_control": policy(mission, uavs),
+    }
+    return json.dumps(config, indent=2) + "\n"

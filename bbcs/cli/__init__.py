@@ -26,6 +26,7 @@ app.command()(up.up)
 app.add_typer(bb.app, name="bb")
 app.add_typer(access.app, name="access")
 app.command()(certs.certs)
+app.command()(access.secrets)
 
 
 def _load_plugins() -> None:

@@ -37,3 +37,37 @@ def init(
     typer.echo("each process takes its user's file, e.g. `env $(cat " + str(out / "uav-karma.env") + ") comets agent ...`:")
     for user in passwords:
         typer.echo(f"  {user:12s} {out / (user + '.env')}")
+
+
+def secrets(
+    out: Annotated[Path, typer.Option(help="Folder to write: access/ (users, rules), certs/ (TLS), router.json5.")],
+    uav: Annotated[list[str], typer.Option(help="A UAV of the fleet (repeatable).")],
+    host: Annotated[list[str], typer.Option(help="A name or address clients reach the router by (repeatable).")] = [
+        "router", "localhost", "127.0.0.1"],
+    mounted_at: Annotated[str, typer.Option(help="Where the folder is seen by the router (the compose file "
+                                                 "mounts it at /secrets).")] = "/secrets",
+    listen: Annotated[str, typer.Option(help="The router's endpoint.")] = "tls/[::]:7447",
+    mission: options.Mission = None,
+    force: Annotated[bool, typer.Option(help="Replace users, passwords and certificates already there.")] = False,
+) -> None:
+    """Everything a secured deployment needs (docker-compose.yml uses it): a user and password per UAV and
+    role with the access rules, a certificate authority with the router's and every user's certificate,
+    and the Zenoh router's configuration (router.json5) that enforces both."""
+    from bbcs.access import router_config, users
+    from bbcs.certs import make_certificates
+
+    if (out / "access" / "credentials.txt").exists() and not force:
+        raise options.fail(f"{out} already holds secrets (--force replaces them)", 2)
+    mission = mission or "demo"
+    try:
+        for name in [mission, *uav]:
+            keys.validate_segment(name)
+    except ValueError as exc:
+        raise options.fail(str(exc).splitlines()[0], 2) from None
+    write_access(out / "access", mission, uav)
+    make_certificates(out / "certs", routers={"router": host}, clients=users(uav))
+    config = router_config(access=f"{mounted_at}/access", certs=f"{mounted_at}/certs", listen=listen,
+                           mission=mission, uavs=uav)
+    (out / "router.json5").write_text(config)
+    typer.echo(f"wrote {out}/access (users, rules), {out}/certs (authority, router, {len(users(uav))} users) and "
+               f"{out}/router.json5 (the router, with its files under {mounted_at})")
