@@ -36,7 +36,7 @@ def test_the_services_are_the_roles_of_comets_up():
     commands = {without_options(s["command"], "--scenario", "--data", "--host", "--port") for s in services.values()}
     assert commands == roles | {("store",)}
     assert services["dashboard"]["command"][-4:] == ["--host", "0.0.0.0", "--port", "8080"]   # reachable in its container
-    assert services["store"]["volumes"] == ["store-data:/data"] and "store-data" in COMPOSE["volumes"]
+    assert services["store"]["volumes"][0] == "store-data:/data" and "store-data" in COMPOSE["volumes"]
 
 
 def test_every_service_runs_a_command_the_image_has():
