@@ -5,6 +5,7 @@ import os
 import re
 import shutil
 import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -60,10 +61,15 @@ def test_the_router_image_is_the_python_package_s_zenoh_and_every_package_is_in_
         assert f"COPY {package} {package}" in dockerfile
 
 
-def test_docker_compose_accepts_the_file():
+def test_docker_compose_accepts_the_file(tmp_path):
     docker = shutil.which("docker")
     if docker is None or subprocess.run([docker, "compose", "version"], capture_output=True).returncode != 0:
         pytest.skip("docker compose is not installed here (the docker CLI without its compose plugin)")
+    secrets = tmp_path / "secrets"                   # the env files the services name must exist
+    made = subprocess.run([sys.executable, "-m", "bbcs", "secrets", "--out", str(secrets), "--uav", "karma",
+                           "--uav", "marvin", "--uav", "heron"], capture_output=True, text=True, timeout=60)
+    assert made.returncode == 0, made.stderr
     done = subprocess.run([docker, "compose", "-f", str(ROOT / "docker-compose.yml"), "config", "--quiet"],
-                          capture_output=True, text=True, timeout=60, env={**os.environ, "COMETS_EPOCH_NS": "1"})
+                          capture_output=True, text=True, timeout=60,
+                          env={**os.environ, "COMETS_EPOCH_NS": "1", "COMETS_SECRETS": str(secrets)})
     assert done.returncode == 0, done.stderr
