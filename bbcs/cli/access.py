@@ -14,6 +14,17 @@ from bbcs.cli import options
 app = typer.Typer(help="Users, passwords and access rules for the router.", no_args_is_help=True)
 
 
+def checked_names(mission: str | None, uavs: list[str]) -> str:
+    """The mission (default demo), once it and the UAVs' names are valid key segments; else exit 2."""
+    mission = mission or "demo"
+    try:
+        for name in [mission, *uavs]:
+            keys.validate_segment(name)
+    except ValueError as exc:
+        raise options.fail(str(exc).splitlines()[0], 2) from None
+    return mission
+
+
 @app.command()
 def init(
     out: Annotated[Path, typer.Option(help="Folder to write (created, readable by you only).")],
@@ -25,12 +36,7 @@ def init(
     each UAV writes only under its own uav/<uav>/ keys and receives only its own commands."""
     if (out / "credentials.txt").exists() and not force:
         raise options.fail(f"{out} already holds users (--force replaces them and their passwords)", 2)
-    mission = mission or "demo"
-    try:
-        for name in [mission, *uav]:
-            keys.validate_segment(name)
-    except ValueError as exc:
-        raise options.fail(str(exc).splitlines()[0], 2) from None
+    mission = checked_names(mission, uav)
     passwords = write_access(out, mission, uav)
     typer.echo(f"wrote {out}/credentials.txt and access.json for mission {mission}: "
                f"`comets router --access {out}` enforces them")
@@ -58,12 +64,7 @@ def secrets(
 
     if (out / "access" / "credentials.txt").exists() and not force:
         raise options.fail(f"{out} already holds secrets (--force replaces them)", 2)
-    mission = mission or "demo"
-    try:
-        for name in [mission, *uav]:
-            keys.validate_segment(name)
-    except ValueError as exc:
-        raise options.fail(str(exc).splitlines()[0], 2) from None
+    mission = checked_names(mission, uav)
     write_access(out / "access", mission, uav)
     make_certificates(out / "certs", routers={"router": host}, clients=users(uav))
     config = router_config(access=f"{mounted_at}/access", certs=f"{mounted_at}/certs", listen=listen,
