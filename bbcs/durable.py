@@ -8,6 +8,8 @@ takes it from there; subscribers see it once. A store answers as soon as the rec
 after the wait; without enough confirmations the stores are asked again.
 
 - :func:`put_durable` blocks until enough stores have the record on disk, or raises :class:`NotDurable`.
+- :func:`put_confirmed` puts once and says which stores have it on disk (commands: they must go at once,
+  stored if a store runs, and their addressee acknowledges them).
 - :class:`Outbox` does the same in the background, in order, for a writer that must not block
   (a consumer's loop); it retries until each record is confirmed, reports under ``errors/<component>``
   (kind ``not_durable``) while one waits longer than ``warn_s``, and ``flush`` waits for them all.
@@ -85,6 +87,14 @@ def _send_and_confirm(board: Blackboard, record: Record, stores: int, wait_s: fl
         return True
     pause(max(0.0, wait_s - (time.monotonic() - started)))        # pacing the re-sends
     return False
+
+
+def put_confirmed(board: Blackboard, key: str, message: Message, *, wait_s: float = RESEND_S) -> tuple[str, ...]:
+    """Put ``message`` under ``key`` once and return the stores that have it on disk within ``wait_s`` (none
+    when no store runs): for a record that must reach its addressee now and should be kept (a command)."""
+    record = Record(key, message)
+    _send_and_confirm(board, record, 1, wait_s, pause=lambda _: None)
+    return record.stores
 
 
 def put_durable(board: Blackboard, key: str, message: Message, *, timeout: float = 10.0, stores: int = 1,

@@ -263,11 +263,15 @@ def command(
     settings = options.settings(mission=mission, connect=connect, listen=listen, mode=mode, config=config)
     try:
         with Blackboard(settings, component="command") as board:
-            answer = send_command(board, message, wait)
+            sent = send_command(board, message, wait)
     except NobodyListens as exc:
         raise options.fail(str(exc), code=3) from None
     except BlackboardError as exc:
         raise options.fail(str(exc)) from None
+    if not sent.stored_in:
+        typer.secho(f"warning: no store has {message.command_id} on disk (is a store running?)", err=True,
+                    fg=typer.colors.YELLOW)
+    answer = sent.ack
     if answer is not None:
         typer.echo(f"{uav} {answer.status.value} {message.verb.value} ({message.command_id}): {answer.reason}")
         if answer.status is m.AckStatus.REJECTED:

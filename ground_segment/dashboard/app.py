@@ -7,7 +7,7 @@
 - ``GET /api/frame/{uav}/{camera}/{raw|stabilised}.jpg``: the camera's latest image as a JPEG
   (infrared in colour); ``GET /api/map.png``: the terrain map, unseen cells transparent.
 - ``POST /api/command``: a Command for a UAV (JSON: uav, verb, camera, pan_deg, tilt_deg, target_enu_m,
-  dwell_s), answered with the agent's acknowledgement. Refused commands are counted under errors/dashboard.
+  dwell_s), answered with the agent's acknowledgement and the stores that have the command on disk. Refused commands are counted under errors/dashboard.
 """
 
 from __future__ import annotations
@@ -120,13 +120,14 @@ def create_app(view: LiveView, *, push_s: float = 0.5) -> FastAPI:
             board.report_problem("dashboard command", "invalid_command", reason)
             raise HTTPException(422, reason) from None
         try:
-            ack = send_command(board, message, min(max(request.wait_s, 0.1), 30.0))
+            sent = send_command(board, message, min(max(request.wait_s, 0.1), 30.0))
         except NobodyListens as exc:
             raise HTTPException(503, str(exc)) from None
+        ack = sent.ack
         if ack is None:
             raise HTTPException(504, f"no acknowledgement from {request.uav} within {request.wait_s:g} s")
         view.record_ack(ack)
         return {"command_id": ack.command_id, "uav": ack.uav, "verb": ack.verb.value, "status": ack.status.value,
-                "reason": ack.reason}
+                "reason": ack.reason, "stored_in": list(sent.stored_in)}
 
     return app

@@ -258,6 +258,7 @@ def test_commands_from_the_page_are_acknowledged_refused_or_reported(dashboard, 
                                                       "target_enu_m": [50, 50, 0], "dwell_s": 5})
         answer = json.loads(body)
         assert status == 200 and answer["status"] == "applied" and "visual to pan" in answer["reason"]
+        assert answer["stored_in"] == []                                        # no store runs here
         status, body, _ = http(url + "/api/command", {"uav": "heron", "verb": "gimbal", "camera": "ir",
                                                       "pan_deg": 0, "tilt_deg": -30})
         assert status == 200 and json.loads(body)["status"] == "rejected"
