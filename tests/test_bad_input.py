@@ -22,10 +22,11 @@ from aiip_services.stabilise_service import decode
 
 SERVICES = {"stabiliser": ["aiip", "stabilise-service"], "fire": ["aiip", "fire-service"],
             "georef": ["aiip", "georef-service"], "tracker": ["aiip", "track-service"], "ems": ["ems"],
-            "dacle": ["dacle", "run"], "tms": ["tms", "run"]}
+            "dacle": ["dacle", "run"], "tms": ["tms", "run"],
+            "agent": ["agent", "--uav", "karma", "--scenario", "gestosa_g520", "--duration", "300"]}
 PRESENCE = {"stabiliser": ("aiip", "stabiliser"), "fire": ("aiip", "fire"), "georef": ("aiip", "georef"),
             "tracker": ("aiip", "tracker"), "ems": ("ground", "ems"), "dacle": ("ground", "dacle"),
-            "tms": ("ground", "tms")}
+            "tms": ("ground", "tms"), "agent": ("agent", "karma")}
 
 
 def body_of(message: m.Message) -> dict:
@@ -59,6 +60,9 @@ def bad_inputs(rng: np.random.Generator) -> list[tuple[str, str, bytes]]:
     out.append(("unknown schema", keys.motion(mission, "karma", "visual"), packed({"_schema": "Nope", "_v": 1})))
     out.append(("future version", keys.telemetry(mission, "karma"), packed({**telemetry_body, "_v": 99})))
     out.append(("huge", keys.frame(mission, "karma", "visual"), b"\xff" * (17 * 1024 * 1024)))
+    for key in (keys.command(mission, "karma", "goto"), keys.plan(mission)):     # what the agent reads
+        out.append(("random bytes", key, rng.bytes(300)))
+        out.append(("wrong schema", key, packed(telemetry_body)))
     return out
 
 
@@ -83,7 +87,7 @@ def test_the_running_services_survive_bad_input_and_report_it(board_factory, end
     try:
         for name, (role, who) in PRESENCE.items():
             assert watcher.wait_for_presence(role, who, 60), f"{name} did not come up"
-        board.put(keys.telemetry("demo", "karma"), testing.telemetry("karma", east_m=7.0))       # accepted
+        board.put(keys.telemetry("demo", "kite"), testing.telemetry("kite", east_m=7.0))         # accepted
         testing.wait_durable(watcher, "store", 1)
         rng = np.random.default_rng(7)
         payloads, images = bad_inputs(rng), bad_images(rng)
@@ -102,10 +106,11 @@ def test_the_running_services_survive_bad_input_and_report_it(board_factory, end
                 stamp_ns=message.stamp_ns, uav="karma", camera=message.camera, seq=message.seq,
                 H_ground_from_image=np.diag([0.1, -0.1, 1.0]), h_cov=np.eye(9) * 1e-6))
         refused_by_store = len(payloads) + 3
-        stats = testing.wait_durable(watcher, "store", 1 + 3 * 3)      # the telemetry, 3 frames, 3 infos, 3 georefs
+        stats = testing.wait_durable(watcher, "store", 1 + 3 * 3)      # kite's telemetry, 3 frames, infos, georefs
         got: Counter = Counter()
         deadline_kinds = {("store", "too_large"), ("store", "malformed"), ("store", "invalid_key"),
-                          ("stabiliser", "corrupt_image"), ("fire", "corrupt_image"), ("tms", "corrupt_image")}
+                          ("stabiliser", "corrupt_image"), ("fire", "corrupt_image"), ("tms", "corrupt_image"),
+                          ("agent-karma", "malformed"), ("agent-karma", "wrong_schema")}
         while not deadline_kinds <= set(got) and (entry := reports.recv(timeout=30)) is not None:
             which = (entry.message.component, entry.message.kind)
             got[which] = max(got[which], entry.message.count)       # reports of a kind are paced: the count grows
@@ -119,7 +124,7 @@ def test_the_running_services_survive_bad_input_and_report_it(board_factory, end
               f"the store refused {stats.rejected}; reports (component, kind: count so far) "
               f"{', '.join(f'{c} {k}: {n}' for (c, k), n in sorted(got.items()))}")
         assert stats.rejected == refused_by_store                # every one counted, none stored
-        assert watcher.latest(keys.telemetry("demo", "karma"), m.Telemetry).message.position_enu_m[0] == 7.0
+        assert watcher.latest(keys.telemetry("demo", "kite"), m.Telemetry).message.position_enu_m[0] == 7.0
     finally:
         for process in processes.values():
             process.kill()
