@@ -117,20 +117,24 @@ def policy(mission: str, uavs: list[str]) -> dict:
             "policies": policies}
 
 
+def write_private(path: Path, data: str | bytes) -> None:
+    """Write a secret file readable by its owner only."""
+    if isinstance(data, str):
+        data = data.encode()
+    path.write_bytes(data)
+    os.chmod(path, 0o600)
+
+
 def write_access(folder: Path, mission: str, uavs: list[str]) -> dict[str, str]:
     """Write ``credentials.txt`` and ``access.json`` for the router and ``<user>.env`` per user into
     ``folder`` (readable by its owner only), with a new random password per user; the passwords."""
     folder.mkdir(parents=True, exist_ok=True)
     os.chmod(folder, 0o700)
     passwords = {user: secrets.token_urlsafe(18) for user in users(uavs)}
-
-    def private(path: Path, text: str) -> None:
-        path.write_text(text)
-        os.chmod(path, 0o600)
-    private(folder / "credentials.txt", "".join(f"{user}:{password}\n" for user, password in passwords.items()))
-    private(folder / "access.json", json.dumps(policy(mission, uavs), indent=2) + "\n")
+    write_private(folder / "credentials.txt", "".join(f"{user}:{password}\n" for user, password in passwords.items()))
+    write_private(folder / "access.json", json.dumps(policy(mission, uavs), indent=2) + "\n")
     for user, password in passwords.items():
-        private(folder / f"{user}.env", f"COMETS_ZENOH__USER={user}\nCOMETS_ZENOH__PASSWORD={password}\n")
+        write_private(folder / f"{user}.env", f"COMETS_ZENOH__USER={user}\nCOMETS_ZENOH__PASSWORD={password}\n")
     return passwords
 
 

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import datetime as dt
 import ipaddress
-import os
 from pathlib import Path
 
 from cryptography import x509
@@ -19,10 +18,7 @@ from cryptography.hazmat.primitives import hashes, serialization
 from cryptography.hazmat.primitives.asymmetric import ec
 from cryptography.x509.oid import ExtendedKeyUsageOID, NameOID
 
-
-def _write_private(path: Path, data: bytes) -> None:
-    path.write_bytes(data)
-    os.chmod(path, 0o600)
+from bbcs.access import write_private
 
 
 def _key_pem(key: ec.EllipticCurvePrivateKey) -> bytes:
@@ -68,7 +64,7 @@ def make_certificates(folder: Path, *, routers: dict[str, list[str]], clients: l
                                            data_encipherment=False, key_agreement=False, encipher_only=False,
                                            decipher_only=False), critical=True)
               .sign(ca_key, hashes.SHA256()))
-        _write_private(ca_key_path, _key_pem(ca_key))
+        write_private(ca_key_path, _key_pem(ca_key))
         ca_path.write_bytes(ca.public_bytes(serialization.Encoding.PEM))
         written += [ca_path, ca_key_path]
     wanted = [(name, hosts, [ExtendedKeyUsageOID.SERVER_AUTH, ExtendedKeyUsageOID.CLIENT_AUTH])
@@ -84,7 +80,7 @@ def make_certificates(folder: Path, *, routers: dict[str, list[str]], clients: l
         if hosts:
             builder = builder.add_extension(x509.SubjectAlternativeName(_alt_names(hosts)), critical=False)
         certificate = builder.sign(ca_key, hashes.SHA256())
-        _write_private(folder / f"{name}-key.pem", _key_pem(key))
+        write_private(folder / f"{name}-key.pem", _key_pem(key))
         (folder / f"{name}.pem").write_bytes(certificate.public_bytes(serialization.Encoding.PEM))
         written += [folder / f"{name}.pem", folder / f"{name}-key.pem"]
     return written

@@ -22,7 +22,7 @@ def certs(
 ) -> None:
     """Create a development certificate authority (ca.pem) and, signed by it, the router's certificate for
     --host and a client certificate per user: links between hosts then use tls/ endpoints, both sides checked."""
-    names = [*users(uav), *client] if uav or client else users([])
+    names = [*users(uav), *client]
     written = make_certificates(out, routers={"router": host}, clients=names, days=days)
     typer.echo(f"wrote {len(written)} files in {out}: the router's certificate for {', '.join(host)}, "
                f"clients {', '.join(names)}")
