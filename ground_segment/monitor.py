@@ -14,9 +14,12 @@ from ground_segment.core.fleet import FleetMonitor, FleetParams, UavStatus, serv
 
 
 class FleetWatch:
-    """Feeds a FleetMonitor from the blackboard until closed (``with FleetWatch(board) as watch: ...``)."""
+    """Feeds a FleetMonitor from the blackboard until closed (``with FleetWatch(board) as watch: ...``).
 
-    def __init__(self, board: Blackboard, params: FleetParams = FleetParams()) -> None:
+    ``frames=False``: it does not subscribe to the frames itself; whoever does hands each one to
+    :meth:`frame_seen` (the dashboard, which keeps them, so they are decoded once)."""
+
+    def __init__(self, board: Blackboard, params: FleetParams = FleetParams(), *, frames: bool = True) -> None:
         self.board = board
         self.monitor = FleetMonitor(params)
         self._lock = threading.Lock()
@@ -24,8 +27,10 @@ class FleetWatch:
         self._subscriptions = [
             board.subscribe(keys.telemetry(mission, "*"), m.Telemetry, Callback(self._on_telemetry)),
             board.subscribe(keys.state(mission, "*"), m.UavState, Callback(self._on_state)),
-            board.subscribe(keys.frame(mission, "*", "*"), m.Frame, Callback(self._on_frame)),
         ]
+        if frames:
+            self._subscriptions.append(
+                board.subscribe(keys.frame(mission, "*", "*"), m.Frame, Callback(lambda e: self.frame_seen(e.message))))
         self.participants: dict[tuple[str, str], bool] = {}       # (role, name): present now
         self._presence = board.watch_presence(self._on_presence)
 
@@ -37,8 +42,8 @@ class FleetWatch:
         with self._lock:
             self.monitor.state(entry.message)
 
-    def _on_frame(self, entry) -> None:
-        frame = entry.message
+    def frame_seen(self, frame: m.Frame) -> None:
+        """A frame arrived now (its rate and latency)."""
         with self._lock:
             self.monitor.frame(frame.uav, frame.camera, frame.stamp_ns, time.time_ns())
 

@@ -67,7 +67,7 @@ class LiveView:
 
     def __init__(self, board: Blackboard) -> None:
         self.board = board
-        self.fleet = FleetWatch(board)
+        self.fleet = FleetWatch(board, frames=False)        # the frames come through here, decoded once
         self._lock = threading.Lock()
         self._versions = dict.fromkeys(SECTIONS, 0)
         self.origin: LocalFrame | None = None
@@ -118,6 +118,7 @@ class LiveView:
                     _en([sample.position_enu_m[:2]])[0])
 
     def _on_frame(self, entry: Entry[m.Frame]) -> None:
+        self.fleet.frame_seen(entry.message)
         self._keep_image(self.frames, "frame", entry.message)
 
     def _on_stabilised(self, entry: Entry[m.StabilisedFrame]) -> None:
