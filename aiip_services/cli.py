@@ -20,16 +20,40 @@ from aiip_services.core.homography import estimate
 from bbcs import keys
 from bbcs.cli import options
 from bbcs.cli.roles import run_until_stopped
+from bbcs.files import FileRefused, output_file, output_folder
+from bbcs.images import ImageRefused, check_file
+from bbcs.settings import load_settings
 
 app = typer.Typer(help="Application-independent image processing on files.", no_args_is_help=True)
 
 
-def _grey(path: Path):
-    image = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
+def read_image(path: Path, flags: int = cv2.IMREAD_UNCHANGED) -> np.ndarray | None:
+    """An image file decoded by OpenCV once its header is within ``max_image_pixels`` (ImageRefused if
+    not); None when OpenCV cannot decode it."""
+    check_file(path, max_pixels=load_settings().max_image_pixels)
+    image = cv2.imread(str(path), flags)
+    return image if image is not None and image.size else None
+
+
+def _image_or_exit(path: Path, flags: int, what: str = "the image") -> np.ndarray:
+    try:
+        image = read_image(path, flags)
+    except ImageRefused as exc:
+        raise options.fail(str(exc), 2) from None
     if image is None:
-        typer.secho(f"error: cannot read the image {path}", err=True, fg=typer.colors.RED)
-        raise typer.Exit(2)
+        raise options.fail(f"cannot read {what} {path}", 2)
     return image
+
+
+def _output(make, path: Path) -> Path:
+    try:
+        return make(path)
+    except FileRefused as exc:
+        raise options.fail(f"--out {exc}", 2) from None
+
+
+def _grey(path: Path):
+    return _image_or_exit(path, cv2.IMREAD_GRAYSCALE)
 
 
 @app.command()
@@ -62,17 +86,18 @@ IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".tif", ".tiff", ".bmp")
 
 
 def _frames(source: Path):
-    """(name, BGR image) of a folder's images sorted by name, or of a video's frames."""
+    """(name, BGR image or None if unreadable or too large) of a folder's images sorted by name, or of a
+    video's frames."""
     if source.is_dir():
         for path in sorted(p for p in source.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES):
-            yield path.name, cv2.imread(str(path), cv2.IMREAD_COLOR)
+            try:
+                yield path.name, read_image(path, cv2.IMREAD_COLOR)
+            except ImageRefused:
+                yield path.name, None
         return
     capture = cv2.VideoCapture(str(source))
-    if not capture.isOpened():
-        typer.secho(f"error: cannot open the video {source}", err=True, fg=typer.colors.RED)
-        raise typer.Exit(2)
     index = 0
-    while True:
+    while capture.isOpened():
         ok, frame = capture.read()
         if not ok:
             break
@@ -82,12 +107,23 @@ def _frames(source: Path):
 
 
 def _count(source: Path) -> int:
+    """How many frames ``source`` has; exits with a clear error when it has none to read."""
     if source.is_dir():
-        return sum(1 for p in source.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
+        n = sum(1 for p in source.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
+        if not n:
+            raise options.fail(f"{source}: no images ({', '.join(IMAGE_SUFFIXES)}) in the folder", 2)
+        return n
     capture = cv2.VideoCapture(str(source))
-    n = int(capture.get(cv2.CAP_PROP_FRAME_COUNT))
-    capture.release()
-    return max(n, 0)
+    try:
+        if not capture.isOpened() or not capture.grab():
+            raise options.fail(f"{source}: not a video this program can read", 2)
+        width, height = capture.get(cv2.CAP_PROP_FRAME_WIDTH), capture.get(cv2.CAP_PROP_FRAME_HEIGHT)
+        if width * height > load_settings().max_image_pixels:
+            raise options.fail(f"{source}: frames of {width:.0f} x {height:.0f} pixels are over the limit "
+                               "(max_image_pixels)", 2)
+        return max(int(capture.get(cv2.CAP_PROP_FRAME_COUNT)), 0)
+    finally:
+        capture.release()
 
 
 @app.command()
@@ -99,10 +135,11 @@ def stabilise(
     """Refer every frame to the first one; write the warped frames and homographies.json."""
     from aiip_services.core.stabilisation import Stabiliser
 
-    out.mkdir(parents=True, exist_ok=True)
+    total = _count(source)
+    out = _output(output_folder, out)
     stabiliser = Stabiliser()
     records, names, first_size = [], {}, None
-    with typer.progressbar(_frames(source), length=_count(source) or None, label="stabilising",
+    with typer.progressbar(_frames(source), length=total or None, label="stabilising",
                            file=None) as frames:
         for name, image in frames:
             if image is None:
@@ -123,6 +160,8 @@ def stabilise(
     failed = sum(r["status"] != "ok" for r in records)
     typer.echo(f"{len(records) - failed} of {len(records)} frames stabilised into {out}"
                + (f"; {failed} failed (see homographies.json)" if failed else ""), err=True)
+    if failed == len(records):
+        raise options.fail(f"no frame of {source} could be stabilised")
 
 
 @app.command()
@@ -136,22 +175,19 @@ def track(
                                             min=0.01)] = 5.0,
 ) -> None:
     """Follow a template through frames: write detections.json (one object a frame) and annotated frames."""
-    import numpy as np
-
     from aiip_services.core.stabilisation import Stabiliser
     from aiip_services.core.tracker import Tracker
 
-    patch = cv2.imread(str(template), cv2.IMREAD_GRAYSCALE)
-    if patch is None:
-        raise options.fail(f"cannot read the template {template}")
+    patch = _image_or_exit(template, cv2.IMREAD_GRAYSCALE, "the template")
     try:
         tracker = Tracker(patch)
     except ValueError as exc:
         raise options.fail(f"{template}: {exc}") from None
-    out.mkdir(parents=True, exist_ok=True)
+    total = _count(source)
+    out = _output(output_folder, out)
     stabiliser, previous, records = Stabiliser(), None, []
     colours = {"found": (0, 255, 0), "coasting": (0, 200, 255)}
-    with typer.progressbar(_frames(source), length=_count(source) or None, label="tracking", file=None) as frames:
+    with typer.progressbar(_frames(source), length=total or None, label="tracking", file=None) as frames:
         for index, (name, image) in enumerate(frames):
             if image is None:
                 records.append({"file": name, "state": "unreadable image", "centre_px": None, "box_px": None,
@@ -194,9 +230,8 @@ def fire_mask(
     """Segment the fire of one image into a mask."""
     from aiip_services.core.fire_segmentation import infrared_mask, visual_mask
 
-    pixels = cv2.imread(str(image), cv2.IMREAD_UNCHANGED)
-    if pixels is None or pixels.size == 0:
-        raise options.fail(f"cannot read the image {image}", 2)
+    out = _output(output_file, out)
+    pixels = _image_or_exit(image, cv2.IMREAD_UNCHANGED)
     colour = pixels.ndim == 3 and pixels.shape[2] >= 3
     channel = channel or (FireChannel.visual if colour else FireChannel.ir)
     if channel is FireChannel.visual:
@@ -208,7 +243,6 @@ def fire_mask(
         grey = cv2.cvtColor(pixels[..., :3], cv2.COLOR_BGR2GRAY) if colour else pixels
         mask, threshold = infrared_mask(grey)
         report = {"threshold": threshold.value, "contrast": round(threshold.contrast, 2), "fire": threshold.fire}
-    out.parent.mkdir(parents=True, exist_ok=True)
     if not cv2.imwrite(str(out), mask.astype(np.uint8) * 255):
         raise options.fail(f"cannot write {out}", 2)
     report = {"image": str(image), "channel": channel.value, **report, "fire_area_px": int(mask.sum()),
@@ -324,8 +358,6 @@ def geolocate(
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
 ) -> None:
     """Locate a pixel on the ground (plane) from a camera and pose: lat, lon, ENU and the 1-sigma ellipse."""
-    import numpy as np
-
     from aiip_services.core.georef import Camera, PoseSample, locate
     from aiip_services.core.geofilter import GeoFilterParams, telemetry_only
     from pydantic import ValidationError

@@ -50,7 +50,7 @@ class FireService:
         self.camera_info: dict[tuple[str, str], m.CameraInfo] = {}
         self.infrared_seen: dict[str, tuple[int, np.ndarray, np.ndarray]] = {}   # uav: stamp, mask, H_ground
         self.skipped: Counter[str] = Counter()
-        self.pairing = FramePairing(self.skipped, queued=backlog)
+        self.pairing = FramePairing(self.skipped, queued=backlog, admit=board and board.admit_stream)
         self.published = 0
         self.unconfirmed_px = 0
         self._lock = threading.Lock()

@@ -90,7 +90,7 @@ class GeorefService:
         self.streams: dict[tuple[str, str], Stream] = {}
         self.origin: LocalFrame | None = None
         self.skipped: Counter[str] = Counter()
-        self.pairing = FramePairing(self.skipped)
+        self.pairing = FramePairing(self.skipped, admit=board and board.admit_stream)
         self.published = 0
         self.sightings = 0
         self.stop_event = threading.Event()

@@ -24,17 +24,23 @@ Pair = tuple[Result, m.Frame | None]
 
 class FramePairing:
     """Pairs each result (a motion, a geo-reference) with its frame by (uav, camera, seq); complete pairs
-    go to ``pairs``."""
+    go to ``pairs``. Only streams that ``admit(uav, camera)`` lets in are kept (``Blackboard.admit_stream``:
+    a UAV inventing camera names must not grow the waiting rooms without end)."""
 
-    def __init__(self, skipped: Counter[str], kept: int = 16, queued: int = 64) -> None:
+    def __init__(self, skipped: Counter[str], kept: int = 16, queued: int = 64,
+                 admit: Callable[[str, str], bool] | None = None) -> None:
         self.kept = kept
         self.skipped = skipped
+        self.admit = admit or (lambda uav, camera: True)
         self.pairs: Buffer[Pair] = Buffer(queued, drop_oldest=True)
         self.frames: dict[tuple[str, str], OrderedDict[int, m.Frame]] = {}
         self.results: dict[tuple[str, str], OrderedDict[int, Result]] = {}
         self._lock = threading.Lock()
 
     def frame(self, frame: m.Frame) -> None:
+        if not self.admit(frame.uav, frame.camera):
+            self.skipped["refused: too many camera streams for its UAV"] += 1
+            return
         with self._lock:
             result = self.results.get((frame.uav, frame.camera), {}).pop(frame.seq, None)
             if result is None:
@@ -43,6 +49,9 @@ class FramePairing:
         self._push((result, frame))
 
     def result(self, result: Result) -> None:
+        if not self.admit(result.uav, result.camera):
+            self.skipped["refused: too many camera streams for its UAV"] += 1
+            return
         with self._lock:
             frame = self.frames.get((result.uav, result.camera), {}).pop(result.seq, None)
             if frame is None:

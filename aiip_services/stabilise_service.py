@@ -130,6 +130,9 @@ class StabiliseService:
 
     def _on_frame(self, entry: Entry[m.Frame]) -> None:
         frame = entry.message
+        if not self.board.admit_stream(frame.uav, frame.camera):
+            self.skipped["refused: too many camera streams for its UAV"] += 1
+            return
         with self._lock:
             stream = self.streams.get((frame.uav, frame.camera))
             if stream is None:

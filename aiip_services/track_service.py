@@ -47,7 +47,7 @@ class TrackService:
         self.georefs: dict[tuple[str, str], OrderedDict[int, m.GeoReference]] = {}
         self.camera_info: dict[tuple[str, str], m.CameraInfo] = {}
         self.skipped: Counter[str] = Counter()
-        self.pairing = FramePairing(self.skipped)
+        self.pairing = FramePairing(self.skipped, admit=board and board.admit_stream)
         self.published = 0
         self.gimbal_commands = 0
         self.last_box: dict[int, tuple[float, float, float, float]] = {}

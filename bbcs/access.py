@@ -28,6 +28,8 @@ import os
 import secrets
 from pathlib import Path
 
+import zenoh
+
 from bbcs import keys
 
 PUT = ["put", "delete"]
@@ -51,18 +53,54 @@ def _writes(rule_id: str, key_exprs: list[str]) -> list[dict]:
 
 
 def users(uavs: list[str]) -> list[str]:
-    return [f"uav-{uav}" for uav in uavs] + ["aiip", "ground", "store", "world", "admin"]
+    return [f"uav-{uav}" for uav in uavs] + list(ROLES)
+
+
+ROLES = ("aiip", "ground", "store", "world", "admin")
+
+
+def writable(user: str, mission: str) -> list[str] | None:
+    """The key expressions ``user`` may put under by the rules :func:`policy` writes (its own and the error
+    reports); None for a user those rules do not know."""
+    root = f"{keys.ROOT}/{mission}"
+    if user == "admin":
+        return [f"{root}/**"]
+    if user.startswith("uav-"):
+        uav = user[len("uav-"):]
+        own = [f"{root}/uav/{uav}/telemetry", f"{root}/uav/{uav}/state", f"{root}/uav/{uav}/camera/**",
+               f"{root}/uav/{uav}/ack", f"{root}/truth/uav/{uav}/**"]
+    elif user in ROLES:
+        own = {
+            "aiip": [f"{root}/aiip/**", f"{root}/uav/*/cmd/gimbal", f"{root}/uav/*/ack"],
+            "ground": [f"{root}/dacle/**", f"{root}/ems/**", f"{root}/tms/**", f"{root}/mission/**",
+                       f"{root}/uav/*/cmd/**"],
+            "world": [f"{root}/truth/**", f"{root}/mission/landmarks"],
+            "store": [],
+        }[user]
+    else:
+        return None
+    return own + [f"{root}/errors/**"]
+
+
+def may_write(user: str, mission: str, key: str) -> bool | None:
+    """Whether the router lets ``user`` put under the concrete ``key`` (None: a user the rules do not know)."""
+    rights = writable(user, mission)
+    if rights is None:
+        return None
+    target = zenoh.KeyExpr(key)
+    return any(zenoh.KeyExpr(expr).includes(target) for expr in rights)
 
 
 def _rules_of(user: str, mission: str) -> list[dict]:
     """The allow rules of one user (ids prefixed by the user)."""
     root = f"{keys.ROOT}/{mission}"
     everything = [f"{root}/**"]
+    *own, _errors = writable(user, mission)
     common = [
         _rule(f"{user}:presence-watch", ["ingress"], ["declare_liveliness_subscriber", "liveliness_query"],
               [f"{root}/alive/**"]),
         _rule(f"{user}:presence-seen", ["egress"], ["liveliness_token", "reply"], [f"{root}/alive/**"]),
-        *_writes(f"{user}:report", [f"{root}/errors/**"]),
+        *_writes(f"{user}:report", [_errors]),
         # hear of every subscriber and queryable (their key expressions, no data): a Zenoh publisher told of
         # no subscriber sends nothing, and a subscriber's wildcard (uav/*/telemetry) is no UAV's own key
         _rule(f"{user}:hear-readers", ["egress"], ["declare_subscriber", "declare_queryable"], everything),
@@ -70,9 +108,7 @@ def _rules_of(user: str, mission: str) -> list[dict]:
     if user.startswith("uav-"):
         uav = user[len("uav-"):]
         return common + [
-            *_writes(f"{user}:own", [f"{root}/uav/{uav}/telemetry", f"{root}/uav/{uav}/state",
-                                     f"{root}/uav/{uav}/camera/**", f"{root}/uav/{uav}/ack",
-                                     f"{root}/truth/uav/{uav}/**"]),
+            *_writes(f"{user}:own", own),
             _rule(f"{user}:presence", ["ingress"], ["liveliness_token"], [f"{root}/alive/agent/{uav}"]),
             _rule(f"{user}:orders", ["ingress"], READ, [f"{root}/uav/{uav}/cmd/**", f"{root}/mission/plan"]),
             _rule(f"{user}:orders-in", ["egress"], ["put"], [f"{root}/uav/{uav}/cmd/**", f"{root}/mission/plan"]),
@@ -91,14 +127,8 @@ def _rules_of(user: str, mission: str) -> list[dict]:
     if user in ("aiip", "ground"):
         rules.append(_rule(f"{user}:ask", ["ingress"], ["query"], everything))
         rules.append(_rule(f"{user}:answers-in", ["egress"], ["reply", "declare_queryable"], everything))
-    writes = {
-        "aiip": [f"{root}/aiip/**", f"{root}/uav/*/cmd/gimbal", f"{root}/uav/*/ack"],
-        "ground": [f"{root}/dacle/**", f"{root}/ems/**", f"{root}/tms/**", f"{root}/mission/**",
-                   f"{root}/uav/*/cmd/**"],
-        "world": [f"{root}/truth/**", f"{root}/mission/landmarks"],
-    }
-    if user in writes:
-        rules.extend(_writes(f"{user}:write", writes[user]))
+    if own:
+        rules.extend(_writes(f"{user}:write", own))
     if user == "store":
         rules.append(_rule("store:answer", ["ingress"], ["declare_queryable", "reply"], everything))
         rules.append(_rule("store:asked", ["egress"], ["query"], everything))

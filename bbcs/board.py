@@ -14,21 +14,25 @@ refuse, then keep going.
 
 from __future__ import annotations
 
+import json
 import logging
 import threading
 import time
+from collections import OrderedDict
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from typing import Generic, TypeVar
 
 import zenoh
 
-from bbcs import codec, keys, qos
+from bbcs import access, codec, keys, qos
 from bbcs.delivery import Buffer, Callback, Delivery, Fifo, Ring
-from bbcs.errors import BlackboardError, CodecError, InvalidKeyError, SchemaMismatch, SessionError
+from bbcs.endpoints import why_refused
+from bbcs.errors import AccessDenied, BlackboardError, CodecError, InvalidKeyError, SchemaMismatch, SessionError
 from bbcs.messages import BY_SCHEMA, ErrorReport, Message
 from bbcs.rejections import Rejections
 from bbcs.settings import Mode, Settings, load_settings
+from bbcs.streams import StreamBudget
 
 log = logging.getLogger(__name__)
 M = TypeVar("M", bound=Message)
@@ -77,9 +81,11 @@ class Blackboard:
         self.mission = self.settings.mission
         self.component = keys.validate_segment(component, what="component")
         self.rejections = Rejections(self.settings.error_report_interval_s)
+        self.streams = StreamBudget(self.settings.max_cameras_per_uav)
         self._default_mode = default_mode
         self._session: zenoh.Session | None = None
         self._key_cache: dict[str, keys.Key] = {}
+        self._write_rights: dict[str, bool] = {}
         self._closables: list = []
         self._lock = threading.Lock()
 
@@ -90,8 +96,18 @@ class Blackboard:
         try:
             self._session = zenoh.open(config)
         except Exception as exc:  # zenoh.ZError
-            raise SessionError(f"cannot join the key space: {exc}") from exc
+            raise SessionError(f"cannot join the key space: {self._why_not_joined(config, exc)}") from exc
         return self
+
+    def _why_not_joined(self, config: zenoh.Config, exc: Exception) -> str:
+        """Zenoh's reason, or for a client that could not connect, whether nobody listens or the router
+        refused it (:func:`bbcs.endpoints.why_refused`)."""
+        zenoh_settings = self.settings.zenoh
+        mode = json.loads(config.get_json("mode") or "null")
+        endpoints = json.loads(config.get_json("connect/endpoints") or "[]")
+        if mode != "client" or not endpoints or "connect" not in str(exc).lower():
+            return str(exc)
+        return why_refused(endpoints, user=zenoh_settings.user, tls=zenoh_settings.tls is not None)
 
     def close(self) -> None:
         with self._lock:
@@ -140,7 +156,23 @@ class Blackboard:
         expected = expected_model(parsed, "written")
         if expected is not None and expected is not model:
             raise SchemaMismatch(f"{key} takes {expected.schema_name} messages, not {model.schema_name}")
+        if self.settings.zenoh.user is not None:
+            self._check_rights(key)
         return parsed
+
+    def _check_rights(self, key: str) -> None:
+        """Raise AccessDenied for a key the user this process joined as may not write (``bbcs.access``)."""
+        allowed = self._write_rights.get(key)
+        if allowed is None:
+            allowed = access.may_write(self.settings.zenoh.user, self.mission, key) is not False
+            if len(self._write_rights) > 4096:
+                self._write_rights.clear()
+            self._write_rights[key] = allowed
+        if not allowed:
+            user = self.settings.zenoh.user
+            rights = ", ".join(expr.split("/", 2)[2] for expr in access.writable(user, self.mission))
+            raise AccessDenied(f"user {user!r} may not write {key}: the router would drop it (it may write "
+                               f"{rights})")
 
     # -- writing ------------------------------------------------------------
 
@@ -204,7 +236,8 @@ class Blackboard:
             expected = expected_model(parsed, "read")
             if model is not None and expected is not None and expected is not model:
                 raise SchemaMismatch(f"{key} carries {expected.schema_name}, not {model.schema_name}")
-            return codec.decode(payload, model or expected, max_bytes=self.settings.max_payload_bytes)
+            return codec.decode(payload, model or expected, max_bytes=self.settings.max_payload_bytes,
+                                max_image_pixels=self.settings.max_image_pixels)
         except (CodecError, InvalidKeyError) as exc:
             self.reject(key, exc)
             return None
@@ -326,6 +359,15 @@ class Blackboard:
         except Exception:  # reporting must never take the reader down
             log.exception("could not report a rejection")
 
+    def admit_stream(self, uav: str, camera: str) -> bool:
+        """Whether this process may take on the camera stream (at most ``max_cameras_per_uav`` per UAV,
+        :mod:`bbcs.streams`); a refusal is counted and reported."""
+        if self.streams.admit(uav, camera):
+            return True
+        self.report_problem(keys.frame(self.mission, uav, camera), "too_many_streams",
+                            self.streams.reason(uav, camera))
+        return False
+
     # -- presence -------------------------------------------------------------
 
     def declare_presence(self, role: str, name: str) -> zenoh.LivelinessToken:
@@ -399,10 +441,15 @@ class Publication(Generic[M]):
             self._publisher = None
 
 
+RECENT_SAMPLES = 1024
+"""Samples a subscription remembers (key and Zenoh timestamp) to recognise one that is put again."""
+
+
 class Subscription(Generic[M]):
     """Messages arriving under a key expression, delivered by a chosen policy.
 
-    ``received`` counts decoded messages, ``rejected`` refused ones and
+    ``received`` counts decoded messages, ``rejected`` refused ones, ``repeated`` samples put again with
+    the same timestamp (an acknowledged write re-sent, :mod:`bbcs.durable`: delivered once) and
     ``dropped`` what a :class:`Ring` discarded unread.
     """
 
@@ -412,6 +459,9 @@ class Subscription(Generic[M]):
         self.delivery = delivery
         self.received = 0
         self.rejected = 0
+        self.repeated = 0
+        self._recent: OrderedDict[tuple[str, int, bytes], None] = OrderedDict()
+        self._recent_lock = threading.Lock()
         self._board = board
         self._buffer: Buffer[zenoh.Sample] | None = None
         if isinstance(delivery, Callback):
@@ -440,7 +490,23 @@ class Subscription(Generic[M]):
             raise TypeError("wait_arrived() needs a Fifo or Ring delivery")
         return self._buffer.wait_pushed(count, timeout)
 
+    def _seen_before(self, sample: zenoh.Sample) -> bool:
+        ts = sample.timestamp
+        if ts is None:
+            return False
+        identity = (str(sample.key_expr), ts.get_time_as_ntp64().as_nanos(), bytes(ts.get_id()))
+        with self._recent_lock:
+            if identity in self._recent:
+                self.repeated += 1
+                return True
+            self._recent[identity] = None
+            if len(self._recent) > RECENT_SAMPLES:
+                self._recent.popitem(last=False)
+        return False
+
     def _decode(self, sample: zenoh.Sample) -> Entry[M] | None:
+        if self._seen_before(sample):
+            return None
         entry = self._board.decode_sample(sample, self.model)
         if entry is None:
             self.rejected += 1

@@ -31,6 +31,7 @@ from bbcs.errors import (
     UnknownSchema,
     UnsupportedVersion,
 )
+from bbcs.images import DEFAULT_MAX_IMAGE_PIXELS
 from bbcs.messages import BY_SCHEMA, Message
 
 NDARRAY_EXT = 1
@@ -114,21 +115,26 @@ def unpack(payload: bytes | bytearray | memoryview, *, max_bytes: int = DEFAULT_
 
 
 @overload
-def decode(payload: bytes | bytearray | memoryview, model: type[M], *, max_bytes: int = ...) -> M: ...
+def decode(payload: bytes | bytearray | memoryview, model: type[M], *, max_bytes: int = ...,
+           max_image_pixels: int = ...) -> M: ...
 @overload
-def decode(payload: bytes | bytearray | memoryview, model: None = None, *, max_bytes: int = ...) -> Message: ...
+def decode(payload: bytes | bytearray | memoryview, model: None = None, *, max_bytes: int = ...,
+           max_image_pixels: int = ...) -> Message: ...
 
 
-def decode(payload, model=None, *, max_bytes=DEFAULT_MAX_PAYLOAD_BYTES):
+def decode(payload, model=None, *, max_bytes=DEFAULT_MAX_PAYLOAD_BYTES, max_image_pixels=DEFAULT_MAX_IMAGE_PIXELS):
     """Decode a payload into ``model`` (or into the model its ``_schema`` names).
 
-    Raises a :class:`~bbcs.errors.CodecError` subclass naming what is wrong.
+    Images it carries must declare, in their headers, the size the message states and at most
+    ``max_image_pixels`` (nothing is decoded to check it). Raises a :class:`~bbcs.errors.CodecError`
+    subclass naming what is wrong.
     """
     body = unpack(payload, max_bytes=max_bytes)
-    return from_body(body, model)
+    return from_body(body, model, max_image_pixels=max_image_pixels)
 
 
-def from_body(body: dict, model: type[M] | None = None) -> M | Message:
+def from_body(body: dict, model: type[M] | None = None, *,
+              max_image_pixels: int = DEFAULT_MAX_IMAGE_PIXELS) -> M | Message:
     """Validate an unpacked payload map into its message model."""
     schema, version = body.pop("_schema"), body.pop("_v")
     cls = BY_SCHEMA.get(schema)
@@ -138,7 +144,9 @@ def from_body(body: dict, model: type[M] | None = None) -> M | Message:
         raise SchemaMismatch(f"expected a {model.schema_name} payload, got {schema}")
     body = _migrate(cls, version, body)
     try:
-        return cls.model_validate(body)
+        return cls.model_validate(body, context={"max_image_pixels": max_image_pixels})
+    except RecursionError:
+        raise InvalidMessage(f"invalid {schema}: nested too deeply") from None
     except ValidationError as exc:
         raise InvalidMessage(f"invalid {schema}: {validation_summary(exc)}") from None
 

@@ -34,6 +34,8 @@ class StoredSample:
     payload: bytes
     bulky: bool = False
     deleted: bool = False
+    history: int | None = None
+    """This key's own bound on its history (not stored; e.g. error reports'), else the database's."""
 
 
 _COLUMNS = "key, time_ns, ts_id, encoding, payload, bulky, deleted"
@@ -106,6 +108,7 @@ class Database:
 
     def append(self, samples: Iterable[StoredSample]) -> int:
         """Write samples in one transaction, then trim histories; return how many."""
+        samples = list(samples)
         rows = [(s.key, s.time_ns, s.ts_id, s.encoding, s.payload, int(s.bulky), int(s.deleted)) for s in samples]
         if not rows:
             return 0
@@ -114,12 +117,12 @@ class Database:
             try:
                 conn.execute("BEGIN")
                 conn.executemany(f"INSERT OR IGNORE INTO samples ({_COLUMNS}) VALUES (?, ?, ?, ?, ?, ?, ?)", rows)
-                touched: dict[str, bool] = {}
-                for key, *_, bulky, _deleted in rows:
-                    self._counts[key] = self._counts.get(key, 0) + 1
-                    touched[key] = bool(bulky)
-                for key, bulky in touched.items():
-                    self._trim(conn, key, self.bulky_history if bulky else self.history)
+                touched: dict[str, int] = {}
+                for sample in samples:
+                    self._counts[sample.key] = self._counts.get(sample.key, 0) + 1
+                    touched[sample.key] = sample.history or (self.bulky_history if sample.bulky else self.history)
+                for key, bound in touched.items():
+                    self._trim(conn, key, bound)
                 conn.execute("COMMIT")
             except sqlite3.Error as exc:
                 conn.execute("ROLLBACK")

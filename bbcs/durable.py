@@ -3,9 +3,11 @@ confirmed on a store's disk.
 
 A record is put like any sample (subscribers get it at once), then the stores are asked
 (``store/*/durable``) whether that sample, by its key and Zenoh timestamp, is committed to their disk.
-The query carries the record, so a store the put did not reach (it was down, the link dropped it)
-takes it from there; subscribers see it once. A store answers as soon as the record is on disk, or
-after the wait; without enough confirmations the stores are asked again.
+A store answers as soon as the record is on disk, or after the wait; without enough confirmations the
+record is put again, with the same timestamp (a store the first put did not reach takes it then; a
+store or subscriber that had it recognises it by its key and timestamp), and the stores are asked
+again. The record always travels as a put, never inside the query: the router checks every put
+against the writer's rights, and a store never writes on behalf of whoever asks.
 
 - :func:`put_durable` blocks until enough stores have the record on disk, or raises :class:`NotDurable`.
 - :func:`put_confirmed` puts once and says which stores have it on disk (commands: they must go at once,
@@ -28,7 +30,7 @@ from dataclasses import dataclass
 
 import zenoh
 
-from bbcs import codec, keys
+from bbcs import keys
 from bbcs.board import Blackboard
 from bbcs.errors import BlackboardError
 from bbcs.messages import DurableReceipt, Message
@@ -47,22 +49,21 @@ class Record:
     key: str
     message: Message
     timestamp: zenoh.Timestamp | None = None
-    sent: int = 0
+    sent: int = 0                           # puts (the first, then one after each ask that fell short)
+    asked: int = 0                          # the stores asked
     first_sent: float = 0.0                 # time.monotonic()
     stores: tuple[str, ...] = ()
     warned: bool = False
 
 
 def confirming_stores(board: Blackboard, record: Record, wait_s: float) -> tuple[str, ...]:
-    """The stores that have the record (put under its key at its timestamp) on disk, each given ``wait_s``;
-    the query carries the record, for a store the put did not reach."""
+    """The stores that have the record (put under its key at its timestamp) on disk, each given ``wait_s``."""
     key, timestamp = record.key, record.timestamp
     time_ns = timestamp.get_time_as_ntp64().as_nanos()
     selector = (f"{keys.durable(board.mission, '*')}?key={key};t={time_ns};id={bytes(timestamp.get_id()).hex()};"
                 f"wait={wait_s:g}")
     found = set()
-    replies = board.session.get(selector, timeout=wait_s + 2.0, payload=board.encode_checked(key, record.message),
-                                encoding=codec.encoding_of(type(record.message)))
+    replies = board.session.get(selector, timeout=wait_s + 2.0)
     for reply in replies:
         if reply.ok is None:
             log.warning("a store refused a durability query: %s", reply.err.payload.to_string())
@@ -75,13 +76,18 @@ def confirming_stores(board: Blackboard, record: Record, wait_s: float) -> tuple
 
 def _send_and_confirm(board: Blackboard, record: Record, stores: int, wait_s: float,
                       pause: Callable[[float], object] = time.sleep) -> bool:
-    """Put the record (the first time), ask the stores with it; True once ``stores`` confirm. An attempt that
-    falls short takes ``wait_s`` in all (with no store to wait, the answer comes at once)."""
+    """Put the record (again, with its first timestamp, after an attempt that fell short), ask the stores;
+    True once ``stores`` confirm. An attempt that falls short takes ``wait_s`` in all (with no store to
+    wait, the answer comes at once)."""
     started = time.monotonic()
     if record.timestamp is None:
         record.timestamp = board.put(record.key, record.message)
         record.first_sent = started
-    record.sent += 1
+        record.sent += 1
+    elif record.asked > 0:
+        board.put(record.key, record.message, timestamp=record.timestamp)
+        record.sent += 1
+    record.asked += 1
     record.stores = confirming_stores(board, record, wait_s)
     if len(record.stores) >= stores:
         return True
@@ -112,7 +118,7 @@ def put_durable(board: Blackboard, key: str, message: Message, *, timeout: float
         if deadline - time.monotonic() <= 0:
             have = f"only {', '.join(record.stores)}" if record.stores else "none"
             raise NotDurable(f"{key}: {stores} store(s) should have it on disk within {timeout:g} s, {have} did "
-                             f"(asked {record.sent} times): is a store running?")
+                             f"(asked {record.asked} times): is a store running?")
 
 
 class Outbox:
@@ -163,7 +169,7 @@ class Outbox:
             if not done and not record.warned and time.monotonic() - record.first_sent > self.warn_s:
                 record.warned = True
                 self.board.report_problem(record.key, "not_durable", f"no store has confirmed it on disk in "
-                                          f"{time.monotonic() - record.first_sent:.0f} s (asked {record.sent} times)")
+                                          f"{time.monotonic() - record.first_sent:.0f} s (asked {record.asked} times)")
             with self._changed:
                 if done and self._waiting and self._waiting[0] is record:
                     self._waiting.popleft()

@@ -11,6 +11,7 @@ The hierarchy::
     │   ├── SchemaMismatch         a valid message of another schema than expected
     │   ├── InvalidMessage         fields that fail validation (NaN, shapes, ...)
     │   └── PayloadTooLarge        over the configured size limit
+    ├── AccessDenied               a put the router would drop: outside the user's rights
     ├── SessionError               Zenoh could not open or use the session
     └── StoreError                 the on-disk store could not be opened or read
 
@@ -71,6 +72,11 @@ class InvalidMessage(CodecError):
 
 class PayloadTooLarge(CodecError):
     kind = "too_large"
+
+
+class AccessDenied(BlackboardError, PermissionError):
+    """A write outside the rights of the user this process joined as (``bbcs.access``): the router
+    would drop it without a word, so the client refuses it first."""
 
 
 class SessionError(BlackboardError, RuntimeError):

@@ -1,7 +1,11 @@
 """The COMETS key space: building, parsing and validating keys.
 
 Every key is ``comets/<mission>/<rest>``; every segment is lower-case
-``[a-z0-9_-]+``. This module is the only place that formats key strings.
+``[a-z0-9_-]+`` of at most :data:`MAX_SEGMENT_CHARS` characters, every key at most
+:data:`MAX_KEY_CHARS` and a selector's parameters at most :data:`MAX_PARAMETERS_CHARS`
+(Zenoh panics on keys of about 64 kB; these limits keep every key far below it, and they are
+part of the key space's contract, the same for every participant, so not per-process settings).
+This module is the only place that formats key strings.
 Builders take a ``"*"`` wildcard in any variable segment and then return a
 key expression for ``get``/``subscribe``; :func:`parse` only accepts concrete
 keys. Each pattern names the message schema expected under it, so readers can
@@ -23,6 +27,9 @@ from bbcs.errors import InvalidKeyError
 
 ROOT = "comets"
 SEGMENT_RE = re.compile(r"[a-z0-9_-]+")
+MAX_SEGMENT_CHARS = 64
+MAX_KEY_CHARS = 512
+MAX_PARAMETERS_CHARS = 2048
 WILDCARDS = frozenset({"*", "**"})
 
 
@@ -142,6 +149,9 @@ def validate_segment(value: str, *, what: str = "segment", wildcard: bool = Fals
         raise InvalidKeyError(repr(value), f"{what} must be a string, not {type(value).__name__}")
     if wildcard and value in WILDCARDS:
         return value
+    if len(value) > MAX_SEGMENT_CHARS:
+        raise InvalidKeyError(value[:MAX_SEGMENT_CHARS + 8] + "...", f"{what} is {len(value)} characters long; "
+                              f"segments are at most {MAX_SEGMENT_CHARS}", MAX_SEGMENT_CHARS, 8)
     if not SEGMENT_RE.fullmatch(value):
         bad = next((i for i, ch in enumerate(value) if not SEGMENT_RE.fullmatch(ch)), 0)
         reason = (
@@ -167,7 +177,14 @@ def _build(kind: KeyKind, mission: str, tail: tuple[str, ...] = (), **parts: str
         validate_segment(value, what=name, wildcard=True)
     for value in tail:
         validate_segment(value, what="truth path segment", wildcard=True)
-    return _format(_BY_KIND[kind], mission, parts, tail)
+    return _check_length(_format(_BY_KIND[kind], mission, parts, tail))
+
+
+def _check_length(key: str) -> str:
+    if len(key) > MAX_KEY_CHARS:
+        raise InvalidKeyError(key[:MAX_KEY_CHARS] + "...", f"the key is {len(key)} characters long; keys are at "
+                              f"most {MAX_KEY_CHARS}", MAX_KEY_CHARS, 3)
+    return key
 
 
 # -- builders: one per row of the key-space table ----------------------------
@@ -298,6 +315,7 @@ def parse(key: str) -> Key:
     """
     if not isinstance(key, str):
         raise InvalidKeyError(repr(key), f"a key must be a string, not {type(key).__name__}")
+    _check_length(key)
     segments = _segment_offsets(key)
     if segments[0][0] != ROOT:
         raise InvalidKeyError(key, f"keys start with '{ROOT}/'", 0, len(segments[0][0]) or 1)
@@ -343,8 +361,12 @@ def validate_selector(selector: str) -> str:
     under ``comets/``.
     """
     if not isinstance(selector, str) or not selector:
-        raise InvalidKeyError(repr(selector), "a selector must be a non-empty string")
-    expr = selector.split("?", 1)[0]
+        raise InvalidKeyError(repr(selector)[:80], "a selector must be a non-empty string")
+    expr, _, parameters = selector.partition("?")
+    _check_length(expr)
+    if len(parameters) > MAX_PARAMETERS_CHARS:
+        raise InvalidKeyError(selector[:len(expr) + 40] + "...", f"the selector's parameters are {len(parameters)} "
+                              f"characters long; at most {MAX_PARAMETERS_CHARS}", len(expr) + 1, 3)
     segments = _segment_offsets(expr)
     if segments[0][0] not in (ROOT, "**"):
         raise InvalidKeyError(selector, f"selectors start with '{ROOT}/'", 0, len(segments[0][0]) or 1)

@@ -13,18 +13,15 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-import yaml
 from pydantic import ValidationError
 
+from bbcs.files import read_document
 from bbcs.messages import Landmark
 
 
 def load_landmarks(path: Path) -> list[Landmark]:
     """The landmarks of a YAML or JSON file (a list under ``landmarks``); ValueError with the reason."""
-    try:
-        data = yaml.safe_load(Path(path).read_text())
-    except (OSError, yaml.YAMLError) as exc:
-        raise ValueError(f"cannot read landmarks from {path}: {exc}") from None
+    data = read_document(path)              # FileRefused is a ValueError with the reason
     items = (data or {}).get("landmarks") if isinstance(data, dict) else None
     if not isinstance(items, list):
         raise ValueError(f"{path}: no list under 'landmarks'")

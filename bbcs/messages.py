@@ -24,16 +24,19 @@ from enum import StrEnum
 from typing import Annotated, Any, ClassVar
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, StringConstraints, model_validator
+from pydantic import BaseModel, ConfigDict, Field, StringConstraints, ValidationInfo, model_validator
 
 from bbcs.arrays import Covariance, Covariances2, Matrix3, Points2, Points3, no_points
+from bbcs.images import DEFAULT_MAX_IMAGE_PIXELS, JPEG_MAGIC, PNG_MAGIC, check_declared
+from bbcs.keys import MAX_SEGMENT_CHARS
 
 FiniteFloat = Annotated[float, Field(allow_inf_nan=False)]
 NonNegFloat = Annotated[float, Field(ge=0, allow_inf_nan=False)]
 PositiveFloat = Annotated[float, Field(gt=0, allow_inf_nan=False)]
 Fraction = Annotated[float, Field(ge=0, le=1, allow_inf_nan=False)]
 StampNs = Annotated[int, Field(ge=0, description="UTC nanoseconds since the Unix epoch")]
-Segment = Annotated[str, StringConstraints(pattern=r"^[a-z0-9_-]+$")]
+Segment = Annotated[str, StringConstraints(max_length=MAX_SEGMENT_CHARS, pattern=r"^[a-z0-9_-]+$")]
+"""A key segment (a UAV, a camera, a component): what ``bbcs.keys`` takes."""
 Vec2 = tuple[FiniteFloat, FiniteFloat]
 Vec3 = tuple[FiniteFloat, FiniteFloat, FiniteFloat]
 Latitude = Annotated[float, Field(ge=-90, le=90, allow_inf_nan=False)]
@@ -41,8 +44,6 @@ Longitude = Annotated[float, Field(ge=-180, le=180, allow_inf_nan=False)]
 PixelBox = tuple[FiniteFloat, FiniteFloat, NonNegFloat, NonNegFloat]
 """(x, y, width, height) in pixels; (x, y) is the top-left corner."""
 
-JPEG_MAGIC = b"\xff\xd8\xff"
-PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
 
 class Message(BaseModel):
@@ -73,16 +74,26 @@ class Channel(StrEnum):
     IR = "ir"
 
 
-def _check_image(data: bytes, encoding: ImageEncoding) -> None:
+def max_image_pixels(info: ValidationInfo) -> int:
+    """The reader's image size limit (``codec.decode(..., max_image_pixels=)`` puts it in the context)."""
+    return (info.context or {}).get("max_image_pixels", DEFAULT_MAX_IMAGE_PIXELS)
+
+
+def _check_image(data: bytes, encoding: ImageEncoding, info: ValidationInfo,
+                 expected: tuple[int, int] | None = None) -> None:
+    """The data starts like its encoding and its header declares ``expected`` (width, height) pixels,
+    within the reader's limit: checked before anything decodes it."""
     if not data:
         raise ValueError("image data is empty")
     magic = JPEG_MAGIC if encoding is ImageEncoding.JPEG else PNG_MAGIC
     if not data.startswith(magic):
         raise ValueError(f"image data does not start like a {encoding.value.upper()} file")
+    check_declared(data, max_pixels=max_image_pixels(info), expected=expected, what="image data")
 
 
 class EncodedImage(Message):
-    """Fields shared by every message that carries an encoded image."""
+    """Fields shared by every message that carries an encoded image. The header of ``data`` must declare
+    ``width_px`` × ``height_px`` pixels, within the reader's ``max_image_pixels``."""
 
     width_px: Annotated[int, Field(gt=0)]
     height_px: Annotated[int, Field(gt=0)]
@@ -90,8 +101,8 @@ class EncodedImage(Message):
     data: bytes = Field(repr=False)
 
     @model_validator(mode="after")
-    def _image_header(self) -> EncodedImage:
-        _check_image(self.data, self.encoding)
+    def _image_header(self, info: ValidationInfo) -> EncodedImage:
+        _check_image(self.data, self.encoding, info, (self.width_px, self.height_px))
         return self
 
 
@@ -247,12 +258,12 @@ class Command(Message):
     template_png: bytes | None = Field(default=None, repr=False)
 
     @model_validator(mode="after")
-    def _arguments(self) -> Command:
+    def _arguments(self, info: ValidationInfo) -> Command:
         missing = [f for f in _VERB_NEEDS.get(self.verb, ()) if getattr(self, f) is None]
         if missing:
             raise ValueError(f"command {self.verb.value!r} needs {', '.join(missing)}")
         if self.template_png is not None:
-            _check_image(self.template_png, ImageEncoding.PNG)
+            _check_image(self.template_png, ImageEncoding.PNG, info)
         return self
 
 
@@ -471,13 +482,13 @@ class FireObservation(Message):
     regions: list[FireRegion] = Field(default_factory=list, max_length=1024)
 
     @model_validator(mode="after")
-    def _consistent(self) -> FireObservation:
+    def _consistent(self, info: ValidationInfo) -> FireObservation:
         if len(self.base_px) != len(self.top_px):
             raise ValueError("base_px and top_px must have one row per flame")
         if len(self.base_enu_m) != len(self.base_cov_m2):
             raise ValueError("base_enu_m and base_cov_m2 must have one row per point")
         if self.mask_png is not None:
-            _check_image(self.mask_png, ImageEncoding.PNG)
+            _check_image(self.mask_png, ImageEncoding.PNG, info)
         return self
 
 
@@ -571,9 +582,9 @@ class TerrainMap(EncodedImage):
     frames: Annotated[int, Field(ge=0)] = 0
 
     @model_validator(mode="after")
-    def _coverage(self) -> TerrainMap:
+    def _coverage(self, info: ValidationInfo) -> TerrainMap:
         if self.coverage_png is not None:
-            _check_image(self.coverage_png, ImageEncoding.PNG)
+            _check_image(self.coverage_png, ImageEncoding.PNG, info, (self.width_px, self.height_px))
         return self
 
     @property

@@ -19,6 +19,7 @@ from pydantic_settings import BaseSettings, PydanticBaseSettingsSource, Settings
 from bbcs.access import read_access
 from bbcs.codec import DEFAULT_MAX_PAYLOAD_BYTES
 from bbcs.errors import SessionError
+from bbcs.images import DEFAULT_MAX_IMAGE_PIXELS
 from bbcs.messages import Segment
 
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
@@ -112,6 +113,10 @@ class Settings(BaseSettings):
     mission: Segment = "demo"
     zenoh: ZenohSettings = Field(default_factory=ZenohSettings)
     max_payload_bytes: int = Field(DEFAULT_MAX_PAYLOAD_BYTES, gt=0)
+    max_image_pixels: int = Field(DEFAULT_MAX_IMAGE_PIXELS, gt=0)
+    """Images larger than this (width × height, as their header declares) are refused before decoding."""
+    max_cameras_per_uav: int = Field(8, gt=0)
+    """Camera streams a UAV may open: services and stores refuse (and report) frames of more."""
     error_report_interval_s: float = Field(1.0, ge=0)
     data_dir: Path = Path(".comets/store")
 

@@ -7,11 +7,18 @@ latest value per key, or with ``?_time=[a..b]`` the history in that range,
 always with the writers' original timestamps. It comes back after a restart,
 ``kill -9`` included, from what it had committed. The durability promise is
 in ``docs/durability.md``.
+
+It takes samples only from puts, which the router has checked against their writer's rights: a
+durability query that carries a record is answered, never stored from (it is reported, kind
+``refused_write``). It bounds what a writer can make it keep: at most ``max_error_keys`` keys under
+``errors/`` (each with ``error_history`` samples) and ``max_cameras_per_uav`` camera streams per UAV
+(:mod:`bbcs.streams`).
 """
 
 from __future__ import annotations
 
 import logging
+import math
 import queue
 import threading
 import time
@@ -24,9 +31,9 @@ import zenoh
 from bbcs import codec, keys, qos
 from bbcs.board import Blackboard, now_ns
 from bbcs.database import Database, StoredSample
-from bbcs.errors import StoreError
+from bbcs.errors import InvalidKeyError, StoreError
 from bbcs.messages import DurableReceipt, StoreStats
-from bbcs.timerange import TimeRangeError, parse_time_range
+from bbcs.timerange import TimeRangeError, parse_time_range, time_parameter
 
 log = logging.getLogger(__name__)
 
@@ -39,6 +46,8 @@ RECENT_COMMITTED = 100_000
 """Identities of the latest committed samples kept in memory, to answer durability queries and recognise
 re-sent samples without the disk; older ones are looked up on disk."""
 MAX_WAIT_S = 30.0
+MAX_AWAITING = 10_000
+"""Durability queries that may wait at once for their sample; more are refused at once."""
 
 Identity = tuple[str, int, bytes]       # key, Zenoh time (ns), Zenoh timestamp id
 
@@ -69,11 +78,15 @@ class Store:
         history: int = 1000,
         bulky_history: int = 50,
         fsync: bool = False,
+        max_error_keys: int = 256,
+        error_history: int = 100,
     ) -> None:
         self.board = board
         self.name = keys.validate_segment(name, what="store name")
         self.db = Database(Path(data_dir) / "store.sqlite3", history=history,
                            bulky_history=bulky_history, fsync=fsync)
+        self.max_error_keys, self.error_history = max_error_keys, error_history
+        self._error_keys: set[str] = set()
         self.accepted = 0
         self.durable = 0
         self._latest: dict[str, StoredSample] = {}
@@ -94,6 +107,8 @@ class Store:
     def start(self) -> Store:
         self.db.open()
         self._latest = self.db.latest()
+        for key in self.db.known_keys():          # what it kept before counts against the bounds
+            self._within_bounds(key)
         self.durable = self.accepted = 0
         self._writer = threading.Thread(target=self._write_loop, name=f"store-{self.name}-writer", daemon=True)
         self._writer.start()
@@ -151,12 +166,14 @@ class Store:
             stored = StoredSample(key, time_ns, ts_id, "", b"", deleted=True)
         else:
             message = self.board.decode_payload(key, payload)
-            if message is None:
+            if message is None or not self._within_bounds(key):
                 with self._identity_lock:
                     self._queued.discard(identity)
                 return False
+            error_key = self.board.parse_key(key).kind is keys.KeyKind.ERRORS
             stored = StoredSample(key, time_ns, ts_id, encoding or codec.encoding_of(type(message)),
-                                  payload, bulky=qos.for_schema(message.schema_name).bulky)
+                                  payload, bulky=qos.for_schema(message.schema_name).bulky,
+                                  history=self.error_history if error_key else None)
         with self._latest_lock:
             current = self._latest.get(key)
             if current is None or time_ns >= current.time_ns:
@@ -166,6 +183,24 @@ class Store:
                     self._latest[key] = stored
             self.accepted += 1
         self._pending.put(stored)
+        return True
+
+    def _within_bounds(self, key: str) -> bool:
+        """Whether a sample under ``key`` (a valid key) may be kept: a new ``errors/`` key while
+        ``max_error_keys`` exist, or a camera stream over its UAV's budget, may not (reported)."""
+        try:
+            parsed = self.board.parse_key(key)
+        except InvalidKeyError:
+            return False
+        if parsed.uav is not None and parsed.camera is not None:
+            return self.board.admit_stream(parsed.uav, parsed.camera)
+        if parsed.kind is keys.KeyKind.ERRORS and key not in self._error_keys \
+                and parsed.parts["component"] != self.board.component:          # its own reports always go in
+            if len(self._error_keys) >= self.max_error_keys:
+                self.board.report_problem(key, "too_many_keys", f"store {self.name} keeps error reports of at "
+                                          f"most {self.max_error_keys} components (max_error_keys)")
+                return False
+            self._error_keys.add(key)
         return True
 
     def _write_loop(self) -> None:
@@ -224,7 +259,7 @@ class Store:
 
     def _on_query(self, query: zenoh.Query) -> None:
         try:
-            time_param = query.parameters.get("_time")
+            time_param = time_parameter(str(query.parameters))
             if time_param:
                 window = parse_time_range(time_param)
                 self.flush()
@@ -247,27 +282,35 @@ class Store:
     # -- durability ---------------------------------------------------------
 
     def _on_durable_query(self, query: zenoh.Query) -> None:
-        """``store/<name>/durable?key=K;t=NS;id=HEX;wait=S``, the sample as the query's payload: take it
-        if it did not arrive as a put, answer once it is committed, or when the wait runs out."""
+        """``store/<name>/durable?key=K;t=NS;id=HEX;wait=S``: answer once the sample put under K with that
+        timestamp is committed, or when the wait runs out. A record carried by the query is not taken
+        (the store would write it on behalf of an asker who may not write K): reported, and ignored."""
         try:
             params = query.parameters
             identity = (keys.validate_selector(params.get("key") or ""), int(params.get("t") or ""),
                         bytes.fromhex(params.get("id") or ""))
-            wait_s = min(max(float(params.get("wait") or 2.0), 0.0), MAX_WAIT_S)
+            wait_s = float(params.get("wait") or 2.0)
+            if not 0 <= identity[1] < 2**63 or not math.isfinite(wait_s):
+                raise ValueError("t must be a 64-bit time in ns and wait a finite number of seconds")
+            wait_s = min(max(wait_s, 0.0), MAX_WAIT_S)
         except (ValueError, TypeError) as exc:
-            query.reply_err(f"a durability query needs key=K;t=TIME_NS;id=HEX[;wait=S]: {exc}")
+            query.reply_err(f"a durability query needs key=K;t=TIME_NS;id=HEX[;wait=S]: {str(exc)[:200]}")
             query.drop()
             return
         with self._identity_lock:
             committed = identity in self._committed
-            known = committed or identity in self._queued
-        if not known and self.db.has(*identity):         # committed before a restart, or long ago
-            committed = known = True
-        if not known and query.payload is not None:      # the put did not reach this store (yet): here it is
-            if not self._accept(identity, query.payload.to_bytes(), str(query.encoding or "")):
-                query.reply_err(f"store {self.name} refused the sample for {identity[0]} (see errors/{self.name})")
-                query.drop()
-                return
+            queued = identity in self._queued
+            crowded = len(self._awaiting) >= MAX_AWAITING
+        if not committed and not queued and self.db.has(*identity):   # committed before a restart, or long ago
+            committed = True
+        if not committed and crowded:
+            query.reply_err(f"store {self.name} has {MAX_AWAITING} durability queries waiting; ask again later")
+            query.drop()
+            return
+        if query.payload is not None:
+            self.board.report_problem(identity[0], "refused_write", "a durability query carried a record: stores "
+                                      "take records only from puts, which the router checks against the writer's "
+                                      "rights; the record was not stored")
         if not committed:
             with self._identity_lock:
                 self._awaiting.append(_Awaiting(identity, query, time.monotonic() + wait_s))

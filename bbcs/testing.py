@@ -15,6 +15,7 @@ from contextlib import contextmanager
 import numpy as np
 
 from bbcs import keys, messages as m
+from bbcs.images import PNG_MAGIC, declared_size
 from bbcs.router import Router
 from bbcs.settings import Settings, ZenohSettings
 
@@ -22,7 +23,31 @@ from bbcs.settings import Settings, ZenohSettings
 TINY_PNG = bytes.fromhex(
     "89504e470d0a1a0a0000000d4948445200000001000000010800000000"
     "3a7e9b550000000a49444154789c6360000000020001e221bc330000000049454e44ae426082")
-TINY_JPEG_HEADER = b"\xff\xd8\xff\xe0" + b"\x00" * 16 + b"\xff\xd9"
+def jpeg_header(width: int = 1, height: int = 1) -> bytes:
+    """The start of a JPEG declaring ``width`` × ``height`` pixels (its frame header, SOF0, one component),
+    for data that is a JPEG in name only (``jpeg_header() + junk``): it passes the header check and fails
+    to decode."""
+    return b"\xff\xd8\xff\xc0\x00\x0b\x08" + height.to_bytes(2, "big") + width.to_bytes(2, "big") + b"\x01\x01\x11\x00"
+
+
+JPEG_HEADER = jpeg_header()
+
+
+def png_bomb(width: int = 20000, height: int = 20000) -> bytes:
+    """A valid grey PNG of ``width`` × ``height`` black pixels, deflated to a few hundred kilobytes: decoding
+    it takes ``width * height`` bytes (a decompression bomb)."""
+    import struct
+    import zlib
+
+    def chunk(kind: bytes, body: bytes) -> bytes:
+        return struct.pack(">I", len(body)) + kind + body + struct.pack(">I", zlib.crc32(kind + body))
+    deflate, rows, parts = zlib.compressobj(9), bytes(width + 1) * 256, []
+    for start in range(0, height, 256):
+        parts.append(deflate.compress(rows if start + 256 <= height else bytes(width + 1) * (height - start)))
+    parts.append(deflate.flush())
+    header = struct.pack(">IIBBBBB", width, height, 8, 0, 0, 0, 0)
+    return PNG_MAGIC + chunk(b"IHDR", header) + chunk(b"IDAT", b"".join(parts)) + chunk(b"IEND", b"")
+TINY_JPEG_HEADER = JPEG_HEADER + b"\xff\xd9"
 
 
 def free_port() -> int:
@@ -76,9 +101,10 @@ def telemetry(uav: str = "karma", *, stamp_ns: int | None = None, east_m: float 
 
 def frame(uav: str = "karma", camera: str = "visual", *, data: bytes | None = None, seq: int = 0,
           stamp_ns: int | None = None) -> m.Frame:
-    """A frame message; ``data`` defaults to a tiny PNG."""
+    """A frame message of the size its ``data`` declares; ``data`` defaults to a tiny PNG."""
+    width, height = declared_size(TINY_PNG if data is None else data) or (1, 1)
     return m.Frame(stamp_ns=time.time_ns() if stamp_ns is None else stamp_ns, uav=uav, camera=camera,
-                   channel=m.Channel.VISUAL, seq=seq, width_px=1, height_px=1,
+                   channel=m.Channel.VISUAL, seq=seq, width_px=width, height_px=height,
                    encoding=m.ImageEncoding.PNG if data is None else m.ImageEncoding.JPEG,
                    data=TINY_PNG if data is None else data)
 

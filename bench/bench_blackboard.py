@@ -138,7 +138,7 @@ def main() -> None:
     n_tel, n_frames, n_keys, n_gets = (2000, 300, 1000, 100) if args.quick else (20000, 3000, 10000, 500)
     rng = np.random.default_rng(0)
     telemetry = [testing.telemetry(stamp_ns=i + 1, east_m=float(i), rng=rng) for i in range(n_tel)]
-    jpeg = b"\xff\xd8\xff\xe0" + rng.integers(0, 256, 50_000, dtype=np.uint8).tobytes()
+    jpeg = testing.jpeg_header(640, 480) + rng.integers(0, 256, 50_000, dtype=np.uint8).tobytes()
     frames = [m.Frame(stamp_ns=i + 1, uav="karma", camera="visual", channel="visual", seq=i, width_px=640,
                       height_px=480, encoding="jpeg", data=jpeg) for i in range(n_frames)]
     print(f"machine: {os.cpu_count()} cores, python {sys.version.split()[0]}")

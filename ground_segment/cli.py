@@ -8,7 +8,7 @@ Registered through the ``comets.commands`` entry point.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Optional
 
 import typer
 
@@ -27,9 +27,14 @@ def report(
 ) -> None:
     """Write the fire-front report of a mission: fronts every report period over the plot (PNG, SVG), the
     fronts and alarms as GeoJSON (QGIS opens it), the front metrics over time as CSV."""
+    from bbcs.files import FileRefused, output_folder
     from ground_segment.reports import write_report
 
     settings = options.settings(mission=mission, connect=connect, listen=listen, mode=mode, config=config)
+    try:
+        out = output_folder(out, create=False)          # checked now, made once there is something to write
+    except FileRefused as exc:
+        raise options.fail(f"--out {exc}", 2) from None
     try:
         with Blackboard(settings, component="report") as board:
             fronts = [e.message for e in board.get(f"{keys.front(settings.mission)}?_time=[{since}..]", m.FireFront)]
@@ -154,6 +159,11 @@ def tms_export(
 
     if out.suffix.lower() not in WRITERS:
         raise typer.BadParameter(f"{out.name}: write a .tif (GeoTIFF) or a .png (with a world file)", param_hint="--out")
+    from bbcs.files import FileRefused, output_file
+    try:
+        out = output_file(out)
+    except FileRefused as exc:
+        raise options.fail(f"--out {exc}", 2) from None
     settings = options.settings(mission=mission, connect=connect, listen=listen, mode=mode, config=config)
     try:
         with Blackboard(settings, component="tms-export") as board:
@@ -320,16 +330,15 @@ def plan(
     close views, the teleoperated one's instructions), published as mission/plan for the agents to fly."""
     import time
 
-    import yaml
-
+    from bbcs.files import FileRefused, read_document
     from ground_segment.core.planning import PlanError, plan as make_plan, read_mission
 
     try:
-        data = yaml.safe_load(mission_file.read_text())
+        data = read_document(mission_file)
         the_plan = make_plan(read_mission(data if isinstance(data, dict) else {}))
-    except OSError as exc:
-        raise options.fail(f"cannot read {mission_file}: {exc.strerror}", code=2) from None
-    except (yaml.YAMLError, PlanError) as exc:
+    except FileRefused as exc:
+        raise options.fail(str(exc), code=2) from None
+    except PlanError as exc:
         raise options.fail(f"{mission_file.name}: {exc}", code=2) from None
     the_plan = the_plan.model_copy(update={"stamp_ns": time.time_ns()})
     for task in the_plan.tasks:
@@ -353,19 +362,31 @@ def plan(
 
 
 def dashboard(
-    host: Annotated[str, typer.Option(help="Address to listen on; 0.0.0.0 opens it to the network.")] = "127.0.0.1",
+    host: Annotated[str, typer.Option(help="Address to listen on; 0.0.0.0 opens it to the network (then "
+                                      "commands need the token it prints in its address).")] = "127.0.0.1",
     port: Annotated[int, typer.Option(help="TCP port to listen on.", min=1, max=65535)] = 8080,
+    allow_host: Annotated[Optional[list[str]], typer.Option(
+        help="Another name browsers reach it by (repeatable): Host and Origin headers must name it.")] = None,
+    token: Annotated[Optional[str], typer.Option(
+        envvar="COMETS_DASHBOARD_TOKEN", help="The commands' token beyond loopback (default: a new random one).",
+        show_envvar=True)] = None,
     connect: options.Connect = None, listen: options.Listen = None, mode: options.Mode = None,
     config: options.Config = None, mission: options.Mission = None,
 ) -> None:
     """Serve the web dashboard: the map (terrain mosaic, UAVs, tracks, alarms, fire front and its history),
     each camera's raw and stabilised video, the fleet's status, commands and the latency from exposure."""
     from bbcs.cli.roles import run_until_stopped
-    from ground_segment.dashboard.server import DashboardServer, PortInUse
+    from bbcs.endpoints import PortInUse
+    from ground_segment.dashboard.server import DashboardServer
 
     settings = options.settings(mission=mission, connect=connect, listen=listen, mode=mode, config=config)
-    run_until_stopped(settings, "dashboard", lambda board: DashboardServer(board, host, port),
-                      f"dashboard on http://{host}:{port}/ (Ctrl-C to stop)", errors=(PortInUse,))
+    started: list[DashboardServer] = []
+
+    def serve(board: Blackboard) -> DashboardServer:
+        started.append(DashboardServer(board, host, port, allow_hosts=tuple(allow_host or ()), token=token))
+        typer.echo(f"dashboard on {started[0].url} (Ctrl-C to stop)", err=True)
+        return started[0]
+    run_until_stopped(settings, "dashboard", serve, "", errors=(PortInUse,))
 
 
 def up_roles(choices: dict) -> list[tuple[str, str, list[str]]]:

@@ -20,6 +20,7 @@ import numpy as np
 import pymap3d
 
 from bbcs import messages as m
+from bbcs.files import output_folder
 from bbcs.geodesy import LocalFrame
 
 METRICS = ("rate_of_spread_mps", "flame_length_m", "flame_height_m", "base_width_m")
@@ -162,11 +163,12 @@ class ReportFiles:
 
 def write_report(fronts: list[m.FireFront], alarms: list[m.Alarm], out: Path, mission: str,
                  origin: LocalFrame | None = None) -> ReportFiles:
-    """Write the report's five files into ``out`` (created); ``fronts`` must not be empty."""
+    """Write the report's five files into the folder ``out`` (created, its parent must exist); ``fronts``
+    must not be empty."""
     if not fronts:
         raise ValueError("no fire fronts to report")
     fronts = sorted(fronts, key=lambda f: f.stamp_ns)
-    out.mkdir(parents=True, exist_ok=True)
+    out = output_folder(out)
     files = ReportFiles(out / "front_evolution.png", out / "front_evolution.svg", out / "fronts.geojson",
                         out / "alarms.geojson", out / "front_metrics.csv")
     figure = draw_evolution(fronts, origin or local_origin(fronts),

@@ -57,7 +57,7 @@ class TmsConsumer(Consumer):
         self.min_interval_ns = int(min_interval_s * 1e9)
         self.origin: LocalFrame | None = None
         self.skipped: Counter[str] = Counter()
-        self.pairing = FramePairing(self.skipped)
+        self.pairing = FramePairing(self.skipped, admit=board and board.admit_stream)
         self.last_added_ns: dict[tuple[str, str], int] = {}
         self.next_publish_ns: int | None = None
         self.published = 0

@@ -57,6 +57,13 @@ def bad_inputs(rng: np.random.Generator) -> list[tuple[str, str, bytes]]:
         out.append(("NaN, infinite or out of range", keys.telemetry(mission, "karma"),
                     packed({**telemetry_body, field: value})))
     out.append(("missing fields", keys.georef(mission, "karma", "visual"), packed({"_schema": "GeoReference", "_v": 1})))
+    good = cv2.imencode(".jpg", rng.integers(0, 255, (480, 640, 3), dtype=np.uint8))[1].tobytes()
+    frame_body = body_of(frame("karma", "visual", 1, good))
+    out.append(("image of another size than declared", keys.frame(mission, "karma", "visual"),
+                packed({**frame_body, "width_px": 320, "height_px": 240})))
+    bomb = cv2.imencode(".png", np.zeros((6000, 6000), np.uint8))[1].tobytes()          # 36 MP in a few kB
+    out.append(("decompression bomb", keys.frame(mission, "karma", "visual"),
+                packed({**frame_body, "encoding": "png", "data": bomb, "width_px": 6000, "height_px": 6000})))
     out.append(("unknown schema", keys.motion(mission, "karma", "visual"), packed({"_schema": "Nope", "_v": 1})))
     out.append(("future version", keys.telemetry(mission, "karma"), packed({**telemetry_body, "_v": 99})))
     out.append(("huge", keys.frame(mission, "karma", "visual"), b"\xff" * (17 * 1024 * 1024)))
@@ -68,14 +75,14 @@ def bad_inputs(rng: np.random.Generator) -> list[tuple[str, str, bytes]]:
 
 def bad_images(rng: np.random.Generator) -> list[tuple[str, str, m.Frame]]:
     """(family, key, frame): valid Frame messages whose image is corrupt; services that decode it refuse it."""
-    good = cv2.imencode(".jpg", rng.integers(0, 255, (480, 640, 3), dtype=np.uint8))[1].tobytes()
     png = cv2.imencode(".png", rng.integers(0, 255, (480, 640), dtype=np.uint8))[1].tobytes()
+    garbled = png[:100] + rng.bytes(len(png) - 100)              # its header intact, its pixels not
     return [(family, keys.frame("demo", "karma", camera), frame("karma", camera, 1, data, encoding, size))
             for family, camera, data, encoding, size in (     # one camera each: a stream keeps its newest frame
-                ("JPEG header, junk after", "cam1", b"\xff\xd8\xff" + rng.bytes(5000), m.ImageEncoding.JPEG,
+                ("JPEG header, junk after", "cam1", testing.jpeg_header(640, 480) + rng.bytes(5000), m.ImageEncoding.JPEG,
                  (640, 480)),
                 ("truncated PNG", "cam2", png[:200], m.ImageEncoding.PNG, (640, 480)),
-                ("JPEG of another size than declared", "cam3", good, m.ImageEncoding.JPEG, (320, 240)))]
+                ("PNG garbled after its header", "cam3", garbled, m.ImageEncoding.PNG, (640, 480)))]
 
 
 def test_the_running_services_survive_bad_input_and_report_it(board_factory, endpoint, store_factory):
@@ -141,11 +148,20 @@ def test_any_string_is_a_key_or_an_invalid_key_error(text):
     assert parsed.mission and keys.parse(text) == parsed
 
 
+def png_header(width: int, height: int) -> bytes:
+    """The start of a PNG declaring ``width`` × ``height`` grey pixels (its IHDR chunk)."""
+    import struct
+    import zlib
+
+    body = struct.pack(">IIBBBBB", width, height, 8, 0, 0, 0, 0)
+    return m.PNG_MAGIC + struct.pack(">I", 13) + b"IHDR" + body + struct.pack(">I", zlib.crc32(b"IHDR" + body))
+
+
 @settings(max_examples=200, deadline=None)
 @given(st.binary(max_size=3000), st.sampled_from(["jpeg", "png"]))
 def test_any_image_bytes_decode_or_are_refused_by_the_services(data, encoding):
-    magic = m.JPEG_MAGIC if encoding == "jpeg" else m.PNG_MAGIC
-    bad = frame("karma", "visual", 1, magic + data, m.ImageEncoding(encoding))
+    header = testing.jpeg_header(640, 480) if encoding == "jpeg" else png_header(640, 480)
+    bad = frame("karma", "visual", 1, header + data, m.ImageEncoding(encoding))     # passes the header check
     image = decode(bad)                                       # the stabiliser's and tracker's decoder
     assert image is None or image.dtype == np.uint8
     service = FireService(board=None)
@@ -156,6 +172,21 @@ def test_any_image_bytes_decode_or_are_refused_by_the_services(data, encoding):
                             H_ground_from_image=np.diag([0.1, -0.1, 1.0]), h_cov=np.eye(9) * 1e-6)
     assert service.process(georef, bad) is None                # never 640x480 from these few bytes
     assert sum(service.skipped.values()) == 1
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.binary(max_size=64), st.integers(1, 65_535), st.integers(1, 65_535))
+def test_any_image_is_refused_unless_its_header_declares_its_stated_size_within_the_limit(data, width, height):
+    """What the codec lets through to a decoder: a header declaring the stated size, at most max_image_pixels."""
+    from bbcs.images import ImageRefused, check_declared
+
+    for image in (testing.jpeg_header(width, height) + data, png_header(width, height) + data):
+        try:
+            size = check_declared(image, max_pixels=25_000_000, expected=(width, height))
+        except ImageRefused:
+            assert width * height > 25_000_000
+        else:
+            assert size == (width, height) and width * height <= 25_000_000
 
 
 @pytest.mark.parametrize("value", [float("nan"), float("inf"), -float("inf")])

@@ -36,9 +36,15 @@ from bbcs import keys, messages as m
 from bbcs.board import Blackboard, Entry
 from bbcs.delivery import Callback
 from uav_agents.scenario import Scenario
+from uav_agents.vehicles import outside_envelope
 from uav_agents.world import World
 
 log = logging.getLogger(__name__)
+MAX_DWELL_S = 600.0
+"""The longest glance (look_at with dwell_s) a camera takes."""
+LOOK_AT_DEPTH_M = 1000.0
+"""A look_at target is within this many metres of the ground datum, up or down. Heights (``goto``, waypoints)
+are metres up from the mission's ground datum."""
 
 
 def pace_to(epoch_ns: int, t_s: float, speed: float, stop: threading.Event) -> None:
@@ -88,6 +94,15 @@ class Agent:
         if task is None:
             return
         vehicle = self.world.vehicles[self.uav]
+        area = self.scenario.terrain.extent_m
+        refusal = next(filter(None, [outside_envelope(w, area, vehicle.motion.height_m, "waypoint")
+                                     for w in task.waypoints_enu_m]
+                              + ([outside_envelope(task.look_at_enu_m, area, (-LOOK_AT_DEPTH_M, LOOK_AT_DEPTH_M),
+                                                   "look_at")] if task.look_at_enu_m is not None else [])), None)
+        if refusal is not None:
+            self.board.report_problem(keys.plan(self.board.mission), "refused_task",
+                                      f"{self.uav} does not follow its {task.role} task: {refusal}")
+            return
         if task.waypoints_enu_m:
             vehicle.follow(task.waypoints_enu_m)
         if task.look_at_enu_m is not None:
@@ -98,8 +113,27 @@ class Agent:
         log.info("%s follows its %s task of mission %s (%d waypoints)%s", self.uav, task.role, plan.mission,
                  len(task.waypoints_enu_m), f": {task.instructions}" if task.instructions else "")
 
+    def _refusal(self, command: m.Command) -> str | None:
+        """Why a command is outside what this vehicle may do (the mission area, its heights, its speed,
+        a glance of at most MAX_DWELL_S), or None."""
+        vehicle = self.world.vehicles[self.uav]
+        area = self.scenario.terrain.extent_m
+        if command.speed_mps is not None and command.speed_mps > vehicle.motion.max_speed_mps:
+            return f"speed {command.speed_mps:g} m/s is over this vehicle's {vehicle.motion.max_speed_mps:g} m/s"
+        if command.dwell_s is not None and command.dwell_s > MAX_DWELL_S:
+            return f"a glance of {command.dwell_s:g} s is longer than {MAX_DWELL_S:g} s; send look_at without dwell_s"
+        if command.verb is m.CommandVerb.GOTO:
+            return outside_envelope(command.target_enu_m, area, vehicle.motion.height_m)
+        if command.verb is m.CommandVerb.LOOK_AT:
+            return outside_envelope(command.target_enu_m, area, (-LOOK_AT_DEPTH_M, LOOK_AT_DEPTH_M), "look_at")
+        return None
+
     def _apply(self, command: m.Command) -> tuple[m.AckStatus, str]:
         """Apply a command within the vehicle's limits: (applied, what was done) or (rejected, why)."""
+        refusal = self._refusal(command)
+        if refusal is not None:
+            log.warning("%s rejected %s (%s): %s", self.uav, command.verb.value, command.command_id, refusal)
+            return m.AckStatus.REJECTED, refusal
         vehicle = self.world.vehicles[self.uav]
         camera = command.camera or self.spec.cameras[0].name
         verb = command.verb

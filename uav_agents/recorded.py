@@ -29,6 +29,7 @@ import cv2
 import numpy as np
 from PIL import Image, UnidentifiedImageError
 
+from bbcs.images import ImageRefused, check_file
 from uav_agents.errors import ReplayError
 
 GPS_IFD, EXIF_IFD = 0x8825, 0x8769
@@ -131,6 +132,10 @@ def _intrinsics(exif, width: int, height: int, channel: str, folder: Path) -> np
 def read_frame(path: Path, channel: str, poses: dict[str, RecordedPose] | None = None) -> RecordedFrame:
     """Read one recorded image; ReplayError names what is missing or unreadable."""
     path = Path(path)
+    try:
+        check_file(path)                      # its header, before anything decodes it
+    except ImageRefused as exc:
+        raise ReplayError(str(exc)) from None
     try:
         raw = path.read_bytes()
         with Image.open(path) as image:

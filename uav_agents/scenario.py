@@ -10,14 +10,19 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Annotated, Literal
 
-import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
+from bbcs.files import FileRefused, read_document
 from bbcs.messages import Landmark
 
 from uav_agents.errors import ScenarioError
 
 SCENARIO_DIR = Path(__file__).resolve().parent / "scenarios"
+MAX_TERRAIN_PIXELS = 40_000_000
+"""The largest ground texture a scenario may ask for (its extent over its resolution): a 400 m square at
+0.1 m is 16 M pixels; building the texture takes about 16 bytes a pixel for a moment."""
+MAX_HEIGHT_M = 10_000.0
+"""No vehicle of a scenario starts or flies higher above the ground datum."""
 
 Finite = Annotated[float, Field(allow_inf_nan=False)]
 Positive = Annotated[float, Field(gt=0, allow_inf_nan=False)]
@@ -49,7 +54,16 @@ class TerrainSpec(Strict):
         e0, n0, e1, n1 = self.extent_m
         if e1 <= e0 or n1 <= n0:
             raise ValueError("extent_m must be (east_min, north_min, east_max, north_max) with max > min")
+        pixels = (e1 - e0) / self.resolution_m_per_px * (n1 - n0) / self.resolution_m_per_px
+        if pixels > MAX_TERRAIN_PIXELS:
+            raise ValueError(f"the terrain would be {pixels:.3g} texture pixels ({e1 - e0:g} x {n1 - n0:g} m at "
+                             f"{self.resolution_m_per_px:g} m); at most {MAX_TERRAIN_PIXELS:.3g}: coarsen "
+                             "resolution_m_per_px or shrink extent_m")
         return self
+
+    def contains(self, east_m: float, north_m: float) -> bool:
+        e0, n0, e1, n1 = self.extent_m
+        return e0 <= east_m <= e1 and n0 <= north_m <= n1
 
 
 class FireSpec(Strict):
@@ -61,6 +75,16 @@ class FireSpec(Strict):
     ignition_line_m: tuple[tuple[Finite, Finite], tuple[Finite, Finite]]
     ignition_time_s: NonNeg = 10.0
     report_period_s: Positive = 20.0
+
+    @model_validator(mode="after")
+    def _inside_plot(self) -> FireSpec:
+        e0, n0, e1, n1 = self.plot_m
+        if e1 <= e0 or n1 <= n0:
+            raise ValueError("plot_m must be (east_min, north_min, east_max, north_max) with max > min")
+        for east, north in self.ignition_line_m:
+            if not (e0 <= east <= e1 and n0 <= north <= n1):
+                raise ValueError(f"ignition_line_m: ({east:g}, {north:g}) is outside the plot {list(self.plot_m)}")
+        return self
 
 
 class CameraSpec(Strict):
@@ -110,11 +134,16 @@ class VehicleSpec(Strict):
 
     @model_validator(mode="after")
     def _above_ground(self) -> VehicleSpec:
-        for where, point in [("start_enu_m", self.start_enu_m)] + \
-                [(f"waypoints_enu_m.{i}", p) for i, p in enumerate(self.waypoints_enu_m)]:
-            if point[2] <= 0:
-                raise ValueError(f"{where}: altitude must be above the ground (up > 0), got {point[2]}")
+        for where, point in self.points():
+            if not 0 < point[2] <= MAX_HEIGHT_M:
+                raise ValueError(f"{where}: altitude must be above the ground and at most {MAX_HEIGHT_M:g} m "
+                                 f"(0 < up <= {MAX_HEIGHT_M:g}), got {point[2]:g}")
         return self
+
+    def points(self) -> list[tuple[str, tuple[float, float, float]]]:
+        """(field, point) of its start and waypoints."""
+        return [("start_enu_m", self.start_enu_m)] + \
+            [(f"waypoints_enu_m.{i}", p) for i, p in enumerate(self.waypoints_enu_m)]
 
 
 class DecoySpec(Strict):
@@ -146,6 +175,21 @@ class Scenario(Strict):
             raise ValueError(f"vehicle names must be unique: {names}")
         return self
 
+    @model_validator(mode="after")
+    def _on_the_terrain(self) -> Scenario:
+        """The fire, the vehicles' paths, the markers and the decoys lie over the terrain."""
+        terrain = self.terrain
+        where_what = [(f"vehicles.{v.name}.{field}", p[:2]) for v in self.vehicles for field, p in v.points()]
+        where_what += [(f"decoys.{d.name}", d.enu_m) for d in self.decoys]
+        where_what += [(f"landmarks.{m.name}", m.enu_m) for m in self.landmarks if m.enu_m is not None]
+        if self.fire is not None:
+            e0, n0, e1, n1 = self.fire.plot_m
+            where_what += [("fire.plot_m", (e0, n0)), ("fire.plot_m", (e1, n1))]
+        for where, (east, north) in where_what:
+            if not terrain.contains(east, north):
+                raise ValueError(f"{where}: ({east:g}, {north:g}) m is outside the terrain {list(terrain.extent_m)}")
+        return self
+
     def vehicle(self, name: str) -> VehicleSpec:
         for spec in self.vehicles:
             if spec.name == name:
@@ -168,12 +212,12 @@ def available() -> list[str]:
 def load_scenario(name_or_path: str | Path) -> Scenario:
     """Read a scenario by name (shipped) or path, with errors naming file and field."""
     path = scenario_path(name_or_path)
+    if not path.exists():
+        raise ScenarioError(str(path), f"no such scenario; shipped ones: {', '.join(available())}")
     try:
-        data = yaml.safe_load(path.read_text())
-    except FileNotFoundError:
-        raise ScenarioError(str(path), f"no such scenario; shipped ones: {', '.join(available())}") from None
-    except yaml.YAMLError as exc:
-        raise ScenarioError(str(path), f"not valid YAML: {exc}") from None
+        data = read_document(path)
+    except FileRefused as exc:
+        raise ScenarioError("scenario", str(exc)) from None
     if not isinstance(data, dict):
         raise ScenarioError(str(path), "a scenario is a YAML mapping")
     try:
@@ -181,7 +225,7 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     except ValidationError as exc:
         first = exc.errors()[0]
         where = ".".join(str(p) for p in first["loc"]) or "scenario"
-        raise ScenarioError(f"{path}: {where}", first["msg"]) from None
+        raise ScenarioError(f"{path}: {where}", first["msg"].removeprefix("Value error, ")) from None
     if scenario.terrain.image is not None and not scenario.terrain.image.is_absolute():
         scenario = scenario.model_copy(update={"terrain": scenario.terrain.model_copy(
             update={"image": path.parent / scenario.terrain.image})})

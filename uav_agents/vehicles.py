@@ -23,16 +23,31 @@ class MotionSpec:
     gust_sigma_mps: float      # random velocity disturbance (wind, operator)
     gust_tau_s: float
     attitude_wobble_deg: float
+    height_m: tuple[float, float]        # the heights above the ground it may be sent to (min, max)
     arrive_radius_m: float = 1.0
 
 
 AIRSHIP = MotionSpec(max_speed_mps=3.0, response_s=20.0, gust_sigma_mps=0.4, gust_tau_s=30.0,
-                     attitude_wobble_deg=1.0)
+                     attitude_wobble_deg=1.0, height_m=(30.0, 1000.0))
 HELICOPTER = MotionSpec(max_speed_mps=6.0, response_s=2.0, gust_sigma_mps=0.15, gust_tau_s=3.0,
-                        attitude_wobble_deg=0.5)
+                        attitude_wobble_deg=0.5, height_m=(5.0, 500.0))
 TELEOPERATED = MotionSpec(max_speed_mps=5.0, response_s=1.0, gust_sigma_mps=0.8, gust_tau_s=1.5,
-                          attitude_wobble_deg=2.5)
+                          attitude_wobble_deg=2.5, height_m=(3.0, 300.0))
 MOTION_OF_KIND = {"airship": AIRSHIP, "helicopter": HELICOPTER, "teleoperated": TELEOPERATED}
+
+
+def outside_envelope(target_enu_m, area_m: tuple[float, float, float, float], height_m: tuple[float, float],
+                     what: str = "goto") -> str | None:
+    """Why a point (east, north, up) m is outside the mission area (east_min, north_min, east_max,
+    north_max) or the heights (min, max) above the ground a vehicle may fly; None when it is inside."""
+    east, north, up = (float(v) for v in target_enu_m)
+    e0, n0, e1, n1 = area_m
+    if not (e0 <= east <= e1 and n0 <= north <= n1):
+        return (f"{what} target ({east:.4g}, {north:.4g}) m is outside the mission area "
+                f"[{e0:g}, {e1:g}] x [{n0:g}, {n1:g}] m (east x north)")
+    if not height_m[0] <= up <= height_m[1]:
+        return f"{what} height {up:.4g} m is outside this vehicle's {height_m[0]:g} to {height_m[1]:g} m"
+    return None
 
 
 @dataclass

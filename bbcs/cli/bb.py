@@ -26,6 +26,7 @@ from bbcs.cli.roles import wait_for_stop_signal
 from bbcs.codec import validation_summary
 from bbcs.delivery import Callback
 from bbcs.errors import BlackboardError
+from bbcs.files import MAX_DOCUMENT_BYTES, FileRefused, parse_json
 from bbcs.messages import BY_SCHEMA
 
 app = typer.Typer(help="Look at and write the blackboard: ls, get, sub, put.", no_args_is_help=True)
@@ -162,11 +163,13 @@ def put(
     model = BY_SCHEMA.get(schema)
     if model is None:
         raise options.fail(f"unknown schema {schema!r}; known: {', '.join(sorted(BY_SCHEMA))}", 2)
-    text = sys.stdin.read() if json_text == "-" else json_text
+    text = sys.stdin.read(MAX_DOCUMENT_BYTES + 1) if json_text == "-" else json_text
+    if len(text) > MAX_DOCUMENT_BYTES:
+        raise options.fail(f"--json is over {MAX_DOCUMENT_BYTES} characters", 2)
     try:
-        fields = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise options.fail(f"--json is not JSON: {exc}", 2) from None
+        fields = parse_json(text, what="--json")
+    except FileRefused as exc:
+        raise options.fail(str(exc), 2) from None
     if not isinstance(fields, dict):
         raise options.fail("--json must be a JSON object", 2)
     fields.setdefault("stamp_ns", now_ns())

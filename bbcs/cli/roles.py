@@ -27,22 +27,39 @@ def wait_for_stop_signal() -> None:
     stop.wait()
 
 
-def run_until_stopped(settings, component: str, make, banner: str, errors: tuple[type[Exception], ...] = ()) -> None:
+def run_until_stopped(settings, component: str, make, banner: str | None,
+                      errors: tuple[type[Exception], ...] = ()) -> None:
     """Open the blackboard as ``component``, build a runner with ``make(board)`` (anything with ``run``
-    and ``stop``), and run it on a thread until it is done or SIGINT/SIGTERM stops it; a BlackboardError
-    (or one of ``errors``) is a clean failure with its message."""
+    and ``stop``), and run it on a thread until it is done or SIGINT/SIGTERM stops it. A BlackboardError
+    (or one of ``errors``), from ``make`` or from the run, is a clean failure with its message; anything
+    else the run raises, one line (the traceback in the log at DEBUG) and exit status 1."""
+    failed: list[BaseException] = []
+
+    def work(runner) -> None:
+        try:
+            runner.run()
+        except BaseException as exc:        # reported by the main thread, which owns the exit status
+            failed.append(exc)
     try:
         with Blackboard(settings, component=component) as board:
             runner = make(board)
             for sig in (signal.SIGINT, signal.SIGTERM):
                 signal.signal(sig, lambda *_: runner.stop())
-            typer.echo(banner, err=True)
-            worker = threading.Thread(target=runner.run, name=component)
+            if banner:
+                typer.echo(banner, err=True)
+            worker = threading.Thread(target=work, args=(runner,), name=component)
             worker.start()
             while worker.is_alive():
                 worker.join(0.5)   # the main thread stays free for signals
     except (BlackboardError, *errors) as exc:
         raise options.fail(str(exc)) from None
+    if failed:
+        exc = failed[0]
+        if isinstance(exc, (BlackboardError, *errors)):
+            raise options.fail(str(exc)) from None
+        log.debug("%s failed", component, exc_info=exc)
+        raise options.fail(f"{component} stopped: {type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}"
+                           " (COMETS_LOG=DEBUG shows where)") from None
 
 
 def router(
@@ -76,6 +93,9 @@ def store(
     history: Annotated[int, typer.Option(help="Samples kept per key.", min=1)] = 1000,
     frame_history: Annotated[int, typer.Option(help="Samples kept per image key.", min=1)] = 50,
     fsync: Annotated[bool, typer.Option(help="Commit with fsync: survives power loss, slower.")] = False,
+    max_error_keys: Annotated[int, typer.Option(help="Components whose error reports it keeps (errors/<component>); "
+                                                "reports of more are refused.", min=1)] = 256,
+    error_history: Annotated[int, typer.Option(help="Samples kept per errors/ key.", min=1)] = 100,
     connect: options.Connect = None,
     listen: options.Listen = None,
     mode: options.Mode = None,
@@ -87,8 +107,8 @@ def store(
                                 data_dir=data)
     try:
         with Blackboard(settings, component=name) as board, \
-                Store(board, settings.data_dir, name=name, history=history,
-                      bulky_history=frame_history, fsync=fsync) as memory:
+                Store(board, settings.data_dir, name=name, history=history, bulky_history=frame_history,
+                      fsync=fsync, max_error_keys=max_error_keys, error_history=error_history) as memory:
             typer.echo(f"store {name}: {len(memory.db.known_keys())} keys in {memory.db.path} (Ctrl-C to stop)",
                        err=True)
             wait_for_stop_signal()

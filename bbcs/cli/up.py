@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import logging
 import signal
-import socket
 import sys
 import threading
 from importlib.metadata import entry_points
@@ -25,6 +24,7 @@ import typer
 
 from bbcs.board import Blackboard
 from bbcs.cli import options
+from bbcs.endpoints import PortInUse, check_listen
 from bbcs.errors import BlackboardError
 from bbcs.launch import Supervisor
 from bbcs.router import Router
@@ -100,9 +100,11 @@ def up(
         raise options.fail("comets up embeds the router: its mode is router", 2)
     settings = options.settings(mission=mission, connect=connect, listen=listen, mode="router", config=config,
                                 data_dir=data)
-    if dashboard and not port_free(dashboard_port):
-        raise options.fail(f"port {dashboard_port} is in use: choose another with --dashboard-port, "
-                           "or run headless with --no-dashboard", 2)
+    if dashboard:
+        try:
+            check_listen("127.0.0.1", dashboard_port, flag="--dashboard-port (or run headless with --no-dashboard)")
+        except PortInUse as exc:
+            raise options.fail(str(exc), 2) from None
     wake = threading.Event()
     interrupted = threading.Event()
 
@@ -153,16 +155,6 @@ def up(
     except BlackboardError as exc:
         raise options.fail(str(exc)) from None
     typer.echo("stopped", err=True)
-
-
-def port_free(port: int, host: str = "127.0.0.1") -> bool:
-    """Whether a server could listen on ``host:port`` now."""
-    with socket.socket() as probe:
-        try:
-            probe.bind((host, port))
-        except OSError:
-            return False
-    return True
 
 
 def _print_welcome(mission: str, endpoint: str, data_dir: Path, store_pid: int,

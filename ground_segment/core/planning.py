@@ -40,20 +40,24 @@ class PlanError(ValueError):
     """A mission that cannot be planned, and why."""
 
 
+Metres = Annotated[float, Field(ge=-1e6, le=1e6, allow_inf_nan=False)]
+"""A coordinate of the mission frame: finite, within 1000 km of its origin."""
+
+
 class Target(BaseModel):
     model_config = ConfigDict(extra="forbid")
-    name: Annotated[str, Field(pattern=r"^[a-z0-9_-]+$")]
-    enu_m: tuple[float, float]
+    name: m.Segment
+    enu_m: tuple[Metres, Metres]
 
 
 class UavRole(BaseModel):
     model_config = ConfigDict(extra="forbid")
-    name: Annotated[str, Field(pattern=r"^[a-z0-9_-]+$")]
+    name: m.Segment
     kind: Literal["airship", "helicopter", "teleoperated"]
     role: Literal["survey", "close_view", "operator"]
-    altitude_m: Annotated[float, Field(gt=0)]
+    altitude_m: Annotated[float, Field(gt=0, le=10_000, allow_inf_nan=False)]
     target: str | None = None
-    standoff_m: Annotated[float, Field(gt=0)] = 40.0
+    standoff_m: Annotated[float, Field(gt=0, le=10_000, allow_inf_nan=False)] = 40.0
 
 
 class Mission(BaseModel):
@@ -61,8 +65,8 @@ class Mission(BaseModel):
     frame, the targets and the UAVs with their roles."""
 
     model_config = ConfigDict(extra="forbid")
-    mission: Annotated[str, Field(pattern=r"^[a-z0-9_-]+$")]
-    area_m: tuple[float, float, float, float]
+    mission: m.Segment
+    area_m: tuple[Metres, Metres, Metres, Metres]
     targets: list[Target] = Field(default_factory=list)
     uavs: list[UavRole] = Field(min_length=1)
 

@@ -7,7 +7,10 @@
 - ``GET /api/frame/{uav}/{camera}/{raw|stabilised}.jpg``: the camera's latest image as a JPEG
   (infrared in colour); ``GET /api/map.png``: the terrain map, unseen cells transparent.
 - ``POST /api/command``: a Command for a UAV (JSON: uav, verb, camera, pan_deg, tilt_deg, target_enu_m,
-  dwell_s), answered with the agent's acknowledgement and the stores that have the command on disk. Refused commands are counted under errors/dashboard.
+  dwell_s, wait_s), answered with the agent's acknowledgement and the stores that have the command on
+  disk. Refused commands are counted under errors/dashboard.
+
+Every request passes :class:`.guard.Guard` first (its Host, its Origin, and beyond loopback the token).
 """
 
 from __future__ import annotations
@@ -17,18 +20,20 @@ import functools
 import time
 import uuid
 from importlib import resources
-from typing import Literal
+from typing import Annotated, Literal
 
-from fastapi import FastAPI, HTTPException, WebSocket, WebSocketDisconnect
+from fastapi import FastAPI, HTTPException, Request, WebSocket, WebSocketDisconnect
 from fastapi.concurrency import run_in_threadpool
-from fastapi.responses import FileResponse, Response
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import FileResponse, JSONResponse, Response
 from fastapi.staticfiles import StaticFiles
-from pydantic import BaseModel, ValidationError
+from pydantic import BaseModel, Field, ValidationError
 
 from bbcs import messages as m
 from bbcs.codec import validation_summary
 from ground_segment.control import NobodyListens, send_command
 from ground_segment.core.display import UndisplayableImage, infrared_jpeg, map_png
+from ground_segment.dashboard.guard import Guard, allowed_hosts
 from ground_segment.dashboard.live import LiveView
 
 STATIC = resources.files("ground_segment.dashboard") / "static"
@@ -45,7 +50,8 @@ class CommandRequest(BaseModel):
     tilt_deg: float | None = None
     target_enu_m: tuple[float, float, float] | None = None
     dwell_s: float | None = None
-    wait_s: float = 10.0
+    wait_s: Annotated[float, Field(ge=0.1, le=30.0, allow_inf_nan=False)] = 10.0
+    """How long to wait for the UAV's acknowledgement, seconds."""
 
 
 @functools.lru_cache(maxsize=64)
@@ -58,11 +64,21 @@ def _map(stamp_ns: int, jpeg: bytes, coverage: bytes | None) -> bytes:
     return map_png(jpeg, coverage)
 
 
-def create_app(view: LiveView, *, push_s: float = 0.5) -> FastAPI:
-    """The dashboard over ``view``, whose board also carries the commands."""
+def create_app(view: LiveView, *, push_s: float = 0.5, hosts: frozenset[str] | None = None,
+               token: str | None = None) -> FastAPI:
+    """The dashboard over ``view``, whose board also carries the commands. ``hosts``: the Host headers it
+    answers (default: loopback on port 8080); ``token``: what commands must carry (beyond loopback)."""
     app = FastAPI(title="COMETS-Z dashboard", docs_url=None, redoc_url=None)
     app.mount("/static", StaticFiles(directory=str(STATIC)), name="static")
     board = view.board
+    app.add_middleware(Guard, hosts=hosts or allowed_hosts("127.0.0.1", 8080), token=token,
+                       refused=lambda reason: board.report_problem("dashboard request", "refused_request", reason))
+
+    @app.exception_handler(RequestValidationError)
+    def invalid_request(request: Request, exc: RequestValidationError) -> JSONResponse:
+        reasons = "; ".join(f"{'.'.join(str(p) for p in e['loc'])}: {e['msg']}" for e in exc.errors()[:3])
+        board.report_problem(f"dashboard {request.url.path}", "invalid_request", reasons)
+        return JSONResponse({"detail": reasons}, status_code=422)
 
     @app.get("/")
     def page() -> FileResponse:
@@ -120,7 +136,7 @@ def create_app(view: LiveView, *, push_s: float = 0.5) -> FastAPI:
             board.report_problem("dashboard command", "invalid_command", reason)
             raise HTTPException(422, reason) from None
         try:
-            sent = send_command(board, message, min(max(request.wait_s, 0.1), 30.0))
+            sent = send_command(board, message, request.wait_s)
         except NobodyListens as exc:
             raise HTTPException(503, str(exc)) from None
         ack = sent.ack

@@ -125,6 +125,8 @@ class LiveView:
         self._keep_image(self.stabilised, "stabilised", entry.message)
 
     def _keep_image(self, latest: dict, kind: str, image: m.Frame | m.StabilisedFrame) -> None:
+        if not self.board.admit_stream(image.uav, image.camera):
+            return
         with self._lock:
             self._latency_sample(kind, image.stamp_ns)
             if (image.uav, image.camera) not in latest:

@@ -5,33 +5,19 @@ Present on the blackboard as ``station/dashboard`` once it listens.
 
 from __future__ import annotations
 
-import errno
 import logging
+import secrets
 import socket
 
 import uvicorn
 
 from bbcs.board import Blackboard
+from bbcs.endpoints import PortInUse, check_listen
 from ground_segment.dashboard.app import create_app
+from ground_segment.dashboard.guard import allowed_hosts, is_loopback
 from ground_segment.dashboard.live import LiveView
 
 log = logging.getLogger(__name__)
-
-
-class PortInUse(OSError):
-    """The dashboard's address is taken by another program."""
-
-
-def check_port(host: str, port: int) -> None:
-    """Raise PortInUse, with what to do, when ``host:port`` cannot be listened on."""
-    with socket.socket(socket.AF_INET6 if ":" in host else socket.AF_INET) as probe:
-        try:
-            probe.bind((host, port))
-        except OSError as exc:
-            if exc.errno == errno.EADDRINUSE:
-                raise PortInUse(f"port {port} on {host} is in use: choose another with --dashboard-port "
-                                f"(comets up) or --port (comets dashboard)") from None
-            raise PortInUse(f"cannot listen on {host}:{port}: {exc.strerror}") from None
 
 
 class _Server(uvicorn.Server):
@@ -48,16 +34,23 @@ class _Server(uvicorn.Server):
 
 
 class DashboardServer:
-    """Serves the dashboard of ``board`` on ``host:port``; :meth:`run` blocks until :meth:`stop`."""
+    """Serves the dashboard of ``board`` on ``host:port``; :meth:`run` blocks until :meth:`stop`.
 
-    def __init__(self, board: Blackboard, host: str = "127.0.0.1", port: int = 8080) -> None:
-        check_port(host, port)
+    Beyond loopback, commands need ``token`` (a new random one when not given); ``url`` carries it
+    (``#token=...``: the page reads it there, and it never travels to the server in the address)."""
+
+    def __init__(self, board: Blackboard, host: str = "127.0.0.1", port: int = 8080, *,
+                 allow_hosts: tuple[str, ...] = (), token: str | None = None) -> None:
+        check_listen(host, port, flag="--dashboard-port (comets up) or --port (comets dashboard)")
         self.board = board
         self.view = LiveView(board)
-        config = uvicorn.Config(create_app(self.view), host=host, port=port, log_level="warning",
-                                lifespan="off", ws_max_size=1 << 16)
+        self.token = None if is_loopback(host) else (token or secrets.token_urlsafe(18))
+        config = uvicorn.Config(create_app(self.view, hosts=allowed_hosts(host, port, allow_hosts), token=self.token),
+                                host=host, port=port, log_level="warning", lifespan="off", ws_max_size=1 << 16,
+                                limit_concurrency=64)
         self.server = _Server(config, board)
-        self.url = f"http://{host}:{port}/"
+        shown = socket.getfqdn() if host in ("0.0.0.0", "::") else host
+        self.url = f"http://{shown}:{port}/" + (f"#token={self.token}" if self.token else "")
 
     def run(self) -> None:
         try:

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from aiip_services.fire_service import FireService
-from bbcs import keys, messages as m
+from bbcs import keys, messages as m, testing
 from bbcs.delivery import Fifo
 
 
@@ -73,7 +73,7 @@ def test_a_corrupt_frame_is_counted_and_the_next_one_observed(board_factory, bur
     writer, reader, service = started(board_factory)
     with reader.subscribe(keys.fire("demo", "heron", "visual"), m.FireObservation, Fifo(16)) as observations:
         assert service.board.wait_for_subscribers(keys.fire("demo", "heron", "visual"))
-        publish(writer, world, "heron", "visual", 1, data=b"\xff\xd8\xff" + b"\x00" * 500)   # a JPEG in name only
+        publish(writer, world, "heron", "visual", 1, data=testing.jpeg_header(640, 480) + b"\x00" * 500)   # a JPEG in name only
         publish(writer, world, "heron", "visual", 2)
         entry = observations.recv(timeout=20)
     service.stop()

@@ -10,7 +10,7 @@ import threading
 
 import pytest
 
-from bbcs import keys, messages as m, testing
+from bbcs import codec, keys, messages as m, testing
 from bbcs.access import policy, users
 from bbcs.board import Blackboard
 from bbcs.delivery import Callback, Fifo
@@ -84,9 +84,10 @@ def test_a_uav_writes_only_under_its_own_keys_and_gets_only_its_own_commands(sec
     assert ground.wait_for_subscribers(keys.command("demo", "karma", "hold"))
 
     # in order, from one session: had the first got through, it would arrive before the last
-    karma_too.put(keys.telemetry("demo", "marvin"), testing.telemetry("marvin"))     # another UAV's key: dropped
-    karma_too.put(keys.command("demo", "karma", "goto"), m.Command(                  # orders to itself: dropped
-        stamp_ns=1, uav="karma", verb="goto", command_id="self", issuer="karma", target_enu_m=(0, 0, 0)))
+    # raw puts, as a client that does not check its rights itself (Blackboard.put raises AccessDenied)
+    karma_too.session.put(keys.telemetry("demo", "marvin"), codec.encode(testing.telemetry("marvin")))  # dropped
+    karma_too.session.put(keys.command("demo", "karma", "goto"), codec.encode(m.Command(   # orders to itself: dropped
+        stamp_ns=1, uav="karma", verb="goto", command_id="self", issuer="karma", target_enu_m=(0, 0, 0))))
     karma_too.put(keys.telemetry("demo", "karma"), testing.telemetry("karma"))
     entry = seen.recv(timeout=20)
     assert entry is not None and entry.key == keys.telemetry("demo", "karma")

@@ -42,7 +42,7 @@ def test_writer_refuses_wrong_schema_bad_key_and_oversize(board_factory):
     with pytest.raises(InvalidKeyError, match="no messages"):
         board.put(keys.alive("demo", "agent", "x"), testing.telemetry())
     with pytest.raises(PayloadTooLarge, match="over the 2000-byte limit"):
-        board.put(keys.frame("demo", "karma", "visual"), testing.frame(data=b"\xff\xd8\xff" + b"\0" * 5000))
+        board.put(keys.frame("demo", "karma", "visual"), testing.frame(data=testing.JPEG_HEADER + b"\0" * 5000))
 
 
 def test_fifo_subscriber_loses_nothing_even_when_slow(board_factory):

@@ -39,7 +39,7 @@ def test_arrays_travel_as_ndarray_extension_and_decode_as_views():
 
 
 def test_frame_bytes_are_kept_as_they_are():
-    jpeg = b"\xff\xd8\xff" + bytes(range(256)) * 200
+    jpeg = testing.JPEG_HEADER + bytes(range(256)) * 200
     frame = testing.frame(data=jpeg)
     assert codec.decode(codec.encode(frame), m.Frame).data == jpeg
 
@@ -74,7 +74,7 @@ def test_wrong_schema_for_the_target():
 
 
 def test_size_limit_is_enforced_before_unpacking():
-    payload = codec.encode(testing.frame(data=b"\xff\xd8\xff" + b"\0" * 5000))
+    payload = codec.encode(testing.frame(data=testing.JPEG_HEADER + b"\0" * 5000))
     with pytest.raises(PayloadTooLarge):
         codec.decode(payload, max_bytes=1000)
 

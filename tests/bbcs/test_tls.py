@@ -8,7 +8,7 @@ import sys
 
 import pytest
 
-from bbcs import keys, messages as m, testing
+from bbcs import codec, keys, messages as m, testing
 from bbcs.board import Blackboard
 from bbcs.certs import make_certificates
 from bbcs.delivery import Fifo
@@ -44,7 +44,7 @@ def test_only_clients_with_a_certificate_of_the_authority_and_a_password_join(tm
         ground, karma = board_as("ground"), board_as("uav-karma")
         seen = ground.subscribe(keys.telemetry("demo", "*"), m.Telemetry, Fifo(8))
         assert karma.wait_for_subscribers(keys.telemetry("demo", "karma"), 20)
-        karma.put(keys.telemetry("demo", "marvin"), testing.telemetry("marvin"))      # still not its key
+        karma.session.put(keys.telemetry("demo", "marvin"), codec.encode(testing.telemetry("marvin")))  # not its key
         karma.put(keys.telemetry("demo", "karma"), testing.telemetry("karma"))
         entry = seen.recv(timeout=20)
         assert entry is not None and entry.key == keys.telemetry("demo", "karma")

@@ -19,7 +19,8 @@ from bbcs.delivery import Fifo
 from bbcs.geodesy import LocalFrame, origin_from
 from ground_segment.core.display import UndisplayableImage, infrared_jpeg, map_png
 from ground_segment.dashboard.live import FRONT_HISTORY, LiveView, lonlat_to_en
-from ground_segment.dashboard.server import DashboardServer, PortInUse
+from bbcs.endpoints import PortInUse
+from ground_segment.dashboard.server import DashboardServer
 from uav_agents.agent import Agent
 from uav_agents.scenario import load_scenario
 

@@ -261,6 +261,13 @@ function connect(delay = 500) {
 connect();
 
 // -- commands ----------------------------------------------------------------------------------------
+// Beyond loopback, commands carry the dashboard's token, given in the address it printed (#token=...).
+const token = (() => {
+  const given = new URLSearchParams(location.hash.slice(1)).get("token");
+  if (given) { sessionStorage.setItem("comets-token", given); history.replaceState(null, "", location.pathname); }
+  return sessionStorage.getItem("comets-token");
+})();
+
 function numbers(text, count, what) {
   if (!text.trim()) return null;
   const values = text.split(",").map(Number);
@@ -283,8 +290,8 @@ $("#command").addEventListener("submit", async (event) => {
     out.className = "failed"; out.textContent = err.message; return;
   }
   try {
-    const answer = await fetch("/api/command", { method: "POST", headers: { "Content-Type": "application/json" },
-                                                 body: JSON.stringify(body) });
+    const headers = { "Content-Type": "application/json", ...(token ? { "X-Comets-Token": token } : {}) };
+    const answer = await fetch("/api/command", { method: "POST", headers, body: JSON.stringify(body) });
     const result = await answer.json();
     if (answer.ok) { out.className = result.status; out.textContent = `${result.uav} ${result.status} ${result.verb}: ${result.reason}`; }
     else { out.className = "failed"; out.textContent = typeof result.detail === "string" ? result.detail : JSON.stringify(result.detail); }
