@@ -95,7 +95,7 @@ services:
 
   dashboard:
     <<: *comets
-    env_file: ${COMETS_SECRETS:-./secrets}/access/ground.env
+    env_file: [ "${COMETS_SECRETS:-./secrets}/access/ground.env", "${COMETS_SECRETS:-./secrets}/access/dashboard.env" ]
     command: ["dashboard", "--host", "0.0.0.0", "--port", "8080"]
     ports: ["127.0.0.1:${COMETS_DASHBOARD_PORT:-8080}:8080"]     # this host only: the page commands the UAVs
 

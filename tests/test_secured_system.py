@@ -30,13 +30,15 @@ def test_every_role_works_as_its_own_user_over_mutual_tls(tmp_path):
                            "--uav", "marvin", "--uav", "heron", "--mounted-at", str(secrets), "--listen", endpoint],
                           capture_output=True, text=True, timeout=60)
     assert made.returncode == 0, made.stderr
+    token = (secrets / "access" / "dashboard.env").read_text().strip().split("=", 1)
+    assert token[0] == "COMETS_DASHBOARD_TOKEN" and len(token[1]) >= 20 and f"#token={token[1]}" in made.stdout
     processes = Processes(tmp_path)
     services = {name: s for name, s in COMPOSE["services"].items() if name not in ("router", "dashboard")}
     try:
         processes.start("router", "router", "-c", str(secrets / "router.json5"))
         assert wait_listening(port)
         for name, service in services.items():          # what the compose file runs, as whom it says
-            user = service["env_file"].rsplit("/", 1)[1].removesuffix(".env")
+            user = env_files(service)[0].removesuffix(".env")
             argv = [arg.replace("${COMETS_SCENARIO:-gestosa_g520}", "gestosa_g520") for arg in service["command"]]
             if name == "store":
                 argv = ["store", "--data", str(tmp_path / "store")]
@@ -68,8 +70,14 @@ def test_every_role_works_as_its_own_user_over_mutual_tls(tmp_path):
         processes.stop_all()
 
 
+def env_files(service: dict) -> list[str]:
+    files = service.get("env_file", [])
+    return [f.rsplit("/", 1)[1] for f in ([files] if isinstance(files, str) else files)]
+
+
 def test_the_compose_file_runs_each_service_as_the_user_of_its_role():
-    users = {name: s["env_file"].rsplit("/", 1)[1] for name, s in COMPOSE["services"].items() if "env_file" in s}
+    users = {name: env_files(s)[0] for name, s in COMPOSE["services"].items() if "env_file" in s}
+    assert env_files(COMPOSE["services"]["dashboard"])[1] == "dashboard.env"        # its command token
     assert {name: u for name, u in users.items() if name.startswith("agent-")} == {
         "agent-karma": "uav-karma.env", "agent-marvin": "uav-marvin.env", "agent-heron": "uav-heron.env"}
     assert {users[s] for s in ("stabiliser", "georef", "tracker", "fire")} == {"aiip.env"}

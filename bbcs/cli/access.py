@@ -58,8 +58,10 @@ def secrets(
 ) -> None:
     """Everything a secured deployment needs (docker-compose.yml uses it): a user and password per UAV and
     role with the access rules, a certificate authority with the router's and every user's certificate,
-    and the Zenoh router's configuration (router.json5) that enforces both."""
-    from bbcs.access import router_config, users
+    the Zenoh router's configuration (router.json5) that enforces both, and the dashboard's command token."""
+    import secrets as random
+
+    from bbcs.access import router_config, users, write_private
     from bbcs.certs import make_certificates
 
     if (out / "access" / "credentials.txt").exists() and not force:
@@ -70,5 +72,9 @@ def secrets(
     config = router_config(access=f"{mounted_at}/access", certs=f"{mounted_at}/certs", listen=listen,
                            mission=mission, uavs=uav)
     (out / "router.json5").write_text(config)
+    token = random.token_urlsafe(18)
+    write_private(out / "access" / "dashboard.env", f"COMETS_DASHBOARD_TOKEN={token}\n")
     typer.echo(f"wrote {out}/access (users, rules), {out}/certs (authority, router, {len(users(uav))} users) and "
                f"{out}/router.json5 (the router, with its files under {mounted_at})")
+    typer.echo(f"the dashboard's commands need its token ({out}/access/dashboard.env): open "
+               f"http://127.0.0.1:8080/#token={token}")
