@@ -12,8 +12,9 @@ thread, and publishes for every processed frame:
 - ``aiip/<uav>/<cam>/stabilised``: the frame warped onto its reference,
   downscaled by ``scale``, as JPEG.
 
-Infrared frames (16-bit PNG) are matched, and published, as an 8-bit stretch
-of each frame.
+Infrared frames (16-bit PNG) are matched, and published, as the 8-bit
+equalisation of each frame (:mod:`.core.intensity`: the ground's texture survives
+beside the fire).
 """
 
 from __future__ import annotations
@@ -31,6 +32,7 @@ from bbcs.arrays import no_points
 from bbcs.board import Blackboard, Entry
 from bbcs.delivery import Buffer, Callback
 from aiip_services.core.homography import warm_up
+from aiip_services.core.intensity import equalised
 from aiip_services.motion_worker import refuse_frame
 from aiip_services.core.stabilisation import Stabiliser
 
@@ -40,12 +42,12 @@ log = logging.getLogger(__name__)
 def decode(frame: m.Frame) -> np.ndarray | None:
     """The frame as an 8-bit image (H, W) or (H, W, 3), or None if it does not decode.
 
-    16-bit infrared is stretched to 8 bits per frame (normalised correlation
-    does not mind the stretch).
+    16-bit infrared is equalised to 8 bits per frame (:func:`.core.intensity.equalised`: normalised
+    correlation needs only the order of the values).
     """
     image = cv2.imdecode(np.frombuffer(frame.data, np.uint8), cv2.IMREAD_UNCHANGED)
     if image is not None and image.dtype != np.uint8:
-        image = cv2.normalize(image, None, 0, 255, cv2.NORM_MINMAX).astype(np.uint8)
+        image = equalised(image if image.ndim == 2 else image[..., 0])
     return image
 
 

@@ -93,8 +93,49 @@ def describe(gray: np.ndarray, points: np.ndarray, block_px: int) -> tuple[np.nd
     return blocks[textured], mask
 
 
-def features(gray: np.ndarray, params: FeatureParams = FeatureParams()) -> Features:
-    """Select and describe the stable blocks of a grey image (H, W) uint8."""
+def orientation(gray: np.ndarray, points: np.ndarray, radius: int) -> np.ndarray:
+    """The angle (N,) rad of each point's intensity centroid within a disc of ``radius`` px: where the
+    block is brighter, seen from its centre (Rosin's measure, as ORB). It turns with the image and does
+    not change when the brightness gains or loses a constant."""
+    h, w = gray.shape
+    offsets = np.arange(-radius, radius + 1)
+    du, dv = np.meshgrid(offsets, offsets)
+    disc = (du ** 2 + dv ** 2) <= radius ** 2
+    centres = np.clip(np.round(points).astype(int), [radius, radius], [w - 1 - radius, h - 1 - radius])
+    patches = gray[centres[:, 1, None, None] + dv[None], centres[:, 0, None, None] + du[None]].astype(np.float32)
+    m10 = (patches * (du * disc)[None]).sum(axis=(1, 2))
+    m01 = (patches * (dv * disc)[None]).sum(axis=(1, 2))
+    return np.arctan2(m01, m10)
+
+
+def describe_oriented(gray: np.ndarray, points: np.ndarray, block_px: int) -> tuple[np.ndarray, np.ndarray]:
+    """As :func:`describe`, each block sampled (bilinear) in the frame of its own orientation: blocks
+    (N, B*B) that a turn of the image leaves as they are, and the mask of the points used."""
+    h, w = gray.shape
+    half = block_px // 2
+    reach = int(np.ceil(half * np.sqrt(2))) + 1
+    if len(points) == 0:
+        return np.zeros((0, block_px * block_px), np.float32), np.zeros(0, bool)
+    inside = (points[:, 0] >= reach) & (points[:, 0] < w - reach) & (points[:, 1] >= reach) & (points[:, 1] < h - reach)
+    chosen = points[inside].astype(np.float32)
+    angle = orientation(gray, chosen, reach)
+    c, s = np.cos(angle).astype(np.float32)[:, None, None], np.sin(angle).astype(np.float32)[:, None, None]
+    u, v = np.meshgrid(np.arange(-half, half + 1, dtype=np.float32), np.arange(-half, half + 1, dtype=np.float32))
+    map_x = (chosen[:, 0, None, None] + c * u - s * v).reshape(-1, block_px)
+    map_y = (chosen[:, 1, None, None] + s * u + c * v).reshape(-1, block_px)
+    sampled = cv2.remap(gray, map_x, map_y, cv2.INTER_LINEAR) if len(chosen) else np.zeros((0, block_px), np.uint8)
+    blocks = sampled.reshape(len(chosen), block_px * block_px).astype(np.float32)
+    blocks -= blocks.mean(axis=1, keepdims=True)
+    norms = np.linalg.norm(blocks, axis=1, keepdims=True)
+    textured = norms[:, 0] > 1e-3
+    mask = np.zeros(len(points), bool)
+    mask[np.flatnonzero(inside)[textured]] = True
+    return (blocks / np.maximum(norms, 1e-6))[textured], mask
+
+
+def features(gray: np.ndarray, params: FeatureParams = FeatureParams(), *, oriented: bool = False) -> Features:
+    """Select and describe the stable blocks of a grey image (H, W) uint8 (``oriented``: each block in the
+    frame of its own orientation, :func:`describe_oriented`)."""
     points = select(gray, params)
-    blocks, mask = describe(gray, points, params.block_px)
+    blocks, mask = (describe_oriented if oriented else describe)(gray, points, params.block_px)
     return Features(points[mask], blocks)

@@ -14,9 +14,9 @@ import cv2
 import numpy as np
 
 from aiip_services.core.features import select
-from aiip_services.core.matching import MatchFailure, Matches, MatchParams, match
+from aiip_services.core.matching import MatchFailure, MatchParams, match
 from aiip_services.core.pyramid import coarse_levels, pyramid, rescale
-from aiip_services.core.refinement import refine
+from aiip_services.core.refinement import Matches, refine
 
 
 @dataclass(frozen=True)
@@ -73,20 +73,25 @@ def estimate(gray_a: np.ndarray, gray_b: np.ndarray, params: MatchParams | None 
              guess: np.ndarray | None = None, rng: np.random.Generator | None = None) -> HomographyFit | HomographyFailure:
     """The homography H_b_from_a (3×3) of two grey images (H, W) uint8 of the same size.
 
-    Tried in turn until one is well supported (``params.well_supported``
-    inliers), keeping the best supported: (1) with a ``guess`` (full-resolution
-    A to B, e.g. the motion predicted from the previous frames), the coarse
-    blocks of A are searched around its prediction by warped correlation;
-    (2) the matcher's own hypotheses on the coarse level; (3) the same at full
-    resolution with ``params.fallback`` (fine texture that blurs away, strong
-    changes of viewpoint). Each is refined level by level down to full
-    resolution (see :func:`_refine_down`).
+    Tried in turn until one has ``params.enough_inliers``, keeping the best supported: (1) with a
+    ``guess`` (full-resolution A to B, e.g. the motion predicted from the previous frames), the coarse
+    blocks of A are searched around its prediction by warped correlation; (2) the matcher's own
+    hypotheses on the coarse level; (3) the same on the next finer level (texture that blurs away on
+    the coarse one); (4) at full resolution with ``params.fallback`` (strong changes of viewpoint; it
+    costs ten times more, and live services go without it). Each is refined level by level down to full
+    resolution (see :func:`_refine_down`); a fit whose finer levels find nothing more to hold (relief,
+    blur) is that of the finest level that held, carried to full resolution.
     """
     params = params or MatchParams()
+    if gray_a.shape != gray_b.shape:
+        return HomographyFailure(f"the images differ in size: {gray_a.shape[::-1]} and {gray_b.shape[::-1]}")
     levels = coarse_levels(gray_a.shape, params.coarse_min_side_px)
     pyramid_a, pyramid_b = pyramid(gray_a, levels), pyramid(gray_b, levels)
-    attempts = ([(levels, params, guess)] if guess is not None else []) + [(levels, params, None)] \
-        + ([(0, params.fallback, None)] if levels > 0 and params.fallback else [])
+    attempts = ([(levels, params, guess)] if guess is not None else []) + [(levels, params, None)]
+    if levels >= 2 or (levels == 1 and not params.fallback):
+        attempts.append((levels - 1, params, None))
+    if levels > 0 and params.fallback:
+        attempts.append((0, params.fallback, None))
     best: HomographyFit | HomographyFailure = HomographyFailure("no attempt")
     for level, level_params, level_guess in attempts:
         if level_guess is None:
@@ -101,7 +106,7 @@ def estimate(gray_a: np.ndarray, gray_b: np.ndarray, params: MatchParams | None 
             best = result
         elif not best:
             best = result
-        if best and best.n_inliers >= params.well_supported:
+        if best and best.n_inliers >= params.enough_inliers:
             break
     return best
 
@@ -115,6 +120,10 @@ def _search_around(gray_a: np.ndarray, gray_b: np.ndarray, guess: np.ndarray, pa
     found = refine(gray_a, gray_b, points, guess, block_px=params.features_a.block_px,
                    window_px=params.guess_window_px, min_ncc=params.min_ncc, drop_least_stable=0.0)
     return found if len(found) >= 8 else MatchFailure(f"only {len(found)} blocks found around the guess")
+
+
+WIDE_WINDOW_PX = 8
+"""The search of a level whose usual window found too little (a scene with relief, blur), in its pixels."""
 
 
 def _refine_down(pyramid_a: list[np.ndarray], pyramid_b: list[np.ndarray], level: int, result: HomographyFit,
@@ -142,15 +151,28 @@ def _refine_down(pyramid_a: list[np.ndarray], pyramid_b: list[np.ndarray], level
                          rescale(result.H, scale), block_px=params.refine_block_px, window_px=window,
                          correlations=result.matches.correlations)
         better = fit(refined.a, refined.b, threshold_px=1.5, matches=refined)
-        if not better:
-            if fitted_level == 0:
-                return result
-            return HomographyFailure(f"refinement found too little support at level {refine_level}: {better.reason}")
+        if not better and window < WIDE_WINDOW_PX:      # parallax, blur: the blocks lie further than it said
+            refined = refine(pyramid_a[refine_level], pyramid_b[refine_level], points_a / 2 ** refine_level,
+                             rescale(result.H, scale), block_px=params.refine_block_px, window_px=WIDE_WINDOW_PX,
+                             min_ncc=params.min_ncc, correlations=refined.correlations)
+            better = fit(refined.a, refined.b, threshold_px=2.0, matches=refined)
+        if not better:                   # the finer texture does not match (relief, blur): the last level's fit holds
+            return _scaled(result, 2.0 ** fitted_level)
         converged = fitted_level == refine_level == 0 and better.residual_px > 0.9 * result.residual_px
         result, fitted_level = better, refine_level
         if converged:
             break
     return result
+
+
+def _scaled(result: HomographyFit, factor: float) -> HomographyFit:
+    """A fit on a level ``factor`` times smaller than full resolution, carried to full resolution."""
+    if factor == 1.0:
+        return result
+    m = result.matches
+    matches = Matches(m.a * factor, m.b * factor, m.ncc, m.correlations,
+                      None if m.candidates_a is None else m.candidates_a * factor)
+    return HomographyFit(rescale(result.H, factor), result.inliers, matches, result.residual_px * factor)
 
 
 def corner_error_px(H_est: np.ndarray, H_true: np.ndarray, width: int, height: int) -> float:

@@ -3,7 +3,9 @@
 Stages (``docs/matching.md`` describes them and their parameters):
 
 1. **Candidates**: stable blocks are selected in both images
-   (:mod:`aiip_services.core.features`), more in the second.
+   (:mod:`aiip_services.core.features`), more in the second; for the direct
+   matching each is sampled turned to its own orientation (the angle of its
+   intensity centroid), so that a turn of the camera does not change it.
 2. **Direct matching of a few**: the strongest, well-spread blocks of the first
    image are correlated (normalised correlation, one matrix product) against
    every candidate of the second; distinctive pairs (a clear best, over a
@@ -13,15 +15,16 @@ Stages (``docs/matching.md`` describes them and their parameters):
    rest of the features went. This is what copes with large displacements: no
    feature's own motion has to be predictable. When too few pairs agree (a
    strong change of viewpoint distorts the blocks), stages 2-3 are repeated on
-   simulated views of the first image (affine tilts) and the best supported
-   one is kept.
-4. **Guided matching**: every block of the first image is correlated only with
-   the candidates near its predicted position, so most of the costly search
-   is avoided.
-5. **Validation**: pairs whose residual correlation error is too large are
-   dropped, and so are pairs that break the shape of their cluster (the
-   distances to their nearest matched neighbours must keep approximately the
-   same ratio in both images).
+   simulated views of the first image (zooms and affine tilts) and the best
+   supported one is kept.
+4. **Guided matching**: every block of the first image is sampled through the
+   hypothesis (so that the turn, the zoom and the tilt it holds do not spoil
+   the correlation) and searched only near its predicted position
+   (:func:`~aiip_services.core.refinement.refine`), so most of the costly
+   search is avoided; each round's pairs refit the prediction of the next.
+5. **Validation**: pairs whose correlation is too low are dropped, and so are
+   pairs that break the shape of their cluster (the distances to their nearest
+   matched neighbours must keep approximately the same ratio in both images).
 
 These stages run on the coarse level of an image pyramid
 (:mod:`.pyramid`), where a large displacement is a small one; the
@@ -40,7 +43,9 @@ import cv2
 import numba
 import numpy as np
 
-from aiip_services.core.features import FeatureParams, Features, features, rank_in_cell
+from aiip_services.core.features import (FeatureParams, Features, describe, describe_oriented, features,
+                                         rank_in_cell, select)
+from aiip_services.core.refinement import Matches, refine
 
 
 @dataclass(frozen=True)
@@ -51,10 +56,11 @@ class MatchParams:
     seeds: int = 100                 # blocks of the first image matched directly (stage 2)
     seed_min_ncc: float = 0.7
     seed_margin: float = 0.03        # best correlation must beat the second best by this
+    oriented: bool = True            # seed blocks turned to their own orientation (stage 1)
     hypotheses: int = 200            # random minimal sets tried (stage 3)
     hypothesis_tol_px: float = 3.0
-    guided_radius_px: float = 6.0    # search radius around the predicted position (stage 4)
-    guided_rounds: int = 3           # guided matching, refit, predict again (when the hypothesis is weak)
+    guided_radius_px: int = 4        # search half-window around the predicted position (stage 4)
+    guided_rounds: int = 3           # at most: guided matching, refit, predict again while the pairs grow
     enough_support: int = 10         # seed pairs behind a hypothesis that make other views unnecessary
     min_ncc: float = 0.7
     cluster_k: int = 6               # neighbours of the shape check (stage 5)
@@ -63,6 +69,7 @@ class MatchParams:
         default_factory=lambda: FeatureParams(max_features=100, min_distance_px=4, block_px=7))
     refine_block_px: int = 11
     well_supported: int = 30         # coarse inliers for which a ±2 px first refinement search is enough
+    enough_inliers: int = 20         # a refined fit this well supported ends the search (homography.estimate)
     guess_window_px: int = 4         # search around a guess's prediction, on the coarse level
     full_resolution_passes: int = 4  # at most, when matched at full or half resolution
     fallback: MatchParams | None = field(default_factory=lambda: FULL_RESOLUTION)
@@ -70,23 +77,9 @@ class MatchParams:
 
 
 FULL_RESOLUTION = MatchParams(features_a=FeatureParams(max_features=200), features_b=FeatureParams(max_features=400),
-                              hypothesis_tol_px=6.0, guided_radius_px=12.0, fallback=None,
+                              hypothesis_tol_px=6.0, guided_radius_px=8, fallback=None,
                               refine_features=FeatureParams(max_features=200, min_distance_px=4, block_px=7))
 """Matching at full resolution: more blocks, further apart, wider tolerances."""
-
-
-@dataclass(frozen=True)
-class Matches:
-    """Matched points: ``a`` (N, 2) in the first image, ``b`` (N, 2) in the second, ``ncc`` (N,)."""
-
-    a: np.ndarray
-    b: np.ndarray
-    ncc: np.ndarray
-    correlations: int = 0            # block correlations computed (the cost that prediction avoids)
-    candidates_a: np.ndarray | None = None   # every stable block of A, matched or not (M, 2)
-
-    def __len__(self) -> int:
-        return len(self.a)
 
 
 @dataclass(frozen=True)
@@ -138,11 +131,16 @@ def hypothesis(pa: np.ndarray, pb: np.ndarray, p: MatchParams, rng: np.random.Ge
     mx = a[:, None] * pa[None, :, 0] - b[:, None] * pa[None, :, 1] + tx[:, None]
     my = b[:, None] * pa[None, :, 0] + a[:, None] * pa[None, :, 1] + ty[:, None]
     agree = np.hypot(mx - pb[None, :, 0], my - pb[None, :, 1]) < p.hypothesis_tol_px
+    scale_sq = a ** 2 + b ** 2
+    agree &= ((scale_sq > 1 / 16) & (scale_sq < 16))[:, None]     # zooms beyond 4x between frames: not a motion
     support = agree.sum(axis=1)
     k = int(np.argmax(support))
     if support[k] < 3:
         return None
-    return similarity(pa[agree[k]], pb[agree[k]]), int(support[k])
+    refitted = similarity(pa[agree[k]], pb[agree[k]])
+    if not 1 / 16 < abs(np.linalg.det(refitted[:, :2])) < 16:
+        return None
+    return refitted, int(support[k])
 
 
 def similarity(pa: np.ndarray, pb: np.ndarray) -> np.ndarray:
@@ -156,8 +154,9 @@ def similarity(pa: np.ndarray, pb: np.ndarray) -> np.ndarray:
     return np.column_stack([R, cb - R @ ca])
 
 
+TURNS = tuple((1.0, 0.0, 1.0, r) for r in (90.0, 180.0, 270.0, 45.0, -45.0, 135.0, -135.0))
+"""Turned views: needed only when blocks are not oriented (``MatchParams.oriented`` False)."""
 VIEWS = ((1.0, 0.0, 1.0, 0.0),) \
-    + tuple((1.0, 0.0, 1.0, r) for r in (90.0, 180.0, 270.0, 45.0, -45.0, 135.0, -135.0)) \
     + tuple((1.0, 0.0, s, 0.0) for s in (0.75, 1.33)) \
     + tuple((t, phi, 1.0, 0.0) for t in (0.7, 0.5) for phi in (0.0, 45.0, 90.0, 135.0))
 """Simulated views of the first image, (tilt t along direction phi°, scale, rotation°), tried in turn
@@ -172,23 +171,36 @@ def _view(t: float, phi_deg: float, scale: float, rotation_deg: float) -> np.nda
     return np.vstack([np.column_stack([A, [0.0, 0.0]]), [0.0, 0.0, 1.0]])
 
 
-def view_hypothesis(gray_a: np.ndarray, fb: Features, p: MatchParams, rng: np.random.Generator,
-                    views=VIEWS, enough: int = 10, fa: Features | None = None) -> tuple[np.ndarray, int, int]:
-    """A-to-B homography from the first simulated view of A whose hypothesis has ``enough``
-    support (else the best one seen), its support and the correlations it cost."""
+def view_hypothesis(gray_a: np.ndarray, gray_b: np.ndarray, p: MatchParams, rng: np.random.Generator,
+                    enough: int = 10, points_a: np.ndarray | None = None) -> tuple[np.ndarray | None, int, int]:
+    """A-to-B homography from the first view of A whose hypothesis has ``enough`` support (else the best
+    one seen), its support and the correlations it cost. The views, in turn: A itself with plain blocks
+    (no turn: the common case, and the cheapest); A itself with blocks turned to their own orientation
+    (``p.oriented``: any turn); then simulated zooms and tilts (with turned blocks, or without them the
+    turns too). ``points_a``: the stable blocks of A itself, when already selected."""
     best, best_support, cost = None, 0, 0
     h, w = gray_a.shape
-    for view in views:
+    plain_a = points_a if points_a is not None else select(gray_a, p.features_a)
+    described: dict[bool, Features] = {}
+    views = [(VIEWS[0], False)] + ([(VIEWS[0], True)] if p.oriented else []) \
+        + [(view, p.oriented) for view in VIEWS[1:] + (() if p.oriented else TURNS)]
+    for view, oriented in views:
+        if oriented not in described:
+            described[oriented] = features(gray_b, p.features_b, oriented=oriented)
+        fb = described[oriented]
+        if len(fb) < 8:
+            continue
         W = _view(*view)
-        corners = cv2.perspectiveTransform(np.array([[[0, 0]], [[w, 0]], [[w, h]], [[0, h]]], np.float64), W)
-        shift = -corners.reshape(-1, 2).min(axis=0)
-        W[:2, 2] += shift
-        size = np.ceil(corners.reshape(-1, 2).max(axis=0) + shift).astype(int)
-        if fa is not None and view == VIEWS[0]:
-            fv = fa                                  # the image itself: its features are known
+        if view == VIEWS[0]:
+            blocks, mask = (describe_oriented if oriented else describe)(gray_a, plain_a, p.features_a.block_px)
+            fv = Features(plain_a[mask], blocks)
         else:
-            fv = features(cv2.warpPerspective(gray_a, W, (int(size[0]), int(size[1])), flags=cv2.INTER_AREA),
-                          p.features_a)
+            corners = cv2.perspectiveTransform(np.array([[[0, 0]], [[w, 0]], [[w, h]], [[0, h]]], np.float64), W)
+            shift = -corners.reshape(-1, 2).min(axis=0)
+            W[:2, 2] += shift
+            size = np.ceil(corners.reshape(-1, 2).max(axis=0) + shift).astype(int)
+            seen = cv2.warpPerspective(gray_a, W, (int(size[0]), int(size[1])), flags=cv2.INTER_AREA)
+            fv = features(seen, p.features_a, oriented=oriented)
         if len(fv) < 8:
             continue
         ia, ib, n = _seed_pairs(fv, fb, p)
@@ -196,40 +208,36 @@ def view_hypothesis(gray_a: np.ndarray, fb: Features, p: MatchParams, rng: np.ra
         found = hypothesis(fv.points[ia], fb.points[ib], p, rng)
         if found is not None and found[1] > best_support:
             best, best_support = np.vstack([found[0], [0.0, 0.0, 1.0]]) @ W, found[1]
-        if best_support >= enough:                 # usually the plain view: no simulation needed
+        if best_support >= enough:                 # usually the first view: no simulation needed
             break
     return best, best_support, cost
 
 
-def _guided(fa: Features, fb: Features, predicted: np.ndarray, p: MatchParams) -> tuple[np.ndarray, np.ndarray, int]:
-    """For every block of A: the best candidate of B within the radius of its prediction; indices (ia, ib)
-    of the pairs that correlate at least ``min_ncc``, and the number of correlations computed."""
-    choice, count = _best_near(fa.blocks, fb.blocks, predicted.astype(np.float32), fb.points.astype(np.float32),
-                               p.guided_radius_px, p.min_ncc)
-    ia = np.flatnonzero(choice >= 0)
-    return ia, choice[ia], count
-
-
-@numba.njit(cache=True, nogil=True, fastmath=True)
-def _best_near(blocks_a, blocks_b, predicted, points_b, radius, min_ncc):  # pragma: no cover (compiled)
-    """Per block of A (N,): the index of the best-correlated block of B within ``radius`` of its
-    predicted position, or -1 when none reaches ``min_ncc``; and how many correlations that took."""
-    n, m, size = blocks_a.shape[0], blocks_b.shape[0], blocks_a.shape[1]
-    choice = np.full(n, -1)
-    count = 0
-    for i in range(n):
-        best = min_ncc
-        for j in range(m):
-            dx, dy = predicted[i, 0] - points_b[j, 0], predicted[i, 1] - points_b[j, 1]
-            if dx * dx + dy * dy > radius * radius:
-                continue
-            count += 1
-            corr = 0.0
-            for k in range(size):
-                corr += blocks_a[i, k] * blocks_b[j, k]
-            if corr >= best:
-                best, choice[i] = corr, j
-    return choice, count
+def guided(gray_a: np.ndarray, gray_b: np.ndarray, points_a: np.ndarray, H: np.ndarray, p: MatchParams,
+           correlations: int = 0) -> tuple[Matches, np.ndarray]:
+    """Stage 4: the blocks of A at ``points_a`` (N, 2), sampled through the prediction H (3×3, A to B),
+    searched within ``p.guided_radius_px`` of where it puts them; when that finds fewer than half the
+    blocks (the hypothesis is a similarity: perspective or relief move the far blocks away from it), then
+    within 2 px of where each round's refitted homography puts them, while that finds more. The pairs
+    found and the homography that predicted them (3×3)."""
+    found = refine(gray_a, gray_b, points_a, H, block_px=p.features_a.block_px, window_px=p.guided_radius_px,
+                   min_ncc=p.min_ncc, drop_least_stable=0.0, correlations=correlations)
+    used = H
+    for _ in range(p.guided_rounds - 1 if len(found) < len(points_a) // 2 else 0):
+        if len(found) < 8:
+            break
+        better, _ = cv2.findHomography(found.a, found.b, cv2.USAC_MAGSAC, 3.0)
+        if better is None or not 1 / 16 < abs(np.linalg.det(better[:2, :2] / better[2, 2])) < 16:
+            break
+        again = refine(gray_a, gray_b, points_a, better, block_px=p.features_a.block_px, window_px=2,
+                       min_ncc=p.min_ncc, drop_least_stable=0.0, correlations=found.correlations)
+        if len(again) < len(found):
+            break
+        grew = len(again) > 1.1 * len(found)
+        found, used = again, better
+        if not grew:                               # no longer improving: the prediction is as good as it gets
+            break
+    return found, used
 
 
 def cluster_consistent(a: np.ndarray, b: np.ndarray, k: int, tol: float) -> np.ndarray:
@@ -281,39 +289,19 @@ def match(gray_a: np.ndarray, gray_b: np.ndarray, params: MatchParams = MatchPar
           rng: np.random.Generator | None = None) -> Matches | MatchFailure:
     """Match features of ``gray_a`` into ``gray_b`` (stages 1 to 5 of the module's docstring)."""
     rng = rng or np.random.default_rng(0)
-    fa, fb = features(gray_a, params.features_a), features(gray_b, params.features_b)
-    if len(fa) < 8 or len(fb) < 8:
-        return MatchFailure(f"too few stable blocks ({len(fa)} and {len(fb)}): blank, dark or blurred image")
-    H, support, correlations = view_hypothesis(gray_a, fb, params, rng, enough=params.enough_support, fa=fa)
+    points_a, points_b = select(gray_a, params.features_a), select(gray_b, params.features_b)
+    if len(points_a) < 8 or len(points_b) < 8:
+        return MatchFailure(f"too few stable blocks ({len(points_a)} and {len(points_b)}): blank, dark or blurred image")
+    H, support, correlations = view_hypothesis(gray_a, gray_b, params, rng, enough=params.enough_support,
+                                               points_a=points_a)
     if H is None:
         return MatchFailure("no motion hypothesis: no set of distinctive seed pairs agrees, in any simulated view")
-    points_a = fa.points.reshape(-1, 1, 2).astype(np.float64)
-    rounds = params.guided_rounds if support < 3 * params.enough_support else 0
-    previous = 0
-    for _ in range(rounds):                      # each round's pairs sharpen the next round's prediction
-        predicted = cv2.perspectiveTransform(points_a, H).reshape(-1, 2)
-        ia, ib, n_guided = _guided(fa, fb, predicted, params)
-        correlations += n_guided
-        if len(ia) <= 1.1 * previous:            # no longer improving: the prediction is as good as it gets
-            break
-        previous = len(ia)
-        if len(ia) >= 8:
-            better, _ = cv2.findHomography(fa.points[ia], fb.points[ib], cv2.USAC_MAGSAC, 4.0)
-            if better is None:
-                break
-            H = better
-        elif len(ia) >= 3:
-            M, _ = cv2.estimateAffine2D(fa.points[ia], fb.points[ib], method=cv2.LMEDS)
-            if M is None:
-                break
-            H = np.vstack([M, [0.0, 0.0, 1.0]])
-    predicted = cv2.perspectiveTransform(points_a, H).reshape(-1, 2)
-    ia, ib, n_guided = _guided(fa, fb, predicted, params)
-    correlations += n_guided
-    a, b = fa.points[ia], fb.points[ib]
-    ncc = np.einsum("ij,ij->i", fa.blocks[ia], fb.blocks[ib])
-    # shape check once the hypothesis' global motion is taken out: clusters keep their shape
-    keep = cluster_consistent(predicted[ia], b, params.cluster_k, params.cluster_tol)
+    found, used = guided(gray_a, gray_b, points_a, H, params, correlations)
+    if len(found) < 4:
+        return MatchFailure(f"guided matching found only {len(found)} pairs around the motion hypothesis")
+    # shape check once the prediction's global motion is taken out: clusters keep their shape
+    predicted = cv2.perspectiveTransform(found.a.reshape(-1, 1, 2), used).reshape(-1, 2)
+    keep = cluster_consistent(predicted, found.b, params.cluster_k, params.cluster_tol)
     if keep.sum() < 4:
         return MatchFailure(f"only {int(keep.sum())} pairs survived validation")
-    return Matches(a[keep], b[keep], ncc[keep], correlations, fa.points)
+    return Matches(found.a[keep], found.b[keep], found.ncc[keep], found.correlations, points_a)

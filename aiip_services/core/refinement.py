@@ -11,11 +11,25 @@ loop (numba): it is the inner loop of every AIIP service.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import cv2
 import numba
 import numpy as np
 
-from aiip_services.core.matching import Matches
+
+@dataclass(frozen=True)
+class Matches:
+    """Matched points: ``a`` (N, 2) in the first image, ``b`` (N, 2) in the second, ``ncc`` (N,)."""
+
+    a: np.ndarray
+    b: np.ndarray
+    ncc: np.ndarray
+    correlations: int = 0            # block correlations computed (the cost that prediction avoids)
+    candidates_a: np.ndarray | None = None   # every stable block of A, matched or not (M, 2)
+
+    def __len__(self) -> int:
+        return len(self.a)
 
 
 def refine(gray_a: np.ndarray, gray_b: np.ndarray, points_a: np.ndarray, H_b_from_a: np.ndarray, *,

@@ -4,7 +4,7 @@ import cv2
 import numpy as np
 import pytest
 
-from aiip_services.core.homography import HomographyFailure, corner_error_px, estimate
+from aiip_services.core.homography import HomographyFailure, corner_error_px, estimate, fit
 from tests.conftest import SHARED_DATA
 
 GRAF = SHARED_DATA / "graf"
@@ -78,29 +78,115 @@ def test_blank_or_dark_frames_give_a_failure_value(image):
 
 
 needs_graf = pytest.mark.skipif(not GRAF.exists(), reason=f"real test data not present at {GRAF}")
+needs_data = pytest.mark.skipif(not SHARED_DATA.exists(), reason=f"real test data not present at {SHARED_DATA}")
+
+
+def sift_fit(a, b):
+    """The baselines: SIFT (ratio test) or ORB (cross-checked), each with the same robust estimator."""
+    sift = cv2.SIFT_create(1000)
+    ka, da = sift.detectAndCompute(a, None)
+    kb, db = sift.detectAndCompute(b, None)
+    pairs = [m for m, n in cv2.BFMatcher(cv2.NORM_L2).knnMatch(da, db, k=2) if m.distance < 0.8 * n.distance]
+    return fit(np.float32([ka[m.queryIdx].pt for m in pairs]), np.float32([kb[m.trainIdx].pt for m in pairs]))
+
+
+def orb_fit(a, b):
+    orb = cv2.ORB_create(1000)
+    ka, da = orb.detectAndCompute(a, None)
+    kb, db = orb.detectAndCompute(b, None)
+    pairs = cv2.BFMatcher(cv2.NORM_HAMMING, crossCheck=True).match(da, db)
+    return fit(np.float32([ka[m.queryIdx].pt for m in pairs]), np.float32([kb[m.trainIdx].pt for m in pairs]))
 
 
 @needs_graf
-@pytest.mark.parametrize("n, limit_px", [(2, 1.5), (3, 2.5)])
-def test_graf_sequence_against_its_ground_truth(n, limit_px):
+@pytest.mark.parametrize("n", [2, 3, 4, 5, 6])
+def test_graf_wherever_a_baseline_agrees_with_the_truth_so_do_we(n):
     a = cv2.imread(str(GRAF / "img1.png"), cv2.IMREAD_GRAYSCALE)
     b = cv2.imread(str(GRAF / f"img{n}.png"), cv2.IMREAD_GRAYSCALE)
-    fit = estimate(a, b)
-    assert fit, getattr(fit, "reason", "")
-    assert corner_error_px(fit.H, np.loadtxt(GRAF / f"H1to{n}p"), a.shape[1], a.shape[0]) < limit_px
+    truth = np.loadtxt(GRAF / f"H1to{n}p")
+    error = lambda found: corner_error_px(found.H, truth, 800, 640) if found else np.inf
+    baselines = {"SIFT": error(sift_fit(a, b)), "ORB": error(orb_fit(a, b))}
+    ours = error(estimate(a, b))
+    print(f"graf 1->{n}: ours {ours:.2f} px, " + ", ".join(f"{k} {v:.2f} px" for k, v in baselines.items()))
+    if min(baselines.values()) < 2.0:
+        assert ours < 2.0
+    if n <= 5:
+        assert ours < 1.5                          # and where neither does: up to img5, a 60 degree change of view
+
+
+def scene_correspondences(a, b):
+    """Correspondences of a real pair whatever its relief (SIFT, ratio test, verified by the epipolar
+    geometry alone): the reference a homography is judged against where no truth exists."""
+    sift = cv2.SIFT_create(8000)
+    ka, da = sift.detectAndCompute(a, None)
+    kb, db = sift.detectAndCompute(b, None)
+    pairs = [m for m, n in cv2.BFMatcher(cv2.NORM_L2).knnMatch(da, db, k=2) if m.distance < 0.8 * n.distance]
+    pa = np.float64([ka[m.queryIdx].pt for m in pairs])
+    pb = np.float64([kb[m.trainIdx].pt for m in pairs])
+    _, mask = cv2.findFundamentalMat(pa, pb, cv2.USAC_MAGSAC, 1.0, 0.9999, 10000)
+    return pa[mask.ravel() == 1], pb[mask.ravel() == 1]
+
+
+def held_within(H, pa, pb, px=2.0) -> float:
+    moved = cv2.perspectiveTransform(pa.reshape(-1, 1, 2), H).reshape(-1, 2)
+    return float(np.mean(np.linalg.norm(moved - pb, axis=1) < px))
 
 
 @pytest.mark.skipif(not UAV_PAIRS.exists(), reason=f"real test data not present at {UAV_PAIRS}")
-@pytest.mark.parametrize("pair", ["A", pytest.param("B", marks=pytest.mark.xfail(strict=True, reason=(
-    "known limitation: mountains, not planar, 80-105 px shifts; the coarse level finds 15 consistent pairs "
-    "but no single homography holds them at finer levels"))),
-    pytest.param("C", marks=pytest.mark.xfail(strict=True, reason="known limitation: as B (8 pairs at the coarse level)"))])
-def test_real_drone_pairs_give_a_well_supported_homography(pair):
+@pytest.mark.parametrize("pair", ["A", "B", "C"])
+def test_real_drone_pairs_hold_as_much_of_the_scene_as_orb(pair):
+    """Mountains seen from 80-115 px apart: no homography holds the whole scene (B and C least). Ours must
+    hold about as much of it (within 2 px) as ORB + MAGSAC's does."""
     a = cv2.imread(str(UAV_PAIRS / f"{pair}1.jpg"), cv2.IMREAD_GRAYSCALE)
     b = cv2.imread(str(UAV_PAIRS / f"{pair}2.jpg"), cv2.IMREAD_GRAYSCALE)
-    fit = estimate(a, b)
-    assert fit, getattr(fit, "reason", "")
-    assert fit.n_inliers >= 30 and fit.residual_px < 1.0
+    pa, pb = scene_correspondences(a, b)
+    ours, orb = estimate(a, b), orb_fit(a, b)
+    assert ours, getattr(ours, "reason", "")
+    held, by_orb = held_within(ours.H, pa, pb), held_within(orb.H, pa, pb)
+    print(f"uav_pairs {pair}: {len(pa)} scene correspondences, held within 2 px by ours {held:.0%}, ORB {by_orb:.0%}")
+    assert held >= 0.65 * by_orb
+    if pair == "A":
+        assert held >= by_orb - 0.05 and ours.residual_px < 1.0
+
+
+@needs_data
+def test_real_photographs_warped_by_known_homographies_are_recovered_whatever_the_tones_and_blur():
+    """Real texture (a DJI nadir photo, a UAV123 frame, a fire photo, FLAME 3's radiometric frame) cut
+    and warped: shifts up to a quarter of the width, turns up to 10 deg, zooms 0.8-1.25, perspective,
+    with non-linear tone changes and motion blur on the second view."""
+    from aiip_services.core.intensity import matchable
+    from aiip_services.evaluation import Motion, warped_pair
+
+    def source(path, factor):
+        image = matchable(cv2.imread(str(SHARED_DATA / path), cv2.IMREAD_UNCHANGED))
+        return cv2.resize(image, None, fx=factor, fy=factor, interpolation=cv2.INTER_AREA if factor < 1 else cv2.INTER_CUBIC)
+    sources = [source("dji_brighton/images/DJI_0019.JPG", 0.4), source("uav123/person12/000010.jpg", 1.25),
+               source("fire_rgb_yang2021/images/fire6.jpg", 1.0), source("flame3_wilamette/tiff/00002.tiff", 1.76)]
+    rng = np.random.default_rng(18)
+    cases = [("none", 0, (0.01, 0.05)), ("none", 0, (0.20, 0.25)), ("gamma", 0, (0.05, 0.15)),
+             ("curve", 0, (0.05, 0.15)), ("contrast", 5, (0.05, 0.15)), ("none", 9, (0.05, 0.15))]
+    errors = []
+    for k, (tone, blur, band) in enumerate(cases * 2):
+        pair = warped_pair(sources[k % len(sources)], rng, motion=Motion(shift=band), tone_kind=tone, blur_px=blur)
+        assert pair is not None
+        found = estimate(pair.a, pair.b)
+        errors.append(corner_error_px(found.H, pair.H_b_from_a, 640, 480) if found else np.inf)
+    errors = np.array(errors)
+    print("corner errors (px):", np.round(errors, 2).tolist())
+    assert (errors < 2.0).mean() >= 11 / 12 and np.median(errors) < 0.5
+
+
+@needs_data
+def test_unrelated_real_images_give_the_failure_value():
+    names = ["graf/img1.png", "uav_pairs/A1.jpg", "uav123/building4/000001.jpg", "fire_rgb_yang2021/images/fire5.jpg",
+             "flame3_wilamette/rgb/00001.jpg", "dji_brighton/images/DJI_0018.JPG"]
+    images = [cv2.resize(cv2.imread(str(SHARED_DATA / n), cv2.IMREAD_GRAYSCALE), (640, 480), interpolation=cv2.INTER_AREA)
+              for n in names]
+    for i in range(len(images)):
+        for j in range(i + 1, len(images)):
+            found = estimate(images[i], images[j])
+            assert not found, (names[i], names[j], found.n_inliers)
+            assert isinstance(found.reason, str) and found.reason
 
 
 @pytest.mark.parametrize("guess_error", ["close", "wrong"])

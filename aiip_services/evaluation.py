@@ -1,0 +1,130 @@
+"""Known motions applied to real photographs: pairs with a true homography, for tests and benchmarks.
+
+A pair is cut from one source photograph (a real drone frame, a real fire photo): the first image is a
+crop of it, the second the view of a camera that moved (shifted by a fraction of the width, turned,
+zoomed, tilted), sampled from the same photograph, so that both are real texture to their borders (no
+black margins). The second view then gets what a real camera adds between two frames: a non-linear
+tone curve (auto-exposure, gamma, contrast), sensor noise, motion blur and JPEG compression.
+
+Pure numpy/OpenCV; every random draw comes from the ``rng`` given.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+
+@dataclass(frozen=True)
+class WarpedPair:
+    """Two grey images (H, W) uint8 and the true ``H_b_from_a`` (3×3) mapping pixels of A onto B."""
+
+    a: np.ndarray
+    b: np.ndarray
+    H_b_from_a: np.ndarray
+    displacement: float          # the second view's shift, fraction of the width
+    tone: str                    # what was done to the second view's tones
+
+
+@dataclass(frozen=True)
+class Motion:
+    """The ranges of the second camera's motion: shift (fraction of the width), rotation (deg), zoom, the
+    perspective (corner offsets, fraction of the size)."""
+
+    shift: tuple[float, float] = (0.01, 0.02)
+    rotation_deg: float = 10.0
+    scale: tuple[float, float] = (0.8, 1.25)
+    perspective: float = 0.03
+
+
+def _camera_motion(size: tuple[int, int], motion: Motion, rng: np.random.Generator) -> tuple[np.ndarray, float]:
+    """``M`` (3×3) mapping pixels of the second view into the first (the second camera's footprint in
+    the first image) and the shift drawn."""
+    w, h = size
+    shift = float(rng.uniform(*motion.shift))
+    direction = rng.uniform(0, 2 * np.pi)
+    angle = np.radians(rng.uniform(-motion.rotation_deg, motion.rotation_deg))
+    scale = float(np.exp(rng.uniform(np.log(motion.scale[0]), np.log(motion.scale[1]))))
+    c, s = np.cos(angle) * scale, np.sin(angle) * scale
+    centre = np.array([w / 2, h / 2])
+    moved = centre + shift * w * np.array([np.cos(direction), np.sin(direction)])
+    M = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    M[:2, 2] = moved - M[:2, :2] @ centre
+    corners = np.float32([[0, 0], [w, 0], [w, h], [0, h]])
+    jitter = rng.uniform(-motion.perspective, motion.perspective, (4, 2)) * [w, h]
+    P = cv2.getPerspectiveTransform(corners, (corners + jitter).astype(np.float32))
+    return M @ P, shift
+
+
+def tone(image: np.ndarray, kind: str, rng: np.random.Generator) -> np.ndarray:
+    """A tone change between two frames, (H, W) uint8 in and out: ``none``, ``gamma`` (0.5 to 2),
+    ``contrast`` (gain 0.6–1.5 and offset ±40, clipped), ``curve`` (an S-curve with a gamma), or
+    ``palette`` (a thermal camera's iron-like palette rendered to grey, a non-monotone mapping)."""
+    x = image.astype(np.float32) / 255.0
+    if kind == "none":
+        y = x
+    elif kind == "gamma":
+        y = x ** float(np.exp(rng.uniform(np.log(0.5), np.log(2.0))))
+    elif kind == "contrast":
+        y = x * float(rng.uniform(0.6, 1.5)) + float(rng.uniform(-40, 40)) / 255.0
+    elif kind == "curve":
+        k = float(rng.uniform(4, 10))
+        y = 1 / (1 + np.exp(-k * (x ** float(rng.uniform(0.6, 1.6)) - 0.5)))
+        y = (y - y.min()) / max(float(y.max() - y.min()), 1e-6)
+    elif kind == "palette":
+        coloured = cv2.applyColorMap(image, cv2.COLORMAP_INFERNO)
+        return cv2.cvtColor(coloured, cv2.COLOR_BGR2GRAY)
+    else:
+        raise ValueError(f"unknown tone change {kind!r}")
+    return np.clip(y * 255.0 + 0.5, 0, 255).astype(np.uint8)
+
+
+def degrade(image: np.ndarray, rng: np.random.Generator, *, noise_sigma: float = 2.0, blur_px: int = 0,
+            jpeg_quality: int = 85) -> np.ndarray:
+    """A frame as a camera delivers it, (H, W) uint8: motion blur along a random direction over
+    ``blur_px`` pixels, Gaussian sensor noise, JPEG compression."""
+    out = image
+    if blur_px > 1:
+        kernel = np.zeros((blur_px, blur_px), np.float32)
+        kernel[blur_px // 2, :] = 1.0 / blur_px
+        R = cv2.getRotationMatrix2D((blur_px / 2 - 0.5, blur_px / 2 - 0.5), float(rng.uniform(0, 180)), 1.0)
+        kernel = cv2.warpAffine(kernel, R, (blur_px, blur_px))
+        out = cv2.filter2D(out, -1, kernel / max(float(kernel.sum()), 1e-6))
+    if noise_sigma > 0:
+        out = np.clip(out + rng.normal(0, noise_sigma, out.shape), 0, 255).astype(np.uint8)
+    if jpeg_quality < 100:
+        out = cv2.imdecode(cv2.imencode(".jpg", out, [cv2.IMWRITE_JPEG_QUALITY, jpeg_quality])[1], cv2.IMREAD_GRAYSCALE)
+    return out
+
+
+def warped_pair(source: np.ndarray, rng: np.random.Generator, *, size: tuple[int, int] = (640, 480),
+                motion: Motion = Motion(), tone_kind: str = "none", blur_px: int = 0, noise_sigma: float = 2.0,
+                jpeg_quality: int = 85, tries: int = 50) -> WarpedPair | None:
+    """A pair of ``size`` (width, height) cut from ``source`` (H, W) uint8 grey, the second view moved by
+    ``motion``; None when no such motion keeps both views inside the source within ``tries`` draws."""
+    sh, sw = source.shape
+    w, h = size
+    corners = np.float32([[0, 0], [w, 0], [w, h], [0, h]]).reshape(-1, 1, 2)
+    for _ in range(tries):
+        M, shift = _camera_motion(size, motion, rng)
+        room = np.array([sw - w, sh - h], np.float64)
+        if (room < 0).any():
+            return None
+        footprint = cv2.perspectiveTransform(corners.astype(np.float64), M).reshape(-1, 2)
+        low, high = footprint.min(axis=0), footprint.max(axis=0)
+        # place the first view so that both footprints lie inside the source, 2 px from its edges
+        lo = np.maximum(2 - np.minimum(low, 0), 2)
+        hi = np.array([sw, sh]) - 2 - np.maximum(high, [w, h])
+        if (hi < lo).any():
+            continue
+        offset = rng.uniform(lo, hi)
+        T = np.array([[1, 0, offset[0]], [0, 1, offset[1]], [0, 0, 1.0]])
+        a = cv2.warpPerspective(source, T, size, flags=cv2.WARP_INVERSE_MAP | cv2.INTER_LINEAR)
+        b = cv2.warpPerspective(source, T @ M, size, flags=cv2.WARP_INVERSE_MAP | cv2.INTER_AREA)
+        b = degrade(tone(b, tone_kind, rng), rng, noise_sigma=noise_sigma, blur_px=blur_px, jpeg_quality=jpeg_quality)
+        a = degrade(a, rng, noise_sigma=noise_sigma, jpeg_quality=jpeg_quality)
+        H = np.linalg.inv(M)
+        return WarpedPair(a, b, H / H[2, 2], shift, tone_kind)
+    return None
