@@ -13,9 +13,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from aiip_services.core.features import select
 from aiip_services.core.matching import MatchFailure, MatchParams, match
-from aiip_services.core.pyramid import coarse_levels, pyramid, rescale
+from aiip_services.core.pyramid import Pyramid, coarse_levels, rescale
 from aiip_services.core.refinement import Matches, refine
 
 
@@ -69,9 +68,16 @@ def fit(a: np.ndarray, b: np.ndarray, *, threshold_px: float = 2.0, min_inliers:
     return HomographyFit(H, inliers, m, residual)
 
 
-def estimate(gray_a: np.ndarray, gray_b: np.ndarray, params: MatchParams | None = None, *,
+def prepare(gray: np.ndarray, params: MatchParams | None = None) -> Pyramid:
+    """An image (H, W) uint8 ready to be matched many times (its pyramid and selections kept)."""
+    params = params or MatchParams()
+    return Pyramid(gray, coarse_levels(gray.shape, params.coarse_min_side_px))
+
+
+def estimate(gray_a: np.ndarray | Pyramid, gray_b: np.ndarray | Pyramid, params: MatchParams | None = None, *,
              guess: np.ndarray | None = None, rng: np.random.Generator | None = None) -> HomographyFit | HomographyFailure:
-    """The homography H_b_from_a (3×3) of two grey images (H, W) uint8 of the same size.
+    """The homography H_b_from_a (3×3) of two grey images (H, W) uint8 of the same size (or their
+    :func:`prepare`-d pyramids, made with the same params).
 
     Tried in turn until one has ``params.enough_inliers``, keeping the best supported: (1) with a
     ``guess`` (full-resolution A to B, e.g. the motion predicted from the previous frames), the coarse
@@ -86,7 +92,9 @@ def estimate(gray_a: np.ndarray, gray_b: np.ndarray, params: MatchParams | None 
     if gray_a.shape != gray_b.shape:
         return HomographyFailure(f"the images differ in size: {gray_a.shape[::-1]} and {gray_b.shape[::-1]}")
     levels = coarse_levels(gray_a.shape, params.coarse_min_side_px)
-    pyramid_a, pyramid_b = pyramid(gray_a, levels), pyramid(gray_b, levels)
+    pyramid_a, pyramid_b = (image if isinstance(image, Pyramid) else Pyramid(image, levels) for image in (gray_a, gray_b))
+    if len(pyramid_a) != levels + 1 or len(pyramid_b) != levels + 1:
+        raise ValueError("prepared images must be prepared with the matching's params")
     attempts = ([(levels, params, guess)] if guess is not None else []) + [(levels, params, None)]
     if levels >= 2 or (levels == 1 and not params.fallback):
         attempts.append((levels - 1, params, None))
@@ -95,9 +103,10 @@ def estimate(gray_a: np.ndarray, gray_b: np.ndarray, params: MatchParams | None 
     best: HomographyFit | HomographyFailure = HomographyFailure("no attempt")
     for level, level_params, level_guess in attempts:
         if level_guess is None:
-            found = match(pyramid_a[level], pyramid_b[level], level_params, rng=rng)
+            found = match(pyramid_a[level], pyramid_b[level], level_params, rng=rng,
+                          points_a=pyramid_a.selected(level, level_params.features_a))
         else:
-            found = _search_around(pyramid_a[level], pyramid_b[level], rescale(level_guess, 2.0 ** -level), level_params)
+            found = _search_around(pyramid_a, pyramid_b, level, rescale(level_guess, 2.0 ** -level), level_params)
         result = fit(found.a, found.b, threshold_px=1.5, min_inliers=8, matches=found) if found \
             else HomographyFailure(found.reason)
         if result:
@@ -111,10 +120,13 @@ def estimate(gray_a: np.ndarray, gray_b: np.ndarray, params: MatchParams | None 
     return best
 
 
-def _search_around(gray_a: np.ndarray, gray_b: np.ndarray, guess: np.ndarray, params: MatchParams) -> Matches | MatchFailure:
-    """The stable blocks of A located in B within ±``guess_window_px`` of the guess's prediction, each
-    sampled through the guess so that rotation and perspective do not spoil the correlation."""
-    points = select(gray_a, params.features_a)
+def _search_around(pyramid_a: Pyramid, pyramid_b: Pyramid, level: int, guess: np.ndarray,
+                   params: MatchParams) -> Matches | MatchFailure:
+    """The stable blocks of A's ``level`` located in B within ±``guess_window_px`` of the guess's
+    prediction, each sampled through the guess so that rotation and perspective do not spoil the
+    correlation."""
+    gray_a, gray_b = pyramid_a[level], pyramid_b[level]
+    points = pyramid_a.selected(level, params.features_a)
     if len(points) < 8:
         return MatchFailure(f"too few stable blocks ({len(points)}): blank, dark or blurred image")
     found = refine(gray_a, gray_b, points, guess, block_px=params.features_a.block_px,
@@ -126,7 +138,7 @@ WIDE_WINDOW_PX = 8
 """The search of a level whose usual window found too little (a scene with relief, blur), in its pixels."""
 
 
-def _refine_down(pyramid_a: list[np.ndarray], pyramid_b: list[np.ndarray], level: int, result: HomographyFit,
+def _refine_down(pyramid_a: Pyramid, pyramid_b: Pyramid, level: int, result: HomographyFit,
                  params: MatchParams) -> HomographyFit | HomographyFailure:
     """A fit made on ``level`` refined on every finer level. The first search covers the matching
     level's error (±2 px of the next level, ±4 px when the fit rests on fewer than
@@ -136,7 +148,7 @@ def _refine_down(pyramid_a: list[np.ndarray], pyramid_b: list[np.ndarray], level
     ``params.full_resolution_passes``). Blocks are chosen at half resolution (full, for images too small
     to halve)."""
     select_level = min(1, len(pyramid_a) - 1)
-    points_a = select(pyramid_a[select_level], params.refine_features).astype(np.float64) * 2 ** select_level
+    points_a = pyramid_a.selected(select_level, params.refine_features).astype(np.float64) * 2 ** select_level
     levels = list(range(level - 1, -1, -1)) or [0]
     if level <= 1:
         levels += [0] * (params.full_resolution_passes - levels.count(0))
@@ -163,6 +175,14 @@ def _refine_down(pyramid_a: list[np.ndarray], pyramid_b: list[np.ndarray], level
         if converged:
             break
     return result
+
+
+def reversed_fit(result: HomographyFit) -> HomographyFit:
+    """The same fit seen the other way: H_a_from_b, the matches' images swapped (the residual stays the
+    one measured in the second image)."""
+    m = result.matches
+    H = np.linalg.inv(result.H)
+    return HomographyFit(H / H[2, 2], result.inliers, Matches(m.b, m.a, m.ncc, m.correlations), result.residual_px)
 
 
 def _scaled(result: HomographyFit, factor: float) -> HomographyFit:

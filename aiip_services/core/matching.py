@@ -172,21 +172,24 @@ def _view(t: float, phi_deg: float, scale: float, rotation_deg: float) -> np.nda
 
 
 def view_hypothesis(gray_a: np.ndarray, gray_b: np.ndarray, p: MatchParams, rng: np.random.Generator,
-                    enough: int = 10, points_a: np.ndarray | None = None) -> tuple[np.ndarray | None, int, int]:
+                    enough: int = 10, points_a: np.ndarray | None = None,
+                    points_b: np.ndarray | None = None) -> tuple[np.ndarray | None, int, int]:
     """A-to-B homography from the first view of A whose hypothesis has ``enough`` support (else the best
     one seen), its support and the correlations it cost. The views, in turn: A itself with plain blocks
     (no turn: the common case, and the cheapest); A itself with blocks turned to their own orientation
     (``p.oriented``: any turn); then simulated zooms and tilts (with turned blocks, or without them the
-    turns too). ``points_a``: the stable blocks of A itself, when already selected."""
+    turns too). ``points_a``, ``points_b``: the images' stable blocks, when already selected."""
     best, best_support, cost = None, 0, 0
     h, w = gray_a.shape
     plain_a = points_a if points_a is not None else select(gray_a, p.features_a)
+    plain_b = points_b if points_b is not None else select(gray_b, p.features_b)
     described: dict[bool, Features] = {}
     views = [(VIEWS[0], False)] + ([(VIEWS[0], True)] if p.oriented else []) \
         + [(view, p.oriented) for view in VIEWS[1:] + (() if p.oriented else TURNS)]
     for view, oriented in views:
         if oriented not in described:
-            described[oriented] = features(gray_b, p.features_b, oriented=oriented)
+            blocks, mask = (describe_oriented if oriented else describe)(gray_b, plain_b, p.features_b.block_px)
+            described[oriented] = Features(plain_b[mask], blocks)
         fb = described[oriented]
         if len(fb) < 8:
             continue
@@ -286,14 +289,16 @@ def _neighbour_ratios(a, b, k, tol):  # pragma: no cover (compiled)
 
 
 def match(gray_a: np.ndarray, gray_b: np.ndarray, params: MatchParams = MatchParams(), *,
-          rng: np.random.Generator | None = None) -> Matches | MatchFailure:
-    """Match features of ``gray_a`` into ``gray_b`` (stages 1 to 5 of the module's docstring)."""
+          rng: np.random.Generator | None = None, points_a: np.ndarray | None = None) -> Matches | MatchFailure:
+    """Match features of ``gray_a`` into ``gray_b`` (stages 1 to 5 of the module's docstring);
+    ``points_a``: A's stable blocks, when already selected."""
     rng = rng or np.random.default_rng(0)
-    points_a, points_b = select(gray_a, params.features_a), select(gray_b, params.features_b)
+    points_a = select(gray_a, params.features_a) if points_a is None else points_a
+    points_b = select(gray_b, params.features_b)
     if len(points_a) < 8 or len(points_b) < 8:
         return MatchFailure(f"too few stable blocks ({len(points_a)} and {len(points_b)}): blank, dark or blurred image")
     H, support, correlations = view_hypothesis(gray_a, gray_b, params, rng, enough=params.enough_support,
-                                               points_a=points_a)
+                                               points_a=points_a, points_b=points_b)
     if H is None:
         return MatchFailure("no motion hypothesis: no set of distinctive seed pairs agrees, in any simulated view")
     found, used = guided(gray_a, gray_b, points_a, H, params, correlations)

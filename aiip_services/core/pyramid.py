@@ -12,6 +12,8 @@ import math
 import cv2
 import numpy as np
 
+from aiip_services.core.features import FeatureParams, select
+
 
 def coarse_levels(shape: tuple[int, ...], coarse_min_side_px: int) -> int:
     """Number of halvings that bring the image's smaller side down to about ``coarse_min_side_px``
@@ -32,3 +34,29 @@ def rescale(H: np.ndarray, factor: float) -> np.ndarray:
     S = np.diag([factor, factor, 1.0])
     scaled = S @ np.asarray(H, np.float64) @ np.diag([1 / factor, 1 / factor, 1.0])
     return scaled / scaled[2, 2]
+
+
+class Pyramid:
+    """An image (H, W) uint8 with its pyramid and the stable blocks selected on its levels, each computed
+    once: a stream's reference frame is matched against many frames."""
+
+    def __init__(self, gray: np.ndarray, levels: int) -> None:
+        self.levels = pyramid(gray, levels)
+        self._selected: dict[tuple[int, FeatureParams], np.ndarray] = {}
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.levels[0].shape
+
+    def __getitem__(self, level: int) -> np.ndarray:
+        return self.levels[level]
+
+    def __len__(self) -> int:
+        return len(self.levels)
+
+    def selected(self, level: int, params: FeatureParams) -> np.ndarray:
+        """The stable blocks (N, 2) of a level, as :func:`~aiip_services.core.features.select` finds them."""
+        key = (level, params)
+        if key not in self._selected:
+            self._selected[key] = select(self.levels[level], params)
+        return self._selected[key]

@@ -3,7 +3,9 @@
 Each frame is matched against the current reference (the motion predicted from
 the previous frames is the guess, so matching is guided from the start); when
 the support or the overlap with the reference falls too low, the previous frame
-becomes the reference. The chain of homographies is kept, so every frame still
+becomes the reference. The reference's pyramid and its selected blocks are made
+once (:func:`~aiip_services.core.homography.prepare`), and the reference's blocks
+are searched in each new frame. The chain of homographies is kept, so every frame still
 relates to the first frame of the sequence: ``H_first_from_cur =
 H_first_from_ref @ H_ref_from_cur``.
 
@@ -21,8 +23,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from aiip_services.core.features import FeatureParams, select
-from aiip_services.core.homography import HomographyFailure, HomographyFit, estimate
+from aiip_services.core.homography import HomographyFailure, HomographyFit, estimate, prepare, reversed_fit
 from aiip_services.core.matching import MatchParams
+from aiip_services.core.pyramid import Pyramid
 
 
 @dataclass(frozen=True)
@@ -72,49 +75,54 @@ class Stabiliser:
     def __init__(self, params: StabiliserParams = StabiliserParams(), rng: np.random.Generator | None = None) -> None:
         self.params = params
         self.rng = rng or np.random.default_rng(0)
-        self._ref = None             # (index, gray, H_first_from_ref)
-        self._prev = None            # (index, gray, H_first_from_prev, H_ref_from_prev)
+        self._ref = None             # (index, pyramid, H_first_from_ref)
+        self._prev = None            # (index, pyramid, H_first_from_prev, H_ref_from_prev)
         self._last_motion = np.eye(3)  # H_prev_from_cur of the last frame (constant motion predicts the next)
         self._count = 0
         self._segment = 0
         self._lost = False
 
-    def _match(self, gray: np.ndarray, ref_gray: np.ndarray, guess: np.ndarray) -> HomographyFit | HomographyFailure:
-        return estimate(gray, ref_gray, self.params.match, guess=guess, rng=self.rng)
+    def _match(self, frame: Pyramid, ref: Pyramid, guess: np.ndarray,
+               params: MatchParams | None = None) -> HomographyFit | HomographyFailure:
+        """H_ref_from_cur of a frame, given a guess of it: the reference's blocks searched in the frame."""
+        found = estimate(ref, frame, params or self.params.match, guess=np.linalg.inv(guess), rng=self.rng)
+        return reversed_fit(found) if found else found
 
-    def _start(self, index: int, gray: np.ndarray) -> Step:
+    def _start(self, index: int, frame: Pyramid) -> Step:
         """Make a frame the first of a (new) segment."""
         identity = np.eye(3)
-        self._ref = (index, gray, identity)
-        self._prev = (index, gray, identity, identity)
+        self._ref = (index, frame, identity)
+        self._prev = (index, frame, identity, identity)
         self._last_motion = identity
         return Step(index, "ok", index, identity, identity, None, 0, np.zeros((0, 2)), 0.0, segment=self._segment)
 
     def step(self, gray: np.ndarray) -> Step:
+        """Refer one grey frame (H, W) uint8 to the reference."""
         index = self._count
         self._count += 1
         h, w = gray.shape
+        frame = prepare(gray, self.params.match)
         if self._ref is None:
-            return self._start(index, gray)
-        ref_index, ref_gray, H_first_from_ref = self._ref
+            return self._start(index, frame)
+        ref_index, ref, H_first_from_ref = self._ref
         guess = self._prev[3] @ self._last_motion        # the camera keeps moving as it did
-        fit = self._match(gray, ref_gray, guess)
+        fit = self._match(frame, ref, guess)
         weak = (not fit) or fit.n_inliers < self.params.min_inliers or overlap(fit.H, w, h) < self.params.min_overlap
         if weak and self._prev[0] != ref_index:          # renew the reference with the previous frame
-            prev_index, prev_gray, H_first_from_prev, _ = self._prev
-            self._ref = (prev_index, prev_gray, H_first_from_prev)
-            ref_index, ref_gray, H_first_from_ref = self._ref
-            fit = self._match(gray, ref_gray, self._last_motion)
+            prev_index, prev, H_first_from_prev, _ = self._prev
+            self._ref = (prev_index, prev, H_first_from_prev)
+            ref_index, ref, H_first_from_ref = self._ref
+            fit = self._match(frame, ref, self._last_motion)
         if not fit or fit.n_inliers < self.params.min_inliers // 2:
             if self._prev[0] == ref_index:               # even the previous frame: search it thoroughly
-                rescued = estimate(gray, ref_gray, self.params.rescue, guess=self._last_motion, rng=self.rng)
+                rescued = self._match(frame, ref, self._last_motion, self.params.rescue)
                 if rescued and rescued.n_inliers >= self.params.min_inliers // 2:
                     fit = rescued
         if not fit or fit.n_inliers < self.params.min_inliers // 2:
             if self._lost and has_texture(gray):         # two frames in a row relate to nothing before
                 self._lost = False
                 self._segment += 1
-                return self._start(index, gray)
+                return self._start(index, frame)
             reason = fit.reason if not fit else f"too little support ({fit.n_inliers} inliers)"
             self._lost = True
             return Step(index, reason, ref_index, None, None, None, 0 if not fit else fit.n_inliers,
@@ -124,7 +132,7 @@ class Stabiliser:
         H_prev_from_cur = np.linalg.solve(self._prev[2], H_first_from_cur)
         H_prev_from_cur /= H_prev_from_cur[2, 2]
         prev_index = self._prev[0]
-        self._prev = (index, gray, H_first_from_cur, fit.H)
+        self._prev = (index, frame, H_first_from_cur, fit.H)
         self._last_motion = H_prev_from_cur
         self._lost = False
         return Step(index, "ok", ref_index, fit.H, H_first_from_cur, H_prev_from_cur, fit.n_inliers,
