@@ -14,12 +14,17 @@ Per frame, given the camera's frame-to-frame homography:
 3. **Decide**: the best peak-to-sidelobe ratio over ``min_psr`` is a fix
    (``found``); otherwise the prediction stands (``coasting``) for up to
    ``coast_s``, then the object is ``lost``.
-4. **Verify and scale**: the peak is a fix only where the template also
+4. **Verify, scale and adapt**: the peak is a fix only where the template also
    correlates (normalised correlation) and fits inside the frame; the template
    a step smaller and a step larger is compared there too (NCC is comparable
    between sizes, unlike the PSR), and one that leads on average over the last
    fixes becomes the template, so the track follows slow changes of the
-   object's size (nearer, farther, a zoom).
+   object's size (nearer, farther, a zoom). A fix that correlates well
+   (``adapt_min_ncc``) also moves a second, **adapted** template a little
+   (``adapt_rate``) toward what the object looks like now (a walking person, a
+   vehicle turning, the light changing); it is searched for when the first
+   template, which stays the object as it was cut, finds nothing. The first one
+   keeps the fixes exact, the second keeps the object found as it changes.
 
 Pure: frames in, :class:`TrackFix` out.
 """
@@ -53,6 +58,8 @@ class TrackerParams:
     scale_min_ncc: float = 0.6       # ... and at least this (the object's own scale correlates at 0.7-0.9)
     max_speed_px_s: float = 150.0    # the object's own image velocity is capped at this
     verify_ncc: float = 0.5          # a peak is a fix only if the template correlates there (NCC) this well
+    adapt_rate: float = 0.15         # a well-correlated fix blends this much of the object's look into the template
+    adapt_min_ncc: float = 0.6       # ... when the template correlates there at least this well
     motion: MotionParams = MotionParams()
     identify: str = "pomf"           # or "ncc": OpenCV's normalised correlation, for comparison
 
@@ -74,7 +81,8 @@ class Tracker:
     def __init__(self, template: np.ndarray, params: TrackerParams = TrackerParams()) -> None:
         if template.ndim != 2 or min(template.shape) < 8:
             raise ValueError("the template must be a grey image at least 8 × 8 pixels")
-        self.original = template
+        self.original = template                    # as it was cut
+        self.look = template.astype(np.float32)     # adapted to the object's look, at the first scale
         self.template = template                    # at the current scale
         self.scale = 1.0
         self._scale_lead = [0.0, 0.0]               # averaged NCC lead of the smaller and the larger scale
@@ -89,7 +97,6 @@ class Tracker:
         """The object in ``current``; ``previous`` and the homography may be None (first frame, or the
         stabiliser failed), which leaves only a search around the prediction or, when lost, the whole frame."""
         h, w = current.shape
-        th, tw = self.template.shape
         dt = 0.0 if self.last_stamp_ns is None else max(0.0, (stamp_ns - self.last_stamp_ns) / 1e9)
         predicted = self._predict(H_cur_from_prev, dt)
         since_fix = np.inf if self.last_fix_ns is None else (stamp_ns - self.last_fix_ns) / 1e9
@@ -103,15 +110,47 @@ class Tracker:
             windows.append((predicted, None))
         if not windows:
             windows, margin = [(np.array([w / 2, h / 2]), None)], max(w, h)   # nothing to go on: the whole frame
-        passed, fresh = [], self.last_fix_ns is None
-        for centre, box in windows:
+        fresh = self.last_fix_ns is None
+        self.last_stamp_ns = stamp_ns
+        adapted = self._at_scale(self.look, self.scale) if self.params.adapt_rate > 0 else None
+        for template in (self.template, adapted):
+            if template is None:
+                continue
+            found = self._identify(current, template, windows, margin, moving, predicted, fresh)
+            if found is None:
+                continue
+            psr, at, correlation = found
+            if predicted is not None and dt > 0:       # the object's own motion: the camera's taken out
+                carried = predicted - self.velocity * dt
+                velocity = 0.5 * self.velocity + 0.5 * (at - carried) / dt
+                speed = float(np.linalg.norm(velocity))         # a jump to a look-alike must not fling the track
+                self.velocity = velocity * min(1.0, self.params.max_speed_px_s / max(speed, 1e-9))
+            if template is self.template:
+                self._rescale(current, at, correlation)
+            if correlation >= self.params.adapt_min_ncc and self.params.adapt_rate > 0:
+                self._adapt(current, at)
+            self.centre, self.last_fix_ns = at, stamp_ns
+            return TrackFix("found", tuple(at), self._box(at), float(psr))
+        self.centre = predicted
+        if predicted is None or since_fix > self.params.coast_s:
+            self.centre, self.velocity = None, np.zeros(2)
+            return TrackFix("lost", None, None, 0.0)
+        return TrackFix("coasting", tuple(predicted), self._box(predicted), 0.0)
+
+    def _identify(self, current: np.ndarray, template: np.ndarray, windows, margin: float, moving,
+                  predicted: np.ndarray | None, fresh: bool) -> tuple[float, np.ndarray, float] | None:
+        """The best verified fix (PSR, centre (2,), its NCC) of ``template`` in the search windows, or None."""
+        h, w = current.shape
+        th, tw = template.shape
+        passed = []
+        for centre, _ in windows:
             x0 = int(max(0, centre[0] - tw / 2 - margin))
             y0 = int(max(0, centre[1] - th / 2 - margin))
             x1 = int(min(w, centre[0] + tw / 2 + margin))
             y1 = int(min(h, centre[1] + th / 2 + margin))
             if x1 - x0 < tw or y1 - y0 < th:
                 continue
-            match = IDENTIFY[self.params.identify](current[y0:y1, x0:x1], self.template)
+            match = IDENTIFY[self.params.identify](current[y0:y1, x0:x1], template)
             at = np.array([x0 + match.centre[0], y0 + match.centre[1]])
             # a fix where something moved on its own, or where the track said it would be, or the first of a
             # new track (its template was just cut from this stream), is what the method looks for; one
@@ -121,24 +160,11 @@ class Tracker:
             needed = self.params.min_psr if expected else self.params.min_psr + self.params.static_extra_psr
             if match.psr >= needed:
                 passed.append((match, at))
-        self.last_stamp_ns = stamp_ns
-        for match, found in sorted(passed, key=lambda p: -p[0].psr):
-            correlation = self._correlation(current, found, self.template)
-            if correlation is None or correlation < self.params.verify_ncc:
-                continue                                # not the template: texture, or the object half out of view
-            if predicted is not None and dt > 0:       # the object's own motion: the camera's taken out
-                carried = predicted - self.velocity * dt
-                velocity = 0.5 * self.velocity + 0.5 * (found - carried) / dt
-                speed = float(np.linalg.norm(velocity))         # a jump to a look-alike must not fling the track
-                self.velocity = velocity * min(1.0, self.params.max_speed_px_s / max(speed, 1e-9))
-            self._rescale(current, found, correlation)
-            self.centre, self.last_fix_ns = found, stamp_ns
-            return TrackFix("found", tuple(found), self._box(found), float(match.psr))
-        self.centre = predicted
-        if predicted is None or since_fix > self.params.coast_s:
-            self.centre, self.velocity = None, np.zeros(2)
-            return TrackFix("lost", None, None, 0.0)
-        return TrackFix("coasting", tuple(predicted), self._box(predicted), 0.0)
+        for match, at in sorted(passed, key=lambda p: -p[0].psr):
+            correlation = self._correlation(current, at, template)
+            if correlation is not None and correlation >= self.params.verify_ncc:
+                return match.psr, at, correlation
+        return None                                    # not the template: texture, or the object half out of view
 
     @staticmethod
     def _correlation(current: np.ndarray, at: np.ndarray, template: np.ndarray) -> float | None:
@@ -160,10 +186,9 @@ class Tracker:
         does not move it."""
         step = self.params.scale_step
         for i, scale in enumerate((self.scale * (1 - step), self.scale / (1 - step))):   # 0: smaller, 1: larger
-            size = int(round(self.original.shape[1] * scale)), int(round(self.original.shape[0] * scale))
-            if min(size) < 8:
+            template = self._at_scale(self.original, scale)
+            if template is None:
                 continue
-            template = cv2.resize(self.original, size, interpolation=cv2.INTER_AREA if scale < 1 else cv2.INTER_LINEAR)
             neighbour = self._correlation(current, at, template)
             if neighbour is None:
                 continue
@@ -173,6 +198,26 @@ class Tracker:
                 self.scale, self.template = scale, template
                 self._scale_lead = [0.0, 0.0]
                 return
+
+    @staticmethod
+    def _at_scale(template: np.ndarray, scale: float) -> np.ndarray | None:
+        """A template (the first, or the adapted one) resized by ``scale``, uint8; None under 8 px."""
+        size = int(round(template.shape[1] * scale)), int(round(template.shape[0] * scale))
+        if min(size) < 8:
+            return None
+        resized = cv2.resize(template, size, interpolation=cv2.INTER_AREA if scale < 1 else cv2.INTER_LINEAR)
+        return np.clip(resized.astype(np.float32) + 0.5, 0, 255).astype(np.uint8)
+
+    def _adapt(self, current: np.ndarray, at: np.ndarray) -> None:
+        """Blend the object's look at the fix ``at`` into the adapted template (``adapt_rate``)."""
+        th, tw = self.template.shape
+        if at[0] - tw / 2 < 0 or at[1] - th / 2 < 0 or at[0] + tw / 2 > current.shape[1] or at[1] + th / 2 > current.shape[0]:
+            return
+        # centred on the fix to the sub-pixel (the match's centre is its top-left + (size - 1) / 2): a patch
+        # cut half a pixel off would walk the template away from the object, blend after blend
+        patch = cv2.getRectSubPix(current, (tw, th), (float(at[0]), float(at[1])), patchType=cv2.CV_32F)
+        look = cv2.resize(patch, self.look.shape[::-1], interpolation=cv2.INTER_LINEAR)
+        self.look = (1 - self.params.adapt_rate) * self.look + self.params.adapt_rate * look
 
     def _predict(self, H_cur_from_prev: np.ndarray | None, dt: float) -> np.ndarray | None:
         if self.centre is None:
