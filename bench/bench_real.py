@@ -1,0 +1,376 @@
+"""The AIIP on real imagery: every real data set of ../shared/data, each function that applies, with the
+baselines in the same run, on one core (``cv2.setNumThreads(1)``).
+
+    .venv/bin/python bench/bench_real.py [--quick] [--section matching|pairs|unrelated|clips|tracking|georef]
+
+1. **matching**: known motions applied to real photographs (``aiip_services.evaluation``): 640×480 pairs
+   cut from DJI nadir photos, UAV123 frames, fire photos, graf, FLAME 3 (visual, the thermal JPEG, the
+   radiometric TIFF equalised) and uav_pairs, shifted by 1-25 % of the width, turned up to 10°, zoomed
+   0.8-1.25, in perspective; then at 5-10 % with tone curves, blur, noise and JPEG. Ours (the whole
+   estimate) against GFTT + pyramidal LK, ORB and SIFT, each + the same USAC MAGSAC++ estimator.
+   Success: mean corner error under 2 px. "Solvable" pairs: those at least one method registers.
+   The threshold ``MatchParams.enough_inliers`` (20) was chosen on these pairs: its leave-one-data-set-out
+   check is printed.
+2. **pairs**: real pairs as they are: graf (truth), uav_pairs and every consecutive pair of the two
+   UAV123 clips, judged by the share of their scene correspondences (SIFT, ratio test, verified by the
+   epipolar geometry alone) that the homography holds within 2 px.
+3. **unrelated**: 50 pairs of unrelated real images: homographies claimed (all false).
+4. **clips**: the stabiliser on the UAV123 clips at 1280×720, every consecutive pair against SIFT's
+   homography (4000 features); time a frame, decoding included, against decoding + LK.
+5. **tracking**: the template cut from the first frame's box followed through each clip (stabiliser +
+   tracker, as ``comets aiip track``), against the same pipeline with NCC and against NCC alone over
+   the whole frame (OpenCV's matchTemplate, the first template, 0.5 threshold).
+6. **georef**: geo-location of dji_brighton's overlapping photos (see :mod:`bench_georef_real`).
+
+A data set that is absent is skipped with the reason.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import time
+from collections import defaultdict
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from aiip_services.core.homography import corner_error_px, estimate, fit
+from aiip_services.core.intensity import matchable
+from aiip_services.core.matching import MatchParams
+from aiip_services.core.stabilisation import Stabiliser
+from aiip_services.core.tracker import Tracker, TrackerParams, score
+from aiip_services.evaluation import Motion, warped_pair
+from bench_matching import lk, orb
+
+DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
+SIFT = cv2.SIFT_create(1000)
+BANDS = ((0.01, 0.02), (0.02, 0.05), (0.05, 0.10), (0.10, 0.15), (0.15, 0.20), (0.20, 0.25))
+DEGRADATIONS = (("gamma", "gamma", 0, 2.0, 85), ("contrast", "contrast", 0, 2.0, 85), ("S-curve", "curve", 0, 2.0, 85),
+                ("thermal palette", "palette", 0, 2.0, 85), ("blur 5 px", "none", 5, 2.0, 85),
+                ("blur 9 px", "none", 9, 2.0, 85), ("noise 6", "none", 0, 6.0, 85), ("JPEG 40", "none", 0, 2.0, 40))
+
+
+def sift(a: np.ndarray, b: np.ndarray):
+    ka, da = SIFT.detectAndCompute(a, None)
+    kb, db = SIFT.detectAndCompute(b, None)
+    if da is None or db is None or len(kb) < 2:
+        return None
+    pairs = [m for m, n in cv2.BFMatcher(cv2.NORM_L2).knnMatch(da, db, k=2) if m.distance < 0.8 * n.distance]
+    result = fit(np.float32([ka[m.queryIdx].pt for m in pairs]), np.float32([kb[m.trainIdx].pt for m in pairs]))
+    return result.H if result else None
+
+
+def ours(a: np.ndarray, b: np.ndarray):
+    result = estimate(a, b)
+    return result.H if result else None
+
+
+def ours_live(a: np.ndarray, b: np.ndarray):
+    """As the live services match: without the full-resolution search of last resort."""
+    result = estimate(a, b, MatchParams(fallback=None))
+    return result.H if result else None
+
+
+METHODS = (("ours", ours), ("LK", lk), ("ORB", orb), ("SIFT", sift))
+
+
+def load(path: Path, *, min_side: int = 900, max_side: int = 1600) -> np.ndarray:
+    """A real image as the matcher's grey, resized so that its smaller side is at least ``min_side``
+    (small photos enlarged: a zoomed view) and its larger at most ``max_side``."""
+    grey = matchable(cv2.imread(str(path), cv2.IMREAD_UNCHANGED))
+    factor = max(min_side / min(grey.shape), 1.0) if min(grey.shape) < min_side else min(1.0, max_side / max(grey.shape))
+    if factor != 1.0:
+        grey = cv2.resize(grey, None, fx=factor, fy=factor,
+                          interpolation=cv2.INTER_AREA if factor < 1 else cv2.INTER_CUBIC)
+    return grey
+
+
+def sources() -> dict[str, list[np.ndarray]]:
+    """Real photographs by data set."""
+    patterns = {"dji_brighton": "dji_brighton/images/*.JPG", "uav123": "uav123/*/0000[0-4]1.jpg",
+                "fire_rgb": "fire_rgb_yang2021/images/*", "graf": "graf/img1.png",
+                "flame3 visual": "flame3_wilamette/rgb/*.jpg", "flame3 thermal JPEG": "flame3_wilamette/thermal/*.jpg",
+                "flame3 radiometric": "flame3_wilamette/tiff/*.tiff", "uav_pairs": "uav_pairs/?1.jpg"}
+    found = {}
+    for name, pattern in patterns.items():
+        paths = sorted(DATA.glob(pattern))
+        if paths:
+            found[name] = [load(p) for p in paths]
+        else:
+            print(f"  skipped {name}: no {pattern} under {DATA}")
+    return found
+
+
+def run(pairs, label: str, rows: list | None = None) -> None:
+    """One row per method: median ms, success on all and on the solvable pairs, mean corner error."""
+    times, errors = defaultdict(list), defaultdict(list)
+    for pair in pairs:
+        for name, method in METHODS:
+            start = time.perf_counter()
+            H = method(pair.a, pair.b)
+            times[name].append((time.perf_counter() - start) * 1e3)
+            errors[name].append(corner_error_px(H, pair.H_b_from_a, 640, 480) if H is not None else np.inf)
+    good = {name: np.array(e) < 2.0 for name, e in errors.items()}
+    solvable = np.any(list(good.values()), axis=0)
+    cells = []
+    for name, _ in METHODS:
+        ok = good[name]
+        mean = f"{np.mean(np.array(errors[name])[ok]):.2f}" if ok.any() else "-"
+        cells.append(f"{name} {statistics.median(times[name]):6.1f} ms {100 * ok.mean():5.1f} % "
+                     f"({100 * ok[solvable].mean():5.1f} %) {mean} px")
+    lk_ok = good["LK"]
+    ratio = (statistics.median(np.array(times["ours"])[lk_ok]) / statistics.median(np.array(times["LK"])[lk_ok])
+             if lk_ok.any() else float("nan"))
+    print(f"{label:18s} {len(pairs):3d} | " + " | ".join(cells)
+          + f" | ours/LK {ratio:.2f} ours/ORB {statistics.median(times['ours']) / statistics.median(times['ORB']):.2f}",
+          flush=True)
+    if rows is not None:
+        rows.extend(zip([p.tone for p in pairs], errors["ours"]))
+
+
+def pairs_from(photos: dict[str, list[np.ndarray]], n: int, rng: np.random.Generator, **options):
+    """``n`` warped pairs drawn in turn from every data set's photos, with the data set's name."""
+    names = list(photos)
+    out = []
+    for k in range(n):
+        name = names[k % len(names)]
+        images = photos[name]
+        pair = warped_pair(images[(k // len(names)) % len(images)], rng, **options)
+        if pair is not None:
+            out.append((name, pair))
+    return out
+
+
+def section_matching(n: int) -> None:
+    photos = sources()
+    if not photos:
+        return
+    rng = np.random.default_rng(18)
+    print("known motions on real photographs: per method median ms, success (on the solvable pairs), mean corner "
+          "error of the successes")
+    support = []                               # (data set, inliers, correct) of ours, for the threshold check
+    for band in BANDS:
+        named = pairs_from(photos, n, rng, motion=Motion(shift=band))
+        run([p for _, p in named], f"shift {int(band[0] * 100)}-{int(band[1] * 100)} %")
+        for name, pair in named:
+            found = estimate(pair.a, pair.b)
+            support.append((name, found.n_inliers if found else 0,
+                            bool(found) and corner_error_px(found.H, pair.H_b_from_a, 640, 480) < 2.0))
+    for label, tone, blur, noise, quality in DEGRADATIONS:
+        named = pairs_from(photos, n, rng, motion=Motion(shift=(0.05, 0.10)), tone_kind=tone, blur_px=blur,
+                           noise_sigma=noise, jpeg_quality=quality)
+        run([p for _, p in named], label)
+    print("ours per data set, all shifts: " + ", ".join(
+        f"{name} {100 * np.mean([ok for d, _, ok in support if d == name]):.0f} %" for name in sorted({s[0] for s in support})))
+    held_out_check([s for s in support if s[1] > 0])
+
+
+def held_out_check(support: list[tuple[str, int, bool]]) -> None:
+    """``enough_inliers``: the smallest support above which every fit of the other data sets was right,
+    and how right that threshold is on the data set left out."""
+    names = sorted({s[0] for s in support})
+    for name in names:
+        others = [(n, ok) for d, n, ok in support if d != name]
+        wrong = [n for n, ok in others if not ok]
+        threshold = (max(wrong) + 1) if wrong else min(n for n, _ in others)
+        mine = [(n, ok) for d, n, ok in support if d == name]
+        above = [ok for n, ok in mine if n >= threshold]
+        print(f"  left out {name:20s}: threshold from the others {threshold:3d} inliers; on {name}: "
+              f"{sum(above)}/{len(above)} fits above it right, {len(mine) - len(above)} below it")
+
+
+def scene_correspondences(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Correspondences whatever the relief: SIFT (8000, ratio 0.8) verified by the fundamental matrix."""
+    detector = cv2.SIFT_create(8000)
+    ka, da = detector.detectAndCompute(a, None)
+    kb, db = detector.detectAndCompute(b, None)
+    pairs = [m for m, n in cv2.BFMatcher(cv2.NORM_L2).knnMatch(da, db, k=2) if m.distance < 0.8 * n.distance]
+    pa = np.float64([ka[m.queryIdx].pt for m in pairs])
+    pb = np.float64([kb[m.trainIdx].pt for m in pairs])
+    _, mask = cv2.findFundamentalMat(pa, pb, cv2.USAC_MAGSAC, 1.0, 0.9999, 10000)
+    keep = mask.ravel() == 1
+    return pa[keep], pb[keep]
+
+
+def held(H: np.ndarray | None, pa: np.ndarray, pb: np.ndarray) -> float:
+    if H is None:
+        return 0.0
+    moved = cv2.perspectiveTransform(pa.reshape(-1, 1, 2), H).reshape(-1, 2)
+    return float(np.mean(np.linalg.norm(moved - pb, axis=1) < 2.0))
+
+
+def section_pairs() -> None:
+    graf = DATA / "graf"
+    if graf.exists():
+        a = cv2.imread(str(graf / "img1.png"), cv2.IMREAD_GRAYSCALE)
+        for n in range(2, 7):
+            b = cv2.imread(str(graf / f"img{n}.png"), cv2.IMREAD_GRAYSCALE)
+            truth = np.loadtxt(graf / f"H1to{n}p")
+            cells = []
+            for name, method in METHODS:
+                start = time.perf_counter()
+                H = method(a, b)
+                ms = (time.perf_counter() - start) * 1e3
+                cells.append(f"{name} " + (f"{corner_error_px(H, truth, 800, 640):6.2f} px" if H is not None else
+                                           "failed   ") + f" {ms:5.0f} ms")
+            print(f"graf 1->{n:<9d} | " + " | ".join(cells), flush=True)
+    real = []
+    for n in "ABC":
+        if (DATA / "uav_pairs" / f"{n}1.jpg").exists():
+            real.append((f"uav_pairs {n}", cv2.imread(str(DATA / "uav_pairs" / f"{n}1.jpg"), cv2.IMREAD_GRAYSCALE),
+                         cv2.imread(str(DATA / "uav_pairs" / f"{n}2.jpg"), cv2.IMREAD_GRAYSCALE)))
+    for a_label, a, b in real:
+        pa, pb = scene_correspondences(a, b)
+        print(f"{a_label:16s} | {len(pa)} scene correspondences, held within 2 px: "
+              + ", ".join(f"{name} {100 * held(method(a, b), pa, pb):.0f} %" for name, method in METHODS), flush=True)
+    for clip in ("person12", "building4"):
+        folder = DATA / "uav123" / clip
+        if not folder.exists():
+            continue
+        frames = [cv2.imread(str(p), cv2.IMREAD_GRAYSCALE) for p in sorted(folder.glob("*.jpg"))]
+        shares, registered = defaultdict(list), defaultdict(int)
+        for a, b in zip(frames, frames[1:]):
+            pa, pb = scene_correspondences(a, b)
+            for name, method in METHODS:
+                share = held(method(a, b), pa, pb)
+                shares[name].append(share)
+                registered[name] += share >= 0.5
+        print(f"uav123 {clip:9s} | {len(frames) - 1} consecutive pairs at 1280x720: median share held within 2 px, "
+              "pairs with at least half: " + ", ".join(
+                  f"{name} {100 * np.median(shares[name]):.0f} % / {registered[name]}" for name, _ in METHODS), flush=True)
+
+
+def section_unrelated() -> None:
+    names = ["graf/img1.png", "uav_pairs/A1.jpg", "uav_pairs/C2.jpg", "uav123/building4/000001.jpg",
+             "uav123/person12/000001.jpg", "fire_rgb_yang2021/images/fire1.jpg", "fire_rgb_yang2021/images/fire5.jpg",
+             "flame3_wilamette/rgb/00001.jpg", "flame3_wilamette/tiff/00003.tiff", "dji_brighton/images/DJI_0018.JPG",
+             "fire_rgb_yang2021/images/fire7.jpg"]
+    images = []
+    for name in names:
+        if (DATA / name).exists():
+            grey = matchable(cv2.imread(str(DATA / name), cv2.IMREAD_UNCHANGED))
+            images.append((name.split("/")[0], cv2.resize(grey, (640, 480), interpolation=cv2.INTER_AREA)))
+    pairs = [(a, b) for i, a in enumerate(images) for b in images[i + 1:]][:50]      # every two: unrelated scenes
+    claimed, times = defaultdict(int), defaultdict(list)
+    methods = METHODS + (("ours live", ours_live),)
+    for (_, a), (_, b) in pairs:
+        for name, method in methods:
+            start = time.perf_counter()
+            claimed[name] += method(a, b) is not None
+            times[name].append((time.perf_counter() - start) * 1e3)
+    print(f"unrelated real pairs ({len(pairs)}): homographies claimed (all false), median ms: "
+          + ", ".join(f"{name} {claimed[name]}, {statistics.median(times[name]):.0f} ms" for name, _ in methods))
+
+
+def section_clips() -> None:
+    for clip in ("person12", "building4"):
+        folder = DATA / "uav123" / clip
+        if not folder.exists():
+            print(f"  skipped {clip}: {folder} is absent")
+            continue
+        raw = [p.read_bytes() for p in sorted(folder.glob("*.jpg"))]
+        decode = lambda data: cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_GRAYSCALE)
+        grey = [decode(r) for r in raw]
+        stabiliser = Stabiliser()
+        stabiliser.step(grey[0])
+        ours_ms, lk_ms, ours_err, lk_err = [], [], [], []
+        for k in range(1, len(raw)):
+            start = time.perf_counter()
+            step = stabiliser.step(decode(raw[k]))
+            ours_ms.append((time.perf_counter() - start) * 1e3)
+            start = time.perf_counter()
+            H_lk = lk(decode(raw[k]), grey[k - 1])
+            lk_ms.append((time.perf_counter() - start) * 1e3)
+            reference = estimate_sift(grey[k], grey[k - 1])
+            if reference is None:
+                continue
+            ours_err.append(corner_error_px(step.H_prev_from_cur, reference, 1280, 720) if step.status == "ok" else np.inf)
+            lk_err.append(corner_error_px(H_lk, reference, 1280, 720) if H_lk is not None else np.inf)
+        ours_err, lk_err = np.array(ours_err), np.array(lk_err)
+        print(f"stabiliser {clip:9s} | {len(raw)} frames 1280x720: ours {statistics.median(ours_ms):.1f} ms a frame "
+              f"with decoding, {100 * np.mean(ours_err < 2):.0f} % within 2 px of SIFT (median {np.median(ours_err):.2f} px)"
+              f" | decoding + LK {statistics.median(lk_ms):.1f} ms, {100 * np.mean(lk_err < 2):.0f} % | ours / (decoding "
+              f"+ LK) {statistics.median(ours_ms) / statistics.median(lk_ms):.2f}", flush=True)
+
+
+def estimate_sift(a: np.ndarray, b: np.ndarray) -> np.ndarray | None:
+    """SIFT's homography with 4000 features: the reference of a consecutive pair."""
+    detector = cv2.SIFT_create(4000)
+    ka, da = detector.detectAndCompute(a, None)
+    kb, db = detector.detectAndCompute(b, None)
+    pairs = [m for m, n in cv2.BFMatcher(cv2.NORM_L2).knnMatch(da, db, k=2) if m.distance < 0.75 * n.distance]
+    result = fit(np.float32([ka[m.queryIdx].pt for m in pairs]), np.float32([kb[m.trainIdx].pt for m in pairs]))
+    return result.H if result else None
+
+
+def section_tracking() -> None:
+    for clip in ("person12", "building4"):
+        folder = DATA / "uav123" / clip
+        if not folder.exists():
+            print(f"  skipped {clip}: {folder} is absent")
+            continue
+        lines = (folder / "groundtruth_rect_frames1-50.txt").read_text().split()
+        boxes = [None if "NaN" in line else tuple(float(v) for v in line.split(",")) for line in lines]
+        frames = [cv2.imread(str(p), cv2.IMREAD_GRAYSCALE) for p in sorted(folder.glob("*.jpg"))][:len(boxes)]
+        x, y, w, h = (int(round(v)) for v in boxes[0])
+        template = frames[0][y:y + h, x:x + w].copy()
+        cells = []
+        for label, params in (("ours (phase-only)", TrackerParams()), ("ours with NCC", TrackerParams(identify="ncc"))):
+            tracker, stabiliser, previous, fixes = Tracker(template, params), Stabiliser(), None, []
+            start = time.perf_counter()
+            for k, frame in enumerate(frames):
+                step = stabiliser.step(frame)
+                motion = np.linalg.inv(step.H_prev_from_cur) if step.H_prev_from_cur is not None else None
+                fixes.append((tracker.step(previous, frame, motion, int(k * 1e9 / 30), step.outliers_px), boxes[k]))
+                previous = frame
+            ms = (time.perf_counter() - start) / len(frames) * 1e3
+            recall, precision, error = score(fixes)
+            cells.append(f"{label} recall {recall:.2f} precision {precision:.2f} error {error:.1f} px {ms:.0f} ms")
+        fixes = []
+        start = time.perf_counter()
+        for k, frame in enumerate(frames):
+            surface = cv2.matchTemplate(frame, template, cv2.TM_CCOEFF_NORMED)
+            _, peak, _, (px, py) = cv2.minMaxLoc(surface)
+            centre = (px + (w - 1) / 2, py + (h - 1) / 2)
+            fixes.append((_Fix("found" if peak >= 0.5 else "lost", centre), boxes[k]))
+        recall, precision, error = score(fixes)
+        cells.append(f"NCC alone recall {recall:.2f} precision {precision:.2f} error {error:.1f} px "
+                     f"{(time.perf_counter() - start) / len(frames) * 1e3:.0f} ms")
+        print(f"tracking {clip:9s} | " + " | ".join(cells), flush=True)
+
+
+class _Fix:
+    def __init__(self, state: str, centre) -> None:
+        self.state, self.centre = state, centre
+
+
+SECTIONS = {"matching": None, "pairs": section_pairs, "unrelated": section_unrelated, "clips": section_clips,
+            "tracking": section_tracking}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="fewer pairs (a smoke run)")
+    parser.add_argument("--section", choices=[*SECTIONS, "georef"], action="append", help="run only these")
+    args = parser.parse_args()
+    if not DATA.is_dir():
+        sys.exit(f"skipped: {DATA} is absent (the real test data)")
+    cv2.setNumThreads(1)
+    chosen = args.section or list(SECTIONS) + ["georef"]
+    estimate(*(np.random.default_rng(0).integers(0, 255, (2, 240, 320), dtype=np.uint8)))   # compile the kernels
+    for name in chosen:
+        print(f"== {name}", flush=True)
+        if name == "matching":
+            section_matching(16 if args.quick else 48)
+        elif name == "georef":
+            from bench_georef_real import main as georef_main
+            georef_main()
+        else:
+            SECTIONS[name]()
+
+
+if __name__ == "__main__":
+    main()
