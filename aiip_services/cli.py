@@ -279,21 +279,32 @@ def georef_service(
     landmarks: Annotated[Path | None, typer.Option(help="Landmarks file (YAML or JSON, a list under "
                                                     "'landmarks'); default: mission/landmarks on the blackboard.",
                                                     exists=True, dir_okay=False)] = None,
-    ground_alt: Annotated[float, typer.Option(help="Height of the ground plane in the mission frame, m.")] = 0.0,
+    ground_alt: Annotated[Optional[float], typer.Option(help="Height of the ground plane in the mission frame, m "
+                                                        "(default: mission/terrain, else 0).")] = None,
+    dem: Annotated[Optional[Path], typer.Option(help="The terrain: a GeoTIFF elevation model or a LAS/LAZ point "
+                                                "cloud (default: mission/terrain on the blackboard).", exists=True,
+                                                dir_okay=False)] = None,
+    vertical_offset: Annotated[float, typer.Option(help="With --dem: the geoid's height above the ellipsoid, m, "
+                                                   "added to the file's heights.")] = 0.0,
+    max_range: Annotated[float, typer.Option(help="Farthest ground point, m from the camera.", min=1.0)] = 5000.0,
     connect: options.Connect = None, listen: options.Listen = None, mode: options.Mode = None,
     config: options.Config = None, mission: options.Mission = None,
 ) -> None:
     """Geo-reference every stabilised frame: publish aiip/<uav>/<cam>/georef, answer .../geolocate?x=..;y=.."""
     from aiip_services.georef_service import GeorefService
+    from bbcs.dem import read_elevation
+    from bbcs.ground import Plane
     from bbcs.landmarks import load_landmarks
 
     try:
         given = load_landmarks(landmarks) if landmarks is not None else None
     except ValueError as exc:
         raise options.fail(str(exc)) from None
+    reader = None if dem is None else (lambda frame: read_elevation(dem, frame, vertical_offset_m=vertical_offset))
+    ground = None if ground_alt is None else Plane(ground_alt)
     settings = options.settings(mission=mission, connect=connect, listen=listen, mode=mode, config=config)
     run_until_stopped(settings, "georef", lambda board: GeorefService(board, uav=uav, camera=camera, landmarks=given,
-                                                                      ground_up_m=ground_alt),
+                                                                      ground=ground, dem=reader, max_range_m=max_range),
                       f"geo-referencing {keys.motion(settings.mission, uav, camera)} (Ctrl-C to stop)")
 
 
@@ -352,71 +363,43 @@ def geolocate(
                                                "of --camera and --pose).", exists=True, dir_okay=False)] = None,
     ground_alt: Annotated[float | None, typer.Option(help="With --image: the ground's altitude, m (default: from "
                                                      "the image's relative altitude).")] = None,
+    dem: Annotated[Path | None, typer.Option(help="The terrain: a GeoTIFF elevation model or a LAS/LAZ point cloud "
+                                             "(default: the plane of the ground).", exists=True, dir_okay=False)] = None,
+    vertical_offset: Annotated[float, typer.Option(help="With --dem: the geoid's height above the ellipsoid there, "
+                                                   "m, added to the file's heights (0: they are ellipsoidal).")] = 0.0,
     sigma_m_deg: Annotated[str, typer.Option(help="With --image: 1-sigma position (m) and attitude (deg) "
                                              "errors.")] = "3,2",
     pixel_sigma: Annotated[float, typer.Option(help="1-sigma pixel error.", min=0.0)] = 1.0,
+    max_range: Annotated[float, typer.Option(help="Farthest ground point, m from the camera.", min=1.0)] = 5000.0,
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
 ) -> None:
-    """Locate a pixel on the ground (plane) from a camera and pose: lat, lon, ENU and the 1-sigma ellipse."""
-    from aiip_services.core.georef import Camera, PoseSample, locate
-    from aiip_services.core.geofilter import GeoFilterParams, telemetry_only
-    from pydantic import ValidationError
-
-    from aiip_services.georef_service import ellipse
-    from bbcs import codec, messages as m
-    from bbcs.geodesy import LocalFrame
+    """Locate a pixel on the ground (the plane, or a terrain model) from a camera and pose: lat, lon, ENU and
+    the 1-sigma ellipse."""
+    from aiip_services import locating
+    from bbcs.dem import ElevationFileError
 
     x, y = _vector(pixel, 2, "--pixel")
-    if image is not None:
-        from uav_agents.errors import ReplayError
-        from uav_agents.recorded import read_frame
-        try:
-            recorded = read_frame(image, "visual")
-        except ReplayError as exc:
-            raise options.fail(str(exc)) from None
-        p = recorded.pose
-        height = p.relative_alt_m if ground_alt is None else p.alt_m - ground_alt
-        if height is None:
-            raise options.fail(f"{image}: no relative altitude in its metadata: give --ground-alt")
-        frame = LocalFrame(p.lat_deg, p.lon_deg, p.alt_m - height)
-        sigma_pos, sigma_att = _vector(sigma_m_deg, 2, "--sigma-m-deg")
-        cov = np.diag([sigma_pos ** 2] * 3 + [sigma_att ** 2] * 3)
-        pose = PoseSample(0, np.array([0.0, 0.0, height]), np.array([0.0, 0.0, p.yaw_deg]), cov)
-        camera = Camera(recorded.camera_matrix_px, recorded.width_px, recorded.height_px, 0.0, p.pitch_deg)
-        jitter = 0.0
-    elif camera_file is not None and pose_file is not None:
-        try:
-            info = m.CameraInfo.model_validate_json(camera_file.read_text())
-            telemetry = m.Telemetry.model_validate_json(pose_file.read_text())
-        except ValidationError as exc:
-            raise options.fail(f"the camera or pose file is not valid: {codec.validation_summary(exc)}") from None
-        except OSError as exc:
-            raise options.fail(f"cannot read the camera or pose file: {exc}") from None
-        from aiip_services.georef_service import origin_from
-        frame = origin_from(telemetry)
-        pose = PoseSample.from_telemetry(telemetry)
-        camera = Camera(np.asarray(info.camera_matrix_px, np.float64), info.width_px, info.height_px, info.pan_deg,
-                        info.tilt_deg, tuple(info.mount_rpy_deg))
-        jitter = GeoFilterParams().camera_jitter_deg
-    else:
-        raise typer.BadParameter("give --camera and --pose, or --image")
-    found = telemetry_only(pose, camera, GeoFilterParams(camera_jitter_deg=jitter))
-    if not found:
-        raise options.fail(f"no ground position: {found.reason}")
-    ground, cov, valid = locate(*found, np.array([[x, y]]), camera, pixel_sigma)
-    if not valid[0]:
-        raise options.fail(f"pixel ({x:g}, {y:g}) does not see the ground (at or above the horizon)")
-    enu = (float(ground[0, 0]), float(ground[0, 1]), 0.0)
-    lat, lon, alt = frame.to_geodetic(enu)
-    major, minor, azimuth = ellipse(cov[0])
-    result = {"lat_deg": lat, "lon_deg": lon, "alt_m": alt, "enu_m": enu, "cov_m2": cov[0].tolist(),
-              "ellipse_m": {"semi_major": major, "semi_minor": minor, "azimuth_deg": azimuth}}
+    try:
+        if image is not None:
+            sigma_pos, sigma_att = _vector(sigma_m_deg, 2, "--sigma-m-deg")
+            view = locating.from_photo(image, ground_alt, sigma_pos, sigma_att)
+        elif camera_file is not None and pose_file is not None:
+            view = locating.from_messages(camera_file, pose_file)
+        else:
+            raise typer.BadParameter("give --camera and --pose, or --image")
+        ground = locating.ground_of(view, dem, vertical_offset, max_range)
+        result = locating.locate_pixel(view, (x, y), ground, pixel_sigma, max_range)
+    except (ElevationFileError, FileRefused, ValueError) as exc:
+        raise options.fail(str(exc)) from None
     if as_json:
         typer.echo(json.dumps(result))
     else:
-        typer.echo(f"lat {lat:.7f}  lon {lon:.7f}  alt {alt:.1f} m")
-        typer.echo(f"ENU east {enu[0]:.2f} m  north {enu[1]:.2f} m")
-        typer.echo(f"1-sigma ellipse {major:.2f} m x {minor:.2f} m, major axis {azimuth:.0f} deg east of north")
+        e, n, u = result["enu_m"]
+        shape = result["ellipse_m"]
+        typer.echo(f"lat {result['lat_deg']:.7f}  lon {result['lon_deg']:.7f}  alt {result['alt_m']:.1f} m")
+        typer.echo(f"ENU east {e:.2f} m  north {n:.2f} m  up {u:.2f} m")
+        typer.echo(f"1-sigma ellipse {shape['semi_major']:.2f} m x {shape['semi_minor']:.2f} m, major axis "
+                   f"{shape['azimuth_deg']:.0f} deg east of north")
 
 
 def up_roles(choices: dict) -> list[tuple[str, str, list[str]]]:

@@ -123,7 +123,7 @@ class FireService:
         height = length = None
         if flames is not None and yellow.any():
             geometry = front_geometry(fire, yellow, K, H, georef.ground_up_m, self.front)
-            ground, cov, valid = locate_by_homography(H, georef.h_cov, geometry.base_px, (size[0] / 2, size[1] / 2))
+            ground, cov, valid = locate_by_homography(H, georef.h_cov, geometry.base_px)
             ok = valid & np.isfinite(cov).all(axis=(1, 2))
             fields.update(base_px=geometry.base_px[ok], top_px=geometry.top_px[ok],
                           base_enu_m=np.column_stack([ground[ok], np.full(ok.sum(), georef.ground_up_m)]),

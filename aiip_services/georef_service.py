@@ -10,7 +10,10 @@ frame), and publishes ``aiip/<uav>/<cam>/georef``. It answers
 WGS84, covariance, 1-σ ellipse) for a pixel of the latest frame or of a recent one
 (by sequence number, or the one exposed nearest a time in nanoseconds).
 
-Landmarks come from ``mission/landmarks`` (or a file given to the service).
+Landmarks come from ``mission/landmarks`` (or a file given to the service); the ground from
+``mission/terrain`` (a plane or an elevation grid, :class:`~bbcs.messages.TerrainModel`), or a DEM file
+or a height given to the service, else the plane up = 0. Every pixel whose ray meets the ground within
+``max_range_m`` gets its ground point, whatever else the frame shows (the sky of an oblique view).
 Frames and motions wait for each other (a few per camera,
 :class:`~aiip_services.motion_worker.FramePairing`); pairs are processed in order on one
 worker thread, and when they arrive faster than that, the oldest waiting are dropped
@@ -30,11 +33,13 @@ import numpy as np
 from bbcs import keys, messages as m
 from bbcs.board import Blackboard, Entry
 from bbcs.delivery import Callback
-from aiip_services.motion_worker import FramePairing, process_each
 from bbcs.geodesy import LocalFrame, origin_from
+from bbcs.ground import DEFAULT_RANGE_M, HIT, Elevation, Ground, Plane, fitted_plane, from_message, refusal
+from aiip_services.motion_worker import FramePairing, process_each
 from aiip_services.core import landmarks as markers
 from aiip_services.core.geofilter import GeoFilter, GeoFilterParams
-from aiip_services.core.georef import Camera, PoseSample, homography_covariance, interpolate, locate
+from aiip_services.core.georef import (Camera, PoseSample, homography_covariance, interpolate, locate,
+                                       locate_on_ground)
 
 log = logging.getLogger(__name__)
 TELEMETRY_KEPT_S = 10.0
@@ -47,10 +52,20 @@ class Located:
 
     seq: int
     stamp_ns: int
+    control_px: np.ndarray
     x: np.ndarray
     cov_x: np.ndarray
     camera: Camera
+    pose: PoseSample
     source: str
+
+
+def describe_ground(ground: Ground) -> str:
+    if isinstance(ground, Plane):
+        return f"the plane up = {ground.up_m:g} m" + ("" if ground.flat else f", slope {ground.slope}")
+    e0, n0, e1, n1 = ground.extent_m
+    return (f"the terrain of {ground.source or 'a model'} ({ground.up_m.shape[1]} x {ground.up_m.shape[0]} cells of "
+            f"{ground.resolution_m:g} m over {e0:.0f}..{e1:.0f} m east, {n0:.0f}..{n1:.0f} m north)")
 
 
 def ellipse(cov: np.ndarray) -> tuple[float, float, float]:
@@ -77,11 +92,17 @@ class GeorefService:
 
     def __init__(self, board: Blackboard, *, uav: str = "*", camera: str = "*",
                  landmarks: list[m.Landmark] | None = None, params: GeoFilterParams = GeoFilterParams(),
-                 ground_up_m: float = 0.0, pixel_sigma_px: float = 1.0) -> None:
+                 ground: Ground | None = None, dem=None, pixel_sigma_px: float = 1.0,
+                 max_range_m: float = DEFAULT_RANGE_M) -> None:
+        """``ground``: the ground, if given (else ``mission/terrain``, else the plane up = 0); ``dem``: a
+        callable that reads it once the mission's origin is known (``LocalFrame -> Ground``)."""
         self.board = board
         self.uav, self.camera = uav, camera
         self.params = params
-        self.ground_up_m = ground_up_m
+        self.given_ground = ground is not None or dem is not None
+        self.ground: Ground = ground or Plane()
+        self._dem = dem
+        self.max_range_m = max_range_m
         self.pixel_sigma_px = pixel_sigma_px
         self.given_landmarks = landmarks
         self.landmarks: list[m.Landmark] = list(landmarks or [])
@@ -103,6 +124,13 @@ class GeorefService:
         with self._lock:
             if self.origin is None:
                 self.origin = origin_from(t)
+                if self._dem is not None:           # a DEM file is placed in the mission frame once it is known
+                    try:
+                        self.ground = self._dem(self.origin)
+                    except ValueError as exc:
+                        self.board.report_problem("dem", "unusable_terrain", str(exc))
+                        log.error("georef: %s; the ground stays the plane up = 0", exc)
+                    self._dem = None
             samples = self.telemetry.setdefault(t.uav, deque())
             samples.append(PoseSample.from_telemetry(t))
             while samples and samples[-1].stamp_ns - samples[0].stamp_ns > TELEMETRY_KEPT_S * 1e9:
@@ -119,6 +147,16 @@ class GeorefService:
         if self.given_landmarks is None:
             self.landmarks = list(entry.message.landmarks)
             log.info("georef: %d landmarks from the blackboard", len(self.landmarks))
+
+    def _on_terrain(self, entry: Entry[m.TerrainModel]) -> None:
+        if self.given_ground:
+            return
+        try:
+            self.ground = from_message(entry.message)
+        except ValueError as exc:
+            self.board.report_problem(entry.key, "unusable_terrain", str(exc))
+            return
+        log.info("georef: the ground is %s", describe_ground(self.ground))
 
     def _on_motion(self, entry: Entry[m.FrameMotion]) -> None:
         self.pairing.result(entry.message)
@@ -167,8 +205,9 @@ class GeorefService:
         filt = stream.filter
         tracked = (filt is not None and filt.ready and motion.status == "ok" and motion.H_prev_from_cur is not None
                    and motion.prev_seq == stream.filtered_seq)
-        if not tracked:              # first frame, or the chain broke (or skipped a frame): start from telemetry
-            filt = stream.filter = GeoFilter(camera, self.params, self.ground_up_m)
+        if not tracked or filt.ground is not self.ground:   # first frame, a broken chain, a new ground: telemetry
+            filt = stream.filter = GeoFilter(camera, self.params, self.ground, self.max_range_m)
+            tracked = False
         filt.camera = camera
         if tracked:
             inliers = max(len(motion.inliers_px), 8)
@@ -185,17 +224,30 @@ class GeorefService:
             if self._use_landmarks(filt, frame):
                 source += "+landmarks"
         H = filt.H_ground_from_image
+        plane = self._plane_of(filt.x)
         georef = m.GeoReference(stamp_ns=motion.stamp_ns, uav=motion.uav, camera=motion.camera, seq=motion.seq,
-                                H_ground_from_image=H, h_cov=homography_covariance(filt.x, filt.cov_x, camera),
-                                ground_up_m=self.ground_up_m, source=source)
+                                H_ground_from_image=H, h_cov=homography_covariance(filt.x, filt.cov_x, filt.control_px),
+                                ground_up_m=plane.up_m, ground_slope=plane.slope,
+                                camera_enu_m=tuple(pose.position_enu_m), source=source)
         self.board.put(keys.georef(self.board.mission, motion.uav, motion.camera), georef)
         with stream.lock:
-            stream.history[motion.seq] = Located(motion.seq, motion.stamp_ns, filt.x.copy(), filt.cov_x.copy(),
-                                                 camera, source)
+            stream.history[motion.seq] = Located(motion.seq, motion.stamp_ns, filt.control_px.copy(), filt.x.copy(),
+                                                 filt.cov_x.copy(), camera, pose, source)
             while len(stream.history) > HISTORY_KEPT:
                 stream.history.popitem(last=False)
         self.published += 1
         return georef
+
+    def _plane_of(self, x: np.ndarray) -> Plane:
+        """The ground's plane through the control pixels' ground points (x (8,)): the ground itself when it
+        is a plane."""
+        if isinstance(self.ground, Plane):
+            return self.ground
+        points = x.reshape(4, 2)
+        heights = self.ground.height_at(points)
+        if not np.isfinite(heights).all():
+            return Plane(float(np.nanmean(heights)) if np.isfinite(heights).any() else 0.0)
+        return fitted_plane(np.column_stack([points, heights]))
 
     def _use_landmarks(self, filt: GeoFilter, frame: m.Frame) -> bool:
         """Search the frame for the landmarks and fuse those found; whether any was used."""
@@ -219,7 +271,10 @@ class GeorefService:
     def _enu(self, landmark: m.Landmark) -> tuple[float, float]:
         if landmark.enu_m is not None:
             return landmark.enu_m
-        e, n, _ = self.origin.to_enu(landmark.lat_deg, landmark.lon_deg, self.ground_up_m + self.origin.alt_m)
+        e, n, _ = self.origin.to_enu(landmark.lat_deg, landmark.lon_deg, self.origin.alt_m)
+        up = self.ground.height_at(np.array([[e, n]]))[0]
+        if np.isfinite(up):                          # on its ground: ENU's east and north shift with height
+            e, n, _ = self.origin.to_enu(landmark.lat_deg, landmark.lon_deg, self.origin.alt_m + float(up))
         return float(e), float(n)
 
     # -- queries ----------------------------------------------------------------
@@ -252,15 +307,34 @@ class GeorefService:
                     raise ValueError(f"no kept frame within 1 s of stamp {stamp}")
             else:
                 located = next(reversed(stream.history.values()))
-        ground, cov, valid = locate(located.x, located.cov_x, pixel, located.camera, self.pixel_sigma_px)
-        if not valid[0]:
-            raise ValueError(f"pixel ({pixel[0, 0]:g}, {pixel[0, 1]:g}) does not see the ground "
-                             "(at or above the horizon)")
-        enu = (float(ground[0, 0]), float(ground[0, 1]), self.ground_up_m)
+        enu, cov, source = self._locate(located, pixel)
         lat, lon, alt = self.origin.to_geodetic(enu) if self.origin is not None else (0.0, 0.0, 0.0)
         return m.GeoPoint(stamp_ns=located.stamp_ns, uav=stream.uav, camera=stream.camera, seq=located.seq,
                           pixel=tuple(pixel[0]), enu_m=enu, lat_deg=lat, lon_deg=lon, alt_m=alt,
-                          cov_m2=cov[0], ellipse_m=ellipse(cov[0]), source=located.source)
+                          cov_m2=cov, ellipse_m=ellipse(cov), source=source)
+
+    def _locate(self, located: Located, pixel: np.ndarray) -> tuple[tuple[float, float, float], np.ndarray, str]:
+        """A pixel (1, 2) of a kept frame on the ground: ENU (3,), its covariance (2×2), how it was found.
+        On a plane, through the filtered homography; on a terrain, its ray meets the terrain itself (from
+        the frame's telemetry pose). ValueError, with why, for a pixel that has no ground point."""
+        where = f"pixel ({pixel[0, 0]:g}, {pixel[0, 1]:g})"
+        if isinstance(self.ground, Elevation):
+            cov_pose = located.pose.cov.copy()
+            cov_pose[3:, 3:] += np.eye(3) * self.params.camera_jitter_deg ** 2
+            points, cov, why = locate_on_ground(located.pose.vector, cov_pose, located.camera, pixel, self.ground,
+                                                self.pixel_sigma_px, self.max_range_m)
+            if why[0] != HIT:
+                raise ValueError(f"{where} has no ground point: it {refusal(int(why[0]), self.max_range_m)}")
+            return tuple(float(v) for v in points[0]), cov[0], "telemetry+terrain"
+        ground, cov, valid = locate(located.x, located.cov_x, pixel, located.control_px, self.pixel_sigma_px)
+        if not valid[0]:
+            raise ValueError(f"{where} has no ground point: it looks at or above the horizon")
+        reach = float(np.linalg.norm(ground[0] - located.pose.position_enu_m[:2]))
+        if reach > self.max_range_m:
+            raise ValueError(f"{where} has no ground point: it meets the ground {reach:.0f} m away, beyond the "
+                             f"range ({self.max_range_m:g} m)")
+        up = float(self.ground.height_at(ground)[0])
+        return (float(ground[0, 0]), float(ground[0, 1]), up), cov[0], located.source
 
     # -- lifecycle --------------------------------------------------------------
 
@@ -275,6 +349,11 @@ class GeorefService:
             stored = self.board.latest(keys.landmarks(mission), m.Landmarks, timeout=2.0)
             if stored is not None:
                 self._on_landmarks(stored)
+        self.board.subscribe(keys.terrain(mission), m.TerrainModel, Callback(self._on_terrain))
+        if not self.given_ground:
+            stored = self.board.latest(keys.terrain(mission), m.TerrainModel, timeout=2.0)
+            if stored is not None:
+                self._on_terrain(stored)
         self.board.subscribe(keys.motion(mission, self.uav, self.camera), m.FrameMotion, Callback(self._on_motion))
         self.board.declare_presence("aiip", "georef")
         process_each(self.pairing.pairs, self.process, self.skipped, "georef")

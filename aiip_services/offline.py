@@ -15,27 +15,31 @@ import cv2
 import numpy as np
 
 from bbcs import messages as m
+from bbcs.ground import Plane
 from aiip_services.core.geofilter import GeoFilter
 from aiip_services.core.georef import Camera, PoseSample, homography_covariance
 from aiip_services.fire_service import FireService
 
 
-def telemetry_georef(telemetry: m.Telemetry, info: m.CameraInfo, seq: int, stamp_ns: int) -> m.GeoReference | None:
+def telemetry_georef(telemetry: m.Telemetry, info: m.CameraInfo, seq: int, stamp_ns: int,
+                     ground: Plane = Plane()) -> m.GeoReference | None:
     """The geo-reference of a frame from its UAV's telemetry alone (None when the view misses the ground)."""
     camera = Camera(np.asarray(info.camera_matrix_px, np.float64), info.width_px, info.height_px, info.pan_deg,
                     info.tilt_deg, tuple(info.mount_rpy_deg))
-    geofilter = GeoFilter(camera)
+    geofilter = GeoFilter(camera, ground=ground)
     if geofilter.update_telemetry(PoseSample.from_telemetry(telemetry)) is not None:
         return None
     return m.GeoReference(stamp_ns=stamp_ns, uav=info.uav, camera=info.camera, seq=seq,
                           H_ground_from_image=geofilter.H_ground_from_image,
-                          h_cov=homography_covariance(geofilter.x, geofilter.cov_x, camera))
+                          h_cov=homography_covariance(geofilter.x, geofilter.cov_x, geofilter.control_px),
+                          ground_up_m=ground.up_m, ground_slope=ground.slope,
+                          camera_enu_m=tuple(telemetry.position_enu_m))
 
 
 def true_georef(rendered, uav: str, camera: str, stamp_ns: int) -> m.GeoReference:
     H = np.linalg.inv(rendered.H_image_from_ground)
     return m.GeoReference(stamp_ns=stamp_ns, uav=uav, camera=camera, seq=rendered.frame.seq,
-                          H_ground_from_image=H / H[2, 2], h_cov=np.eye(9) * 1e-10, source="truth")
+                          H_ground_from_image=H / abs(H[2, 2]), h_cov=np.eye(9) * 1e-10, source="truth")
 
 
 @dataclass(frozen=True)

@@ -128,8 +128,7 @@ class TrackService:
             self.last_box[track_id] = fix.box
             ground = None
             if georef is not None:
-                points, covs, valid = locate_by_homography(georef.H_ground_from_image, georef.h_cov, [fix.centre],
-                                                           (frame.width_px / 2, frame.height_px / 2))
+                points, covs, valid = locate_by_homography(georef.H_ground_from_image, georef.h_cov, [fix.centre])
                 ground = (points[0], covs[0]) if valid[0] else None
             results.append(m.Track(
                 track_id=track_id, box_px=tuple(max(0.0, v) if i < 2 else v for i, v in enumerate(fix.box)),

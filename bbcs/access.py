@@ -12,7 +12,7 @@ deny). The users are roles:
 - ``ground``: the station, its consumers, the dashboard and the operators' commands: read and query
   everything, write ``dacle/**``, ``ems/**``, ``tms/**``, ``mission/**`` and commands;
 - ``store``: read everything, answer every query;
-- ``world``: the simulator: ``truth/**`` and the surveyed landmarks;
+- ``world``: the simulator: ``truth/**``, the surveyed landmarks and the terrain model;
 - ``admin``: everything (``comets up`` itself, ``comets bb``).
 
 Everyone may declare its own presence (``alive/<its role>/*``), watch everyone's, and report refused
@@ -74,7 +74,7 @@ def writable(user: str, mission: str) -> list[str] | None:
             "aiip": [f"{root}/aiip/**", f"{root}/uav/*/cmd/gimbal", f"{root}/uav/*/ack"],
             "ground": [f"{root}/dacle/**", f"{root}/ems/**", f"{root}/tms/**", f"{root}/mission/**",
                        f"{root}/uav/*/cmd/**"],
-            "world": [f"{root}/truth/**", f"{root}/mission/landmarks"],
+            "world": [f"{root}/truth/**", f"{root}/mission/landmarks", f"{root}/mission/terrain"],
             "store": [],
         }[user]
     else:

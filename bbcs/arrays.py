@@ -112,6 +112,32 @@ def _check_cov_stack(array: np.ndarray) -> np.ndarray:
     return array
 
 
+def _heights(value: Any) -> np.ndarray:
+    try:
+        array = np.asarray(value, dtype=np.float32)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"not a numeric array: {exc}") from None
+    if array.ndim != 2:
+        raise ValueError(f"must have shape (H, W), got {array.shape}")
+    if np.isinf(array).any():
+        raise ValueError("contains infinite values (NaN marks a cell without data)")
+    if array.size > MAX_GRID_CELLS:
+        raise ValueError(f"{array.shape[1]} x {array.shape[0]} cells is over the {MAX_GRID_CELLS} a grid may have")
+    return array
+
+
+MAX_GRID_CELLS = 4_000_000
+"""A grid field's largest size: 2000 × 2000 heights (16 MB as float32, the payload limit)."""
+
+HeightGrid = Annotated[
+    np.ndarray,
+    BeforeValidator(_heights),
+    PlainSerializer(_nested_list, when_used="json"),
+    WithJsonSchema({"type": "array", "description": "float32 array of shape (H, W), NaN where there is no data"}),
+]
+"""float32 array of shape (H, W): heights on a grid, NaN where there is no data."""
+
+
 def no_points(*row_shape: int) -> np.ndarray:
     """An empty float64 array of shape (0, *row_shape), the default of point fields."""
     return np.zeros((0, *row_shape))

@@ -111,11 +111,15 @@ def project(K: np.ndarray, pose: CameraPose, points_enu_m: np.ndarray) -> tuple[
     return pixels, depth
 
 
-def homography_image_from_ground(K: np.ndarray, pose: CameraPose) -> np.ndarray:
-    """H (3×3), normalised to H[2, 2] = 1 when possible, mapping ground (east, north, 1) to pixels."""
+def homography_image_from_ground(K: np.ndarray, pose: CameraPose, up_m: float = 0.0,
+                                 slope: tuple[float, float] = (0.0, 0.0)) -> np.ndarray:
+    """H (3×3) mapping ground (east, north, 1) to pixels, for the ground plane ``up = up_m + slope ·
+    (east, north)``; normalised to H[2, 2] = ±1 by a positive factor, so that a ground point in front of
+    the camera maps to a positive third coordinate (and its inverse gives ground pixels a positive one)."""
     R, t = pose.R_cam_from_world, pose.t_cam_from_world
-    H = K @ np.column_stack([R[:, 0], R[:, 1], t])
-    return H / H[2, 2] if abs(H[2, 2]) > 1e-12 else H
+    lift = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [slope[0], slope[1], up_m]])    # (e, n, 1) -> (e, n, up)
+    H = K @ np.column_stack([R @ lift[:, 0], R @ lift[:, 1], R @ lift[:, 2] + t])
+    return H / abs(H[2, 2]) if abs(H[2, 2]) > 1e-12 else H
 
 
 def ground_visible_mask(K: np.ndarray, pose: CameraPose, width_px: int, height_px: int) -> np.ndarray:

@@ -53,6 +53,7 @@ class KeyKind(StrEnum):
     TERRAIN_MAP = "terrain_map"
     PLAN = "plan"
     LANDMARKS = "landmarks"
+    TERRAIN = "terrain"
     STATUS = "status"
     TRUTH = "truth"
     ERRORS = "errors"
@@ -94,6 +95,7 @@ PATTERNS: tuple[KeyPattern, ...] = (
     KeyPattern(KeyKind.TERRAIN_MAP, ("tms", "map"), "TerrainMap"),
     KeyPattern(KeyKind.PLAN, ("mission", "plan"), "MissionPlan"),
     KeyPattern(KeyKind.LANDMARKS, ("mission", "landmarks"), "Landmarks"),
+    KeyPattern(KeyKind.TERRAIN, ("mission", "terrain"), "TerrainModel"),
     KeyPattern(KeyKind.STATUS, ("mission", "status"), "MissionStatus"),
     KeyPattern(KeyKind.TRUTH, ("truth",), None, open_tail=True),
     KeyPattern(KeyKind.ERRORS, ("errors", "{component}"), "ErrorReport"),
@@ -255,6 +257,11 @@ def plan(mission: str) -> str:
 
 def landmarks(mission: str) -> str:
     return _build(KeyKind.LANDMARKS, mission)
+
+
+def terrain(mission: str) -> str:
+    """Where the mission's ground model is (``TerrainModel``): cartography for the geo-location."""
+    return _build(KeyKind.TERRAIN, mission)
 
 
 def status(mission: str) -> str:

@@ -26,7 +26,7 @@ from typing import Annotated, Any, ClassVar
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, StringConstraints, ValidationInfo, model_validator
 
-from bbcs.arrays import Covariance, Covariances2, Matrix3, Points2, Points3, no_points
+from bbcs.arrays import Covariance, Covariances2, HeightGrid, Matrix3, Points2, Points3, no_points
 from bbcs.images import DEFAULT_MAX_IMAGE_PIXELS, JPEG_MAGIC, PNG_MAGIC, check_declared
 from bbcs.keys import MAX_SEGMENT_CHARS
 
@@ -346,10 +346,16 @@ class TrackSet(Message):
 class GeoReference(Message):
     """Image-to-ground homography of one frame and its covariance.
 
-    ``H_ground_from_image`` maps pixel (x, y, 1) to ground (east_m, north_m,
-    1) on the plane ``up = ground_up_m``; ``h_cov`` is the 9×9 covariance of
-    its row-major entries (normalised so that H[2, 2] = 1).
+    ``H_ground_from_image`` maps pixel (x, y, 1) to ground (east_m, north_m, 1) on the ground plane
+    ``up = ground_up_m + ground_slope · (east, north)`` (over a terrain: the plane through the ground
+    points of the frame's control pixels, the homography exact at those pixels). It is normalised so
+    that H[2, 2] = ±1 and the third coordinate of H @ (x, y, 1) is positive for the pixels on the ground
+    side of the horizon (v1: H[2, 2] = 1 and that side unmarked). ``h_cov`` is the 9×9 covariance of its
+    row-major entries. ``camera_enu_m`` is where the camera was (for the range of a pixel's ground point).
     """
+
+    schema_version: ClassVar[int] = 2
+    migrations: ClassVar[dict] = {1: lambda body: body}     # 2 added ground_slope, camera_enu_m; signed H
 
     uav: Segment
     camera: Segment
@@ -357,6 +363,8 @@ class GeoReference(Message):
     H_ground_from_image: Matrix3
     h_cov: Covariance(9)
     ground_up_m: FiniteFloat = 0.0
+    ground_slope: Vec2 = (0.0, 0.0)
+    camera_enu_m: Vec3 | None = None
     source: str = "telemetry"
 
 
@@ -378,6 +386,22 @@ class GeoPoint(Message):
     cov_m2: Covariance(2)
     ellipse_m: Vec3
     source: str
+
+
+class TerrainModel(Message):
+    """The mission's ground, as cartography gives it (``mission/terrain``): a plane ``up = up_m + slope ·
+    (east, north)`` of the mission frame, or, with ``heights_m``, a grid of heights (ENU up, metres;
+    (H, W), north up, NaN where there is no data) whose cell (row, col) is centred at ``east = east_min_m
+    + (col + 0.5) * resolution_m``, ``north = north_max_m - (row + 0.5) * resolution_m``. ``source`` says
+    where it came from (a DEM file, a point cloud, a scenario)."""
+
+    up_m: FiniteFloat = 0.0
+    slope: Vec2 = (0.0, 0.0)
+    heights_m: HeightGrid | None = Field(default=None, repr=False)
+    east_min_m: FiniteFloat = 0.0
+    north_max_m: FiniteFloat = 0.0
+    resolution_m: PositiveFloat = 1.0
+    source: Annotated[str, Field(max_length=512)] = ""
 
 
 class Landmark(BaseModel):
@@ -708,7 +732,7 @@ class TruthFire(Message):
 
 ALL_MESSAGES: tuple[type[Message], ...] = (
     Telemetry, UavState, CameraInfo, Frame, Command, CommandAck, FrameMotion, StabilisedFrame,
-    TrackSet, GeoReference, GeoPoint, Landmarks, FireObservation, Alarm, FireFront, TerrainMap,
+    TrackSet, GeoReference, GeoPoint, Landmarks, TerrainModel, FireObservation, Alarm, FireFront, TerrainMap,
     MissionPlan, MissionStatus, ErrorReport, StoreStats, DurableReceipt, TruthPose, TruthFrame, TruthFire,
 )
 BY_SCHEMA: dict[str, type[Message]] = {m.schema_name: m for m in ALL_MESSAGES}

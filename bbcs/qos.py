@@ -36,6 +36,7 @@ BY_SCHEMA: dict[str, Qos] = {
     "Frame": IMAGE_STREAM,
     "StabilisedFrame": IMAGE_STREAM,
     "TerrainMap": IMAGE_RESULT,
+    "TerrainModel": IMAGE_RESULT,
 }
 
 

@@ -61,7 +61,7 @@ def otsu_contours(image: np.ndarray) -> list:
 def true_georef(frame: m.Frame, H_image_from_ground: np.ndarray) -> m.GeoReference:
     H = np.linalg.inv(H_image_from_ground)
     return m.GeoReference(stamp_ns=frame.stamp_ns, uav=frame.uav, camera=frame.camera, seq=frame.seq,
-                          H_ground_from_image=H / H[2, 2], h_cov=np.eye(9) * 1e-10, source="truth")
+                          H_ground_from_image=H / abs(H[2, 2]), h_cov=np.eye(9) * 1e-10, source="truth")
 
 
 def main() -> int:

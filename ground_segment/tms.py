@@ -35,7 +35,7 @@ def placement_sigma_m(georef: m.GeoReference, width_px: int, height_px: int) -> 
     """How surely a geo-reference places its frame: the 1-σ (largest axis, m) of the frame's centre on
     the ground; None when the centre is not on the ground."""
     centre = (width_px / 2, height_px / 2)
-    _, cov, valid = locate_by_homography(np.asarray(georef.H_ground_from_image), georef.h_cov, [centre], centre)
+    _, cov, valid = locate_by_homography(np.asarray(georef.H_ground_from_image), georef.h_cov, [centre])
     if not valid[0] or not np.isfinite(cov).all():
         return None
     return float(np.sqrt(max(np.linalg.eigvalsh(cov[0]).max(), 0.0)))

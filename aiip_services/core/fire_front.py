@@ -88,7 +88,7 @@ def vertical_at(mask: np.ndarray, K: np.ndarray, H_ground_from_image: np.ndarray
     H = np.asarray(H_ground_from_image, np.float64)
     P = projection_from_homography(np.linalg.inv(H), K, ground_up_m, visible_px=(xs.mean(), ys.max()))
     centre = np.array([[xs.mean(), ys.mean()]])
-    up, px_per_m = vertical_in_image(P, to_ground(H, centre, centre[0])[0][0], ground_up_m)
+    up, px_per_m = vertical_in_image(P, to_ground(H, centre)[0][0], ground_up_m)
     return P, up, px_per_m
 
 
@@ -214,7 +214,7 @@ def front_geometry(fire: np.ndarray, flames: np.ndarray, K: np.ndarray, H_ground
     run_base_px, top_px = base_px[tip], top_px[tip]
     base_px = flame_bases(flames, up, top_px)
     standing = np.abs((base_px - run_base_px) @ up) <= params.gap_px
-    base_enu, on_ground = to_ground(H, base_px, (flames.shape[1] / 2, flames.shape[0] / 2))
+    base_enu, on_ground = to_ground(H, base_px)
     kept = standing & on_ground
     base_px, top_px, base_enu = base_px[kept], top_px[kept], base_enu[kept]
     if px_per_m < params.min_px_per_m or len(base_enu) < 2:

@@ -42,8 +42,7 @@ def fire_regions(fire: np.ndarray, H_ground_from_image: np.ndarray, h_cov: np.nd
     if not order:
         return []
     H = np.asarray(H_ground_from_image, np.float64)
-    centre = (fire.shape[1] / 2, fire.shape[0] / 2)
-    ground, cov, valid = locate_by_homography(H, h_cov, centroids[order], centre)
+    ground, cov, valid = locate_by_homography(H, h_cov, centroids[order])
     J = ground_per_pixel(H, centroids[order])
     cov = cov + CENTROID_SIGMA_PX ** 2 * J @ J.transpose(0, 2, 1)
     regions = []
@@ -55,7 +54,7 @@ def fire_regions(fire: np.ndarray, H_ground_from_image: np.ndarray, h_cov: np.nd
         rows, cols = np.nonzero(inside)
         step = max(1, len(rows) // reach_samples)
         pixels = np.column_stack([cols[::step] + x, rows[::step] + y]).astype(np.float64)
-        reach, seen = to_ground(H, pixels, centre)
+        reach, seen = to_ground(H, pixels)
         outline = convex_outline(np.vstack([reach[seen], ground[k][None]]), max_outline)
         radius = float(np.linalg.norm(outline - ground[k], axis=1).max())
         peak = float(values[y:y + h, x:x + w][inside].max()) if values is not None else float("nan")

@@ -2,7 +2,10 @@
 
 After the homography-based filters of the COMETS authors, with the state in
 metres: the ground positions ``x`` (8,) of the four control pixels of
-:mod:`.georef` (any homography can be rebuilt from them).
+:mod:`.georef` (a homography can be rebuilt from them). The control pixels are
+chosen at the first telemetry update where they see the ground (for an oblique
+camera, below the horizon) and kept; when a later view no longer sees the ground
+through them, the state is carried over to new ones.
 
 - **Predict** with the stabiliser's frame-to-frame homography: the control
   pixels of the new frame map into the previous one (``H_prev_from_cur``),
@@ -31,8 +34,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from aiip_services.core.georef import (Camera, GeorefFailure, PoseSample, control_from_pose, ground_per_pixel,
-                                       homography_from_control, jacobian, pose_jacobian, position_effect, to_ground)
+from aiip_services.core.georef import (FLAT, Camera, GeorefFailure, PoseSample, choose_control, control_from_pose,
+                                       ground_per_pixel, homography_from_control, jacobian, pose_jacobian,
+                                       position_effect, to_ground)
+from bbcs.ground import DEFAULT_RANGE_M, Ground
 
 
 @dataclass(frozen=True)
@@ -48,10 +53,13 @@ class GeoFilter:
     """``x`` (8,) control ground positions (m) with the covariance ``P`` (8×8) of its averaging errors;
     ``b_hat`` (3,) the GPS bias estimate with covariance ``B`` (3×3)."""
 
-    def __init__(self, camera: Camera, params: GeoFilterParams = GeoFilterParams(), ground_up_m: float = 0.0) -> None:
+    def __init__(self, camera: Camera, params: GeoFilterParams = GeoFilterParams(), ground: Ground = FLAT,
+                 max_range_m: float = DEFAULT_RANGE_M) -> None:
         self.camera = camera
         self.params = params
-        self.ground_up_m = ground_up_m
+        self.ground = ground
+        self.max_range_m = max_range_m
+        self.control_px: np.ndarray | None = None     # the control pixels x is the ground of
         self.x: np.ndarray | None = None
         self.P = np.eye(8) * params.prior_m ** 2
         self.b_hat = np.zeros(3)
@@ -66,23 +74,23 @@ class GeoFilter:
     @property
     def cov_x(self) -> np.ndarray:
         """The stated covariance of x (8×8): averaging errors plus the GPS bias's uncertainty."""
-        J = position_effect(self.x.reshape(4, 2), self.camera_enu_m, self.ground_up_m)
+        J = position_effect(self.x.reshape(4, 2), self.camera_enu_m, self.ground)
         return self.P + J @ self.B @ J.T
 
     @property
     def H_ground_from_image(self) -> np.ndarray:
-        return homography_from_control(self.x, self.camera)
+        return homography_from_control(self.x, self.control_px)
 
     def predict(self, H_prev_from_cur: np.ndarray, stamp_ns: int, motion_sigma_px: float) -> None:
         """Carry the state to a new frame through the image motion (3×3) from the previous one;
         ``motion_sigma_px`` is that motion's error at the control pixels, 1 σ."""
         if self.x is None:
             return
-        previous = homography_from_control(self.x, self.camera)
-        moved = _transform(H_prev_from_cur, self.camera.control_px)      # control pixels, in the previous frame
+        previous = homography_from_control(self.x, self.control_px)
+        moved = _transform(H_prev_from_cur, self.control_px)              # control pixels, in the previous frame
 
         def carried(x: np.ndarray) -> np.ndarray:
-            return to_ground(homography_from_control(x, self.camera), moved, self.camera.centre_px)[0].reshape(-1)
+            return to_ground(homography_from_control(x, self.control_px), moved)[0].reshape(-1)
 
         new_x = carried(self.x)
         if not np.isfinite(new_x).all():
@@ -106,10 +114,17 @@ class GeoFilter:
 
     def update_telemetry(self, pose: PoseSample) -> GeorefFailure | None:
         """Fuse the telemetry's view of the current frame (a pose interpolated to its exposure)."""
-        z = control_from_pose(pose.vector, self.camera, self.ground_up_m)
-        if isinstance(z, GeorefFailure):
-            return z
-        J = pose_jacobian(pose.vector, self.camera, self.ground_up_m)
+        z = None if self.control_px is None else control_from_pose(pose.vector, self.camera, self.ground,
+                                                                   self.control_px, self.max_range_m)
+        if not isinstance(z, np.ndarray):          # first view, or the control pixels no longer see the ground
+            chosen = choose_control(pose.vector, self.camera, self.ground, self.max_range_m)
+            if isinstance(chosen, GeorefFailure):
+                return chosen
+            self._rebase(chosen)
+            z = control_from_pose(pose.vector, self.camera, self.ground, self.control_px, self.max_range_m)
+            if isinstance(z, GeorefFailure):
+                return z
+        J = pose_jacobian(pose.vector, self.camera, self.ground, self.control_px, self.max_range_m)
         f = self.params.gps_correlated_fraction
         position = pose.cov[:3, :3]
         attitude = pose.cov[3:, 3:] + np.eye(3) * self.params.camera_jitter_deg ** 2
@@ -121,12 +136,29 @@ class GeoFilter:
         if self.x is None:
             self.x = z
         self._age_bias(pose.stamp_ns)
-        corrected = z - position_effect(z.reshape(4, 2), pose.position_enu_m, self.ground_up_m) @ self.b_hat
+        corrected = z - position_effect(z.reshape(4, 2), pose.position_enu_m, self.ground) @ self.b_hat
         S = self.P + R
         K = np.linalg.solve(S, self.P).T
         self.x = self.x + K @ (corrected - self.x)
         self.P = _joseph(self.P, K, np.eye(8), R)
         return None
+
+    def _rebase(self, control_px: np.ndarray) -> None:
+        """Carry the state over to other control pixels (4, 2) of the same frame, through its homography."""
+        if self.x is None or self.control_px is None:
+            self.control_px = control_px
+            return
+
+        def moved(x: np.ndarray) -> np.ndarray:
+            return to_ground(homography_from_control(x, self.control_px), control_px)[0].reshape(-1)
+
+        new_x = moved(self.x)
+        if np.isfinite(new_x).all():
+            F = jacobian(moved, self.x, central=False)
+            self.x, self.P = new_x, F @ self.P @ F.T
+        else:                                       # the new ones are past the old homography's horizon: start again
+            self.x, self.P = None, np.eye(8) * self.params.prior_m ** 2
+        self.control_px = control_px
 
     def update_landmarks(self, pixels: np.ndarray, ground_m: np.ndarray, pixel_sigma_px: float = 1.0,
                          survey_sigma_m: float = 0.05, gate: float = 9.21) -> np.ndarray:
@@ -143,15 +175,15 @@ class GeoFilter:
             return used
 
         def located(x: np.ndarray) -> np.ndarray:
-            return to_ground(homography_from_control(x, self.camera), pixels, self.camera.centre_px)[0].reshape(-1)
+            return to_ground(homography_from_control(x, self.control_px), pixels)[0].reshape(-1)
 
         predicted = located(self.x)
         if not np.isfinite(predicted).all():
             return used
-        J_b = position_effect(self.x.reshape(4, 2), self.camera_enu_m, self.ground_up_m)
+        J_b = position_effect(self.x.reshape(4, 2), self.camera_enu_m, self.ground)
         prior = np.zeros((11, 11))
         prior[:8, :8], prior[8:, 8:] = self.P, self.B
-        J_px = ground_per_pixel(homography_from_control(self.x, self.camera), pixels)
+        J_px = ground_per_pixel(homography_from_control(self.x, self.control_px), pixels)
         R = np.eye(2 * len(pixels)) * survey_sigma_m ** 2
         for i in range(len(pixels)):
             R[2 * i:2 * i + 2, 2 * i:2 * i + 2] += pixel_sigma_px ** 2 * J_px[i] @ J_px[i].T
@@ -187,16 +219,21 @@ class GeoFilter:
 
 
 def telemetry_only(pose: PoseSample, camera: Camera, params: GeoFilterParams = GeoFilterParams(),
-                   ground_up_m: float = 0.0) -> tuple[np.ndarray, np.ndarray] | GeorefFailure:
-    """One frame's geo-reference from its telemetry alone: x (8,) and its covariance (8×8), with the
-    camera's vibration counted as attitude noise."""
-    x = control_from_pose(pose.vector, camera, ground_up_m)
+                   ground: Ground = FLAT, max_range_m: float = DEFAULT_RANGE_M
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | GeorefFailure:
+    """One frame's geo-reference from its telemetry alone: the control pixels (4, 2) chosen for the
+    pose, their ground positions x (8,) and its covariance (8×8), with the camera's vibration counted
+    as attitude noise."""
+    control_px = choose_control(pose.vector, camera, ground, max_range_m)
+    if isinstance(control_px, GeorefFailure):
+        return control_px
+    x = control_from_pose(pose.vector, camera, ground, control_px, max_range_m)
     if isinstance(x, GeorefFailure):
         return x
-    J = pose_jacobian(pose.vector, camera, ground_up_m)
+    J = pose_jacobian(pose.vector, camera, ground, control_px, max_range_m)
     cov = pose.cov.copy()
     cov[3:, 3:] += np.eye(3) * params.camera_jitter_deg ** 2
-    return x, J @ cov @ J.T + np.eye(8) * 1e-4
+    return control_px, x, J @ cov @ J.T + np.eye(8) * 1e-4
 
 
 def _joseph(P: np.ndarray, K: np.ndarray, M: np.ndarray, R: np.ndarray) -> np.ndarray:

@@ -41,7 +41,7 @@ def search_radii(filt: GeoFilter, centres_m: np.ndarray, floor_px: float = 3.0, 
     with np.errstate(divide="ignore", invalid="ignore"):
         predicted = cv2.perspectiveTransform(np.asarray(centres_m, np.float64).reshape(-1, 1, 2),
                                              np.linalg.inv(H)).reshape(-1, 2)
-    _, cov, valid = locate(filt.x, filt.cov_x, predicted, filt.camera, 0.0)
+    _, cov, valid = locate(filt.x, filt.cov_x, predicted, filt.control_px, 0.0)
     per_pixel = ground_per_pixel(H, predicted)
     radius = np.zeros(len(predicted))
     for i in np.flatnonzero(valid & np.isfinite(predicted).all(axis=1)):

@@ -74,8 +74,7 @@ class Mosaic:
         xs, ys = np.meshgrid(np.arange(0, w + p.sample_step_px, p.sample_step_px, dtype=np.float64).clip(0, w - 1),
                              np.arange(0, h + p.sample_step_px, p.sample_step_px, dtype=np.float64).clip(0, h - 1))
         pixels = np.column_stack([xs.ravel(), ys.ravel()])
-        centre_w = H[2] @ np.array([w / 2, h / 2, 1.0])
-        ground, ahead = to_ground(H, pixels, (w / 2, h / 2))
+        ground, ahead = to_ground(H, pixels)
         detail = np.full(len(pixels), np.inf)
         detail[ahead] = np.sqrt(np.abs(np.linalg.det(ground_per_pixel(H, pixels[ahead]))))
         useful = ahead & (detail <= p.max_m_per_px)
@@ -99,9 +98,10 @@ class Mosaic:
                                          borderMode=cv2.BORDER_CONSTANT, borderValue=np.inf)
         old = self.error_m[r0:r1, c0:c1]
         better = np.isfinite(new_detail) & (new_detail <= old * (1 + p.tolerance))   # inf: the frame does not reach
-        # a cell in front of the camera maps back with w = 1 / (H p)_w, of the sign the image centre has; w is
-        # affine in the cell, so when the box's corners are in front every cell is
-        back = np.linalg.inv(self.G_grid_from_ground @ H)[2] * np.sign(centre_w)
+        # a cell in front of the camera maps back with w = 1 / (H p)_w, positive (H is normalised so that the
+        # ground's pixels have a positive w); w is affine in the cell, so when the box's corners are in front
+        # every cell is
+        back = np.linalg.inv(self.G_grid_from_ground @ H)[2]
         corners = np.array([[c0, r0, 1], [c1 - 1, r0, 1], [c0, r1 - 1, 1], [c1 - 1, r1 - 1, 1]], np.float64) @ back
         if (corners <= 0).any():
             columns = np.arange(c0, c1, dtype=np.float32)[None, :]

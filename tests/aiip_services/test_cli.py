@@ -93,8 +93,13 @@ def test_geolocate_from_camera_and_pose_files(tmp_path):
     true_lat, true_lon, _ = world.frame.to_geodetic((*truth, 0.0))
     assert out["lat_deg"] == pytest.approx(true_lat, abs=1e-7) and out["lon_deg"] == pytest.approx(true_lon, abs=1e-7)
     assert out["ellipse_m"]["semi_major"] >= out["ellipse_m"]["semi_minor"] > 0.5   # metres of uncertainty
-    sky = comets("aiip", "geolocate", *files, "--pixel", "320,-3000")
-    assert sky.returncode == 1 and "does not see the ground" in sky.stderr
+    outside = comets("aiip", "geolocate", *files, "--pixel", "320,-3000")
+    assert outside.returncode == 1 and "outside the 640 x 480 image" in outside.stderr
+    level = info.model_copy(update={"tilt_deg": 10.0})                 # looking up: the top row sees the sky
+    (tmp_path / "level.json").write_text(level.model_dump_json())
+    sky = comets("aiip", "geolocate", "--camera", str(tmp_path / "level.json"), "--pose", str(tmp_path / "pose.json"),
+                 "--pixel", "320,0")
+    assert sky.returncode == 1 and "has no ground point: it looks at or above the horizon" in sky.stderr
     bad = comets("aiip", "geolocate", *files, "--pixel", "320")
     assert bad.returncode == 2 and "2 comma-separated numbers" in bad.stderr
 

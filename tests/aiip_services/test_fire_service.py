@@ -23,7 +23,7 @@ def publish(board, world, uav: str, camera: str, seq: int, data: bytes | None = 
     board.put(keys.frame("demo", uav, camera), frame)
     H = np.linalg.inv(rendered.H_image_from_ground)
     board.put(keys.georef("demo", uav, camera), m.GeoReference(
-        stamp_ns=stamp, uav=uav, camera=camera, seq=seq, H_ground_from_image=H / H[2, 2],
+        stamp_ns=stamp, uav=uav, camera=camera, seq=seq, H_ground_from_image=H / abs(H[2, 2]),
         h_cov=np.diag([1e-6] * 8 + [0.0]), source="truth"))
     return frame
 
@@ -94,7 +94,7 @@ def test_visual_fire_the_infrared_does_not_see_is_left_out(burning_world):
             cv2.circle(image, (int(x / w), int(y / w)), 15, (30, 160, 250), -1)
         H = np.linalg.inv(rendered.H_image_from_ground)
         georef = m.GeoReference(stamp_ns=rendered.frame.stamp_ns, uav="marvin", camera=camera, seq=seq,
-                                H_ground_from_image=H / H[2, 2], h_cov=np.eye(9) * 1e-10)
+                                H_ground_from_image=H / abs(H[2, 2]), h_cov=np.eye(9) * 1e-10)
         return service.observe(rendered.frame, image, world.intrinsics[("marvin", camera)], georef)
 
     infrared = world.render("marvin", "ir", 0, 0)

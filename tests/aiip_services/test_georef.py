@@ -6,10 +6,11 @@ import pytest
 
 from aiip_services.core import landmarks as markers
 from aiip_services.core.geofilter import GeoFilter, GeoFilterParams, telemetry_only
-from aiip_services.core.georef import (Camera, GeorefFailure, PoseSample, control_from_pose,
-                                       homography_from_control, interpolate, locate)
+from aiip_services.core.georef import (Camera, GeorefFailure, PoseSample, choose_control, control_from_pose,
+                                       homography_from_control, interpolate, locate, locate_on_ground)
 from aiip_services.core.stabilisation import Stabiliser
-from bbcs.camera import intrinsics
+from bbcs.camera import CameraPose, intrinsics
+from bbcs.ground import BEYOND, HIT, NO_DATA, SKY, Elevation, Plane
 from uav_agents.scenario import load_scenario
 from uav_agents.world import World
 
@@ -30,7 +31,7 @@ def test_ground_points_are_exact_against_the_simulator_truth_without_noise():
         s = world.vehicles[uav].state
         camera = Camera(world.intrinsics[(uav, "visual")], 640, 480, rendered.frame.pan_deg, rendered.frame.tilt_deg)
         x = control_from_pose(np.array([*s.position_enu_m, s.roll_deg, s.pitch_deg, s.yaw_deg]), camera)
-        ours = cv2.perspectiveTransform(grid().reshape(-1, 1, 2), homography_from_control(x, camera))
+        ours = cv2.perspectiveTransform(grid().reshape(-1, 1, 2), homography_from_control(x, camera.control_px))
         truth = cv2.perspectiveTransform(grid().reshape(-1, 1, 2), np.linalg.inv(rendered.H_image_from_ground))
         assert np.abs(ours - truth).max() < 1e-6 * max(1.0, np.abs(truth).max())
 
@@ -40,13 +41,15 @@ def test_the_stated_covariance_is_consistent_with_the_actual_errors():
     true_pose = np.array([0.0, -40.0, 60.0, 1.0, -2.0, 20.0])
     pixels = grid(n=5)
     x_true = control_from_pose(true_pose, camera)
-    truth = cv2.perspectiveTransform(pixels.reshape(-1, 1, 2), homography_from_control(x_true, camera)).reshape(-1, 2)
+    truth = cv2.perspectiveTransform(pixels.reshape(-1, 1, 2),
+                                     homography_from_control(x_true, camera.control_px)).reshape(-1, 2)
     rng = np.random.default_rng(3)
     nees = []
     for _ in range(400):
         noisy = true_pose + rng.multivariate_normal(np.zeros(6), COV)
-        x, cov_x = telemetry_only(PoseSample(0, noisy[:3], noisy[3:], COV), camera, GeoFilterParams(camera_jitter_deg=0))
-        ground, cov, valid = locate(x, cov_x, pixels, camera, pixel_sigma_px=0.0)
+        control_px, x, cov_x = telemetry_only(PoseSample(0, noisy[:3], noisy[3:], COV), camera,
+                                              GeoFilterParams(camera_jitter_deg=0))
+        ground, cov, valid = locate(x, cov_x, pixels, control_px, pixel_sigma_px=0.0)
         assert valid.all()
         error = ground - truth
         nees.extend(np.einsum("ni,nij,nj->n", error, np.linalg.inv(cov), error))
@@ -58,14 +61,61 @@ def test_the_stated_covariance_is_consistent_with_the_actual_errors():
     assert 0.85 < np.mean(nees < -2 * np.log(0.1)) < 0.95      # the 90 % quantile of chi-square(2)
 
 
-def test_a_camera_looking_at_the_horizon_is_a_clear_failure():
-    camera = Camera(intrinsics(640, 480, 60), 640, 480, 0.0, 0.0)          # level: half the frame is sky
+def test_a_camera_looking_above_the_horizon_is_a_clear_failure():
+    camera = Camera(intrinsics(640, 480, 60), 640, 480, 0.0, 30.0)         # looking up: no ground at all
+    result = choose_control(np.array([0.0, 0.0, 50.0, 0.0, 0.0, 0.0]), camera)
+    assert isinstance(result, GeorefFailure) and "horizon" in result.reason
     result = control_from_pose(np.array([0.0, 0.0, 50.0, 0.0, 0.0, 0.0]), camera)
     assert isinstance(result, GeorefFailure) and "horizon" in result.reason
-    camera = Camera(intrinsics(640, 480, 60), 640, 480, 0.0, -15.0)        # the top rows see the sky
-    x = control_from_pose(np.array([0.0, 0.0, 50.0, 0.0, 0.0, 0.0]), camera)
-    ground, cov, valid = locate(x, np.eye(8), np.array([[320.0, 5.0], [320.0, 470.0]]), camera)
-    assert not valid[0] and np.isnan(ground[0]).all() and valid[1] and np.isfinite(cov[1]).all()
+
+
+def test_an_oblique_camera_that_sees_the_horizon_locates_every_ground_pixel():
+    """Level but for 5 deg down, 50 m up: the horizon crosses the frame a little above its centre. Every
+    pixel whose ray meets the ground within 5 km is located, matching an independent ray-plane
+    intersection to a centimetre; the sky, and the ground beyond the range, are refused with the reason."""
+    camera = Camera(intrinsics(640, 480, 60), 640, 480, 0.0, -5.0)
+    pose = np.array([10.0, -20.0, 50.0, 0.5, -0.3, 30.0])
+    control_px, x, cov_x = telemetry_only(PoseSample(0, pose[:3], pose[3:], COV), camera)
+    horizon_y = 239.5 - camera.K[1, 1] * np.tan(np.radians(5.0))  # about 191 px (the roll tilts it a little)
+    assert camera.control_px[:, 1].min() < horizon_y < control_px[:, 1].min()   # the default ones see the sky
+    xs, ys = np.meshgrid(np.arange(0, 640, 8.0), np.arange(0, 480, 8.0))
+    pixels = np.column_stack([xs.ravel(), ys.ravel()])
+    ground, cov, valid = locate(x, cov_x, pixels, control_px)
+    R = CameraPose.from_vehicle(pose[:3], *pose[3:], pan_deg=0.0, tilt_deg=-5.0).R_world_from_cam
+    rays = np.column_stack([pixels, np.ones(len(pixels))]) @ np.linalg.inv(camera.K).T @ R.T
+    down = rays[:, 2] < 0
+    t = -pose[2] / np.where(down, rays[:, 2], -1.0)
+    independent = pose[:2] + t[:, None] * rays[:, :2]
+    within = down & (np.linalg.norm(independent - pose[:2], axis=1) <= 5000.0)
+    assert within.sum() > 1000 and (~down).sum() > 1000
+    assert valid[within].all() and not valid[~down].any()
+    assert np.abs(ground[within] - independent[within]).max() < 0.01
+    assert np.isfinite(cov[within]).all()
+    _, _, why = locate_on_ground(pose, COV, camera, pixels, Plane())
+    assert (why[within] == HIT).all() and (why[~down] == SKY).all() and (why[down & ~within] == BEYOND).all()
+
+
+def test_a_terrain_with_a_known_slope_is_met_where_its_plane_is():
+    """A DEM built with a known slope: rays meet it where they meet the plane it samples (to 1 mm), and the
+    covariance carried through it matches the plane's."""
+    res = 2.0
+    cells = np.arange(-600.0, 600.0, res) + res / 2
+    east, north = np.meshgrid(cells, cells[::-1])
+    plane = Plane(12.0, (0.15, -0.08))
+    dem = Elevation((12.0 + 0.15 * east - 0.08 * north).astype(np.float32), -600.0, 600.0, res, "slope")
+    camera = Camera(intrinsics(640, 480, 60), 640, 480, 0.0, -35.0)
+    pose = np.array([0.0, -50.0, 120.0, 0.0, 0.0, 20.0])
+    pixels = grid(n=6)
+    on_plane, cov_plane, why_plane = locate_on_ground(pose, COV, camera, pixels, plane)
+    on_dem, cov_dem, why_dem = locate_on_ground(pose, COV, camera, pixels, dem)
+    assert (why_plane == HIT).all() and (why_dem == HIT).all()
+    assert np.abs(on_dem - on_plane).max() < 1e-3
+    assert np.allclose(cov_dem, cov_plane, rtol=1e-3, atol=1e-6)
+    hole = dem.up_m.copy()
+    hole[:, :] = np.nan
+    hole[:10, :10] = 0.0                                            # data only far away: the rays meet holes
+    _, _, why = locate_on_ground(pose, COV, camera, pixels, Elevation(hole, -600.0, 600.0, res, "holes"))
+    assert (why == NO_DATA).all()
 
 
 def test_pose_interpolation_takes_the_short_way_round():
@@ -84,7 +134,8 @@ def test_four_landmarks_fix_a_biased_telemetry_estimate():
     filt.update_telemetry(PoseSample(0, biased[:3], biased[3:], COV))
     before = np.abs(filt.x - x_true).max()
     landmarks = np.array([[-5.0, 10.0], [25.0, 10.0], [25.0, 30.0], [-5.0, 30.0]])
-    seen = cv2.perspectiveTransform(landmarks.reshape(-1, 1, 2), np.linalg.inv(homography_from_control(x_true, camera)))
+    seen = cv2.perspectiveTransform(landmarks.reshape(-1, 1, 2),
+                                    np.linalg.inv(homography_from_control(x_true, camera.control_px)))
     used = filt.update_landmarks(seen.reshape(-1, 2), landmarks)
     assert used.all() and before > 3.0
     assert np.abs(filt.x - x_true).max() < 0.3 < before / 10
@@ -139,8 +190,9 @@ def marvin_run():
         points = step.inliers_px if len(step.inliers_px) else grid()
         truth = cv2.perspectiveTransform(points.reshape(-1, 1, 2).astype(np.float64),
                                          np.linalg.inv(rendered.H_image_from_ground)).reshape(-1, 2)
-        for name, (x, cov_x) in (("telemetry", telemetry_only(pose, camera)), ("refined", (filt.x, filt.cov_x))):
-            ground, cov, valid = locate(x, cov_x, points, camera, 0.5)
+        for name, (control_px, x, cov_x) in (("telemetry", telemetry_only(pose, camera)),
+                                             ("refined", (filt.control_px, filt.x, filt.cov_x))):
+            ground, cov, valid = locate(x, cov_x, points, control_px, 0.5)
             error = ground[valid] - truth[valid]
             errors[name].extend(np.linalg.norm(error, axis=1))
             if name == "refined":

@@ -30,7 +30,7 @@ def fronts():
         for uav, camera, rendered in frames:
             H = np.linalg.inv(rendered.H_image_from_ground)
             georef = m.GeoReference(stamp_ns=stamp, uav=uav, camera=camera, seq=rendered.frame.seq,
-                                    H_ground_from_image=H / H[2, 2], h_cov=np.eye(9) * 1e-10)
+                                    H_ground_from_image=H / abs(H[2, 2]), h_cov=np.eye(9) * 1e-10)
             image = cv2.imdecode(np.frombuffer(rendered.frame.data, np.uint8), cv2.IMREAD_UNCHANGED)
             monitor.add(service.observe(rendered.frame, image, world.intrinsics[(uav, camera)], georef))
         if world.t_s >= 60 - 1e-9 and abs((world.t_s + 1e-9) % 20) < 0.05 - 2e-9:

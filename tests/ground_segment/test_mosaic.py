@@ -81,7 +81,7 @@ def test_nothing_comes_from_beyond_the_horizon():
     pose = CameraPose.from_vehicle(np.array([0.0, 0.0, 20.0]), 0, 0, 0, 0.0, -10.0)   # the top rows see the sky
     H_image_from_ground = homography_image_from_ground(K, pose)
     H = np.linalg.inv(H_image_from_ground)
-    assert mosaic.add(np.full((240, 320, 3), 200, np.uint8), H / H[2, 2]) > 1000
+    assert mosaic.add(np.full((240, 320, 3), 200, np.uint8), H / abs(H[2, 2])) > 1000
     rows, cols = np.nonzero(mosaic.seen)
     ground = mosaic.cell_centres_m(cols.astype(float), rows.astype(float))
     image = np.column_stack([ground, np.ones(len(ground))]) @ H_image_from_ground.T
