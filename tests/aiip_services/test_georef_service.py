@@ -48,7 +48,7 @@ def test_frames_are_placed_on_the_ground_and_pixels_answered(board_factory):
         assert by_stamp.seq == got[5].seq
         with pytest.raises(BlackboardError, match="numeric x and y"):
             reader.ask(keys.geolocate("demo", "marvin", "visual") + "?x=320", m.GeoPoint)
-        with pytest.raises(BlackboardError, match="does not see the ground"):
+        with pytest.raises(BlackboardError, match="has no ground point: it looks at or above the horizon"):
             reader.ask(keys.geolocate("demo", "marvin", "visual") + "?x=320;y=-5000", m.GeoPoint)
     stabiliser.stop()
     georef.stop()
