@@ -28,6 +28,7 @@ from aiip_services.core.fire_front import FrontParams, front_geometry, standing_
 from aiip_services.core.fire_segmentation import (InfraredParams, VisualParams, confirmed_by_infrared,
                                                   flame_masks, infrared_mask, visual_mask)
 from aiip_services.core.georef import locate_by_homography
+from bbcs.ground import Plane
 
 log = logging.getLogger(__name__)
 INFRARED_KEPT_S = 0.5
@@ -92,6 +93,7 @@ class FireService:
     def observe(self, frame: m.Frame, image: np.ndarray, K: np.ndarray, georef: m.GeoReference) -> m.FireObservation:
         """The fire observation of a decoded frame (H, W) or (H, W, 3) with intrinsics K (3×3)."""
         H = np.asarray(georef.H_ground_from_image, np.float64)
+        ground = Plane(georef.ground_up_m, tuple(georef.ground_slope))
         size = (frame.width_px, frame.height_px)
         flames = kelvin = None
         if frame.channel == m.Channel.IR:
@@ -116,21 +118,22 @@ class FireService:
         labels = fire.astype(np.uint8)
         if flames is not None and flames.any():
             labels[flames] = m.MASK_FLAMES
-            _, up, px_per_m = vertical_at(flames, K, H, georef.ground_up_m)
+            _, up, px_per_m = vertical_at(flames, K, H, ground)
             if px_per_m >= self.front.min_px_per_m:      # where flames show their base, it is burning ground
                 labels[standing_edge(flames, fire, up)] = m.MASK_GROUND_FIRE
         fields: dict = {"mask_png": cv2.imencode(".png", labels)[1].tobytes()}     # a blank one is small
         height = length = None
         if flames is not None and yellow.any():
-            geometry = front_geometry(fire, yellow, K, H, georef.ground_up_m, self.front)
-            ground, cov, valid = locate_by_homography(H, georef.h_cov, geometry.base_px)
+            geometry = front_geometry(fire, yellow, K, H, ground, self.front)
+            bases, cov, valid = locate_by_homography(H, georef.h_cov, geometry.base_px)
             ok = valid & np.isfinite(cov).all(axis=(1, 2))
             fields.update(base_px=geometry.base_px[ok], top_px=geometry.top_px[ok],
-                          base_enu_m=np.column_stack([ground[ok], np.full(ok.sum(), georef.ground_up_m)]),
+                          base_enu_m=np.column_stack([bases[ok], ground.height_at(bases[ok])]),
                           base_cov_m2=cov[ok])
             height, length = m.Estimate.median_of(geometry.height_m[ok]), m.Estimate.median_of(geometry.length_m[ok])
         regions = [m.FireRegion(centre_px=tuple(r.centre_px), area_px=r.area_px,
-                                enu_m=(*r.ground_m, georef.ground_up_m), cov_m2=r.cov_m2, outline_enu_m=r.outline_m,
+                                enu_m=(*r.ground_m, float(ground.height_at(r.ground_m)[0])), cov_m2=r.cov_m2,
+                                outline_enu_m=r.outline_m,
                                 radius_m=r.radius_m,
                                 peak_k=r.peak if kelvin is not None else None)
                    for r in fire_regions(fire, H, georef.h_cov, kelvin)]

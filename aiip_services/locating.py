@@ -49,9 +49,10 @@ def from_messages(camera_file: Path, pose_file: Path, jitter_deg: float = 0.5) -
     return Viewpoint(origin_from(telemetry), pose, cov, camera)
 
 
-def from_photo(image: Path, ground_alt_m: float | None, sigma_m: float, sigma_deg: float) -> Viewpoint:
-    """A Viewpoint from a photo's metadata, in a frame whose origin is on the ground under the camera (the
-    ground's altitude ``ground_alt_m``, or the photo's relative altitude below it)."""
+def from_photo(image: Path, ground_alt_m: float | None, sigma_m: float, sigma_deg: float,
+               frame: LocalFrame | None = None) -> Viewpoint:
+    """A Viewpoint from a photo's metadata, in ``frame`` or else a frame whose origin is on the ground under
+    the camera (the ground's altitude ``ground_alt_m``, or the photo's relative altitude below it)."""
     from uav_agents.errors import ReplayError
     from uav_agents.recorded import read_frame
 
@@ -63,10 +64,10 @@ def from_photo(image: Path, ground_alt_m: float | None, sigma_m: float, sigma_de
     height = p.relative_alt_m if ground_alt_m is None else p.alt_m - ground_alt_m
     if height is None:
         raise ValueError(f"{image}: no relative altitude in its metadata: give --ground-alt")
-    frame = LocalFrame(p.lat_deg, p.lon_deg, p.alt_m - height)
+    frame = frame or LocalFrame(p.lat_deg, p.lon_deg, p.alt_m - height)
     cov = np.diag([sigma_m ** 2] * 3 + [sigma_deg ** 2] * 3)
     camera = Camera(recorded.camera_matrix_px, recorded.width_px, recorded.height_px, 0.0, p.pitch_deg)
-    return Viewpoint(frame, np.array([0.0, 0.0, height, 0.0, 0.0, p.yaw_deg]), cov, camera)
+    return Viewpoint(frame, np.array([*frame.to_enu(p.lat_deg, p.lon_deg, p.alt_m), 0.0, 0.0, p.yaw_deg]), cov, camera)
 
 
 def ground_of(viewpoint: Viewpoint, dem: Path | None, vertical_offset_m: float = 0.0,

@@ -36,10 +36,14 @@ def telemetry_georef(telemetry: m.Telemetry, info: m.CameraInfo, seq: int, stamp
                           camera_enu_m=tuple(telemetry.position_enu_m))
 
 
-def true_georef(rendered, uav: str, camera: str, stamp_ns: int) -> m.GeoReference:
+def true_georef(rendered, uav: str, camera: str, stamp_ns: int, ground: Plane = Plane(),
+                h_cov: np.ndarray | None = None) -> m.GeoReference:
+    """The geo-reference a frame truly has (its world's ground plane ``ground``), with a token covariance."""
     H = np.linalg.inv(rendered.H_image_from_ground)
     return m.GeoReference(stamp_ns=stamp_ns, uav=uav, camera=camera, seq=rendered.frame.seq,
-                          H_ground_from_image=H / abs(H[2, 2]), h_cov=np.eye(9) * 1e-10, source="truth")
+                          H_ground_from_image=H / abs(H[2, 2]), h_cov=np.eye(9) * 1e-10 if h_cov is None else h_cov,
+                          ground_up_m=ground.up_m, ground_slope=ground.slope,
+                          camera_enu_m=tuple(rendered.pose.centre_enu_m), source="truth")
 
 
 @dataclass(frozen=True)
@@ -67,8 +71,8 @@ def fire_chain(world, cameras: list[tuple[str, str]], until_s: float, *, georef:
         infos = {(uav, cam): world.camera_info(uav, cam, stamp) for uav, cam in cameras}
         observations = []
         for uav, cam, rendered in frames:
-            ref = (true_georef(rendered, uav, cam, stamp) if georef == "truth"
-                   else telemetry_georef(telemetry[uav], infos[(uav, cam)], rendered.frame.seq, stamp))
+            ref = (true_georef(rendered, uav, cam, stamp, world.ground) if georef == "truth"
+                   else telemetry_georef(telemetry[uav], infos[(uav, cam)], rendered.frame.seq, stamp, world.ground))
             if ref is None:
                 continue
             image = cv2.imdecode(np.frombuffer(rendered.frame.data, np.uint8), cv2.IMREAD_UNCHANGED)

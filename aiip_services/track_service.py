@@ -23,6 +23,7 @@ import cv2
 import numpy as np
 
 from bbcs import keys, messages as m
+from bbcs.ground import Plane
 from bbcs.board import Blackboard, Entry
 from bbcs.delivery import Callback
 from aiip_services.motion_worker import FramePairing, process_each, refuse_frame
@@ -133,7 +134,8 @@ class TrackService:
             results.append(m.Track(
                 track_id=track_id, box_px=tuple(max(0.0, v) if i < 2 else v for i, v in enumerate(fix.box)),
                 centre_px=fix.centre, score=fix.score, state=m.TrackState(fix.state),
-                ground_enu_m=None if ground is None else (float(ground[0][0]), float(ground[0][1]), georef.ground_up_m),
+                ground_enu_m=None if ground is None else (float(ground[0][0]), float(ground[0][1]), float(Plane(
+                    georef.ground_up_m, tuple(georef.ground_slope)).height_at(ground[0])[0])),
                 ground_cov_m2=None if ground is None else ground[1]))
         followed = [r for r in results if r.state == "found"] or [r for r in results if r.state == "coasting"]
         if self.steer and followed:                 # the first found track, else the first one coasting

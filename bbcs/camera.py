@@ -122,8 +122,12 @@ def homography_image_from_ground(K: np.ndarray, pose: CameraPose, up_m: float = 
     return H / abs(H[2, 2]) if abs(H[2, 2]) > 1e-12 else H
 
 
-def ground_visible_mask(K: np.ndarray, pose: CameraPose, width_px: int, height_px: int) -> np.ndarray:
-    """Boolean (height, width): True where a pixel's ray meets the ground ahead of the camera."""
-    a = (pose.R_world_from_cam @ np.linalg.inv(K))[2]          # up-component of a pixel's ray: linear
-    up = a[0] * np.arange(width_px)[None, :] + a[1] * np.arange(height_px)[:, None] + a[2]
-    return (up < -1e-9) & (pose.centre_enu_m[2] > 0)
+def ground_visible_mask(K: np.ndarray, pose: CameraPose, width_px: int, height_px: int, up_m: float = 0.0,
+                        slope: tuple[float, float] = (0.0, 0.0)) -> np.ndarray:
+    """Boolean (height, width): True where a pixel's ray meets the ground plane ``up = up_m + slope ·
+    (east, north)`` ahead of the camera."""
+    normal = np.array([-slope[0], -slope[1], 1.0])
+    a = normal @ pose.R_world_from_cam @ np.linalg.inv(K)       # the ray's component along the normal: linear
+    towards = a[0] * np.arange(width_px)[None, :] + a[1] * np.arange(height_px)[:, None] + a[2]
+    above = normal @ pose.centre_enu_m - up_m > 0
+    return (towards < -1e-9) & above

@@ -43,7 +43,8 @@ def _parse(load, text: str, what: str, kind: str, errors: tuple[type[Exception],
     try:
         return load(text)
     except errors as exc:
-        raise FileRefused(f"{what} is not {kind}: {str(exc)[:300]}") from None
+        detail = " ".join(str(exc).split())               # one line: parsers' messages span several
+        raise FileRefused(f"{what} is not {kind}: {detail[:300]}") from None
     except RecursionError:
         raise FileRefused(f"{what} nests too deeply") from None
 
@@ -57,7 +58,7 @@ def read_document(path: Path, *, max_bytes: int = MAX_DOCUMENT_BYTES) -> object:
     """A YAML (or JSON, which YAML reads) document's content."""
     import yaml
 
-    return _parse(yaml.safe_load, read_text(path, max_bytes=max_bytes), str(path), "YAML", (yaml.YAMLError,))
+    return _parse(yaml.safe_load, read_text(path, max_bytes=max_bytes), str(path), "valid YAML", (yaml.YAMLError,))
 
 
 def output_file(path: Path) -> Path:

@@ -150,6 +150,8 @@ def one_of_each(mission: str = "demo") -> list[tuple[str, m.Message]]:
         (keys.landmarks(mission),
          m.Landmarks(stamp_ns=t, landmarks=[m.Landmark(name="sw", enu_m=(-6.0, -6.0)),
                                             m.Landmark(name="tower", lat_deg=40.1161, lon_deg=-8.2471, side_m=2.0)])),
+        (keys.terrain(mission), m.TerrainModel(stamp_ns=t, heights_m=np.array([[1.0, 2.0], [np.nan, 3.0]]),
+                                               east_min_m=-10.0, north_max_m=10.0, resolution_m=10.0, source="example")),
         (keys.fire(mission, "marvin", "ir"),
          m.FireObservation(stamp_ns=t, uav="marvin", camera="ir", seq=9, channel=m.Channel.IR,
                            threshold=520.0, fire_area_px=340, mask_png=TINY_PNG,

@@ -86,7 +86,8 @@ def bench_dacle(seconds: float) -> None:
         for uav, cam, rendered in frames:
             image = cv2.imdecode(np.frombuffer(rendered.frame.data, np.uint8), cv2.IMREAD_UNCHANGED)
             t0 = time.perf_counter()
-            service.observe(rendered.frame, image, world.intrinsics[(uav, cam)], true_georef(rendered, uav, cam, stamp))
+            service.observe(rendered.frame, image, world.intrinsics[(uav, cam)],
+                            true_georef(rendered, uav, cam, stamp, world.ground))
             observe_s.append(time.perf_counter() - t0)
     ours = np.median(run.seconds_per_observation)
     print(f"DACLE per observation: median {ours * 1e3:.2f} ms, p95 {np.percentile(run.seconds_per_observation, 95) * 1e3:.2f}"
@@ -102,8 +103,9 @@ def bench_tms() -> None:
         for stamp, frames in world.frames_at_rates(cameras, 8.0, epoch_ns=10**12):
             telemetry = {uav: world.telemetry(uav, 0.05, stamp) for uav, _ in cameras}
             for uav, cam, rendered in frames:
-                ref = (true_georef(rendered, uav, cam, stamp) if georef == "truth" else
-                       telemetry_georef(telemetry[uav], world.camera_info(uav, cam, stamp), rendered.frame.seq, stamp))
+                ref = (true_georef(rendered, uav, cam, stamp, world.ground) if georef == "truth" else
+                       telemetry_georef(telemetry[uav], world.camera_info(uav, cam, stamp), rendered.frame.seq, stamp,
+                                        world.ground))
                 image = cv2.imdecode(np.frombuffer(rendered.frame.data, np.uint8), cv2.IMREAD_COLOR)
                 H = np.asarray(ref.H_ground_from_image)
                 t0 = time.perf_counter()

@@ -34,6 +34,7 @@ import numpy as np
 from bbcs import messages as m
 from bbcs.geodesy import LocalFrame
 from aiip_services.fire_service import FireService
+from aiip_services.offline import true_georef
 from ground_segment.core.event_monitor import EventMonitor, MonitorParams
 from ground_segment.core.fire_map import GroundGrid
 from uav_agents.fire import RESIDENCE_S
@@ -58,12 +59,6 @@ def otsu_contours(image: np.ndarray) -> list:
     return cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)[0]
 
 
-def true_georef(frame: m.Frame, H_image_from_ground: np.ndarray) -> m.GeoReference:
-    H = np.linalg.inv(H_image_from_ground)
-    return m.GeoReference(stamp_ns=frame.stamp_ns, uav=frame.uav, camera=frame.camera, seq=frame.seq,
-                          H_ground_from_image=H / abs(H[2, 2]), h_cov=np.eye(9) * 1e-10, source="truth")
-
-
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--until", type=float, default=300.0, help="seconds of simulated time")
@@ -81,7 +76,7 @@ def main() -> int:
           "length ours / true m | base width ours / band m | UAVs")
     for stamp, frames in world.frames_at_rates(CAMERAS, args.until, step_s=STEP_S, epoch_ns=10**12):
         for uav, camera, rendered in frames:
-            georef = true_georef(rendered.frame, rendered.H_image_from_ground)
+            georef = true_georef(rendered, uav, camera, rendered.frame.stamp_ns, world.ground)
             start = time.perf_counter()
             image = cv2.imdecode(np.frombuffer(rendered.frame.data, np.uint8), cv2.IMREAD_UNCHANGED)
             observation = service.observe(rendered.frame, image, world.intrinsics[(uav, camera)], georef)

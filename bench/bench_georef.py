@@ -61,13 +61,13 @@ def main() -> None:
             pose = PoseSample.from_telemetry(telemetry)
             estimates = {}
             start = time.perf_counter()
-            estimates["telemetry"] = telemetry_only(pose, camera)
+            estimates["telemetry"] = telemetry_only(pose, camera, ground=world.ground)
             run["ms"]["telemetry"].append((time.perf_counter() - start) * 1e3)
             for method in METHODS[1:]:
                 start = time.perf_counter()
                 filt = run["filters"].get(method)
                 if filt is None or step.H_prev_from_cur is None:
-                    filt = run["filters"][method] = GeoFilter(camera)
+                    filt = run["filters"][method] = GeoFilter(camera, ground=world.ground)
                 else:
                     filt.camera = camera
                     filt.predict(step.H_prev_from_cur, pose.stamp_ns,
@@ -78,14 +78,14 @@ def main() -> None:
                     if found:
                         filt.update_landmarks(np.array([s.pixel for s in found]), centres[[s.index for s in found]])
                 run["ms"][method].append((time.perf_counter() - start) * 1e3)
-                estimates[method] = (filt.x, filt.cov_x)
+                estimates[method] = (filt.control_px, filt.x, filt.cov_x)
             points = step.inliers_px
             if len(points) == 0:
                 continue
             truth = cv2.perspectiveTransform(points.reshape(-1, 1, 2).astype(np.float64),
                                              np.linalg.inv(rendered.H_image_from_ground)).reshape(-1, 2)
-            for method, (x, cov_x) in estimates.items():
-                ground, cov, valid = locate(x, cov_x, points, camera, 0.5)
+            for method, (control_px, x, cov_x) in estimates.items():
+                ground, cov, valid = locate(x, cov_x, points, control_px, 0.5)
                 error = ground[valid] - truth[valid]
                 run["errors"][method].extend(np.linalg.norm(error, axis=1))
                 run["nees"][method].extend(np.einsum("ni,nij,nj->n", error, np.linalg.inv(cov[valid]), error))

@@ -231,8 +231,9 @@ def test_impossible_commands_are_rejected_with_the_reason(board_factory):
     station = board_factory("station")
     try:
         assert station.wait_for_presence("agent", "heron", 30)
-        cases = [((1e300, 0.0, 50.0), "outside the mission area"), ((50.0, 50.0, -500.0), "height -500 m is outside"),
-                 ((50.0, 50.0, 5000.0), "height 5000 m is outside"), ((60.0, 40.0, 30.0), None)]
+        cases = [((1e300, 0.0, 50.0), "outside the mission area"),       # the ground is 6 m up at north 50
+                 ((50.0, 50.0, -500.0), "height -506 m above the ground is outside"),
+                 ((50.0, 50.0, 5000.0), "height 4994 m above the ground is outside"), ((60.0, 40.0, 30.0), None)]
         for k, (target, refusal) in enumerate(cases):
             sent = send_command(station, m.Command(stamp_ns=time.time_ns(), uav="heron", verb="goto",
                                                    command_id=f"g{k}", issuer="tester", target_enu_m=target), 20)

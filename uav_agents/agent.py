@@ -43,8 +43,8 @@ log = logging.getLogger(__name__)
 MAX_DWELL_S = 600.0
 """The longest glance (look_at with dwell_s) a camera takes."""
 LOOK_AT_DEPTH_M = 1000.0
-"""A look_at target is within this many metres of the ground datum, up or down. Heights (``goto``, waypoints)
-are metres up from the mission's ground datum."""
+"""A look_at target is within this many metres of the ground, up or down. Heights (``goto``, waypoints) are
+checked above the ground below them."""
 
 
 def pace_to(epoch_ns: int, t_s: float, speed: float, stop: threading.Event) -> None:
@@ -95,10 +95,11 @@ class Agent:
             return
         vehicle = self.world.vehicles[self.uav]
         area = self.scenario.terrain.extent_m
-        refusal = next(filter(None, [outside_envelope(w, area, vehicle.motion.height_m, "waypoint")
+        refusal = next(filter(None, [outside_envelope(w, area, vehicle.motion.height_m, "waypoint", self._ground_at(w))
                                      for w in task.waypoints_enu_m]
                               + ([outside_envelope(task.look_at_enu_m, area, (-LOOK_AT_DEPTH_M, LOOK_AT_DEPTH_M),
-                                                   "look_at")] if task.look_at_enu_m is not None else [])), None)
+                                                   "look_at", self._ground_at(task.look_at_enu_m))]
+                                 if task.look_at_enu_m is not None else [])), None)
         if refusal is not None:
             self.board.report_problem(keys.plan(self.board.mission), "refused_task",
                                       f"{self.uav} does not follow its {task.role} task: {refusal}")
@@ -123,10 +124,15 @@ class Agent:
         if command.dwell_s is not None and command.dwell_s > MAX_DWELL_S:
             return f"a glance of {command.dwell_s:g} s is longer than {MAX_DWELL_S:g} s; send look_at without dwell_s"
         if command.verb is m.CommandVerb.GOTO:
-            return outside_envelope(command.target_enu_m, area, vehicle.motion.height_m)
+            return outside_envelope(command.target_enu_m, area, vehicle.motion.height_m,
+                                    ground_up_m=self._ground_at(command.target_enu_m))
         if command.verb is m.CommandVerb.LOOK_AT:
-            return outside_envelope(command.target_enu_m, area, (-LOOK_AT_DEPTH_M, LOOK_AT_DEPTH_M), "look_at")
+            return outside_envelope(command.target_enu_m, area, (-LOOK_AT_DEPTH_M, LOOK_AT_DEPTH_M), "look_at",
+                                    ground_up_m=self._ground_at(command.target_enu_m))
         return None
+
+    def _ground_at(self, point_enu_m) -> float:
+        return self.scenario.terrain.height_at(float(point_enu_m[0]), float(point_enu_m[1]))
 
     def _apply(self, command: m.Command) -> tuple[m.AckStatus, str]:
         """Apply a command within the vehicle's limits: (applied, what was done) or (rejected, why)."""

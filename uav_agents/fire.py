@@ -48,7 +48,9 @@ class FrontMetrics:
 class Fire:
     """Arrival-time map of a scenario's fire and everything derived from it."""
 
-    def __init__(self, spec: FireSpec, duration_s: float, *, resolution_m: float = 0.25) -> None:
+    def __init__(self, spec: FireSpec, duration_s: float, *, resolution_m: float = 0.25,
+                 slope: tuple[float, float] = (0.0, 0.0)) -> None:
+        """``slope``: the ground's rise per metre east and north (the fire runs faster uphill)."""
         if spec.fuel not in FUEL_INDEX:
             raise ScenarioError("fire.fuel", f"unknown fuel {spec.fuel!r}; known: {', '.join(FUEL_INDEX)}")
         self.spec = spec
@@ -58,7 +60,8 @@ class Fire:
         inputs = SpreadInputs(plot_m=spec.plot_m, wind_u_mps=float(self.wind_enu_mps[0]),
                               wind_v_mps=float(self.wind_enu_mps[1]), fuel_index=FUEL_INDEX[spec.fuel],
                               ignition_line_m=spec.ignition_line_m, ignition_time_s=spec.ignition_time_s,
-                              duration_s=duration_s, resolution_m=resolution_m)
+                              duration_s=duration_s, resolution_m=resolution_m,
+                              slope=(float(slope[0]), float(slope[1])))
         self.arrival_s, self.engine_head_speed_mps = arrival_map(inputs)
         self.ros_mps = self._rate_of_spread()
 

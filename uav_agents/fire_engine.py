@@ -30,7 +30,7 @@ import numpy as np
 
 from uav_agents.errors import AgentError
 
-ENGINE_VERSION = 1
+ENGINE_VERSION = 2
 _LOC = re.compile(r"FireFront\[|loc=\(([^)]*)\);vel=\(([^)]*)\)")
 
 
@@ -47,6 +47,7 @@ class SpreadInputs:
     duration_s: float
     resolution_m: float = 0.25
     step_s: float = 2.0
+    slope: tuple[float, float] = (0.0, 0.0)   # the ground rises this much per metre east and north
 
     def digest(self) -> str:
         text = json.dumps({"v": ENGINE_VERSION, **asdict(self)}, sort_keys=True)
@@ -118,6 +119,12 @@ def simulate(inputs: SpreadInputs) -> tuple[np.ndarray, np.ndarray]:
     ff["propagationModel"] = "Rothermel"
     ff["fuelsTable"] = fuels.standardRothermelFuelTable()
     ff.execute(f"FireDomain[sw=({sw[0]},{sw[1]},0);ne=({sw[0] + size[0]},{sw[1] + size[1]},0);t=0]")
+    if any(inputs.slope):           # the altitude layer first: ForeFire derives the slope from it for the model
+        nx, ny = int(size[0] / 5), int(size[1] / 5)
+        east = sw[0] + (np.arange(nx) + 0.5) * size[0] / nx
+        north = sw[1] + (np.arange(ny) + 0.5) * size[1] / ny
+        altitude = inputs.slope[0] * east[None, :] + inputs.slope[1] * north[:, None]   # [y, x] (ForeFire's order)
+        ff.addScalarLayer("data", "altitude", sw[0], sw[1], 0, size[0], size[1], 0, altitude[None, None])
     ff.addLayer("propagation", "Rothermel", "propagationModel")
     cells = (int(size[1] / 5), int(size[0] / 5))
     fuel = np.zeros((1, 1) + cells)

@@ -14,6 +14,7 @@ import cv2
 import numpy as np
 
 from bbcs.camera import CameraPose, ground_visible_mask, homography_image_from_ground, project
+from bbcs.ground import Plane
 from uav_agents.terrain import Terrain
 
 SKY_BGR = (235, 206, 170)
@@ -31,15 +32,15 @@ class Body:
     temperature_k: float = 330.0
 
 
-def image_from_texture(K: np.ndarray, pose: CameraPose, terrain: Terrain) -> np.ndarray:
-    """3×3 homography from texture pixels to image pixels."""
-    return homography_image_from_ground(K, pose) @ terrain.G_ground_from_texture
+def image_from_texture(K: np.ndarray, pose: CameraPose, terrain: Terrain, ground: Plane = Plane()) -> np.ndarray:
+    """3×3 homography from texture pixels to image pixels (the texture lies on the ground plane)."""
+    return homography_image_from_ground(K, pose, ground.up_m, ground.slope) @ terrain.G_ground_from_texture
 
 
 def render_ground(K: np.ndarray, pose: CameraPose, terrain: Terrain, size_px: tuple[int, int],
                   layer: np.ndarray | None = None, border_value=SKY_BGR,
-                  border_mode: int = cv2.BORDER_REFLECT_101) -> np.ndarray:
-    """Warp the terrain texture (or another layer of its size) into the view.
+                  border_mode: int = cv2.BORDER_REFLECT_101, ground: Plane = Plane()) -> np.ndarray:
+    """Warp the terrain texture (or another layer of its size), lying on the ground plane, into the view.
 
     ``size_px`` is (width, height). Ground beyond the texture's extent repeats it
     mirrored (``border_mode``); pixels whose ray misses the ground get
@@ -47,10 +48,10 @@ def render_ground(K: np.ndarray, pose: CameraPose, terrain: Terrain, size_px: tu
     """
     width, height = size_px
     source = terrain.image_bgr if layer is None else layer
-    H = image_from_texture(K, pose, terrain)
+    H = image_from_texture(K, pose, terrain, ground)
     view = cv2.warpPerspective(source, H, (width, height), flags=cv2.INTER_LINEAR, borderMode=border_mode,
                                borderValue=border_value)
-    visible = ground_visible_mask(K, pose, width, height)
+    visible = ground_visible_mask(K, pose, width, height, ground.up_m, ground.slope)
     if not visible.all():
         view[~visible] = border_value
     return view
@@ -141,9 +142,9 @@ FLAME_BGR = ((20, 140, 255), (40, 190, 255), (90, 230, 255))
 
 
 def warp_grid(K: np.ndarray, pose: CameraPose, G_ground_from_grid: np.ndarray, grid: np.ndarray,
-              size_px: tuple[int, int], border: float) -> np.ndarray:
+              size_px: tuple[int, int], border: float, ground: Plane = Plane()) -> np.ndarray:
     """A ground-registered float grid (e.g. arrival times) seen from the camera (nearest cell)."""
-    H = homography_image_from_ground(K, pose) @ G_ground_from_grid
+    H = homography_image_from_ground(K, pose, ground.up_m, ground.slope) @ G_ground_from_grid
     return cv2.warpPerspective(grid.astype(np.float32), H, size_px, flags=cv2.INTER_NEAREST,
                                borderMode=cv2.BORDER_CONSTANT, borderValue=float(border))
 
@@ -165,15 +166,15 @@ def paint_fire(view_bgr: np.ndarray, arrival_view_s: np.ndarray, t_s: float, res
 
 
 def flame_triangles(base_enu_m: np.ndarray, wind_dir: np.ndarray, length_m: float, tilt_deg: float,
-                    width_m: float = 1.2) -> np.ndarray:
-    """World triangles (N, 3, 3) of flames standing on base points (N, 2), leaning downwind."""
+                    width_m: float = 1.2, ground: Plane = Plane()) -> np.ndarray:
+    """World triangles (N, 3, 3) of flames standing on base points (N, 2) of the ground, leaning downwind."""
     across = np.array([-wind_dir[1], wind_dir[0]])
     lean = length_m * np.sin(np.radians(tilt_deg))
     height = length_m * np.cos(np.radians(tilt_deg))
-    n = len(base_enu_m)
-    left = np.column_stack([base_enu_m - 0.5 * width_m * across, np.zeros(n)])
-    right = np.column_stack([base_enu_m + 0.5 * width_m * across, np.zeros(n)])
-    top = np.column_stack([base_enu_m + lean * wind_dir, np.full(n, height)])
+    left_en, right_en = base_enu_m - 0.5 * width_m * across, base_enu_m + 0.5 * width_m * across
+    left = np.column_stack([left_en, ground.height_at(left_en)])
+    right = np.column_stack([right_en, ground.height_at(right_en)])
+    top = np.column_stack([base_enu_m + lean * wind_dir, ground.height_at(base_enu_m) + height])
     return np.stack([left, right, top], axis=1)
 
 

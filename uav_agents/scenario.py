@@ -30,6 +30,8 @@ NonNeg = Annotated[float, Field(ge=0, allow_inf_nan=False)]
 Vec3 = tuple[Finite, Finite, Finite]
 Vec2 = tuple[Finite, Finite]
 Name = Annotated[str, Field(pattern=r"^[a-z0-9_-]+$")]
+Grade = Annotated[float, Field(ge=-1, le=1, allow_inf_nan=False)]
+"""A slope: metres up per metre (at most 45 degrees)."""
 
 
 class Strict(BaseModel):
@@ -48,6 +50,12 @@ class TerrainSpec(Strict):
     resolution_m_per_px: Positive = 0.1
     image: Path | None = None
     """An orthophoto over the extent; procedural texture when absent."""
+    slope: tuple[Grade, Grade] = (0.0, 0.0)
+    """The ground is the plane up = slope · (east, north) (metres up per metre east and north): level, or a
+    hillside; the fire runs faster uphill."""
+
+    def height_at(self, east_m: float, north_m: float) -> float:
+        return self.slope[0] * east_m + self.slope[1] * north_m
 
     @model_validator(mode="after")
     def _ordered(self) -> TerrainSpec:
@@ -177,8 +185,13 @@ class Scenario(Strict):
 
     @model_validator(mode="after")
     def _on_the_terrain(self) -> Scenario:
-        """The fire, the vehicles' paths, the markers and the decoys lie over the terrain."""
+        """The fire, the vehicles' paths, the markers and the decoys lie over the terrain, the vehicles above it."""
         terrain = self.terrain
+        for v in self.vehicles:
+            for field_name, (east, north, up) in v.points():
+                if up <= terrain.height_at(east, north):
+                    raise ValueError(f"vehicles.{v.name}.{field_name}: ({east:g}, {north:g}, {up:g}) m is not above the "
+                                     f"ground there (up {terrain.height_at(east, north):g} m)")
         where_what = [(f"vehicles.{v.name}.{field}", p[:2]) for v in self.vehicles for field, p in v.points()]
         where_what += [(f"decoys.{d.name}", d.enu_m) for d in self.decoys]
         where_what += [(f"landmarks.{m.name}", m.enu_m) for m in self.landmarks if m.enu_m is not None]

@@ -37,16 +37,19 @@ MOTION_OF_KIND = {"airship": AIRSHIP, "helicopter": HELICOPTER, "teleoperated": 
 
 
 def outside_envelope(target_enu_m, area_m: tuple[float, float, float, float], height_m: tuple[float, float],
-                     what: str = "goto") -> str | None:
+                     what: str = "goto", ground_up_m: float = 0.0) -> str | None:
     """Why a point (east, north, up) m is outside the mission area (east_min, north_min, east_max,
-    north_max) or the heights (min, max) above the ground a vehicle may fly; None when it is inside."""
+    north_max) or the heights (min, max) above the ground (there at ``ground_up_m``) a vehicle may fly;
+    None when it is inside."""
     east, north, up = (float(v) for v in target_enu_m)
     e0, n0, e1, n1 = area_m
     if not (e0 <= east <= e1 and n0 <= north <= n1):
         return (f"{what} target ({east:.4g}, {north:.4g}) m is outside the mission area "
                 f"[{e0:g}, {e1:g}] x [{n0:g}, {n1:g}] m (east x north)")
-    if not height_m[0] <= up <= height_m[1]:
-        return f"{what} height {up:.4g} m is outside this vehicle's {height_m[0]:g} to {height_m[1]:g} m"
+    height = up - ground_up_m
+    if not height_m[0] <= height <= height_m[1]:
+        return (f"{what} height {height:.4g} m above the ground is outside this vehicle's {height_m[0]:g} to "
+                f"{height_m[1]:g} m")
     return None
 
 

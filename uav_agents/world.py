@@ -19,6 +19,7 @@ from bbcs import messages as m
 from uav_agents import render, terrain as terrain_mod
 from uav_agents.fire import FLAME_K, RESIDENCE_S, Fire
 from bbcs.camera import CameraPose, homography_image_from_ground, intrinsics, rot_x, rot_y, rot_z
+from bbcs.ground import Plane
 from bbcs.geodesy import LocalFrame
 from uav_agents.scenario import CameraSpec, Scenario, VehicleSpec
 from uav_agents.sensors import NavigationNoise, NoiseSpec
@@ -58,7 +59,8 @@ class World:
         self.ground_temperature_k = render.ground_temperature(self.terrain)
         terrain_mod.paint_decoys(self.terrain, self.ground_temperature_k, scenario.decoys)
         self.noise_pool = render.NoisePool(stream(scenario.seed, "sensor-noise"))
-        self.fire = Fire(scenario.fire, scenario.duration_s) if scenario.fire is not None else None
+        self.ground = Plane(0.0, tuple(spec.slope))
+        self.fire = Fire(scenario.fire, scenario.duration_s, slope=spec.slope) if scenario.fire is not None else None
         if self.fire is not None:   # the plot's ambient temperatures, sampled from the terrain's
             plot_uv = self.terrain.ground_to_texture(self.fire.grid_to_ground(
                 np.argwhere(np.ones_like(self.fire.arrival_s, bool))[:, ::-1].astype(np.float64)))
@@ -149,9 +151,10 @@ class World:
         bodies = self.bodies(uav)
         flames = self._flames(seq, uav, camera)
         if spec.channel == "visual":
-            view = render.render_ground(K, pose, self.terrain, size)
+            view = render.render_ground(K, pose, self.terrain, size, ground=self.ground)
             if self.fire is not None:
-                arrival = render.warp_grid(K, pose, self.fire.G_ground_from_grid, self.fire.arrival_s, size, np.inf)
+                arrival = render.warp_grid(K, pose, self.fire.G_ground_from_grid, self.fire.arrival_s, size, np.inf,
+                                           self.ground)
                 render.paint_fire(view, arrival, self.t_s, RESIDENCE_S)
                 render.draw_flames(view, K, pose, flames, list(render.FLAME_BGR))
             boxes = render.draw_bodies(view, K, pose, bodies)
@@ -160,10 +163,11 @@ class World:
             data, encoding = render.encode_jpeg(view, spec.jpeg_quality), m.ImageEncoding.JPEG
         else:
             temps = render.render_ground(K, pose, self.terrain, size, layer=self.ground_temperature_k,
-                                         border_value=render.SKY_TEMPERATURE_K)
+                                         border_value=render.SKY_TEMPERATURE_K, ground=self.ground)
             if self.fire is not None:
                 fire_k = render.warp_grid(K, pose, self.fire.G_ground_from_grid,
-                                          self.fire.temperature_k(self.t_s, self.fire_ambient_k), size, -1.0)
+                                          self.fire.temperature_k(self.t_s, self.fire_ambient_k), size, -1.0,
+                                          self.ground)
                 inside = fire_k > 0
                 temps[inside] = fire_k[inside]
                 render.draw_flames(temps, K, pose, flames, [FLAME_K])
@@ -175,7 +179,8 @@ class World:
         frame = m.Frame(stamp_ns=stamp_ns, uav=uav, camera=camera, channel=spec.channel, seq=seq,
                         width_px=spec.width_px, height_px=spec.height_px, encoding=encoding, data=data,
                         pan_deg=gimbal.pan_deg, tilt_deg=gimbal.tilt_deg)
-        return RenderedFrame(frame, pose, homography_image_from_ground(K, pose), boxes)
+        return RenderedFrame(frame, pose, homography_image_from_ground(K, pose, self.ground.up_m, self.ground.slope),
+                             boxes)
 
     def template(self, uav: str, camera: str, target: str) -> bytes:
         """PNG of the square patch (side the target's box width) around ``target`` in ``uav``'s ``camera``
@@ -201,7 +206,8 @@ class World:
         base = self.fire.grid_to_ground(cells[:, ::-1].astype(np.float64))
         wind = self.fire.wind_enu_mps / max(1e-9, float(np.linalg.norm(self.fire.wind_enu_mps)))
         flicker = stream(self.scenario.seed, "flames", int(self.t_s * 10)).uniform(0.6, 1.3, len(base))
-        triangles = render.flame_triangles(base, wind, metrics.flame_length_m, metrics.flame_tilt_deg)
+        triangles = render.flame_triangles(base, wind, metrics.flame_length_m, metrics.flame_tilt_deg,
+                                           ground=self.ground)
         triangles[:, 2, :] = triangles[:, 0:2, :].mean(axis=1) + (triangles[:, 2, :] - triangles[:, 0:2, :].mean(
             axis=1)) * flicker[:, None]
         return triangles

@@ -2,8 +2,9 @@
 
 ``comets world --scenario NAME`` publishes ``truth/fire`` (front lines,
 burnt polygon, rate of spread, intensity, flame length, height and tilt)
-once per simulated second, on the same epoch as the agents, and the scenario's
-ground-control markers under ``mission/landmarks`` once at the start.
+once per simulated second, on the same epoch as the agents, and, once at the start, the
+scenario's ground-control markers under ``mission/landmarks`` and its ground (a plane, level or on
+a slope) under ``mission/terrain``: the cartography a station would publish.
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ import time
 from bbcs import keys, messages as m
 from bbcs.arrays import no_points
 from bbcs.board import Blackboard
+from bbcs.ground import Plane, to_message
 from uav_agents.agent import pace_to
 from uav_agents.fire import Fire, FrontMetrics
 from uav_agents.scenario import Scenario
@@ -46,7 +48,8 @@ class WorldService:
         self.speed = speed
         self.duration_s = scenario.duration_s if duration_s is None else duration_s
         self.start_ns = time.time_ns() if start_ns is None else start_ns
-        self.fire = Fire(scenario.fire, scenario.duration_s) if scenario.fire is not None else None
+        self.fire = Fire(scenario.fire, scenario.duration_s, slope=scenario.terrain.slope) \
+            if scenario.fire is not None else None
         self.stop_event = threading.Event()
         self.published = 0
 
@@ -55,6 +58,8 @@ class WorldService:
         if self.scenario.landmarks:                  # the surveyed markers, as a station would publish them
             self.board.put(keys.landmarks(self.board.mission),
                            m.Landmarks(stamp_ns=self.start_ns, landmarks=self.scenario.landmarks))
+        self.board.put(keys.terrain(self.board.mission), to_message(
+            Plane(0.0, tuple(self.scenario.terrain.slope)), self.start_ns, f"scenario {self.scenario.name}"))
         if self.fire is None:
             self.stop_event.wait(self.duration_s / self.speed)
             return

@@ -25,6 +25,7 @@ import cv2
 import numpy as np
 
 from aiip_services.core.georef import to_ground
+from bbcs.ground import Plane
 
 
 @dataclass(frozen=True)
@@ -54,41 +55,49 @@ class FrontGeometry:
         return FrontGeometry(none, none, none, np.zeros(0), np.zeros(0), px_per_m)
 
 
-def projection_from_homography(H_image_from_ground: np.ndarray, K: np.ndarray, ground_up_m: float = 0.0,
+def projection_from_homography(H_image_from_ground: np.ndarray, K: np.ndarray, ground: Plane = Plane(),
                                visible_px: tuple[float, float] = (0.0, 0.0)) -> np.ndarray:
     """The 3×4 projection P of world (east, north, up) metres to homogeneous pixels, from the homography
-    of the ground plane ``up = ground_up_m`` into the image and the intrinsics K; ``visible_px`` is a
-    pixel that sees the ground (it fixes the sign)."""
+    of the ground plane ``up = up_m + slope · (east, north)`` into the image and the intrinsics K;
+    ``visible_px`` is a pixel that sees the ground (it fixes the sign).
+
+    The homography is K [R a, R b, R c + t] up to scale, with a = (1, 0, slope_e) and b = (0, 1, slope_n)
+    the plane's steps east and north, c = (0, 0, up_m) its point above the origin: R is the rotation that
+    best takes a, b and a × b to the homography's scaled columns (Kabsch), t what remains."""
     B = np.linalg.solve(np.asarray(K, np.float64), np.asarray(H_image_from_ground, np.float64))
-    scale = 2.0 / (np.linalg.norm(B[:, 0]) + np.linalg.norm(B[:, 1]))
-    ground = np.linalg.solve(H_image_from_ground, np.array([visible_px[0], visible_px[1], 1.0]))
-    if (B @ (ground / ground[2]))[2] * scale < 0:
+    a = np.array([1.0, 0.0, ground.slope[0]])
+    b = np.array([0.0, 1.0, ground.slope[1]])
+    scale = 0.5 * (np.linalg.norm(B[:, 0]) / np.linalg.norm(a) + np.linalg.norm(B[:, 1]) / np.linalg.norm(b))
+    seen = np.linalg.solve(H_image_from_ground, np.array([visible_px[0], visible_px[1], 1.0]))
+    if (B @ (seen / seen[2]))[2] * scale < 0:
         scale = -scale                                   # the ground must be in front of the camera
-    r1, r2, t = (scale * B[:, i] for i in range(3))
-    u, _, vt = np.linalg.svd(np.column_stack([r1, r2, np.cross(r1, r2)]))
-    R = u @ vt                                           # the nearest rotation
-    return np.asarray(K, np.float64) @ np.column_stack([R, t - R[:, 2] * ground_up_m])
+    u, v = B[:, 0] / scale, B[:, 1] / scale
+    U, _, Vt = np.linalg.svd(np.column_stack([u, v, np.cross(u, v)]) @ np.column_stack([a, b, np.cross(a, b)]).T)
+    R = U @ np.diag([1.0, 1.0, np.linalg.det(U @ Vt)]) @ Vt
+    t = B[:, 2] / scale - R @ np.array([0.0, 0.0, ground.up_m])
+    return np.asarray(K, np.float64) @ np.column_stack([R, t])
 
 
-def vertical_in_image(P: np.ndarray, ground_enu_m: np.ndarray, ground_up_m: float) -> tuple[np.ndarray, float]:
-    """Unit image direction (2,) in which the world's vertical rises at a ground point (2,), and how many
-    pixels a metre of height spans there."""
-    base = P @ np.array([ground_enu_m[0], ground_enu_m[1], ground_up_m, 1.0])
-    above = P @ np.array([ground_enu_m[0], ground_enu_m[1], ground_up_m + 1.0, 1.0])
+def vertical_in_image(P: np.ndarray, ground_enu_m: np.ndarray, ground: Plane = Plane()) -> tuple[np.ndarray, float]:
+    """Unit image direction (2,) in which the world's vertical rises at a ground point (2,) (east, north,
+    on ``ground``), and how many pixels a metre of height spans there."""
+    up = float(ground.height_at(np.asarray(ground_enu_m, np.float64)[None])[0])
+    base = P @ np.array([ground_enu_m[0], ground_enu_m[1], up, 1.0])
+    above = P @ np.array([ground_enu_m[0], ground_enu_m[1], up + 1.0, 1.0])
     d = above[:2] / above[2] - base[:2] / base[2]
     length = float(np.linalg.norm(d))
     return d / max(length, 1e-12), length
 
 
-def vertical_at(mask: np.ndarray, K: np.ndarray, H_ground_from_image: np.ndarray, ground_up_m: float = 0.0
+def vertical_at(mask: np.ndarray, K: np.ndarray, H_ground_from_image: np.ndarray, ground: Plane = Plane()
                 ) -> tuple[np.ndarray, np.ndarray, float]:
     """(P, up, px_per_m) at the centre of ``mask`` (H, W) bool, not empty: the camera's projection (3×4),
     the image direction (2,) of the world's vertical there and the pixels a metre of height spans."""
     ys, xs = np.nonzero(mask)
     H = np.asarray(H_ground_from_image, np.float64)
-    P = projection_from_homography(np.linalg.inv(H), K, ground_up_m, visible_px=(xs.mean(), ys.max()))
+    P = projection_from_homography(np.linalg.inv(H), K, ground, visible_px=(xs.mean(), ys.max()))
     centre = np.array([[xs.mean(), ys.mean()]])
-    up, px_per_m = vertical_in_image(P, to_ground(H, centre)[0][0], ground_up_m)
+    up, px_per_m = vertical_in_image(P, to_ground(H, centre)[0][0], ground)
     return P, up, px_per_m
 
 
@@ -164,13 +173,13 @@ def front_normal(base_enu_m: np.ndarray) -> np.ndarray:
 
 
 def lean_and_heights(P: np.ndarray, base_enu_m: np.ndarray, top_px: np.ndarray, normal: np.ndarray,
-                     ground_up_m: float = 0.0, max_residual_px: float = 3.0) -> tuple[float, np.ndarray]:
+                     ground: Plane = Plane(), max_residual_px: float = 3.0) -> tuple[float, np.ndarray]:
     """The lean ``a`` (m, along ``normal`` (2,)) the flames of one front share, and each one's height
     (N,) m, that put flames standing on ``base_enu_m`` (N, 2) with their tips on ``top_px`` (N, 2):
     linear least squares over every tip (2 equations each, N + 1 unknowns), the worst tip left out
     while one fits worse than ``max_residual_px`` (at most half of them). NaN where it is left out."""
     n = len(base_enu_m)
-    X = np.column_stack([base_enu_m, np.full(n, ground_up_m), np.ones(n)]) @ P.T        # (N, 3)
+    X = np.column_stack([base_enu_m, ground.height_at(base_enu_m), np.ones(n)]) @ P.T     # (N, 3)
     lean, rise = P @ np.array([normal[0], normal[1], 0.0, 0.0]), P[:, 2]
     # tip × P (X + a n + h up) = 0: rows (0, -1, y) and (1, 0, -x) of the cross product, over the depth
     rows = np.stack([np.column_stack([np.zeros(n), -np.ones(n), top_px[:, 1]]),
@@ -197,13 +206,13 @@ def lean_and_heights(P: np.ndarray, base_enu_m: np.ndarray, top_px: np.ndarray, 
 
 
 def front_geometry(fire: np.ndarray, flames: np.ndarray, K: np.ndarray, H_ground_from_image: np.ndarray,
-                   ground_up_m: float = 0.0, params: FrontParams = FrontParams()) -> FrontGeometry:
+                   ground: Plane = Plane(), params: FrontParams = FrontParams()) -> FrontGeometry:
     """The flame tips of one frame's fire and flame masks (H, W) bool, their bases on the ground and
     their size."""
     if flames.sum() < params.min_run_px:
         return FrontGeometry.empty()
     H = np.asarray(H_ground_from_image, np.float64)
-    P, up, px_per_m = vertical_at(flames, K, H, ground_up_m)
+    P, up, px_per_m = vertical_at(flames, K, H, ground)
     base_px, top_px, slices = flame_runs(fire, flames, up, params)
     if len(base_px) == 0:
         return FrontGeometry.empty(px_per_m)
@@ -220,7 +229,7 @@ def front_geometry(fire: np.ndarray, flames: np.ndarray, K: np.ndarray, H_ground
     if px_per_m < params.min_px_per_m or len(base_enu) < 2:
         nan = np.full(len(base_px), np.nan)
         return FrontGeometry(base_px, top_px, base_enu, nan, nan.copy(), px_per_m)
-    lean, heights = lean_and_heights(P, base_enu, top_px, front_normal(base_enu), ground_up_m)
+    lean, heights = lean_and_heights(P, base_enu, top_px, front_normal(base_enu), ground)
     height = np.where(heights > 0, heights, np.nan)
     length = np.hypot(lean, height)
     return FrontGeometry(base_px, top_px, base_enu, height, length, px_per_m)

@@ -15,8 +15,9 @@ from bbcs.camera import project
 def test_the_camera_comes_back_from_its_ground_homography(burning_world, uav):
     rendered = burning_world.render(uav, "visual", 1, 0)
     K = burning_world.intrinsics[(uav, "visual")]
-    P = projection_from_homography(rendered.H_image_from_ground, K, 0.0, (320, 470))
+    P = projection_from_homography(rendered.H_image_from_ground, K, burning_world.ground, (320, 470))
     points = np.array([[50, 50, 0], [40, 60, 5], [60, 30, 12], [55, 45, 30]], float)
+    assert not burning_world.ground.flat                            # the plot is on a hillside
     expected, _ = project(K, rendered.pose, points)
     got = np.column_stack([points, np.ones(4)]) @ P.T
     assert np.abs(got[:, :2] / got[:, 2:] - expected).max() < 1e-6
@@ -25,18 +26,20 @@ def test_the_camera_comes_back_from_its_ground_homography(burning_world, uav):
 def synthetic_flames(world, uav, lean_m=1.5, heights=(3.0, 4.0, 2.5, 3.5, 5.0)):
     rendered = world.render(uav, "visual", 1, 0)
     K = world.intrinsics[(uav, "visual")]
-    bases = np.column_stack([np.full(len(heights), 50.0), np.linspace(30, 70, len(heights)), np.zeros(len(heights))])
+    en = np.column_stack([np.full(len(heights), 50.0), np.linspace(30, 70, len(heights))])
+    bases = np.column_stack([en, world.ground.height_at(en)])
     tops = bases + np.column_stack([np.full(len(heights), lean_m), np.zeros(len(heights)), heights])
-    P = projection_from_homography(rendered.H_image_from_ground, K, 0.0, (320, 470))
+    P = projection_from_homography(rendered.H_image_from_ground, K, world.ground, (320, 470))
     return P, bases[:, :2], project(K, rendered.pose, tops)[0]
 
 
 def test_a_front_s_shared_lean_and_each_flame_s_height_are_solved(burning_world):
     P, bases, tips = synthetic_flames(burning_world, "heron")
-    lean, heights = lean_and_heights(P, bases, tips, np.array([1.0, 0.0]))
+    ground = burning_world.ground
+    lean, heights = lean_and_heights(P, bases, tips, np.array([1.0, 0.0]), ground)
     assert lean == pytest.approx(1.5, abs=1e-6) and heights == pytest.approx([3.0, 4.0, 2.5, 3.5, 5.0], abs=1e-6)
     tips[2] += (12.0, 0.0)              # one tip found on something else, aside (up or down is another height)
-    lean, heights = lean_and_heights(P, bases, tips, np.array([1.0, 0.0]))
+    lean, heights = lean_and_heights(P, bases, tips, np.array([1.0, 0.0]), ground)
     assert np.isnan(heights[2]) and lean == pytest.approx(1.5, abs=1e-3)
     assert np.delete(heights, 2) == pytest.approx([3.0, 4.0, 3.5, 5.0], abs=1e-3)
 
@@ -67,8 +70,8 @@ def test_the_simulated_flames_are_sized_and_stand_on_the_front(burning_world):
         fire = visual_mask(image)
         flames, yellow = flame_masks(image, fire)
         assert (yellow <= flames).all() and (flames <= fire).all()
-        geometry = front_geometry(fire, yellow, world.intrinsics[("heron", "visual")],
-                                  np.linalg.inv(rendered.H_image_from_ground))
+        H = np.linalg.inv(rendered.H_image_from_ground)
+        geometry = front_geometry(fire, yellow, world.intrinsics[("heron", "visual")], H / abs(H[2, 2]), world.ground)
         assert len(geometry.base_enu_m) >= 5
         heights.append(np.nanmedian(geometry.height_m))
         lengths.append(np.nanmedian(geometry.length_m))

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from aiip_services.fire_service import FireService
+from aiip_services.offline import true_georef
 from bbcs import keys, messages as m, testing
 from bbcs.delivery import Fifo
 
@@ -21,10 +22,8 @@ def publish(board, world, uav: str, camera: str, seq: int, data: bytes | None = 
         stamp_ns=stamp, uav=uav, camera=camera, channel=spec.channel, width_px=spec.width_px,
         height_px=spec.height_px, camera_matrix_px=world.intrinsics[(uav, camera)]))
     board.put(keys.frame("demo", uav, camera), frame)
-    H = np.linalg.inv(rendered.H_image_from_ground)
-    board.put(keys.georef("demo", uav, camera), m.GeoReference(
-        stamp_ns=stamp, uav=uav, camera=camera, seq=seq, H_ground_from_image=H / abs(H[2, 2]),
-        h_cov=np.diag([1e-6] * 8 + [0.0]), source="truth"))
+    board.put(keys.georef("demo", uav, camera), true_georef(rendered, uav, camera, stamp, world.ground,
+                                                            np.diag([1e-6] * 8 + [0.0])))
     return frame
 
 
@@ -92,9 +91,7 @@ def test_visual_fire_the_infrared_does_not_see_is_left_out(burning_world):
         for east, north in decoys_enu_m:                           # flame-coloured vehicles, cold
             x, y, w = rendered.H_image_from_ground @ np.array([east, north, 1.0])
             cv2.circle(image, (int(x / w), int(y / w)), 15, (30, 160, 250), -1)
-        H = np.linalg.inv(rendered.H_image_from_ground)
-        georef = m.GeoReference(stamp_ns=rendered.frame.stamp_ns, uav="marvin", camera=camera, seq=seq,
-                                H_ground_from_image=H / abs(H[2, 2]), h_cov=np.eye(9) * 1e-10)
+        georef = true_georef(rendered, "marvin", camera, rendered.frame.stamp_ns, world.ground)
         return service.observe(rendered.frame, image, world.intrinsics[("marvin", camera)], georef)
 
     infrared = world.render("marvin", "ir", 0, 0)

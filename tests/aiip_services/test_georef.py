@@ -30,7 +30,7 @@ def test_ground_points_are_exact_against_the_simulator_truth_without_noise():
         rendered = world.render(uav, "visual", 0, 0)
         s = world.vehicles[uav].state
         camera = Camera(world.intrinsics[(uav, "visual")], 640, 480, rendered.frame.pan_deg, rendered.frame.tilt_deg)
-        x = control_from_pose(np.array([*s.position_enu_m, s.roll_deg, s.pitch_deg, s.yaw_deg]), camera)
+        x = control_from_pose(np.array([*s.position_enu_m, s.roll_deg, s.pitch_deg, s.yaw_deg]), camera, world.ground)
         ours = cv2.perspectiveTransform(grid().reshape(-1, 1, 2), homography_from_control(x, camera.control_px))
         truth = cv2.perspectiveTransform(grid().reshape(-1, 1, 2), np.linalg.inv(rendered.H_image_from_ground))
         assert np.abs(ours - truth).max() < 1e-6 * max(1.0, np.abs(truth).max())
@@ -178,7 +178,7 @@ def marvin_run():
                         rendered.frame.tilt_deg)
         pose = PoseSample.from_telemetry(telemetry)
         if filt is None or step.H_prev_from_cur is None:
-            filt = GeoFilter(camera)
+            filt = GeoFilter(camera, ground=world.ground)
         else:
             filt.camera = camera
             filt.predict(step.H_prev_from_cur, pose.stamp_ns, 2 * step.residual_px * np.sqrt(8 / max(step.inliers, 8)))
@@ -190,7 +190,7 @@ def marvin_run():
         points = step.inliers_px if len(step.inliers_px) else grid()
         truth = cv2.perspectiveTransform(points.reshape(-1, 1, 2).astype(np.float64),
                                          np.linalg.inv(rendered.H_image_from_ground)).reshape(-1, 2)
-        for name, (control_px, x, cov_x) in (("telemetry", telemetry_only(pose, camera)),
+        for name, (control_px, x, cov_x) in (("telemetry", telemetry_only(pose, camera, ground=world.ground)),
                                              ("refined", (filt.control_px, filt.x, filt.cov_x))):
             ground, cov, valid = locate(x, cov_x, points, control_px, 0.5)
             error = ground[valid] - truth[valid]

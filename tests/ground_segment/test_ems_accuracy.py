@@ -9,6 +9,7 @@ import pytest
 from bbcs import messages as m
 from bbcs.geodesy import LocalFrame
 from aiip_services.fire_service import FireService
+from aiip_services.offline import true_georef
 from ground_segment.core.event_monitor import EventMonitor, MonitorParams
 from ground_segment.core.fire_map import GroundGrid
 from uav_agents.scenario import load_scenario
@@ -28,9 +29,7 @@ def fronts():
     out = []
     for stamp, frames in world.frames_at_rates(list(CAMERAS), 140.0, epoch_ns=10**12):
         for uav, camera, rendered in frames:
-            H = np.linalg.inv(rendered.H_image_from_ground)
-            georef = m.GeoReference(stamp_ns=stamp, uav=uav, camera=camera, seq=rendered.frame.seq,
-                                    H_ground_from_image=H / abs(H[2, 2]), h_cov=np.eye(9) * 1e-10)
+            georef = true_georef(rendered, uav, camera, stamp, world.ground)
             image = cv2.imdecode(np.frombuffer(rendered.frame.data, np.uint8), cv2.IMREAD_UNCHANGED)
             monitor.add(service.observe(rendered.frame, image, world.intrinsics[(uav, camera)], georef))
         if world.t_s >= 60 - 1e-9 and abs((world.t_s + 1e-9) % 20) < 0.05 - 2e-9:

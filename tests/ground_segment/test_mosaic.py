@@ -26,7 +26,7 @@ def plot_mosaic():
     for stamp, frames in world.frames_at_rates(cameras, 6.0, epoch_ns=10**12):
         for uav, camera, rendered in frames:
             image = cv2.imdecode(np.frombuffer(rendered.frame.data, np.uint8), cv2.IMREAD_COLOR)
-            mosaic.add(image, np.asarray(true_georef(rendered, uav, camera, stamp).H_ground_from_image))
+            mosaic.add(image, np.asarray(true_georef(rendered, uav, camera, stamp, world.ground).H_ground_from_image))
     return world, mosaic
 
 

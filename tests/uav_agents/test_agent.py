@@ -79,7 +79,7 @@ def test_published_homography_truth_maps_the_ground_into_the_frame(board_factory
     ground = np.array([[50.0, 50.0], [20.0, 80.0], [80.0, 10.0]])
     mapped = np.column_stack([ground, np.ones(3)]) @ np.asarray(truth.H_image_from_ground).T
     mapped = mapped[:, :2] / mapped[:, 2:]
-    cam = (np.column_stack([ground, np.zeros(3)]) - c) @ R
+    cam = (np.column_stack([ground, agent.world.ground.height_at(ground)]) - c) @ R     # on the hillside
     projected = (cam @ K.T)[:, :2] / cam[:, 2:]
     np.testing.assert_allclose(mapped, projected, atol=1e-6)
     assert ((mapped > 0) & (mapped < [640, 480])).all()          # the plot is in the airship's view

@@ -138,7 +138,7 @@ def angle_to_deg(world: World, uav: str, camera: str, target) -> float:
 def test_a_glance_looks_for_its_dwell_then_goes_back_to_the_camera_s_task(gestosa):
     world = World(gestosa)
     marvin = world.vehicles["marvin"]
-    task, elsewhere, other = (50.0, 25.0, 0.0), (10.0, 60.0, 0.0), (80.0, 40.0, 0.0)
+    task, elsewhere, other = (50.0, 25.0, 3.0), (10.0, 60.0, 0.0), (80.0, 40.0, 0.0)   # the scenario's task
 
     def closest_deg(target, seconds: float) -> float:           # the gimbal lags while the helicopter turns
         angles = []

@@ -11,6 +11,7 @@ origin: {lat_deg: 40.1160, lon_deg: -8.2470, alt_m: 800.0}
 terrain:
   extent_m: [-150, -150, 250, 250]
   resolution_m_per_px: 0.1
+  slope: [0.0, 0.12]          # the hillside rises 12 % to the north: the plot's far edge is 12 m up
 fire:
   plot_m: [0, 0, 100, 100]
   fuel: shrub
@@ -48,7 +49,7 @@ vehicles:
     noise: {gps_sigma_gm_m: [2.0, 2.0, 4.0], gps_tau_s: 90, attitude_sigma_deg: [0.5, 0.5, 1.5]}
     cameras:
       - {name: visual, channel: visual, hfov_deg: 75, frame_hz: 2, tilt_deg: -50, has_pan_tilt: true,
-         look_at_enu_m: [50, 50, 0]}
+         look_at_enu_m: [50, 50, 6]}
   - name: marvin              # MARVIN-like autonomous helicopter: close, hovering, vibrating
     kind: helicopter
     start_enu_m: [50, -20, 45]
@@ -57,9 +58,9 @@ vehicles:
     radius_m: 1.5
     cameras:
       - {name: visual, channel: visual, hfov_deg: 55, frame_hz: 5, vibration_deg: 0.4, has_pan_tilt: true,
-         look_at_enu_m: [50, 25, 0]}
+         look_at_enu_m: [50, 25, 3]}
       - {name: ir, channel: ir, hfov_deg: 40, frame_hz: 5, vibration_deg: 0.4, has_pan_tilt: true,
-         look_at_enu_m: [50, 25, 0]}
+         look_at_enu_m: [50, 25, 3]}
   - name: heron               # teleoperated helicopter: jerkier path, pan-tilt visual camera
     kind: teleoperated
     start_enu_m: [140, 50, 40]
@@ -68,4 +69,4 @@ vehicles:
     radius_m: 1.2
     cameras:
       - {name: visual, channel: visual, hfov_deg: 60, frame_hz: 4, has_pan_tilt: true, max_rate_dps: 40,
-         look_at_enu_m: [50, 50, 0]}
+         look_at_enu_m: [50, 50, 6]}
