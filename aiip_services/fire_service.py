@@ -136,7 +136,7 @@ class FireService:
                                 outline_enu_m=r.outline_m,
                                 radius_m=r.radius_m,
                                 peak_k=r.peak if kelvin is not None else None)
-                   for r in fire_regions(fire, H, georef.h_cov, kelvin)]
+                   for r in fire_regions(fire, H, georef.h_cov, kelvin, on_ground=labels == m.MASK_GROUND_FIRE)]
         return m.FireObservation(
             stamp_ns=frame.stamp_ns, uav=frame.uav, camera=frame.camera, seq=frame.seq, channel=frame.channel,
             threshold=value, fire_area_px=area, H_ground_from_image=H,

@@ -30,20 +30,24 @@ class Region:
 
 
 def fire_regions(fire: np.ndarray, H_ground_from_image: np.ndarray, h_cov: np.ndarray,
-                 values: np.ndarray | None = None, *, min_area_px: int = 4, max_regions: int = 64,
-                 reach_samples: int = 200, max_outline: int = 32) -> list[Region]:
+                 values: np.ndarray | None = None, *, on_ground: np.ndarray | None = None, min_area_px: int = 4,
+                 max_regions: int = 64, reach_samples: int = 200, max_outline: int = 32) -> list[Region]:
     """The connected regions (8-neighbour) of a fire mask (H, W) bool of at least ``min_area_px``, the
     largest ``max_regions``, located through the frame's geo-reference (H_ground_from_image 3×3 and the
-    9×9 covariance of its entries). ``values`` (H, W), when given, gives each region's peak. Regions whose
-    centroid lies beyond the horizon are left out."""
+    9×9 covariance of its entries). ``values`` (H, W), when given, gives each region's peak. ``on_ground``
+    (H, W) bool, when given, marks the fire pixels that are the ground itself (not flames standing above
+    it, whose pixels the homography would carry beyond the fire): a region with enough of them is placed
+    and outlined by those alone. Regions whose centroid lies beyond the horizon are left out."""
     count, labels, stats, centroids = cv2.connectedComponentsWithStats(fire.astype(np.uint8), connectivity=8)
     areas = stats[1:, cv2.CC_STAT_AREA]
     order = [i + 1 for i in np.argsort(-areas, kind="stable") if areas[i] >= min_area_px][:max_regions]
     if not order:
         return []
+    placed = [_pixels_of(labels, stats, label, on_ground, min_area_px) for label in order]
+    centres = np.array([pixels.mean(axis=0) for pixels in placed])
     H = np.asarray(H_ground_from_image, np.float64)
-    ground, cov, valid = locate_by_homography(H, h_cov, centroids[order])
-    J = ground_per_pixel(H, centroids[order])
+    ground, cov, valid = locate_by_homography(H, h_cov, centres)
+    J = ground_per_pixel(H, centres)
     cov = cov + CENTROID_SIGMA_PX ** 2 * J @ J.transpose(0, 2, 1)
     regions = []
     for k, label in enumerate(order):
@@ -51,14 +55,24 @@ def fire_regions(fire: np.ndarray, H_ground_from_image: np.ndarray, h_cov: np.nd
             continue
         x, y, w, h = stats[label, :4]
         inside = labels[y:y + h, x:x + w] == label
-        rows, cols = np.nonzero(inside)
-        step = max(1, len(rows) // reach_samples)
-        pixels = np.column_stack([cols[::step] + x, rows[::step] + y]).astype(np.float64)
-        reach, seen = to_ground(H, pixels)
+        reach, seen = to_ground(H, placed[k][::max(1, len(placed[k]) // reach_samples)])
         outline = convex_outline(np.vstack([reach[seen], ground[k][None]]), max_outline)
         radius = float(np.linalg.norm(outline - ground[k], axis=1).max())
         peak = float(values[y:y + h, x:x + w][inside].max()) if values is not None else float("nan")
         regions.append(Region(centroids[label], int(stats[label, cv2.CC_STAT_AREA]), ground[k],
                               0.5 * (cov[k] + cov[k].T), outline, radius, peak))
     return regions
+
+
+def _pixels_of(labels: np.ndarray, stats: np.ndarray, label: int, on_ground: np.ndarray | None,
+               min_area_px: int) -> np.ndarray:
+    """(N, 2) x, y of the region's pixels on the ground when it has ``min_area_px`` of them, else all."""
+    x, y, w, h = stats[label, :4]
+    inside = labels[y:y + h, x:x + w] == label
+    if on_ground is not None:
+        grounded = inside & on_ground[y:y + h, x:x + w]
+        if grounded.sum() >= min_area_px:
+            inside = grounded
+    rows, cols = np.nonzero(inside)
+    return np.column_stack([cols + x, rows + y]).astype(np.float64)
 

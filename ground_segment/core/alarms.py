@@ -267,9 +267,10 @@ class AlarmBook:
         margin = p.gate_margin_m + (p.flame_margin_m if visual and alarm.state is m.AlarmState.CONFIRMED else 0.0)
         return outline_distance(_outline(region), alarm.outline_m) / (p.gate_sigma * sigma + margin)
 
-    def _join(self, region: m.FireRegion, closed: bool, visual: bool) -> AlarmTrack | None:
-        candidates = [(self._gate(a, region, visual), a) for a in self.alarms.values()
-                      if (a.state is m.AlarmState.REJECTED) == closed]
+    def _join(self, region: m.FireRegion, visual: bool) -> AlarmTrack | None:
+        """The alarm the region most likely shows (the least gate, rejected alarms included: a decoy's
+        region placed loosely may also lie within a fire's gate, but it lies nearer its own alarm)."""
+        candidates = [(self._gate(a, region, visual), a) for a in self.alarms.values()]
         best = min(candidates, key=lambda c: c[0], default=None)
         return best[1] if best is not None and best[0] <= 1.0 else None
 
@@ -291,7 +292,7 @@ class AlarmBook:
             if np.linalg.eigvalsh(np.asarray(region.cov_m2)).max() > p.max_sigma_m ** 2:
                 self.unplaced += 1
                 continue
-            alarm = self._join(region, False, not infrared) or self._join(region, True, not infrared)
+            alarm = self._join(region, not infrared)
             if alarm is None:
                 alarm = AlarmTrack(f"{uav}-{cam}-{now // 10**6}-{len(joined)}", now,     # camera, ms, region
                                    np.asarray(region.enu_m[:2], np.float64), np.asarray(region.cov_m2), _outline(region))

@@ -65,6 +65,30 @@ def test_stabilise_a_folder_writes_frames_and_homographies(tmp_path):
 FLAME3 = SHARED_DATA / "flame3_wilamette"
 
 
+def write_dem(path, world, resolution_m: float = 2.0) -> str:
+    """The world's ground over its terrain as a GeoTIFF in UTM zone 29N, ellipsoidal heights."""
+    import pymap3d
+    import rasterio
+    from pyproj import Transformer
+    from rasterio.transform import from_origin
+
+    to_utm = Transformer.from_crs("EPSG:4326", "EPSG:32629", always_xy=True)
+    x0, y0 = to_utm.transform(world.frame.lon_deg, world.frame.lat_deg)
+    left, top, cells = x0 - 200.0, y0 + 300.0, int(500 / resolution_m)
+    x = left + (np.arange(cells) + 0.5) * resolution_m
+    y = top - (np.arange(cells) + 0.5) * resolution_m
+    X, Y = np.meshgrid(x, y)
+    lon, lat = Transformer.from_crs("EPSG:32629", "EPSG:4326", always_xy=True).transform(X, Y)
+    e, n, _ = pymap3d.geodetic2enu(lat, lon, world.frame.alt_m, world.frame.lat_deg, world.frame.lon_deg,
+                                   world.frame.alt_m)
+    up = world.ground.height_at(np.stack([e.ravel(), n.ravel()], axis=1)).reshape(e.shape)
+    _, _, height = pymap3d.enu2geodetic(e, n, up, world.frame.lat_deg, world.frame.lon_deg, world.frame.alt_m)
+    with rasterio.open(path, "w", driver="GTiff", width=cells, height=cells, count=1, dtype="float32",
+                       crs="EPSG:32629", transform=from_origin(left, top, resolution_m, resolution_m)) as out:
+        out.write(np.asarray(height, np.float32), 1)
+    return str(path)
+
+
 def test_geolocate_from_camera_and_pose_files(tmp_path):
     from bbcs import messages as m
     from uav_agents.scenario import load_scenario
@@ -84,15 +108,18 @@ def test_geolocate_from_camera_and_pose_files(tmp_path):
                         tilt_deg=rendered.frame.tilt_deg, has_pan_tilt=True)
     (tmp_path / "pose.json").write_text(pose.model_dump_json())
     (tmp_path / "camera.json").write_text(info.model_dump_json())
-    files = ["--camera", str(tmp_path / "camera.json"), "--pose", str(tmp_path / "pose.json")]
+    hillside = write_dem(tmp_path / "hillside.tif", world)           # the scenario's slope as a UTM GeoTIFF
+    files = ["--camera", str(tmp_path / "camera.json"), "--pose", str(tmp_path / "pose.json"), "--dem", hillside]
     done = comets("aiip", "geolocate", *files, "--pixel", "320,400", "--json")
     assert done.returncode == 0, done.stderr
     out = json.loads(done.stdout)
     truth = cv2.perspectiveTransform(np.array([[[320.0, 400.0]]]), np.linalg.inv(rendered.H_image_from_ground))[0, 0]
     assert np.linalg.norm(np.array(out["enu_m"][:2]) - truth) < 0.01          # the pose given is the true one
-    true_lat, true_lon, _ = world.frame.to_geodetic((*truth, 0.0))
+    true_lat, true_lon, _ = world.frame.to_geodetic((*truth, world.ground.height_at(truth)[0]))
     assert out["lat_deg"] == pytest.approx(true_lat, abs=1e-7) and out["lon_deg"] == pytest.approx(true_lon, abs=1e-7)
     assert out["ellipse_m"]["semi_major"] >= out["ellipse_m"]["semi_minor"] > 0.5   # metres of uncertainty
+    flat = comets("aiip", "geolocate", *files[:4], "--pixel", "320,400", "--json")     # no --dem: the plane up = 0
+    assert np.linalg.norm(np.array(json.loads(flat.stdout)["enu_m"][:2]) - truth) > 1.0
     outside = comets("aiip", "geolocate", *files, "--pixel", "320,-3000")
     assert outside.returncode == 1 and "outside the 640 x 480 image" in outside.stderr
     level = info.model_copy(update={"tilt_deg": 10.0})                 # looking up: the top row sees the sky

@@ -46,3 +46,19 @@ def test_a_region_beyond_the_horizon_raises_nothing():
     fire[300:310, 10:20] = True                                  # ground
     regions = fire_regions(fire, H, np.eye(9) * 1e-8)
     assert len(regions) == 1 and regions[0].centre_px[1] == pytest.approx(304.5)
+
+
+def test_a_region_with_flames_is_placed_by_the_ground_they_stand_on():
+    fire = np.zeros((400, 300), bool)
+    fire[100:200, 140:160] = True                   # a flame 10 m tall in the image, standing on ...
+    on_ground = np.zeros_like(fire)
+    on_ground[190:200, 140:160] = True              # ... 1 m of burning ground at its foot
+    placed, = fire_regions(fire, H_NADIR, np.eye(9) * 1e-14, on_ground=on_ground)
+    loose, = fire_regions(fire, H_NADIR, np.eye(9) * 1e-14)
+    assert placed.ground_m == pytest.approx([14.95, 40.0 - 19.45])
+    assert loose.ground_m == pytest.approx([14.95, 40.0 - 14.95])                  # the flame's middle
+    assert placed.outline_m[:, 1].max() == pytest.approx(40.0 - 19.0)             # its outline the foot's
+    assert placed.area_px == loose.area_px == 2000 and placed.centre_px[1] == pytest.approx(149.5)
+    speck = np.zeros_like(fire)
+    speck[199, 150] = True                          # fewer ground pixels than a region needs: all of it
+    assert fire_regions(fire, H_NADIR, np.eye(9) * 1e-14, on_ground=speck)[0].ground_m == pytest.approx(loose.ground_m)

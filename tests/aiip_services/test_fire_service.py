@@ -53,11 +53,19 @@ def test_fire_is_observed_and_its_flames_stand_on_the_true_front(board_factory, 
         assert labels.shape == (frames[uav].height_px, frames[uav].width_px)
         assert observation.fire_area_px == int((labels > 0).sum()) > 100
         ys, xs = np.nonzero(labels == 1)                     # fire on the ground: truly burning there
-        ground = np.column_stack([xs, ys, np.ones(len(xs))]) @ np.asarray(observation.H_ground_from_image).T
-        cells = np.round(world.fire.ground_to_grid(ground[:, :2] / ground[:, 2:])).astype(int)
+        pixels = np.column_stack([xs, ys]).astype(np.float64)
+        H = np.asarray(observation.H_ground_from_image)
+        ground = cv2.perspectiveTransform(pixels[None], H)[0]
+        cells = np.round(world.fire.ground_to_grid(ground)).astype(int)
         inside = (cells >= 0).all(axis=1) & (cells < burning.shape[0]).all(axis=1)
         truth = burning if observation.channel == "visual" else burnt     # embers are hot long after
-        assert truth[cells[inside, 1], cells[inside, 0]].mean() > 0.9
+        assert truth[cells[inside, 1], cells[inside, 0]].mean() > 0.8
+        # the rest within what one pixel covers on the ground (0.7 m for the heron's oblique view) and a cell
+        footprint = np.maximum(*(np.linalg.norm(cv2.perspectiveTransform((pixels + step)[None], H)[0] - ground,
+                                                axis=1) for step in ([1.0, 0.0], [0.0, 1.0])))
+        off_m = cv2.distanceTransform((~truth).astype(np.uint8), cv2.DIST_L2, 5) * world.fire.resolution_m
+        assert (off_m[cells[inside, 1], cells[inside, 0]] <= footprint[inside] + world.fire.resolution_m).mean() > 0.97
+
     heron, marvin = got["heron"], got["marvin"]
     assert set(np.unique(cv2.imdecode(np.frombuffer(marvin.mask_png, np.uint8), 0))) == {0, 1}   # infrared
     assert marvin.flame_height_m is None and len(marvin.base_enu_m) == 0
