@@ -16,7 +16,7 @@ import cv2
 import numpy as np
 import typer
 
-from aiip_services.core.homography import estimate
+from aiip_services.core.homography import estimate, warm_up
 from bbcs import keys
 from bbcs.cli import options
 from bbcs.cli.roles import run_until_stopped
@@ -64,6 +64,7 @@ def homography(
 ) -> None:
     """Estimate H_b_from_a, the homography mapping pixel (x, y, 1) of A onto B."""
     a, b = _grey(image_a), _grey(image_b)
+    warm_up()                              # the compiled kernels loaded first: "ms" is the estimation's own
     start = time.perf_counter()
     fit = estimate(a, b)
     ms = (time.perf_counter() - start) * 1e3

@@ -102,8 +102,8 @@ def _raster(path: Path, frame: LocalFrame, extent_m, within_m, resolution_m, off
     E, N = np.meshgrid(east, north)
     lat, lon, _ = pymap3d.enu2geodetic(E, N, np.zeros_like(E), frame.lat_deg, frame.lon_deg, frame.alt_m)
     x, y = to_file.transform(lon, lat)
-    inverse = ~transform
-    col, row = inverse * (np.asarray(x), np.asarray(y))
+    x, y, inverse = np.asarray(x), np.asarray(y), ~transform
+    col, row = inverse.a * x + inverse.b * y + inverse.c, inverse.d * x + inverse.e * y + inverse.f
     sampled = _bilinear(heights, np.asarray(row) - 0.5, np.asarray(col) - 0.5)
     if not np.isfinite(sampled).any():
         raise ElevationFileError(f"{path}: does not cover the mission area ({', '.join(f'{v:.0f}' for v in extent_m)} "

@@ -80,6 +80,7 @@ class Elevation:
     source: str = ""
     _finite: float = field(default=0.0, init=False, repr=False)       # the highest height
     _steepest: float = field(default=0.0, init=False, repr=False)     # the steepest slope between cells
+    _nearest_known: np.ndarray = field(default=None, init=False, repr=False)   # (H, W): the nearest data's height
 
     def __post_init__(self) -> None:
         if self.up_m.ndim != 2 or min(self.up_m.shape) < 2:
@@ -95,6 +96,7 @@ class Elevation:
             diagonal = np.abs(self.up_m[1:, 1:] - self.up_m[:-1, :-1]) / np.sqrt(2)
         steepest = max(float(np.nanmax(x)) if np.isfinite(x).any() else 0.0 for x in (*slopes, diagonal))
         object.__setattr__(self, "_steepest", steepest / self.resolution_m + 1e-3)
+        object.__setattr__(self, "_nearest_known", _nearest_known(self.up_m, finite))
 
     @property
     def extent_m(self) -> tuple[float, float, float, float]:
@@ -134,7 +136,9 @@ class Elevation:
         """As :meth:`Plane.intersect`, on the terrain. Each ray advances by the largest step that cannot
         cross the terrain: its height above the ground over how fast the two may close (the ray's descent
         per metre plus the steepest slope of the grid); the step that first goes below the ground is
-        bisected to a millimetre. NO_DATA where a ray reaches a hole, or leaves the grid, first."""
+        bisected to a millimetre. A ray passes over a hole while it is higher than the nearest
+        ground with data (photogrammetry leaves water without points, and water lies no higher than its
+        shore); NO_DATA where it comes down into a hole, or leaves the grid, first."""
         o = np.asarray(origin_m, np.float64)
         d = np.asarray(directions, np.float64).reshape(-1, 3)
         n = len(d)
@@ -163,8 +167,10 @@ class Elevation:
                 break
             at = o + (distance * per_m)[:, None] * d
             ground = self.height_at(at[:, :2])
-            hole = active & ~np.isfinite(ground)
-            why[hole] = NO_DATA
+            unknown = ~np.isfinite(ground)
+            ground = np.where(unknown, self._ceiling_at(at[:, :2]), ground)
+            hole = active & unknown & ((at[:, 2] <= ground) | ~self._covers(at[:, :2]))
+            why[hole] = NO_DATA                                # low enough over a hole to meet what it hides
             active &= ~hole
             hit = active & (at[:, 2] <= ground)
             if hit.any():
@@ -182,6 +188,20 @@ class Elevation:
             previous = np.where(active, distance, previous)
             distance = np.where(active, np.minimum(distance + step, np.maximum(max_range_m, distance)), distance)
         return points, why
+
+    def _ceiling_at(self, east_north_m: np.ndarray) -> np.ndarray:
+        """(N,) the height of the cell with data nearest each ground point (N, 2)'s cell."""
+        h, w = self.up_m.shape
+        p = np.asarray(east_north_m).reshape(-1, 2)
+        col = np.clip(np.floor((p[:, 0] - self.east_min_m) / self.resolution_m), 0, w - 1).astype(int)
+        row = np.clip(np.floor((self.north_max_m - p[:, 1]) / self.resolution_m), 0, h - 1).astype(int)
+        return self._nearest_known[row, col]
+
+    def _covers(self, east_north_m: np.ndarray) -> np.ndarray:
+        """(N,) bool: ground points (N, 2) within the grid's extent."""
+        e0, n0, e1, n1 = self.extent_m
+        p = np.asarray(east_north_m).reshape(-1, 2)
+        return (p[:, 0] >= e0) & (p[:, 0] <= e1) & (p[:, 1] >= n0) & (p[:, 1] <= n1)
 
     def _bisect(self, o: np.ndarray, d: np.ndarray, t_above: np.ndarray, t_below: np.ndarray) -> np.ndarray:
         """Where rays (N, 3) from ``o`` cross the terrain between parameters ``t_above`` and ``t_below`` (N,),
@@ -201,6 +221,17 @@ class Elevation:
 
 
 Ground = Plane | Elevation
+
+
+def _nearest_known(heights: np.ndarray, known: np.ndarray) -> np.ndarray:
+    """(H, W): each cell's height, or in a hole the height of the nearest cell with one."""
+    if known.all():
+        return heights
+    import cv2
+
+    _, label = cv2.distanceTransformWithLabels((~known).astype(np.uint8), cv2.DIST_L2, 5,
+                                               labelType=cv2.DIST_LABEL_PIXEL)
+    return heights.ravel()[np.flatnonzero(known.ravel())][label - 1]     # labels: the known cells in raster order
 
 
 def refusal(why: int, range_m: float = DEFAULT_RANGE_M) -> str:

@@ -118,6 +118,28 @@ def test_a_terrain_with_a_known_slope_is_met_where_its_plane_is():
     assert (why == NO_DATA).all()
 
 
+def test_rays_pass_over_a_hole_higher_than_the_terrain_and_meet_the_ground_beyond():
+    """A lake without points under the camera (photogrammetry's water): rays that fly over it high meet the
+    shore as on the full model; rays that come down into it have no ground point."""
+    res = 1.0
+    cells = np.arange(-200.0, 200.0, res) + res / 2
+    east, north = np.meshgrid(cells, cells[::-1])
+    full = (5.0 + 0.05 * east).astype(np.float32)
+    lake = full.copy()
+    lake[np.hypot(east, north - 20.0) < 30.0] = np.nan             # 30 m round, under the camera's near view
+    camera = Camera(intrinsics(640, 480, 60), 640, 480, 0.0, -30.0)
+    pose = np.array([0.0, 0.0, 40.0, 0.0, 0.0, 0.0])               # looking north, over the lake
+    pixels = grid(n=8)
+    on_full, _, why_full = locate_on_ground(pose, COV, camera, pixels, Elevation(full, -200.0, 200.0, res, "full"))
+    on_lake, _, why_lake = locate_on_ground(pose, COV, camera, pixels, Elevation(lake, -200.0, 200.0, res, "lake"))
+    assert (why_full == HIT).all()
+    from_centre = np.hypot(on_full[:, 0], on_full[:, 1] - 20.0)
+    in_lake, shore = from_centre < 30.0 - res, from_centre > 30.0 + 2 * res    # (the water's edge: either)
+    assert in_lake.sum() >= 10 and shore.sum() >= 10
+    assert (why_lake[in_lake] == NO_DATA).all()
+    assert (why_lake[shore] == HIT).all() and np.abs(on_lake[shore] - on_full[shore]).max() < 1e-3
+
+
 def test_pose_interpolation_takes_the_short_way_round():
     a = PoseSample(0, np.array([0.0, 0.0, 10.0]), np.array([0.0, 0.0, 350.0]), COV)
     b = PoseSample(100, np.array([10.0, 0.0, 10.0]), np.array([0.0, 0.0, 10.0]), COV)

@@ -74,3 +74,17 @@ def test_concurrent_processes_share_one_engine_run(tmp_path):
     assert all(p.returncode == 0 for p in procs)
     assert len(digests) == 1 and len(next(iter(digests))) == 64
     assert len(list(tmp_path.glob("fire-*.npz"))) == 1
+
+
+def test_a_fire_on_a_hillside_runs_faster_uphill():
+    """No wind, an east-west ignition line across the middle of a plot that rises 30 % to the north: the
+    engine's Rothermel slope factor drives the front up the hill faster than down it."""
+    from uav_agents.scenario import FireSpec
+
+    spec = FireSpec(plot_m=(0, 0, 100, 100), wind_speed_mps=0.0, ignition_line_m=((40, 50), (60, 50)),
+                    ignition_time_s=0.0)
+    for slope, ratio in (((0.0, 0.3), (1.5, 20.0)), ((0.0, 0.0), (0.8, 1.25))):
+        burnt = Fire(spec, 240.0, slope=slope).burnt(240.0)
+        rows = np.nonzero(burnt[:, int(50 / 0.25)])[0]                 # the burnt cells of the column east = 50
+        north_m, south_m = 100 - rows.min() * 0.25 - 50, 50 - (100 - (rows.max() + 1) * 0.25)
+        assert south_m > 0.5 and ratio[0] < north_m / south_m < ratio[1], (slope, north_m, south_m)
