@@ -2,7 +2,7 @@
 
 For every frame with a geo-reference (``aiip/<uav>/<cam>/georef``; frames and geo-references wait
 for each other, :class:`~aiip_services.motion_worker.FramePairing`), it segments the fire
-(:mod:`.core.fire_segmentation`: infrared by the image's own threshold, visual by colour, and the
+(:mod:`.core.fire_segmentation`: infrared by the floor of burning in kelvin, visual by colour, and the
 visual fire confirmed by the same UAV's infrared view when it has one), finds the flame tips and their
 bases (:mod:`.core.fire_front`), places the bases on the ground with their covariance (through the
 geo-reference's homography and its uncertainty) and publishes ``aiip/<uav>/<cam>/fire``
@@ -26,13 +26,18 @@ from aiip_services.motion_worker import FramePairing, process_each, refuse_frame
 from aiip_services.core.fire_regions import fire_regions
 from aiip_services.core.fire_front import FrontParams, front_geometry, standing_edge, vertical_at
 from aiip_services.core.fire_segmentation import (InfraredParams, VisualParams, confirmed_by_infrared,
-                                                  flame_masks, infrared_mask, visual_mask)
+                                                  Unit, flame_masks, infrared_mask, visual_mask)
 from aiip_services.core.georef import locate_by_homography
 from bbcs.ground import Plane
 
 log = logging.getLogger(__name__)
 INFRARED_KEPT_S = 0.5
 """A visual frame is confirmed by its UAV's infrared mask exposed at most this long before or after."""
+
+
+def kelvin_of(frame: m.Frame, counts: np.ndarray) -> np.ndarray:
+    """The temperatures (H, W) float32 kelvin of an infrared frame's decoded counts (H, W)."""
+    return counts * np.float32(frame.ir_scale_k_per_count) + np.float32(frame.ir_offset_k)
 
 
 class FireService:
@@ -98,8 +103,8 @@ class FireService:
         flames = kelvin = None
         if frame.channel == m.Channel.IR:
             counts = image if image.ndim == 2 else image[..., 0]
-            fire, threshold = infrared_mask(counts, self.infrared)
-            kelvin = counts * frame.ir_scale_k_per_count + frame.ir_offset_k
+            kelvin = kelvin_of(frame, counts)
+            fire, threshold = infrared_mask(kelvin, self.infrared, Unit.kelvin)
             value = threshold.value
             with self._lock:
                 self.infrared_seen[frame.uav] = (frame.stamp_ns, fire, H)

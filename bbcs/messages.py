@@ -483,7 +483,9 @@ class FireObservation(Message):
     tips' bases and tips, ``base_enu_m`` the bases on the ground (east, north, up) with ``base_cov_m2``
     (2×2 over east, north each). ``H_ground_from_image`` is the frame's geo-reference; the flame
     height and length are the frame's medians over its tips (None when the view cannot size them).
-    ``regions`` are the mask's connected regions on the ground (the alarms DACLE weighs).
+    ``regions`` are the mask's connected regions on the ground (the alarms DACLE weighs). ``threshold``
+    is what decided the fire: kelvin for infrared (the floor of burning), the red floor (grey level) for
+    visual.
     """
 
     schema_version: ClassVar[int] = 2

@@ -8,7 +8,9 @@ import cv2
 import numpy as np
 import pytest
 
-from aiip_services.core.fire_segmentation import infrared_mask, infrared_threshold, visual_mask
+from aiip_services.core.fire_segmentation import Unit, infrared_mask, infrared_threshold, visual_mask
+from aiip_services.fire_service import kelvin_of
+from aiip_services.thermal_scenes import fire_free_crops, flame3_frames, palette_of, render_palette, with_sky, with_spot_fire
 from tests.conftest import SHARED_DATA
 
 FLAME3 = SHARED_DATA / "flame3_wilamette"
@@ -29,8 +31,8 @@ def flame3(frame: str):
 
 @needs_flame3
 def test_radiometric_frames_are_segmented_like_their_labels():
-    scores = [iou(infrared_mask(tiff)[0], label) for tiff, _, label in map(flame3, FRAMES)]
-    assert np.mean(scores) >= 0.9 and min(scores) >= 0.88
+    scores = [iou(infrared_mask(tiff, unit=Unit.celsius)[0], label) for tiff, _, label in map(flame3, FRAMES)]
+    assert np.mean(scores) >= 0.95 and min(scores) >= 0.95
 
 
 @needs_flame3
@@ -40,41 +42,99 @@ def test_thermal_jpgs_are_segmented_like_their_labels():
 
 
 @needs_flame3
-def test_parts_of_the_frames_without_fire_give_empty_masks():
-    for tiff, thermal, label in map(flame3, FRAMES):
-        assert not label[200:].any()                                 # the burn is in the upper band
-        for image in (tiff[200:], thermal[200:]):
-            mask, threshold = infrared_mask(image)
-            assert not mask.any() and not threshold.fire and threshold.contrast < 10
+def test_an_oblique_view_with_a_cold_sky_is_segmented_like_without_it():
+    rng = np.random.default_rng(1)
+    frames = flame3_frames(FLAME3)
+    for frame in frames:
+        tilted = with_sky(frame, 160, rng)                           # 160 rows of sky from -35 to -5 °C
+        assert tilted.celsius[:160].max() < 0 and tilted.label.sum() > 0.5 * frame.label.sum()
+        mask, threshold = infrared_mask(tilted.celsius, unit=Unit.celsius)
+        assert threshold.fire and threshold.value == 100.0 and iou(mask, tilted.label) >= 0.95
+        grey = cv2.cvtColor(tilted.palette_bgr, cv2.COLOR_BGR2GRAY)  # the palette stretched from the sky
+        mask, threshold = infrared_mask(grey)
+        assert threshold.fire and iou(mask, tilted.label) >= 0.85 and not mask[:160].any()
 
 
 @needs_flame3
-def test_a_hot_background_does_not_move_the_threshold_into_it():
+def test_parts_of_the_frames_without_fire_and_the_sky_alone_have_no_fire():
+    rng = np.random.default_rng(2)
+    frames = flame3_frames(FLAME3)
+    palette = palette_of(frames)
+    checked = 0
+    for frame in frames:
+        grey = cv2.cvtColor(frame.palette_bgr, cv2.COLOR_BGR2GRAY)
+        for x, y in fire_free_crops(frame)[::3]:
+            crop = frame.celsius[y:y + 128, x:x + 128]
+            restretched = cv2.cvtColor(render_palette(crop, palette, rng), cv2.COLOR_BGR2GRAY)
+            for image, unit in ((crop, Unit.celsius), (grey[y:y + 128, x:x + 128], None), (restretched, None)):
+                mask, threshold = infrared_mask(image, unit=unit)
+                assert not mask.any() and not threshold.fire and threshold.reason
+                checked += 1
+        sky = with_sky(frame, 160, rng)
+        for image, unit in ((sky.celsius[:150], Unit.celsius), (cv2.cvtColor(sky.palette_bgr, cv2.COLOR_BGR2GRAY)[:150], None)):
+            assert not infrared_threshold(image, unit=unit).fire
+    assert checked >= 150
+
+
+@needs_flame3
+@pytest.mark.parametrize("pixels", [4, 9, 20])
+def test_a_spot_fire_of_a_few_pixels_is_found_in_a_fire_free_crop(pixels):
+    rng = np.random.default_rng(pixels)
+    frames = flame3_frames(FLAME3)
+    palette = palette_of(frames)
+    for frame in frames:
+        x, y = fire_free_crops(frame)[0]
+        spot, truth = with_spot_fire(frame.celsius[y:y + 128, x:x + 128], pixels, rng)
+        mask, threshold = infrared_mask(spot, unit=Unit.celsius)
+        assert threshold.fire and np.array_equal(mask, truth)
+        mask, threshold = infrared_mask(cv2.cvtColor(render_palette(spot, palette, rng), cv2.COLOR_BGR2GRAY))
+        assert threshold.fire and (mask & truth).sum() >= pixels // 2 and (mask & ~truth).sum() <= pixels
+
+
+@needs_flame3
+def test_warm_sunlit_ground_moves_neither_threshold_into_it():
     tiff, _, label = flame3("00003")
     hot = tiff.copy()
     hot[250:] += np.linspace(25.0, 45.0, hot.shape[1], dtype=np.float32)[None, :]   # sun-heated ground, 60-80 °C
-    mask, threshold = infrared_mask(hot)
-    assert threshold.fire and threshold.value > np.percentile(hot[250:], 99.9)   # above the warm ground...
-    assert iou(mask, label) >= 0.9                                   # ...and the fire as without it
-    assert iou(infrared_mask(hot + 40.0)[0], label) >= 0.9           # whatever the unit's offset
+    mask, threshold = infrared_mask(hot, unit=Unit.celsius)
+    assert threshold.fire and threshold.value == 100.0 and iou(mask, label) >= 0.95
+    for offset in (0.0, 40.0):                                       # counts of an unknown scale
+        mask, threshold = infrared_mask(hot + offset)
+        assert threshold.fire and threshold.value > np.percentile(hot[250:], 99.9) + offset
+        assert iou(mask, label) >= 0.9
 
 
-def test_synthetic_fire_is_found_at_any_unit_and_a_flat_or_noisy_scene_has_none():
+def test_synthetic_fire_is_found_in_any_unit_and_a_flat_or_noisy_scene_has_none():
     rng = np.random.default_rng(0)
     ground = rng.normal(295.0, 1.5, (240, 320)).astype(np.float32)   # kelvin
-    assert not infrared_threshold(ground).fire
+    for unit in (Unit.kelvin, None):
+        assert not infrared_threshold(ground, unit=unit).fire
+    assert "28.9 °C" in infrared_threshold(ground, unit=Unit.kelvin).reason     # the hottest pixel, named
     assert not infrared_threshold(np.full((50, 50), 300.0, np.float32)).fire
     burning = ground.copy()
     burning[100:110, 200:230] = rng.uniform(600.0, 1100.0, (10, 30))
-    for scale, offset in ((1.0, 0.0), (10.0, 0.0), (1.0, -273.15)):   # K, deci-kelvin counts, °C
-        image = burning * scale + offset
-        mask, threshold = infrared_mask(image)
+    mask, threshold = infrared_mask(burning, unit=Unit.kelvin)
+    assert threshold.value == pytest.approx(373.15) and threshold.celsius == 100.0 and mask.sum() == 300
+    assert np.array_equal(infrared_mask(burning - 273.15, unit=Unit.celsius)[0], mask)
+    for scale, offset in ((1.0, 0.0), (10.0, 0.0), (1.0, -273.15)):   # no unit: K, deci-kelvin counts, °C
+        mask, threshold = infrared_mask(burning * scale + offset)
         assert threshold.fire and mask[100:110, 200:230].mean() > 0.95 and mask.sum() < 1.1 * 300
     counts = np.clip(burning * 10, 0, 65535).astype(np.uint16)     # 16-bit radiometric counts
     assert infrared_mask(counts)[0][100:110, 200:230].mean() > 0.95
     with_nan = burning.copy()
     with_nan[0, :10] = np.nan
-    assert infrared_mask(with_nan)[0].sum() == infrared_mask(burning)[0].sum()
+    with_nan[1, :10] = np.inf
+    for unit in (Unit.kelvin, None):
+        assert infrared_mask(with_nan, unit=unit)[0].sum() == infrared_mask(burning, unit=unit)[0].sum()
+
+
+def test_a_saturated_palette_frame_has_no_fire_with_the_reason():
+    saturated = np.full((64, 64), 255, np.uint8)
+    threshold = infrared_threshold(saturated)
+    assert not threshold.fire and "uniform" in threshold.reason
+    half = saturated.copy()
+    half[:, :32] = 0                                                 # two flat populations: nothing stands out
+    assert not infrared_threshold(half).fire
 
 
 def test_infrared_needs_one_channel():
@@ -141,7 +201,7 @@ def test_simulated_frames_give_fire_where_the_front_burns_and_none_before():
             arrival = render.warp_grid(world.intrinsics[("marvin", camera)], rendered.pose, world.fire.G_ground_from_grid,
                                        world.fire.arrival_s, (spec.width_px, spec.height_px), np.inf)
             burning = (arrival <= world.t_s) & (arrival > world.t_s - RESIDENCE_S)
-            mask = infrared_mask(image)[0] if camera == "ir" else visual_mask(image)
+            mask = infrared_mask(kelvin_of(rendered.frame, image), unit=Unit.kelvin)[0] if camera == "ir" else visual_mask(image)
             seen[(t_s, camera)] = (mask, burning)
     for camera in ("ir", "visual"):
         mask, burning = seen[(40.0, camera)]

@@ -50,11 +50,14 @@ def test_no_alarm_is_confirmed_where_there_is_no_fire(loop):
             assert distance_to_fire_m(world, alarm.position_m, t) <= alarm.radius_m + 3 * np.sqrt(alarm.cov_m2.trace())
 
 
-def test_every_decoy_raises_an_alarm_that_a_second_look_rejects(loop):
+def test_every_fire_coloured_decoy_raises_an_alarm_that_a_second_look_rejects(loop):
     scenario, _, run = loop
     for decoy in scenario.decoys:
         near = [a for a in run.book.alarms.values()
                 if np.linalg.norm(a.position_m - decoy.enu_m) < decoy.radius_m + 8.0]
+        if decoy.kind == "hot_rock":                   # grey to the eye, 345 K to the infrared: no fire at all
+            assert not near, [a.reason for a in near]
+            continue
         assert near, f"no alarm at {decoy.name}"
         for alarm in near:
             assert alarm.state == "rejected" and alarm.confirmed_ns is None, (decoy.name, alarm.reason)

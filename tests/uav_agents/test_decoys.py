@@ -5,7 +5,8 @@ import cv2
 import numpy as np
 import pytest
 
-from aiip_services.core.fire_segmentation import infrared_mask, visual_mask
+from aiip_services.core.fire_segmentation import Unit, infrared_mask, visual_mask
+from aiip_services.fire_service import kelvin_of
 from uav_agents.errors import ScenarioError
 from uav_agents.scenario import load_scenario
 from uav_agents.world import World
@@ -21,7 +22,7 @@ def seen(world, uav, camera):
     pixels outside every decoy's disc (grown by 3 px)."""
     rendered = world.render(uav, camera, 1, 1)
     image = cv2.imdecode(np.frombuffer(rendered.frame.data, np.uint8), cv2.IMREAD_UNCHANGED)
-    mask = infrared_mask(image)[0] if camera == "ir" else visual_mask(image)
+    mask = infrared_mask(kelvin_of(rendered.frame, image), unit=Unit.kelvin)[0] if camera == "ir" else visual_mask(image)
     flagged, discs = {}, np.zeros(mask.shape, np.uint8)
     for decoy in world.scenario.decoys:
         ring = np.array([[decoy.enu_m[0] + decoy.radius_m * np.cos(a), decoy.enu_m[1] + decoy.radius_m * np.sin(a), 1]
@@ -35,9 +36,9 @@ def seen(world, uav, camera):
     return flagged, int((mask & ~discs).sum())
 
 
-def test_infrared_alone_flags_the_hot_rock_and_the_warm_vehicle(world):
+def test_infrared_sees_the_hot_rock_and_the_warm_vehicle_below_the_heat_of_burning(world):
     flagged, elsewhere = seen(world, "marvin", "ir")
-    assert flagged == {"rock": True, "engine": True}          # no fire in view: the threshold finds them
+    assert flagged == {"rock": False, "engine": False}        # 345 K and 312 K: far below 373 K
     assert elsewhere == 0
 
 
