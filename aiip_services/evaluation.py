@@ -128,3 +128,17 @@ def warped_pair(source: np.ndarray, rng: np.random.Generator, *, size: tuple[int
         H = np.linalg.inv(M)
         return WarpedPair(a, b, H / H[2, 2], shift, tone_kind)
     return None
+
+
+def scene_correspondences(a: np.ndarray, b: np.ndarray, ratio: float = 0.8) -> tuple[np.ndarray, np.ndarray]:
+    """Correspondences (N, 2) px of two grey images whatever the scene's relief: SIFT (8000 features,
+    Lowe's ``ratio`` test) verified by the epipolar geometry alone (MAGSAC, 1 px). The reference a
+    homography is judged against where no truth exists."""
+    sift = cv2.SIFT_create(8000)
+    (ka, da), (kb, db) = (sift.detectAndCompute(image, None) for image in (a, b))
+    pairs = [m for m, n in cv2.BFMatcher(cv2.NORM_L2).knnMatch(da, db, k=2) if m.distance < ratio * n.distance]
+    pa = np.float64([ka[m.queryIdx].pt for m in pairs])
+    pb = np.float64([kb[m.trainIdx].pt for m in pairs])
+    _, mask = cv2.findFundamentalMat(pa, pb, cv2.USAC_MAGSAC, 1.0, 0.9999, 10000)
+    keep = mask.ravel() == 1
+    return pa[keep], pb[keep]

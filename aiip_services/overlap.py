@@ -16,6 +16,7 @@ import cv2
 import numpy as np
 
 from aiip_services import locating
+from aiip_services.evaluation import scene_correspondences
 from aiip_services.core.georef import locate_on_ground
 from bbcs.ground import HIT, Ground
 
@@ -43,14 +44,8 @@ def correspondences(a: Path, b: Path, scale: float = 0.25) -> tuple[np.ndarray, 
     """Matched pixels (N, 2) of two photos, at full resolution."""
     grey = [cv2.resize(cv2.imread(str(p), cv2.IMREAD_GRAYSCALE), None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA)
             for p in (a, b)]
-    sift = cv2.SIFT_create(8000)
-    (ka, da), (kb, db) = (sift.detectAndCompute(g, None) for g in grey)
-    pairs = [m for m, n in cv2.BFMatcher(cv2.NORM_L2).knnMatch(da, db, k=2) if m.distance < 0.75 * n.distance]
-    pa = np.float64([ka[m.queryIdx].pt for m in pairs])
-    pb = np.float64([kb[m.trainIdx].pt for m in pairs])
-    _, mask = cv2.findFundamentalMat(pa, pb, cv2.USAC_MAGSAC, 1.0, 0.9999, 10000)
-    keep = mask.ravel() == 1
-    return (pa[keep] + 0.5) / scale - 0.5, (pb[keep] + 0.5) / scale - 0.5
+    pa, pb = scene_correspondences(*grey, ratio=0.75)
+    return (pa + 0.5) / scale - 0.5, (pb + 0.5) / scale - 0.5
 
 
 def agreement(first: locating.Viewpoint, second: locating.Viewpoint, pixels_first: np.ndarray,

@@ -42,7 +42,7 @@ from aiip_services.core.intensity import matchable
 from aiip_services.core.matching import MatchParams
 from aiip_services.core.stabilisation import Stabiliser
 from aiip_services.core.tracker import Tracker, TrackerParams, score
-from aiip_services.evaluation import Motion, warped_pair
+from aiip_services.evaluation import Motion, scene_correspondences, warped_pair
 from bench_matching import lk, orb
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
@@ -180,19 +180,6 @@ def held_out_check(support: list[tuple[str, int, bool]]) -> None:
         above = [ok for n, ok in mine if n >= threshold]
         print(f"  left out {name:20s}: threshold from the others {threshold:3d} inliers; on {name}: "
               f"{sum(above)}/{len(above)} fits above it right, {len(mine) - len(above)} below it")
-
-
-def scene_correspondences(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Correspondences whatever the relief: SIFT (8000, ratio 0.8) verified by the fundamental matrix."""
-    detector = cv2.SIFT_create(8000)
-    ka, da = detector.detectAndCompute(a, None)
-    kb, db = detector.detectAndCompute(b, None)
-    pairs = [m for m, n in cv2.BFMatcher(cv2.NORM_L2).knnMatch(da, db, k=2) if m.distance < 0.8 * n.distance]
-    pa = np.float64([ka[m.queryIdx].pt for m in pairs])
-    pb = np.float64([kb[m.trainIdx].pt for m in pairs])
-    _, mask = cv2.findFundamentalMat(pa, pb, cv2.USAC_MAGSAC, 1.0, 0.9999, 10000)
-    keep = mask.ravel() == 1
-    return pa[keep], pb[keep]
 
 
 def held(H: np.ndarray | None, pa: np.ndarray, pb: np.ndarray) -> float:

@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 from aiip_services.core.homography import HomographyFailure, corner_error_px, estimate, fit
+from aiip_services.evaluation import scene_correspondences
 from tests.conftest import SHARED_DATA
 
 GRAF = SHARED_DATA / "graf"
@@ -112,19 +113,6 @@ def test_graf_wherever_a_baseline_agrees_with_the_truth_so_do_we(n):
         assert ours < 2.0
     if n <= 5:
         assert ours < 1.5                          # and where neither does: up to img5, a 60 degree change of view
-
-
-def scene_correspondences(a, b):
-    """Correspondences of a real pair whatever its relief (SIFT, ratio test, verified by the epipolar
-    geometry alone): the reference a homography is judged against where no truth exists."""
-    sift = cv2.SIFT_create(8000)
-    ka, da = sift.detectAndCompute(a, None)
-    kb, db = sift.detectAndCompute(b, None)
-    pairs = [m for m, n in cv2.BFMatcher(cv2.NORM_L2).knnMatch(da, db, k=2) if m.distance < 0.8 * n.distance]
-    pa = np.float64([ka[m.queryIdx].pt for m in pairs])
-    pb = np.float64([kb[m.trainIdx].pt for m in pairs])
-    _, mask = cv2.findFundamentalMat(pa, pb, cv2.USAC_MAGSAC, 1.0, 0.9999, 10000)
-    return pa[mask.ravel() == 1], pb[mask.ravel() == 1]
 
 
 def held_within(H, pa, pb, px=2.0) -> float:
