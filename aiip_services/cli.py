@@ -218,18 +218,52 @@ class FireChannel(str, Enum):
     visual = "visual"
 
 
+class TemperatureUnit(str, Enum):
+    C = "C"
+    K = "K"
+    counts = "counts"
+
+
+PLAUSIBLE_C = (-100.0, 2000.0)
+"""Scene temperatures (°C) a radiometric image can hold: a polar sky to the hottest flames."""
+
+
+def _unit_of(path: Path, pixels: np.ndarray, given: TemperatureUnit | None) -> tuple[str, str]:
+    """(the unit of a one-channel infrared image, how it was known): as given, counts for integers,
+    inferred from the range for floats (°C or K, whichever makes it a plausible scene), else refused."""
+    if given is not None:
+        return given.value, "given"
+    if not np.issubdtype(pixels.dtype, np.floating):
+        return TemperatureUnit.counts.value, "integer counts"
+    finite = pixels[np.isfinite(pixels)]
+    if finite.size == 0:
+        raise options.fail(f"{path} has no finite temperature", 2)
+    lo, hi = float(finite.min()), float(finite.max())
+    fits = [unit for unit, offset in (("C", 0.0), ("K", 273.15))
+            if PLAUSIBLE_C[0] <= lo - offset and hi - offset <= PLAUSIBLE_C[1]]
+    if fits:                                       # both fit: kelvin (a scene all above 173 °C is all fire)
+        return fits[-1], f"inferred from the range {lo:.4g} to {hi:.4g}"
+    raise options.fail(f"{path} holds values from {lo:.4g} to {hi:.4g}: neither a scene in °C nor in K; "
+                       "give --unit C, K or counts", 2)
+
+
 @app.command("fire-mask")
 def fire_mask(
     image: Annotated[Path, typer.Argument(help="A radiometric TIFF, a thermal image or a visual image.",
                                           exists=True, dir_okay=False)],
     out: Annotated[Path, typer.Option("--out", help="The mask to write (PNG, 255 = fire, the image's size).")],
     channel: Annotated[Optional[FireChannel], typer.Option(
-        help="ir: threshold the temperatures (a colour thermal image is taken as its grey levels); visual: flame "
-             "colour. Default: ir for one-channel images (radiometric TIFF), visual for colour ones.")] = None,
+        help="ir: temperatures or a thermal palette (a colour thermal image is taken as its grey levels); "
+             "visual: flame colour. Default: ir for one-channel images (radiometric TIFF), visual for colour "
+             "ones.")] = None,
+    unit: Annotated[Optional[TemperatureUnit], typer.Option(
+        help="The infrared image's unit: C or K (fire is at least 100 °C), counts (no temperature: the "
+             "image's own histogram). Default: counts for integer images, C or K from a float image's "
+             "range.")] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print the threshold used and the fire area as JSON.")] = False,
 ) -> None:
     """Segment the fire of one image into a mask."""
-    from aiip_services.core.fire_segmentation import infrared_mask, visual_mask
+    from aiip_services.core.fire_segmentation import Unit, infrared_mask, visual_mask
 
     out = _output(output_file, out)
     pixels = _image_or_exit(image, cv2.IMREAD_UNCHANGED)
@@ -242,8 +276,11 @@ def fire_mask(
         mask, report = visual_mask(pixels[..., :3].astype(np.uint8) if pixels.dtype != np.uint8 else pixels[..., :3]), {}
     else:
         grey = cv2.cvtColor(pixels[..., :3], cv2.COLOR_BGR2GRAY) if colour else pixels
-        mask, threshold = infrared_mask(grey)
-        report = {"threshold": threshold.value, "contrast": round(threshold.contrast, 2), "fire": threshold.fire}
+        name, known = _unit_of(image, grey, unit)
+        mask, threshold = infrared_mask(grey, unit=None if name == "counts" else Unit(name))
+        report = {"unit": name, "unit_known": known, "threshold": threshold.value,
+                  "threshold_c": threshold.celsius, "contrast": round(threshold.contrast, 2),
+                  "fire": threshold.fire, "reason": threshold.reason or None}
     if not cv2.imwrite(str(out), mask.astype(np.uint8) * 255):
         raise options.fail(f"cannot write {out}", 2)
     report = {"image": str(image), "channel": channel.value, **report, "fire_area_px": int(mask.sum()),
@@ -251,8 +288,10 @@ def fire_mask(
     if as_json:
         typer.echo(json.dumps(report))
     else:
+        why = f"; no fire: {report['reason']}" if report.get("reason") else ""
         typer.echo(f"{image}: {report['fire_area_px']} fire pixels ({channel.value}"
-                   + (f", threshold {report['threshold']:.4g}" if "threshold" in report else "") + f") -> {out}")
+                   + (f", threshold {report['threshold']:.4g} {report['unit']}" if "threshold" in report else "")
+                   + f"{why}) -> {out}")
 
 
 @app.command("stabilise-service")

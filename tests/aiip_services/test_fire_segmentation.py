@@ -164,7 +164,15 @@ def test_the_fire_mask_command_writes_a_mask_and_reports_the_threshold(tmp_path)
     report = json.loads(done.stdout)
     mask = cv2.imread(str(out), cv2.IMREAD_GRAYSCALE)
     assert mask.shape == (512, 640) and report["fire_area_px"] == int((mask > 0).sum())
-    assert report["channel"] == "ir" and report["fire"] and 90.0 < report["threshold"] < 130.0
+    assert report["channel"] == "ir" and report["fire"] and report["unit"] == "C" and "inferred" in report["unit_known"]
+    assert report["threshold"] == report["threshold_c"] == 100.0 and report["reason"] is None
+    crop = tmp_path / "cold.tiff"                                    # a fire-free part, in kelvin
+    cv2.imwrite(str(crop), cv2.imread(str(FLAME3 / "tiff" / "00002.tiff"), cv2.IMREAD_UNCHANGED)[300:] + np.float32(273.15))
+    done = subprocess.run([sys.executable, "-m", "bbcs", "aiip", "fire-mask", str(crop), "--out", str(out), "--json"],
+                          capture_output=True, text=True, timeout=120)
+    report = json.loads(done.stdout)
+    assert report["unit"] == "K" and not report["fire"] and report["fire_area_px"] == 0
+    assert "hottest is" in report["reason"] and report["threshold"] == pytest.approx(373.15)
     thermal = subprocess.run([sys.executable, "-m", "bbcs", "aiip", "fire-mask", str(FLAME3 / "thermal" / "00002.jpg"),
                               "--channel", "ir", "--out", str(out)], capture_output=True, text=True, timeout=120)
     assert thermal.returncode == 0 and "fire pixels" in thermal.stdout
@@ -181,6 +189,14 @@ def test_the_fire_mask_command_refuses_what_it_cannot_read(tmp_path):
     done = subprocess.run([sys.executable, "-m", "bbcs", "aiip", "fire-mask", str(grey), "--channel", "visual",
                            "--out", str(tmp_path / "m.png")], capture_output=True, text=True, timeout=120)
     assert done.returncode == 2 and "colour image" in done.stderr
+    counts = tmp_path / "counts.tiff"                                # floats of no plausible unit
+    cv2.imwrite(str(counts), np.full((16, 16), 7000.0, np.float32))
+    done = subprocess.run([sys.executable, "-m", "bbcs", "aiip", "fire-mask", str(counts), "--out", str(tmp_path / "m.png")],
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 2 and "neither a scene in °C nor in K" in done.stderr and "Traceback" not in done.stderr
+    done = subprocess.run([sys.executable, "-m", "bbcs", "aiip", "fire-mask", str(counts), "--unit", "counts",
+                           "--out", str(tmp_path / "m.png"), "--json"], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0 and "uniform" in json.loads(done.stdout)["reason"]
 
 
 def test_simulated_frames_give_fire_where_the_front_burns_and_none_before():
