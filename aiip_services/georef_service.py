@@ -224,6 +224,10 @@ class GeorefService:
             if self._use_landmarks(filt, frame):
                 source += "+landmarks"
         H = filt.H_ground_from_image
+        if not (np.isfinite(H).all() and np.isfinite(filt.cov_x).all()):
+            stream.filter = None
+            self.skipped["no finite ground relation (a camera at or below the ground?)"] += 1
+            return None
         plane = self._plane_of(filt.x)
         georef = m.GeoReference(stamp_ns=motion.stamp_ns, uav=motion.uav, camera=motion.camera, seq=motion.seq,
                                 H_ground_from_image=H, h_cov=homography_covariance(filt.x, filt.cov_x, filt.control_px),

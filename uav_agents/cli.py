@@ -51,7 +51,7 @@ def agent(
                                                    "(rgb/ and thermal/ with tiff/, or images).")] = None,
     rate: Annotated[float, typer.Option(help="With --replay: images per second.", min=0.01)] = 1.0,
     height_agl: Annotated[float, typer.Option(help="With --replay: height of the first image above the "
-                                              "ground, metres, when not recorded.")] = 0.0,
+                                              "ground, metres; needed when the images record none (FLAME 3).")] = 0.0,
     connect: options.Connect = None, listen: options.Listen = None, mode: options.Mode = None,
     config: options.Config = None, mission: options.Mission = None,
 ) -> None:

@@ -11,7 +11,7 @@ is skipped, reported under ``errors/<component>``, and the replay goes on.
 
 The local ENU origin is the first image's position on the ground: its GPS
 altitude less the recorded height above take-off when known, else less
-``height_agl_m``.
+``height_agl_m`` (which must then be given: FLAME 3's frames record none).
 """
 
 from __future__ import annotations
@@ -55,6 +55,9 @@ class Replayer:
 
     def _origin(self, frame: RecordedFrame) -> LocalFrame:
         above = frame.pose.relative_alt_m if frame.pose.relative_alt_m is not None else self.height_agl_m
+        if above <= 0:
+            raise ReplayError(f"{frame.path} records no height above the ground (no relative altitude in its "
+                              "metadata): give it (--height-agl), or every ray starts on the ground")
         return LocalFrame(frame.pose.lat_deg, frame.pose.lon_deg, frame.pose.alt_m - above)
 
     def run(self) -> None:

@@ -13,6 +13,7 @@ import pytest
 from bbcs import keys, messages as m
 from bbcs.delivery import Fifo
 from tests.conftest import SHARED_DATA
+from uav_agents.errors import ReplayError
 from uav_agents.recorded import read_frame
 from uav_agents.replay import Replayer
 
@@ -32,7 +33,7 @@ def test_metadata_of_a_flame3_frame():
 
 
 def run_replay(board, folder):
-    replayer = Replayer(board, folder, uav="flame3", rate_hz=50.0, start_ns=time.time_ns())
+    replayer = Replayer(board, folder, uav="flame3", rate_hz=50.0, start_ns=time.time_ns(), height_agl_m=40.0)
     worker = threading.Thread(target=replayer.run, daemon=True)
     return replayer, worker
 
@@ -81,3 +82,10 @@ def test_cli_refuses_a_folder_without_images(tmp_path, endpoint):
     done = subprocess.run([sys.executable, "-m", "bbcs", "agent", "--replay", str(tmp_path), "-e", endpoint],
                           capture_output=True, text=True, timeout=60)
     assert done.returncode == 2 and "no images" in done.stderr
+
+
+def test_a_recording_without_a_height_above_the_ground_is_refused_at_once(board_factory):
+    replayer = Replayer(board_factory("agent-flame3"), FLAME3, uav="flame3", rate_hz=50.0, start_ns=time.time_ns())
+    with pytest.raises(ReplayError, match="records no height above the ground"):
+        replayer.run()
+    assert replayer.published == 0
