@@ -224,6 +224,22 @@ class TemperatureUnit(str, Enum):
     counts = "counts"
 
 
+FlameModelOpt = Annotated[Optional[Path], typer.Option(
+    "--flame-model", help="A flame classifier trained by `comets aiip train-flames` for visual images "
+                          "(default: the colour rule).", exists=True, dir_okay=False)]
+
+
+def _flame_model(path: Path | None):
+    from aiip_services.core.flame_classifier import FlameModel
+
+    if path is None:
+        return None
+    try:
+        return FlameModel.load(path)
+    except ValueError as exc:
+        raise options.fail(str(exc), 2) from None
+
+
 PLAUSIBLE_C = (-100.0, 2000.0)
 """Scene temperatures (°C) a radiometric image can hold: a polar sky to the hottest flames."""
 
@@ -260,6 +276,7 @@ def fire_mask(
         help="The infrared image's unit: C or K (fire is at least 100 °C), counts (no temperature: the "
              "image's own histogram). Default: counts for integer images, C or K from a float image's "
              "range.")] = None,
+    flame_model: FlameModelOpt = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print the threshold used and the fire area as JSON.")] = False,
 ) -> None:
     """Segment the fire of one image into a mask."""
@@ -273,7 +290,15 @@ def fire_mask(
         if not colour:
             raise options.fail(f"{image} has one channel; visual segmentation needs a colour image "
                                "(use --channel ir)", 2)
-        mask, report = visual_mask(pixels[..., :3].astype(np.uint8) if pixels.dtype != np.uint8 else pixels[..., :3]), {}
+        bgr = pixels[..., :3]
+        if bgr.dtype == np.uint16:
+            bgr = (bgr >> 8).astype(np.uint8)                       # 16-bit colour: its high byte
+        elif bgr.dtype != np.uint8:
+            raise options.fail(f"{image}: a visual image of {bgr.dtype} pixels; give 8 or 16-bit colour", 2)
+        bgr = np.ascontiguousarray(bgr)
+        flames = _flame_model(flame_model)
+        mask = flames.mask(bgr) if flames is not None else visual_mask(bgr)
+        report = {"method": "flame model" if flames is not None else "colour rule"}
     else:
         grey = cv2.cvtColor(pixels[..., :3], cv2.COLOR_BGR2GRAY) if colour else pixels
         name, known = _unit_of(image, grey, unit)
@@ -292,6 +317,40 @@ def fire_mask(
         typer.echo(f"{image}: {report['fire_area_px']} fire pixels ({channel.value}"
                    + (f", threshold {report['threshold']:.4g} {report['unit']}" if "threshold" in report else "")
                    + f"{why}) -> {out}")
+
+
+@app.command("train-flames")
+def train_flames(
+    data: Annotated[Path, typer.Option("--data", help="A folder of images/ and masks/<stem>_mask.png (255 = fire), "
+                                       "as ../shared/data/fire_rgb_yang2021.", exists=True, file_okay=False)],
+    out: Annotated[Path, typer.Option("--out", help="The model file to write (.npz).")],
+    loio: Annotated[bool, typer.Option("--loio", help="Also judge it: leave each image out, train on the rest, "
+                                       "report its IoU against the colour rules.")] = False,
+) -> None:
+    """Train the flame classifier for visual images from photos with fire masks."""
+    from aiip_services.core.fire_segmentation import visual_mask
+    from aiip_services.flame_training import chen_mask, iou, leave_one_image_out, read_samples, train
+
+    out = _output(output_file, out)
+    try:
+        samples = read_samples(data)
+    except ValueError as exc:
+        raise options.fail(str(exc), 2) from None
+    if loio:
+        rows = []
+        for name, model in leave_one_image_out(samples, progress=lambda text: typer.echo(text, err=True)):
+            sample = next(s for s in samples if s.name == name)
+            rows.append((iou(model.mask(sample.bgr), sample.fire), iou(visual_mask(sample.bgr), sample.fire),
+                         iou(chen_mask(sample.bgr), sample.fire)))
+            typer.echo(f"{name}: IoU model {rows[-1][0]:.3f}, colour rule {rows[-1][1]:.3f}, Chen {rows[-1][2]:.3f}")
+        mean = np.mean(rows, axis=0)
+        typer.echo(f"left one image out, mean IoU: model {mean[0]:.3f}, colour rule {mean[1]:.3f}, Chen {mean[2]:.3f}")
+    typer.echo(f"training on {len(samples)} images", err=True)
+    try:
+        train(samples).save(out)
+    except ValueError as exc:
+        raise options.fail(str(exc), 2) from None
+    typer.echo(f"flame model of {len(samples)} images -> {out}")
 
 
 @app.command("stabilise-service")
@@ -370,6 +429,7 @@ def track_service(
 def fire_service(
     uav: Annotated[str, typer.Option(help="UAV whose cameras to watch for fire ('*': all).")] = "*",
     camera: Annotated[str, typer.Option(help="Camera to watch for fire ('*': all).")] = "*",
+    flame_model: FlameModelOpt = None,
     connect: options.Connect = None, listen: options.Listen = None, mode: options.Mode = None,
     config: options.Config = None, mission: options.Mission = None,
 ) -> None:
@@ -377,8 +437,9 @@ def fire_service(
     tips, bases on the ground with their covariance, flame height and length)."""
     from aiip_services.fire_service import FireService
 
+    flames = _flame_model(flame_model)
     settings = options.settings(mission=mission, connect=connect, listen=listen, mode=mode, config=config)
-    run_until_stopped(settings, "fire", lambda board: FireService(board, uav=uav, camera=camera),
+    run_until_stopped(settings, "fire", lambda board: FireService(board, uav=uav, camera=camera, flames=flames),
                       f"watching {keys.georef(settings.mission, uav, camera)} for fire (Ctrl-C to stop)")
 
 

@@ -24,6 +24,7 @@ from bbcs.board import Blackboard, Entry
 from bbcs.delivery import Callback
 from aiip_services.motion_worker import FramePairing, process_each, refuse_frame
 from aiip_services.core.fire_regions import fire_regions
+from aiip_services.core.flame_classifier import FlameModel
 from aiip_services.core.fire_front import FrontParams, front_geometry, standing_edge, vertical_at
 from aiip_services.core.fire_segmentation import (InfraredParams, VisualParams, confirmed_by_infrared,
                                                   Unit, flame_masks, infrared_mask, visual_mask)
@@ -49,8 +50,10 @@ class FireService:
 
     def __init__(self, board: Blackboard, *, uav: str = "*", camera: str = "*",
                  infrared: InfraredParams = InfraredParams(), visual: VisualParams = VisualParams(),
-                 front: FrontParams = FrontParams(), backlog: int = 5) -> None:
+                 front: FrontParams = FrontParams(), backlog: int = 5, flames: FlameModel | None = None) -> None:
+        """``flames``: a trained flame classifier for the visual frames (else the colour rule)."""
         self.board = board
+        self.flames = flames
         self.uav, self.camera = uav, camera
         self.infrared, self.visual, self.front = infrared, visual, front
         self.camera_info: dict[tuple[str, str], m.CameraInfo] = {}
@@ -111,7 +114,7 @@ class FireService:
         else:
             if image.ndim != 3 or image.dtype != np.uint8:
                 raise ValueError(f"a visual frame decodes to 8-bit BGR, not {image.dtype} {image.shape}")
-            fire = visual_mask(image, self.visual)
+            fire = self.flames.mask(image) if self.flames is not None else visual_mask(image, self.visual)
             infrared = self._infrared_in(frame, H, size)
             if infrared is not None:
                 confirmed = confirmed_by_infrared(fire, *infrared)

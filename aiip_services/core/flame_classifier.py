@@ -1,0 +1,146 @@
+"""Flames in visual images by a pixel classifier: colour, brightness and their context, learnt from data.
+
+Fixed colour rules (:func:`~aiip_services.core.fire_segmentation.visual_mask`, Chen's) fail on what real
+fire photos hold: bright sky and flame cores are both near white, smoke and trunks are lit orange, the
+crews' suits are fire-coloured. The classifier weighs each pixel's colour (BGR, HSV, YCrCb, Lab) with its
+context at the working scale (``WORK_PX`` on the longer side): how much brighter and redder it is than
+its surroundings at two scales, how far below the local maximum of brightness, the local texture, its
+brightness and red excess against the image's own brightest, and how much fire colour lies near it
+(flames are surrounded by their orange glow; sky is not). The model is a boosted tree ensemble trained by
+:mod:`aiip_services.flame_training` (scikit-learn) and stored as flat arrays (``.npz``, no pickle);
+here it is evaluated with numba. Pure numpy/OpenCV/numba: a BGR image in, a probability or mask out.
+"""
+
+from __future__ import annotations
+
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numba
+import numpy as np
+
+WORK_PX = 320
+"""The longer side (px) at which the features are computed and the classifier runs."""
+
+FEATURES = ("B", "G", "R", "H", "S", "V", "Cr", "Cb", "L", "a", "b",
+            "V - local mean 15", "R - local mean 15", "V - local mean 61", "R - local mean 61",
+            "local max V 15 - V", "local std V 7", "V / local mean 161",
+            "fire colour near 31", "max R-B near 31",
+            "max S of bright red near 31")
+MAX_NODES = 2_000_000
+"""A model file with more tree nodes than this is refused (a few hundred trees are some 10⁴)."""
+
+
+def working_size(shape: tuple[int, ...]) -> tuple[int, int]:
+    """(width, height) px of an image of ``shape`` (H, W, ...) scaled so its longer side is WORK_PX."""
+    scale = WORK_PX / max(shape[0], shape[1])
+    return max(1, round(shape[1] * scale)), max(1, round(shape[0] * scale))
+
+
+def features(bgr: np.ndarray) -> np.ndarray:
+    """The pixel features (h·w, len(FEATURES)) float32 of a BGR uint8 image (h, w, 3) at working scale."""
+    f = bgr.astype(np.float32)
+    b, g, r = f[..., 0], f[..., 1], f[..., 2]
+    hsv = cv2.cvtColor(bgr, cv2.COLOR_BGR2HSV).astype(np.float32)
+    ycc = cv2.cvtColor(bgr, cv2.COLOR_BGR2YCrCb).astype(np.float32)
+    lab = cv2.cvtColor(bgr, cv2.COLOR_BGR2Lab).astype(np.float32)
+    v, s = hsv[..., 2], hsv[..., 1]
+    columns = [b, g, r, hsv[..., 0], s, v, ycc[..., 1], ycc[..., 2], lab[..., 0], lab[..., 1], lab[..., 2]]
+    for k in (15, 61):
+        columns += [v - cv2.blur(v, (k, k)), r - cv2.blur(r, (k, k))]
+    mean = cv2.blur(v, (7, 7))
+    columns += [cv2.dilate(v, np.ones((15, 15), np.uint8)) - v,
+                np.sqrt(np.maximum(cv2.blur(v * v, (7, 7)) - mean * mean, 0.0)),
+                v / (cv2.blur(v, (161, 161)) + 1.0)]
+    red_excess = r - b
+    fire_colour = ((r >= 115) & (r >= g) & (g > b)).astype(np.float32)
+    near = np.ones((31, 31), np.uint8)
+    columns += [cv2.blur(fire_colour, (31, 31)), cv2.dilate(red_excess, near), cv2.dilate(s * (r > 150), near)]
+    return np.stack(columns, axis=-1).reshape(-1, len(columns))
+
+
+DECIDED_LOG_ODDS = 3.0
+"""A pixel whose running log-odds lies beyond ±this after a multiple of ``CHECK_EVERY`` trees is decided
+(P < 5 % or > 95 %): the later trees, shrunk by the learning rate, do not turn it (on the leave-one-out
+models of fire_rgb_yang2021 no pixel changed side); most pixels of a frame stop after the first trees."""
+CHECK_EVERY = 5
+
+
+@numba.njit(cache=True, nogil=True)
+def _ensemble(x, feature, threshold, left, right, value, roots, baseline):   # pragma: no cover - compiled
+    out = np.empty(x.shape[0])
+    for i in range(x.shape[0]):
+        total = baseline
+        for t in range(roots.shape[0]):
+            node = roots[t]
+            while feature[node] >= 0:
+                node = left[node] if x[i, feature[node]] <= threshold[node] else right[node]
+            total += value[node]
+            if (t + 1) % CHECK_EVERY == 0 and abs(total) > DECIDED_LOG_ODDS:
+                break
+        out[i] = total
+    return out
+
+
+@dataclass(frozen=True)
+class FlameModel:
+    """A boosted tree ensemble over :data:`FEATURES`: node arrays (N,) (``feature`` −1 at leaves, children
+    indices global), the ``roots`` (T,) of the trees, the ``baseline`` log-odds and the probability
+    ``threshold`` above which a pixel is fire."""
+
+    feature: np.ndarray
+    threshold: np.ndarray
+    left: np.ndarray
+    right: np.ndarray
+    value: np.ndarray
+    roots: np.ndarray
+    baseline: float
+    cut: float = 0.5
+
+    def probability(self, bgr: np.ndarray) -> np.ndarray:
+        """P(fire) (H, W) float32 of a BGR uint8 image (H, W, 3), computed at working scale."""
+        if bgr.ndim != 3 or bgr.shape[2] != 3 or bgr.dtype != np.uint8:
+            raise ValueError(f"a visual image is BGR uint8 (H, W, 3), not {bgr.dtype} {bgr.shape}")
+        size = working_size(bgr.shape)
+        small = cv2.resize(bgr, size, interpolation=cv2.INTER_AREA)
+        log_odds = _ensemble(features(small), self.feature, self.threshold, self.left, self.right, self.value,
+                             self.roots, self.baseline)
+        p = (1.0 / (1.0 + np.exp(-np.clip(log_odds, -50.0, 50.0)))).astype(np.float32).reshape(size[1], size[0])
+        return cv2.resize(p, (bgr.shape[1], bgr.shape[0]), interpolation=cv2.INTER_LINEAR)
+
+    def mask(self, bgr: np.ndarray) -> np.ndarray:
+        """Fire pixels (H, W) bool of a BGR uint8 image (H, W, 3)."""
+        return self.probability(bgr) > self.cut
+
+    def save(self, path: Path) -> None:
+        np.savez_compressed(path, feature=self.feature, threshold=self.threshold, left=self.left, right=self.right,
+                            value=self.value, roots=self.roots, baseline=np.float64(self.baseline),
+                            cut=np.float64(self.cut), features=np.array(FEATURES))
+
+    @classmethod
+    def load(cls, path: Path) -> FlameModel:
+        """The model of an ``.npz`` file written by :meth:`save`; ValueError naming the file and the problem."""
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                arrays = {k: z[k] for k in ("feature", "threshold", "left", "right", "value", "roots",
+                                              "baseline", "cut", "features")}
+        except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as exc:
+            raise ValueError(f"{path} is not a flame model ({type(exc).__name__}: {exc})") from None
+        if tuple(arrays["features"].tolist()) != FEATURES:
+            raise ValueError(f"{path} was trained on other features than this version computes: train it again")
+        n = len(arrays["feature"])
+        if not 0 < n <= MAX_NODES or any(len(arrays[k]) != n for k in ("threshold", "left", "right", "value")):
+            raise ValueError(f"{path}: its node arrays are empty, unequal or over {MAX_NODES} nodes")
+        feature = arrays["feature"].astype(np.int64)
+        children = np.concatenate([arrays["left"][feature >= 0], arrays["right"][feature >= 0], arrays["roots"]])
+        inner = np.flatnonzero(feature >= 0)
+        if ((feature >= len(FEATURES)).any() or children.size and (children.min() < 0 or children.max() >= n)
+                or (arrays["left"][inner] <= inner).any() or (arrays["right"][inner] <= inner).any()):
+            raise ValueError(f"{path}: a node points outside the model or back up its tree")
+        if not (np.isfinite(arrays["threshold"]).all() and np.isfinite(arrays["value"]).all()):
+            raise ValueError(f"{path}: non-finite thresholds or values")
+        return cls(feature, arrays["threshold"].astype(np.float64), arrays["left"].astype(np.int64),
+                   arrays["right"].astype(np.int64), arrays["value"].astype(np.float64),
+                   arrays["roots"].astype(np.int64), float(arrays["baseline"]), float(arrays["cut"]))

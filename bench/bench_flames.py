@@ -1,0 +1,93 @@
+"""Flames in visual images: the trained classifier against the colour rule and Chen's, in the same run.
+
+1. ``fire_rgb_yang2021``, leaving one image out: a model trained on the other seven, judged on the eighth
+   by IoU against its mask; the colour rule (`visual_mask`) and Chen et al. (2004) on the same image.
+2. False fire on scenes without fire, as a share of the frame: the real fire-free photos (dji_brighton's
+   beach park, the UAV123 clips) and the simulator's decoys before the fire is lit (gestosa_g520_decoys,
+   every UAV's visual camera), with the model trained on all eight fire photos (none of these scenes).
+3. Time a 640×480 frame on one core, against the colour rule.
+
+Run: ``.venv/bin/python bench/bench_flames.py`` (about 2 minutes). Licence: the fire photos are test data
+only (Yang et al., EAAI 2021); no model trained on them is shipped.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from aiip_services.core.fire_segmentation import visual_mask
+from aiip_services.flame_training import chen_mask, iou, leave_one_image_out, read_samples, train
+
+DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
+
+
+def fire_free_scenes():
+    """(set, BGR image) of real photos and simulator frames without fire."""
+    for path in sorted((DATA / "dji_brighton" / "images").glob("*.JPG")):
+        yield "dji_brighton", cv2.resize(cv2.imread(str(path)), (1000, 562), interpolation=cv2.INTER_AREA)
+    for clip in ("person12", "building4"):
+        for path in sorted((DATA / "uav123" / clip).glob("*.jpg"))[::10]:
+            yield f"uav123 {clip}", cv2.imread(str(path))
+    from uav_agents.scenario import load_scenario
+    from uav_agents.world import World
+
+    world = World(load_scenario("gestosa_g520_decoys"))             # the fire is lit at 10 s
+    for seq, t_s in enumerate((1.0, 5.0, 9.0)):
+        while world.t_s < t_s:
+            world.step(0.5)
+        for vehicle in world.scenario.vehicles:
+            if "visual" not in {c.name for c in vehicle.cameras}:
+                continue
+            rendered = world.render(vehicle.name, "visual", seq, seq)
+            yield "simulator decoys", cv2.imdecode(np.frombuffer(rendered.frame.data, np.uint8), cv2.IMREAD_COLOR)
+
+
+def median_ms(fn, image, runs: int = 10) -> float:
+    times = []
+    for _ in range(runs):
+        start = time.perf_counter()
+        fn(image)
+        times.append((time.perf_counter() - start) * 1e3)
+    return float(np.median(times))
+
+
+def main() -> int:
+    folder = DATA / "fire_rgb_yang2021"
+    if not folder.exists():
+        print(f"skipped: the fire photos are not at {folder}", file=sys.stderr)
+        return 0
+    cv2.setNumThreads(1)
+    samples = read_samples(folder)
+    print("leave one image out: IoU model | colour rule | Chen")
+    rows = []
+    for name, model in leave_one_image_out(samples, progress=lambda text: print(text, file=sys.stderr)):
+        sample = next(s for s in samples if s.name == name)
+        rows.append((iou(model.mask(sample.bgr), sample.fire), iou(visual_mask(sample.bgr), sample.fire),
+                     iou(chen_mask(sample.bgr), sample.fire)))
+        print(f"{name:6s} | {rows[-1][0]:.3f} | {rows[-1][1]:.3f} | {rows[-1][2]:.3f}")
+    mean = np.mean(rows, axis=0)
+    print(f"mean   | {mean[0]:.3f} | {mean[1]:.3f} | {mean[2]:.3f}   model - Chen {mean[0] - mean[2]:+.3f}")
+    model = train(samples)
+    print("false fire on fire-free scenes (share of the frame): mean, max | model | colour rule | Chen")
+    shares: dict[str, list[tuple[float, float, float]]] = {}
+    for name, image in fire_free_scenes():
+        shares.setdefault(name, []).append(tuple(float(mask.mean()) for mask in
+                                                 (model.mask(image), visual_mask(image), chen_mask(image))))
+    for name, values in shares.items():
+        v = np.array(values) * 100
+        print(f"{name:18s} ({len(v):2d}) | " + " | ".join(f"{v[:, i].mean():.2f} %, {v[:, i].max():.2f} %"
+                                                      for i in range(3)))
+    frame = cv2.resize(cv2.imread(str(sorted((DATA / "uav123" / "person12").glob("*.jpg"))[0])), (640, 480))
+    model.mask(frame)
+    ours, rule = median_ms(model.mask, frame), median_ms(visual_mask, frame)
+    print(f"time a 640x480 frame: model {ours:.1f} ms, colour rule {rule:.2f} ms, model / rule {ours / rule:.1f}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

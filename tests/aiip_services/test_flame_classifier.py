@@ -1,0 +1,104 @@
+"""The flame classifier: trained on real fire photos, judged on the one left out, against the colour rules;
+its model file refused when it is not one."""
+
+import json
+import subprocess
+import sys
+
+import cv2
+import numpy as np
+import pytest
+
+from aiip_services.core.fire_segmentation import visual_mask
+from aiip_services.core.flame_classifier import FEATURES, FlameModel, features
+from aiip_services.flame_training import chen_mask, iou, read_samples, train
+from tests.conftest import SHARED_DATA
+
+YANG = SHARED_DATA / "fire_rgb_yang2021"
+needs_yang = pytest.mark.skipif(not YANG.exists(), reason=f"real test data not present at {YANG}")
+
+
+@pytest.fixture(scope="module")
+def samples():
+    return read_samples(YANG)
+
+
+@needs_yang
+@pytest.mark.parametrize("left_out", ["fire2", "fire8"])       # a distant ridge fire; flames under a bright sky
+def test_a_model_trained_on_the_other_photos_beats_the_colour_rules_on_the_one_left_out(samples, left_out):
+    held = next(s for s in samples if s.name == left_out)
+    model = train([s for s in samples if s.name != left_out])
+    ours, chen, rule = (iou(mask, held.fire) for mask in (model.mask(held.bgr), chen_mask(held.bgr), visual_mask(held.bgr)))
+    assert ours >= 0.35 and ours >= chen + 0.2 and ours >= rule + 0.05, (ours, chen, rule)
+
+
+@needs_yang
+@pytest.mark.skipif(not (SHARED_DATA / "uav123").exists(), reason="the UAV123 clips are not present")
+def test_a_model_of_the_fire_photos_sees_almost_no_fire_in_real_photos_without_any(samples):
+    model = train(samples)
+    scenes = [cv2.imread(str(path)) for path in sorted((SHARED_DATA / "uav123" / "building4").glob("*.jpg"))[::12]]
+    scenes += [cv2.resize(cv2.imread(str(path)), (1000, 562), interpolation=cv2.INTER_AREA)
+               for path in sorted((SHARED_DATA / "dji_brighton" / "images").glob("*.JPG"))[:2]]
+    for image in scenes:                         # an oblique town with a red-roofed sunset glow; a beach park
+        assert model.mask(image).mean() < 0.005
+
+
+@needs_yang
+def test_the_model_file_keeps_the_model_exactly(samples, tmp_path):
+    model = train(samples[:2], trees=5, depth=3)
+    path = tmp_path / "flames.npz"
+    model.save(path)
+    again = FlameModel.load(path)
+    image = samples[3].bgr
+    np.testing.assert_array_equal(again.probability(image), model.probability(image))
+    assert features(image[:40, :50]).shape == (40 * 50, len(FEATURES))
+
+
+def test_files_that_are_not_a_flame_model_are_refused_by_name(tmp_path):
+    junk = tmp_path / "junk.npz"
+    junk.write_bytes(b"PK\x03\x04 not a zip")
+    with pytest.raises(ValueError, match="junk.npz is not a flame model"):
+        FlameModel.load(junk)
+    looping = tmp_path / "loop.npz"                           # a node pointing back up its tree
+    np.savez(looping, feature=np.array([0, -1]), threshold=np.zeros(2), left=np.array([0, 0]), right=np.array([1, 0]),
+             value=np.zeros(2), roots=np.array([0]), baseline=np.float64(0), cut=np.float64(0.5), features=np.array(FEATURES))
+    with pytest.raises(ValueError, match="back up its tree"):
+        FlameModel.load(looping)
+    other = tmp_path / "other.npz"
+    np.savez(other, feature=np.array([-1]), threshold=np.zeros(1), left=np.zeros(1, int), right=np.zeros(1, int),
+             value=np.zeros(1), roots=np.array([0]), baseline=np.float64(0), cut=np.float64(0.5), features=np.array(["R"]))
+    with pytest.raises(ValueError, match="other features"):
+        FlameModel.load(other)
+
+
+def test_all_white_and_all_black_frames_have_no_flames():
+    model = FlameModel(np.array([5, -1, -1]), np.array([200.0, 0, 0]), np.array([1, 0, 0]), np.array([2, 0, 0]),
+                       np.array([0.0, -5.0, 5.0]), np.array([0]), 0.0)     # fire where V > 200
+    for level in (0, 255):
+        image = np.full((48, 64, 3), level, np.uint8)
+        assert not visual_mask(image).any()
+    assert model.mask(np.full((48, 64, 3), 255, np.uint8)).all()          # the model says what it learnt
+    with pytest.raises(ValueError, match="BGR uint8"):
+        model.probability(np.zeros((8, 8), np.uint8))
+
+
+@needs_yang
+def test_train_flames_writes_a_model_that_fire_mask_uses(tmp_path):
+    model = tmp_path / "flames.npz"
+    done = subprocess.run([sys.executable, "-m", "bbcs", "aiip", "train-flames", "--data", str(YANG), "--out", str(model)],
+                          capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr
+    assert "flame model of 8 images" in done.stdout
+    out = tmp_path / "mask.png"
+    done = subprocess.run([sys.executable, "-m", "bbcs", "aiip", "fire-mask", str(YANG / "images" / "fire4.jpg"),
+                           "--flame-model", str(model), "--out", str(out), "--json"], capture_output=True, text=True,
+                          timeout=120)
+    assert done.returncode == 0, done.stderr
+    report = json.loads(done.stdout)
+    truth = cv2.imread(str(YANG / "masks" / "fire4_mask.png"), cv2.IMREAD_GRAYSCALE) > 127
+    assert report["method"] == "flame model" and iou(cv2.imread(str(out), cv2.IMREAD_GRAYSCALE) > 0, truth) > 0.6
+    bad = tmp_path / "bad.npz"
+    bad.write_text("no")
+    done = subprocess.run([sys.executable, "-m", "bbcs", "aiip", "fire-mask", str(YANG / "images" / "fire4.jpg"),
+                           "--flame-model", str(bad), "--out", str(out)], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 2 and "is not a flame model" in done.stderr and "Traceback" not in done.stderr
