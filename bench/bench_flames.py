@@ -14,7 +14,6 @@ only (Yang et al., EAAI 2021); no model trained on them is shipped.
 from __future__ import annotations
 
 import sys
-import time
 from pathlib import Path
 
 import cv2
@@ -22,6 +21,7 @@ import numpy as np
 
 from aiip_services.core.fire_segmentation import visual_mask
 from aiip_services.flame_training import chen_mask, iou, leave_one_image_out, read_samples, train
+from bench_fire_segmentation import timed_ms
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
 
@@ -45,15 +45,6 @@ def fire_free_scenes():
                 continue
             rendered = world.render(vehicle.name, "visual", seq, seq)
             yield "simulator decoys", cv2.imdecode(np.frombuffer(rendered.frame.data, np.uint8), cv2.IMREAD_COLOR)
-
-
-def median_ms(fn, image, runs: int = 10) -> float:
-    times = []
-    for _ in range(runs):
-        start = time.perf_counter()
-        fn(image)
-        times.append((time.perf_counter() - start) * 1e3)
-    return float(np.median(times))
 
 
 def main() -> int:
@@ -84,7 +75,7 @@ def main() -> int:
                                                       for i in range(3)))
     frame = cv2.resize(cv2.imread(str(sorted((DATA / "uav123" / "person12").glob("*.jpg"))[0])), (640, 480))
     model.mask(frame)
-    ours, rule = median_ms(model.mask, frame), median_ms(visual_mask, frame)
+    ours, rule = timed_ms(model.mask, frame), timed_ms(visual_mask, frame)
     print(f"time a 640x480 frame: model {ours:.1f} ms, colour rule {rule:.2f} ms, model / rule {ours / rule:.1f}")
     return 0
 

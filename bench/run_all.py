@@ -1,7 +1,7 @@
 """Every benchmark of bench/, one after the other, each in its own process with its default arguments.
 
 Run: ``make bench`` (or ``.venv/bin/python bench/run_all.py [NAME ...]``, e.g. ``tracking``, to run some).
-Each benchmark prints its figures as it goes (about 16 minutes in all on two cores).
+Each benchmark prints its figures as it goes (about 50 minutes in all on two cores; bench_real alone 25).
 """
 
 from __future__ import annotations
