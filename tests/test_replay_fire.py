@@ -26,8 +26,9 @@ def test_replayed_flame3_frames_become_fire_on_the_ground_and_an_alarm(board_fac
                 (GeorefService(board_factory("georef")), ("aiip", "georef")),
                 (FireService(board_factory("fire")), ("aiip", "fire")),
                 (DacleConsumer(board_factory("dacle")), ("ground", "dacle"))]
-    for service, _ in services:
-        threading.Thread(target=service.run, daemon=True).start()
+    threads = [threading.Thread(target=service.run, daemon=True) for service, _ in services]
+    for thread in threads:
+        thread.start()
     for _, (role, name) in services:
         assert reader.wait_for_presence(role, name, 20), name
     replayer = Replayer(board_factory("agent-flame3"), FLAME3, uav="flame3", rate_hz=2.0, start_ns=time.time_ns(),
@@ -46,6 +47,9 @@ def test_replayed_flame3_frames_become_fire_on_the_ground_and_an_alarm(board_fac
         worker.join(60)
     for service, _ in services:
         service.stop()
+    for thread in threads:                                 # each finishes its work before the boards close
+        thread.join(30)
+        assert not thread.is_alive()
     for observation in infrared:
         assert observation.threshold == pytest.approx(373.15)            # the floor of burning, in kelvin
         assert 0.015 * 640 * 512 < observation.fire_area_px < 0.03 * 640 * 512   # FLAME 3: 2.1 % of the frame

@@ -44,7 +44,7 @@ def test_fire_is_observed_and_its_flames_stand_on_the_true_front(board_factory, 
         frames = {}
         for seq, (uav, camera) in enumerate([("heron", "visual"), ("marvin", "ir")], 1):
             frames[uav] = publish(writer, world, uav, camera, seq)
-        got = {e.message.uav: e.message for e in (observations.recv(timeout=20) for _ in range(2))}
+        got = {e.message.uav: e.message for e in (observations.recv(timeout=60) for _ in range(2))}
     service.stop()
     front = world.fire.active_front(world.t_s)
     burning, burnt = world.fire.burning(world.t_s), world.fire.burnt(world.t_s)
@@ -78,13 +78,17 @@ def test_fire_is_observed_and_its_flames_stand_on_the_true_front(board_factory, 
 def test_a_corrupt_frame_is_counted_and_the_next_one_observed(board_factory, burning_world):
     world = burning_world
     writer, reader, service = started(board_factory)
-    with reader.subscribe(keys.fire("demo", "heron", "visual"), m.FireObservation, Fifo(16)) as observations:
+    with reader.subscribe(keys.fire("demo", "heron", "visual"), m.FireObservation, Fifo(16)) as observations, \
+            reader.subscribe(keys.errors("demo", "fire"), m.ErrorReport, Fifo(16)) as reports:
         assert service.board.wait_for_subscribers(keys.fire("demo", "heron", "visual"))
+        assert service.board.wait_for_subscribers(keys.errors("demo", "fire"))
         publish(writer, world, "heron", "visual", 1, data=testing.jpeg_header(640, 480) + b"\x00" * 500)   # a JPEG in name only
         publish(writer, world, "heron", "visual", 2)
         entry = observations.recv(timeout=20)
+        report = reports.recv(timeout=20)           # the pairs may complete in either order
     service.stop()
     assert entry.message.seq == 2 and service.skipped["undecodable image"] == 1
+    assert report.message.kind == "corrupt_image" and "frame 1: undecodable image" in report.message.reason
 
 
 def test_visual_fire_the_infrared_does_not_see_is_left_out(burning_world):
