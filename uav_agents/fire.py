@@ -64,6 +64,25 @@ class Fire:
                               slope=(float(slope[0]), float(slope[1])))
         self.arrival_s, self.engine_head_speed_mps = arrival_map(inputs)
         self.ros_mps = self._rate_of_spread()
+        if spec.spot_fires:
+            self.arrival_s = self._with_spot_fires(spec.spot_fires)
+            self.ros_mps = self._rate_of_spread()
+
+    def _with_spot_fires(self, spots) -> np.ndarray:
+        """The arrival times with each spot fire burning outwards from where it landed at the main fire's
+        brisk rate of spread (the 90th percentile of its cells': a young spot fire runs as a head fire
+        would), until the main fire reaches the ground first. Ground the main fire never reaches stays
+        unburnt."""
+        arrival = self.arrival_s.copy()
+        rows, cols = arrival.shape
+        v, u = np.mgrid[0:rows, 0:cols]
+        ground = self.grid_to_ground(np.column_stack([u.ravel(), v.ravel()])).reshape(rows, cols, 2)
+        spreading = self.ros_mps[self.ros_mps > 0]
+        speed = float(np.percentile(spreading, 90)) if spreading.size else 0.1
+        for spot in spots:
+            spotted = spot.time_s + np.linalg.norm(ground - np.asarray(spot.enu_m), axis=2) / speed
+            np.minimum(arrival, np.where(np.isfinite(arrival), spotted, np.inf), out=arrival)
+        return arrival
 
     # -- geometry -------------------------------------------------------------
 

@@ -53,6 +53,11 @@ class TerrainSpec(Strict):
     slope: tuple[Grade, Grade] = (0.0, 0.0)
     """The ground is the plane up = slope · (east, north) (metres up per metre east and north): level, or a
     hillside; the fire runs faster uphill."""
+    ground_k: Annotated[float, Field(ge=200.0, le=340.0)] = 295.0
+    """The ground's mean temperature (K) to the infrared cameras."""
+    ground_contrast_k: Annotated[float, Field(ge=0.0, le=60.0)] = 12.0
+    """How much warmer the darkest ground is than the brightest (K): sun-baked bare soil runs tens of
+    kelvin above grass in the shade."""
 
     def height_at(self, east_m: float, north_m: float) -> float:
         return self.slope[0] * east_m + self.slope[1] * north_m
@@ -74,6 +79,13 @@ class TerrainSpec(Strict):
         return e0 <= east_m <= e1 and n0 <= north_m <= n1
 
 
+class SpotFire(Strict):
+    """A spot fire: an ember landing ahead of the front at ``time_s`` and burning outwards from ``enu_m``."""
+
+    enu_m: tuple[Finite, Finite]
+    time_s: NonNeg
+
+
 class FireSpec(Strict):
     plot_m: tuple[Finite, Finite, Finite, Finite]
     """The burnable plot (east_min, north_min, east_max, north_max), metres."""
@@ -83,6 +95,7 @@ class FireSpec(Strict):
     ignition_line_m: tuple[tuple[Finite, Finite], tuple[Finite, Finite]]
     ignition_time_s: NonNeg = 10.0
     report_period_s: Positive = 20.0
+    spot_fires: list[SpotFire] = Field(default_factory=list, max_length=32)
 
     @model_validator(mode="after")
     def _inside_plot(self) -> FireSpec:
@@ -92,6 +105,13 @@ class FireSpec(Strict):
         for east, north in self.ignition_line_m:
             if not (e0 <= east <= e1 and n0 <= north <= n1):
                 raise ValueError(f"ignition_line_m: ({east:g}, {north:g}) is outside the plot {list(self.plot_m)}")
+        for spot in self.spot_fires:
+            east, north = spot.enu_m
+            if not (e0 <= east <= e1 and n0 <= north <= n1):
+                raise ValueError(f"spot_fires: ({east:g}, {north:g}) is outside the plot {list(self.plot_m)}")
+            if spot.time_s < self.ignition_time_s:
+                raise ValueError(f"spot_fires: one lands at {spot.time_s:g} s, before the ignition at "
+                                 f"{self.ignition_time_s:g} s")
         return self
 
 

@@ -56,7 +56,7 @@ class World:
             self.terrain = terrain_mod.procedural(spec.extent_m, spec.resolution_m_per_px,
                                                   stream(scenario.seed, "terrain"))
         terrain_mod.paint_markers(self.terrain, scenario.landmarks)
-        self.ground_temperature_k = render.ground_temperature(self.terrain)
+        self.ground_temperature_k = render.ground_temperature(self.terrain, spec.ground_k, spec.ground_contrast_k)
         terrain_mod.paint_decoys(self.terrain, self.ground_temperature_k, scenario.decoys)
         self.noise_pool = render.NoisePool(stream(scenario.seed, "sensor-noise"))
         self.ground = Plane(0.0, tuple(spec.slope))
