@@ -127,6 +127,15 @@ class Fire:
         biggest = max(contours, key=cv2.contourArea)
         return self.grid_to_ground(biggest[:, 0, :].astype(np.float64))
 
+    def distance_to_burnt(self, point_enu_m, t_s: float) -> float:
+        """Metres from a ground point (east, north) to the nearest cell the fire has reached by ``t_s``
+        (inf before it has reached any)."""
+        cells = np.argwhere(self.burnt(t_s))
+        if len(cells) == 0:
+            return float("inf")
+        ground = self.grid_to_ground(cells[:, ::-1].astype(np.float64))
+        return float(np.linalg.norm(ground - np.asarray(point_enu_m, np.float64), axis=1).min())
+
     def active_front(self, t_s: float, active_s: float = 10.0) -> np.ndarray:
         """Points (N, 2) east, north along the burnt area's outline where the fire arrived within
         ``active_s`` (the plot's surroundings count as unburnt): the truth for an estimated front."""

@@ -25,6 +25,8 @@ class MonitorParams:
     period_s: float = 20.0           # a front every period (of the observations' exposure times)
     active_s: float = 10.0           # the front is the ground reached within this, next to ground seen clear
     ros_window_s: float = 40.0       # the rate of spread is the front's advance over this long
+    visual_quorum: int = 2           # fire to the eye alone needs this many UAVs agreeing ...
+    veto_s: float = 30.0             # ... and no infrared camera seeing it cold this soon after (0: no veto)
 
 
 class EventMonitor:
@@ -33,7 +35,7 @@ class EventMonitor:
     def __init__(self, grid: GroundGrid, params: MonitorParams = MonitorParams()) -> None:
         self.grid = grid
         self.params = params
-        self.map = FireMap(grid, params.active_s)
+        self.map = FireMap(grid, params.active_s, veto_s=params.veto_s, visual_quorum=params.visual_quorum)
         self.t0_ns: int | None = None
         self.flames: deque[tuple[float, float, float]] = deque()    # (t_s, height_m, length_m) per frame
         self.uavs: dict[str, float] = {}                             # uav: last t_s it saw fire
@@ -60,7 +62,8 @@ class EventMonitor:
             self.flames.append((t_s, observation.flame_height_m.value, observation.flame_length_m.value))
         source = observation.uav      # a UAV's cameras share its viewpoint, and so their errors: one vote
         cells = self.map.add(labels == m.MASK_GROUND_FIRE, observation.H_ground_from_image, t_s, source,
-                             flaming=observation.channel == m.Channel.VISUAL)
+                             flaming=observation.channel == m.Channel.VISUAL,
+                             infrared=observation.channel == m.Channel.IR)
         if len(observation.base_enu_m):
             cells += self.map.add_points(np.asarray(observation.base_enu_m)[:, :2], t_s, source)
         if cells:

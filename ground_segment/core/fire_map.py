@@ -118,12 +118,17 @@ class FireMap:
     """
 
     def __init__(self, grid: GroundGrid, active_s: float = 10.0, flaming_reach_m: float = 2.0,
-                 smooth_m: float = 2.0) -> None:
+                 smooth_m: float = 2.0, veto_s: float = 30.0, visual_quorum: int = 2) -> None:
         self.grid = grid
         self.smooth_m = smooth_m
         self.active_s = active_s
         self.flaming_reach_m = flaming_reach_m
+        self.veto_s = veto_s
+        self.visual_quorum = visual_quorum
         self.layers: dict[str, Layer] = {}
+        self.visual_first_s = np.full(grid.shape, np.inf, np.float32)   # first seen on fire by a visual camera
+        self.hot_first_s = np.full(grid.shape, np.inf, np.float32)      # first seen fire-hot by an infrared one
+        self.vetoed = np.zeros(grid.shape, bool)      # seen cold by an infrared camera soon after a visual claim
         self._burnt: dict[float, np.ndarray] = {}     # burnt(t) of the reports since the last observation
 
     def layer(self, source: str) -> Layer:
@@ -132,10 +137,11 @@ class FireMap:
         return self.layers[source]
 
     def add(self, fire: np.ndarray, H_ground_from_image: np.ndarray, t_s: float, source: str = "",
-            flaming: bool = True) -> int:
+            flaming: bool = True, infrared: bool = False) -> int:
         """Add one observation of ``source``: ``fire`` (H, W) bool, the pixels of fire on the ground,
         under the frame's homography, at ``t_s`` seconds (``flaming``: the fire it shows is flaming, as
-        in visual, not any hot ground); returns how many cells it put on fire."""
+        in visual, not any hot ground; ``infrared``: it is an infrared camera's, whose fire is fire-hot
+        ground and whose view without fire is ground seen cold); returns how many cells it put on fire."""
         rows, cols = self.grid.shape
         H = np.linalg.inv(self.grid.G_ground_from_raster) @ np.asarray(H_ground_from_image, np.float64)
         box = footprint_box(H, fire.shape, (rows, cols))
@@ -159,6 +165,15 @@ class FireMap:
         first[on_fire] = np.minimum(first[on_fire], t_s)
         if flaming:
             flaming_s[on_fire] = t_s
+        visual_first, hot_first, vetoed = (a[window] for a in (self.visual_first_s, self.hot_first_s, self.vetoed))
+        if infrared:
+            hot_first[on_fire] = np.minimum(hot_first[on_fire], t_s)
+            vetoed[on_fire] = False
+            cold = in_view & ~on_fire & (visual_first <= t_s) & (t_s <= visual_first + self.veto_s)
+            if self.veto_s > 0:
+                vetoed[cold & ~(hot_first <= t_s)] = True
+        else:
+            visual_first[on_fire] = np.minimum(visual_first[on_fire], t_s)
         return int(on_fire.sum())
 
     def add_points(self, points_enu_m: np.ndarray, t_s: float, source: str = "") -> int:
@@ -172,6 +187,7 @@ class FireMap:
         layer.first_s[v, u] = np.minimum(layer.first_s[v, u], t_s)
         layer.flaming_s[v, u] = t_s
         layer.viewed_s[v, u] = np.minimum(layer.viewed_s[v, u], t_s)
+        self.visual_first_s[v, u] = np.minimum(self.visual_first_s[v, u], t_s)
         return len(cells)
 
     def viewed(self, t_s: float) -> np.ndarray:
@@ -208,8 +224,10 @@ class FireMap:
             np.maximum(steepest_fire, np.where(saw_fire, layer.steepness, 0), out=steepest_fire)
             np.maximum(steepest_clear, np.where(voter & ~saw_fire, layer.steepness, 0), out=steepest_clear)
         tie_to_fire = steepest_fire >= steepest_clear       # a tie goes to the steeper view
-        voted = ((fire > 0) & ((2 * fire > seen) | ((2 * fire == seen) & tie_to_fire))).astype(np.uint8)
-        return cv2.morphologyEx(voted, cv2.MORPH_OPEN, SMOOTH) > 0
+        voted = (fire > 0) & ((2 * fire > seen) | ((2 * fire == seen) & tie_to_fire))
+        hot = self.hot_first_s <= t_s
+        agreed = (fire >= self.visual_quorum) & ~self.vetoed          # fire to the eye alone: several, never cold
+        return cv2.morphologyEx((voted & (hot | agreed)).astype(np.uint8), cv2.MORPH_OPEN, SMOOTH) > 0
 
     def _latest(self, name: str) -> np.ndarray:
         """The latest time (rows, cols) any source saw ``name`` (``clear_s`` or ``flaming_s``)."""

@@ -40,7 +40,8 @@ def test_the_ems_publishes_a_front_every_period_and_refuses_what_it_cannot_place
         writer.put(keys.telemetry("demo", "karma"), telemetry)
         key = keys.fire("demo", "karma", "visual")
         for seq, t in enumerate(np.arange(0.0, 61.0, 0.5)):
-            writer.put(key, observation(float(t), seq))
+            writer.put(key, observation(float(t), seq))          # two eyes agree: fire (one alone is not)
+            writer.put(keys.fire("demo", "heron", "visual"), observation(float(t), seq, uav="heron"))
             if seq == 30:
                 writer.put(key, observation(float(t), seq, H_ground_from_image=None))   # no geo-reference
         got = [fronts.recv(timeout=20) for _ in range(3)]
@@ -49,13 +50,13 @@ def test_the_ems_publishes_a_front_every_period_and_refuses_what_it_cannot_place
     worker.join(10)
     assert [e.message.stamp_ns - T0_NS for e in got] == [20_000_000_000, 40_000_000_000, 60_000_000_000]
     assert report.message.kind == "invalid_observation" and "karma/visual frame 30" in report.message.reason
-    assert ems.refused == 1 and ems.observations == 122
+    assert ems.refused == 1 and 2 * 122 - 1 <= ems.observations <= 2 * 122   # heron's last may be on its way
     last = got[-1].message
     origin = origin_from(telemetry)
     east = [origin.to_enu(lat, lon, origin.alt_m)[0] for line in last.front_lonlat_deg for lon, lat in line]
     assert np.median(east) == pytest.approx(5.0 + SPEED * 60.0, abs=0.3)
     assert last.rate_of_spread_mps.value == pytest.approx(SPEED, rel=0.05)
-    assert last.flame_height_m is None and last.uavs == ["karma"]
+    assert last.flame_height_m is None and last.uavs == ["heron", "karma"]
     assert got[0].message.rate_of_spread_mps is None          # 20 s in: nothing burnt 40 s before
 
 

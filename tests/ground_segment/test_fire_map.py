@@ -26,10 +26,11 @@ def burning(H: np.ndarray, shape: tuple[int, int], t: float, lead_m: float = 0.0
     return np.broadcast_to(row, shape).copy()
 
 
-def observe(fire_map: FireMap, until: float, views: dict, step: float = 0.5, **lead) -> None:
+def observe(fire_map: FireMap, until: float, views: dict, step: float = 0.5, infrared: bool = True, **lead) -> None:
+    """Every view's burning band every ``step`` s (infrared by default: its fire is heat, decided alone)."""
     for t in np.arange(0.0, until + 1e-9, step):
         for name, (H, shape) in views.items():
-            fire_map.add(burning(H, shape, t, lead.get(name, 0.0)), H, t, source=name)
+            fire_map.add(burning(H, shape, t, lead.get(name, 0.0)), H, t, source=name, infrared=infrared)
 
 
 def test_the_front_and_its_rate_of_spread_follow_a_straight_front():
@@ -78,7 +79,7 @@ def test_a_streak_thinner_than_a_metre_is_not_burnt_ground():
     mask = np.zeros(shape, bool)
     mask[100:300, 100:104] = True                          # 0.4 m wide, 20 m long
     mask[100:140, 250:290] = True                          # 4 m square
-    fire_map.add(mask, H, 1.0, source="a")
+    fire_map.add(mask, H, 1.0, source="a", infrared=True)
     burnt = fire_map.burnt(1.0)
     area_m2 = burnt.sum() * GRID.resolution_m ** 2
     assert area_m2 == pytest.approx(16.0, rel=0.15)
@@ -90,7 +91,7 @@ def test_embers_hot_in_infrared_do_not_widen_the_fire_base():
     for t in np.arange(0.0, 60.01, 0.5):
         fire_map.add(burning(H, shape, t), H, t, source="visual")
         hot = burning(H, shape, t, lead_m=0.0) | burning(H, shape, t - BAND_S)        # the band and embers behind
-        fire_map.add(hot, H, t, source="infrared", flaming=False)
+        fire_map.add(hot, H, t, source="infrared", flaming=False, infrared=True)
     assert fire_map.base_width(60.0) == pytest.approx(SPEED * BAND_S, rel=0.15)
 
 
@@ -98,8 +99,57 @@ def test_a_source_that_looks_only_after_the_fire_passed_does_not_vote():
     fire_map = FireMap(GRID)
     a, late = nadir_view(0, 40), nadir_view(0, 40, 0.2)
     for t in np.arange(0.0, 40.01, 0.5):
-        fire_map.add(burning(*a, t), a[0], t, source="a")
+        fire_map.add(burning(*a, t), a[0], t, source="a", infrared=True)
         if t >= 30:                  # arrives late: sees the band, and the ash behind it as no fire
-            fire_map.add(burning(*late, t), late[0], t, source="late")
+            fire_map.add(burning(*late, t), late[0], t, source="late", infrared=True)
     burnt_east = GRID.to_ground(np.argwhere(fire_map.burnt(40.0)))[:, 0]
     assert burnt_east.min() < 1.5 and burnt_east.max() == pytest.approx(5.0 + SPEED * 40.0, abs=0.3)
+
+
+def red_vehicle(H: np.ndarray, shape: tuple[int, int], centre_m=(30.0, 20.0), radius_m: float = 2.0) -> np.ndarray:
+    """A fire-coloured disc on the ground (a red vehicle) in a nadir view: fire to the eye, cold to the heat."""
+    east = H[0, 0] * np.arange(shape[1]) + H[0, 2]
+    north = H[1, 1] * np.arange(shape[0]) + H[1, 2]
+    return np.hypot(east[None, :] - centre_m[0], north[:, None] - centre_m[1]) <= radius_m
+
+
+def test_fire_to_one_eye_is_not_the_front_and_two_eyes_agreeing_are():
+    H, shape = nadir_view(0, 40)
+    one = FireMap(GRID)
+    for t in np.arange(0.0, 20.0, 0.5):
+        one.add(red_vehicle(H, shape), H, t, source="karma")
+    assert not one.burnt(20.0).any()                        # one visual view alone: unconfirmed
+    two = FireMap(GRID)
+    for t in np.arange(0.0, 20.0, 0.5):
+        for uav in ("karma", "heron"):
+            two.add(red_vehicle(H, shape), H, t, source=uav)
+    assert two.burnt(20.0).sum() * GRID.resolution_m ** 2 == pytest.approx(np.pi * 4.0, rel=0.3)
+
+
+@pytest.mark.parametrize("hot", [False, True])
+def test_an_infrared_look_after_the_eyes_keeps_a_cold_thing_out_and_lets_a_hot_one_in(hot):
+    H, shape = nadir_view(0, 40)
+    fire_map = FireMap(GRID)
+    disc = red_vehicle(H, shape)
+    for t in np.arange(0.0, 20.0, 0.5):
+        for uav in ("karma", "heron"):
+            fire_map.add(disc, H, t, source=uav)
+    assert fire_map.burnt(20.0).any()                       # two eyes agree: fire, until the heat says
+    for t in np.arange(20.0, 25.0, 0.5):                    # marvin's infrared looks: cold, or fire-hot
+        fire_map.add(disc if hot else np.zeros(shape, bool), H, t, source="marvin", flaming=False, infrared=True)
+    for t in np.arange(25.0, 40.0, 0.5):                    # the eyes go on seeing red
+        for uav in ("karma", "heron"):
+            fire_map.add(disc, H, t, source=uav)
+    assert fire_map.burnt(40.0).any() == hot
+    assert fire_map.vetoed.any() != hot
+
+
+def test_ground_seen_cold_before_the_fire_came_is_no_evidence_against_it():
+    H, shape = nadir_view(0, 40)
+    fire_map = FireMap(GRID)
+    for t in np.arange(0.0, 10.0, 0.5):                     # the infrared saw the ground cold first ...
+        fire_map.add(np.zeros(shape, bool), H, t, source="marvin", flaming=False, infrared=True)
+    for t in np.arange(10.0, 20.0, 0.5):                    # ... then the fire arrived, seen by two eyes
+        for uav in ("karma", "heron"):
+            fire_map.add(red_vehicle(H, shape), H, t, source=uav)
+    assert fire_map.burnt(20.0).any() and not fire_map.vetoed.any()

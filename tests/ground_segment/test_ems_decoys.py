@@ -1,0 +1,56 @@
+"""The fire front holds only fire: gestosa_g520_decoys for 300 simulated seconds, every camera's frames
+through the fire service's observation (true geo-references) into the EMS core, against the truth."""
+
+import cv2
+import numpy as np
+import pytest
+
+from aiip_services.fire_service import FireService
+from aiip_services.offline import true_georef
+from ground_segment.core.event_monitor import EventMonitor, MonitorParams
+from ground_segment.core.fire_map import GroundGrid
+from uav_agents.scenario import load_scenario
+from uav_agents.world import World
+
+CAMERAS = (("marvin", "ir"), ("marvin", "visual"), ("heron", "visual"), ("karma", "visual"))
+NEAR_M = 5.0
+pytestmark = pytest.mark.timeout(1200)          # 300 simulated seconds of four cameras: minutes
+
+
+@pytest.fixture(scope="module")
+def snapshots():
+    """Every 20 s from 40 to 300 s: (burnt cells on the ground (N, 2), front points (M, 2), the true
+    front, the decoys the true fire is still more than 10 m from)."""
+    scenario = load_scenario("gestosa_g520_decoys")
+    world = World(scenario)
+    service, params = FireService(board=None), MonitorParams()
+    monitor = EventMonitor(GroundGrid(-20, -20, 120, 120, 0.25), params)
+    decoys = np.array([d.enu_m for d in scenario.decoys], np.float64)
+    out = []
+    for stamp, frames in world.frames_at_rates(list(CAMERAS), 300.0, epoch_ns=10**12):
+        for uav, camera, rendered in frames:
+            georef = true_georef(rendered, uav, camera, stamp, world.ground)
+            image = cv2.imdecode(np.frombuffer(rendered.frame.data, np.uint8), cv2.IMREAD_UNCHANGED)
+            monitor.add(service.observe(rendered.frame, image, world.intrinsics[(uav, camera)], georef))
+        if world.t_s >= 40 - 1e-9 and abs((world.t_s + 1e-9) % 20) < 0.05 - 2e-9:
+            t_s = monitor.seconds(stamp)
+            burnt = monitor.map.burnt(t_s)
+            cells = monitor.grid.to_ground(np.argwhere(burnt)) if burnt.any() else np.zeros((0, 2))
+            away = decoys[[world.fire.distance_to_burnt(d, world.t_s) > 2 * NEAR_M for d in decoys]]
+            out.append((cells, monitor.map.front_enu_m(t_s), world.fire.active_front(world.t_s, params.active_s), away))
+    return out
+
+
+def test_no_fire_is_mapped_at_a_decoy_while_the_true_fire_is_away(snapshots):
+    assert len(snapshots) == 14
+    assert sum(len(away) for *_, away in snapshots) >= 30            # the decoys watched for most of the run
+    for cells, front, _, away in snapshots:
+        for decoy in away:
+            for points in (cells, front):
+                assert not len(points) or np.linalg.norm(points - decoy, axis=1).min() >= NEAR_M
+
+
+def test_the_front_stays_within_a_metre_of_the_truth(snapshots):
+    distances = [np.linalg.norm(front[:, None] - truth[None], axis=2).min(axis=1).mean()
+                 for _, front, truth, _ in snapshots if len(front) and len(truth)]
+    assert len(distances) >= 12 and np.mean(distances) <= 1.0
