@@ -21,8 +21,7 @@ import sys
 import cv2
 import numpy as np
 
-from aiip_services.fire_service import FireService
-from aiip_services.offline import true_georef
+from aiip_services.offline import fire_chain
 from ground_segment.core.event_monitor import EventMonitor, MonitorParams
 from ground_segment.core.fire_map import GroundGrid
 from uav_agents.scenario import load_scenario
@@ -37,21 +36,17 @@ def run(scenario_name: str, until_s: float, progress=print) -> dict[str, list[di
     """Per rule, a row every 20 s: vertices and burnt area near a decoy, the front's distance to the truth."""
     scenario = load_scenario(scenario_name)
     world = World(scenario)
-    service = FireService(board=None)
     monitors = {name: EventMonitor(GroundGrid(-20, -20, 120, 120, 0.25), params) for name, params in RULES.items()}
     decoys = np.array([d.enu_m for d in scenario.decoys]).reshape(-1, 2)
     rows: dict[str, list[dict]] = {name: [] for name in RULES}
-    for stamp, frames in world.frames_at_rates(list(CAMERAS), until_s, epoch_ns=10**12):
-        for uav, camera, rendered in frames:
-            georef = true_georef(rendered, uav, camera, stamp, world.ground)
-            image = cv2.imdecode(np.frombuffer(rendered.frame.data, np.uint8), cv2.IMREAD_UNCHANGED)
-            observation = service.observe(rendered.frame, image, world.intrinsics[(uav, camera)], georef)
+    for step in fire_chain(world, list(CAMERAS), until_s, georef="truth"):
+        for observation in step.observations:
             for monitor in monitors.values():
                 monitor.add(observation)
         if world.t_s >= 40 - 1e-9 and abs((world.t_s + 1e-9) % 20) < 0.05 - 2e-9:
             truth = world.fire.active_front(world.t_s, 10.0)
             for name, monitor in monitors.items():
-                t_s = monitor.seconds(stamp)
+                t_s = monitor.seconds(step.stamp_ns)
                 lines = monitor.map.front_lines(t_s)
                 vertices = np.vstack([*lines, monitor.map.burnt_polygon(t_s)]) if lines else monitor.map.burnt_polygon(t_s)
                 away = decoys[[world.fire.distance_to_burnt(d, world.t_s) > 2 * NEAR_M for d in decoys]]

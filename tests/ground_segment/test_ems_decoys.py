@@ -1,12 +1,10 @@
 """The fire front holds only fire: gestosa_g520_decoys for 300 simulated seconds, every camera's frames
 through the fire service's observation (true geo-references) into the EMS core, against the truth."""
 
-import cv2
 import numpy as np
 import pytest
 
-from aiip_services.fire_service import FireService
-from aiip_services.offline import true_georef
+from aiip_services.offline import fire_chain
 from ground_segment.core.event_monitor import EventMonitor, MonitorParams
 from ground_segment.core.fire_map import GroundGrid
 from uav_agents.scenario import load_scenario
@@ -23,17 +21,15 @@ def snapshots():
     front, the decoys the true fire is still more than 10 m from)."""
     scenario = load_scenario("gestosa_g520_decoys")
     world = World(scenario)
-    service, params = FireService(board=None), MonitorParams()
+    params = MonitorParams()
     monitor = EventMonitor(GroundGrid(-20, -20, 120, 120, 0.25), params)
     decoys = np.array([d.enu_m for d in scenario.decoys], np.float64)
     out = []
-    for stamp, frames in world.frames_at_rates(list(CAMERAS), 300.0, epoch_ns=10**12):
-        for uav, camera, rendered in frames:
-            georef = true_georef(rendered, uav, camera, stamp, world.ground)
-            image = cv2.imdecode(np.frombuffer(rendered.frame.data, np.uint8), cv2.IMREAD_UNCHANGED)
-            monitor.add(service.observe(rendered.frame, image, world.intrinsics[(uav, camera)], georef))
+    for step in fire_chain(world, list(CAMERAS), 300.0, georef="truth"):
+        for observation in step.observations:
+            monitor.add(observation)
         if world.t_s >= 40 - 1e-9 and abs((world.t_s + 1e-9) % 20) < 0.05 - 2e-9:
-            t_s = monitor.seconds(stamp)
+            t_s = monitor.seconds(step.stamp_ns)
             burnt = monitor.map.burnt(t_s)
             cells = monitor.grid.to_ground(np.argwhere(burnt)) if burnt.any() else np.zeros((0, 2))
             away = decoys[[world.fire.distance_to_burnt(d, world.t_s) > 2 * NEAR_M for d in decoys]]
