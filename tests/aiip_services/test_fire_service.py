@@ -85,10 +85,14 @@ def test_a_corrupt_frame_is_counted_and_the_next_one_observed(board_factory, bur
         publish(writer, world, "heron", "visual", 1, data=testing.jpeg_header(640, 480) + b"\x00" * 500)   # a JPEG in name only
         publish(writer, world, "heron", "visual", 2)
         entry = observations.recv(timeout=20)
-        report = reports.recv(timeout=20)           # the pairs may complete in either order
+        seen = []                                   # the pairs may complete in either order
+        while not any("heron/visual frame 1: undecodable image" in r.reason for r in seen):
+            report = reports.recv(timeout=20)
+            assert report is not None, ([r.reason for r in seen], dict(service.skipped))
+            seen.append(report.message)
     service.stop()
-    assert entry.message.seq == 2 and service.skipped["undecodable image"] == 1
-    assert report.message.kind == "corrupt_image" and "frame 1: undecodable image" in report.message.reason
+    assert entry.message.seq == 2 and service.skipped["undecodable image"] == 1, dict(service.skipped)
+    assert all(r.kind == "corrupt_image" for r in seen)
 
 
 def test_visual_fire_the_infrared_does_not_see_is_left_out(burning_world):
