@@ -25,6 +25,7 @@ import cv2
 import numpy as np
 
 from aiip_services.core.fire_segmentation import InfraredParams, Unit, infrared_mask
+from aiip_services.flame_training import iou
 from aiip_services.thermal_scenes import (ThermalFrame, fire_free_crops, flame3_frames, palette_of,
                                           render_palette, with_sky, with_spot_fire)
 
@@ -37,9 +38,6 @@ def otsu_mask(image: np.ndarray) -> np.ndarray:
     scaled = cv2.normalize(finite, None, 0, 255, cv2.NORM_MINMAX).astype(np.uint8)
     return cv2.threshold(scaled, 0, 255, cv2.THRESH_BINARY + cv2.THRESH_OTSU)[1] > 0
 
-
-def iou(a: np.ndarray, b: np.ndarray) -> float:
-    return float((a & b).sum() / max((a | b).sum(), 1))
 
 
 def grey(bgr: np.ndarray) -> np.ndarray:

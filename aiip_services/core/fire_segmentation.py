@@ -103,15 +103,15 @@ class Histogram:
     def width(self) -> float:
         return float(self.centres[1] - self.centres[0]) if len(self.centres) > 1 else 1.0
 
-    def background(self, share: float, peak_bins: int, valley_share: float = 0.05, depth: float = 0.5) -> tuple[int, int, int]:
+    def background(self, share: float, smooth_bins: int, valley_share: float = 0.05, depth: float = 0.5) -> tuple[int, int, int]:
         """The background: (its peak's bin, its population's first bin, the bin past its last). The peaks of the counts smoothed
-        over ``peak_bins`` split the histogram at the least populated bin between each two, where that
+        over ``smooth_bins`` split the histogram at the least populated bin between each two, where that
         falls to ``depth`` of the lower peak (shallower dips are one population's texture); the
         background is the warmest peak whose part holds at least ``share`` of the pixels (a cold sky,
         however large, is passed over for the ground; a fire's spike of equal temperatures is no
         background). Its population runs between its valleys with its neighbours; for the coolest peak it
         starts where the counts below it fall under ``valley_share`` of the peak's."""
-        smooth = _smoothed(self.counts, peak_bins)
+        smooth = _smoothed(self.counts, smooth_bins)
         maxima = np.flatnonzero((smooth >= np.roll(smooth, 1)) & (smooth >= np.roll(smooth, -1)) & (smooth > 0))
         peaks, valleys = [int(maxima[0])], []
         for peak in maxima[1:]:

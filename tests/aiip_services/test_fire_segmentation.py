@@ -10,6 +10,7 @@ import pytest
 
 from aiip_services.core.fire_segmentation import Unit, infrared_mask, infrared_threshold, visual_mask
 from aiip_services.fire_service import kelvin_of
+from aiip_services.flame_training import iou
 from aiip_services.thermal_scenes import fire_free_crops, flame3_frames, palette_of, render_palette, with_sky, with_spot_fire
 from tests.conftest import SHARED_DATA
 
@@ -17,9 +18,6 @@ FLAME3 = SHARED_DATA / "flame3_wilamette"
 needs_flame3 = pytest.mark.skipif(not FLAME3.exists(), reason=f"real test data not present at {FLAME3}")
 FRAMES = ["00001", "00002", "00003", "00004", "00005"]
 
-
-def iou(a: np.ndarray, b: np.ndarray) -> float:
-    return float((a & b).sum() / max((a | b).sum(), 1))
 
 
 def flame3(frame: str):
