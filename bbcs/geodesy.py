@@ -26,6 +26,20 @@ class LocalFrame:
         e, n, u = pymap3d.geodetic2enu(lat_deg, lon_deg, alt_m, self.lat_deg, self.lon_deg, self.alt_m)
         return np.array([e, n, u], dtype=np.float64)
 
+    def ground_enu_m(self, lonlat_deg) -> np.ndarray:
+        """(N, 2) east, north metres of (N, 2) (lon, lat) degrees taken at the origin's height."""
+        lonlat = np.asarray(lonlat_deg, dtype=np.float64).reshape(-1, 2)
+        e, n, _ = pymap3d.geodetic2enu(lonlat[:, 1], lonlat[:, 0], np.full(len(lonlat), self.alt_m),
+                                       self.lat_deg, self.lon_deg, self.alt_m)
+        return np.column_stack([e, n])
+
+    def ground_lonlat_deg(self, points_enu_m) -> np.ndarray:
+        """(N, 2) (lon, lat) degrees (GeoJSON order) of (N, 2) east, north metres on the origin's plane."""
+        points = np.asarray(points_enu_m, dtype=np.float64).reshape(-1, 2)
+        lat, lon, _ = pymap3d.enu2geodetic(points[:, 0], points[:, 1], np.zeros(len(points)),
+                                           self.lat_deg, self.lon_deg, self.alt_m)
+        return np.column_stack([lon, lat])
+
 
 def origin_from(telemetry) -> LocalFrame:
     """The mission frame's origin, from a telemetry sample that gives both ENU and WGS84 positions."""

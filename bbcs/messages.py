@@ -575,13 +575,36 @@ class Alarm(Message):
     reason: str = ""
 
 
+class WithheldStatus(StrEnum):
+    UNCONFIRMED = "unconfirmed"     # fire to the eye of too few UAVs; no infrared camera saw it hot
+    REJECTED = "rejected"           # an infrared camera saw it cold, or DACLE rejected the alarm there
+
+
+class WithheldRegion(BaseModel):
+    """A fire-like region EMS kept out of the front, with why: its exterior ring ``outline_lonlat_deg``
+    (lon, lat), its area, and the DACLE alarm whose rejection holds it out, if any."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True, arbitrary_types_allowed=True)
+
+    status: WithheldStatus
+    reason: Annotated[str, StringConstraints(max_length=512)]
+    outline_lonlat_deg: Points2
+    area_m2: NonNegFloat
+    alarm_id: Segment | None = None
+
+
 class FireFront(Message):
     """Fused fire front at ``stamp_ns``.
 
     ``front_lonlat_deg`` is a list of polylines, ``burnt_lonlat_deg`` the
     burnt polygon's exterior ring, both (lon, lat) in WGS84 (GeoJSON order). A metric is None
     when nothing measured it in the period (no advance watched, no view that could size the flames).
+    ``other_burnt_lonlat_deg`` are the rings of the burnt regions apart from it (spot fires), largest
+    first; ``withheld`` the fire-like regions the evidence keeps out of the front (largest first).
     """
+
+    schema_version: ClassVar[int] = 2
+    migrations: ClassVar[dict] = {1: lambda body: body}     # 2 added other_burnt_lonlat_deg, withheld
 
     front_lonlat_deg: list[Points2]
     burnt_lonlat_deg: Points2
@@ -590,6 +613,8 @@ class FireFront(Message):
     flame_height_m: Estimate | None = None
     base_width_m: Estimate | None = None
     uavs: list[Segment] = Field(default_factory=list)
+    other_burnt_lonlat_deg: list[Points2] = Field(default_factory=list, max_length=64)
+    withheld: list[WithheldRegion] = Field(default_factory=list, max_length=64)
 
 
 class TerrainMap(EncodedImage):

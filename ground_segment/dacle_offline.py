@@ -6,12 +6,13 @@ vehicles as their agents would. For tests and benchmarks against the simulator's
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from bbcs import messages as m
-from aiip_services.offline import fire_chain
+from aiip_services.offline import Step, fire_chain
 from ground_segment.core.alarms import AlarmBook, DacleParams
 from ground_segment.core.second_look import CameraState, could_look
 
@@ -45,9 +46,11 @@ class LoopRun:
 
 
 def closed_loop(world, cameras: list[tuple[str, str]], until_s: float, *, params: DacleParams = DacleParams(),
-                georef: str = "telemetry", snapshot_every_s: float = 1.0) -> LoopRun:
+                georef: str = "telemetry", snapshot_every_s: float = 1.0,
+                each_step: Callable[[Step, LoopRun], None] | None = None) -> LoopRun:
     """Run the world to ``until_s`` with DACLE in the loop; every state change, second look and a
-    snapshot of every alarm each ``snapshot_every_s``."""
+    snapshot of every alarm each ``snapshot_every_s``. ``each_step`` is called after DACLE weighed each
+    step's observations (a consumer beside DACLE, such as the EMS core)."""
     run = LoopRun(AlarmBook(params))
     views: dict[tuple[str, str], np.ndarray] = {}
     states: dict[str, m.AlarmState] = {}
@@ -69,6 +72,8 @@ def closed_loop(world, cameras: list[tuple[str, str]], until_s: float, *, params
             if states.get(alarm.alarm_id) is not alarm.state:
                 states[alarm.alarm_id] = alarm.state
                 run.changes.append((world.t_s, alarm.alarm_id, alarm.state, alarm.reason))
+        if each_step is not None:
+            each_step(step, run)
         if world.t_s + 1e-9 >= next_snapshot:
             next_snapshot += snapshot_every_s
             now = step.stamp_ns

@@ -1,17 +1,19 @@
 """The Event Monitoring Service (EMS): every UAV's fire observations fused into the fire front.
 
-A ground-segment consumer: it reads ``aiip/*/*/fire`` (FireObservation, FIFO: none dropped) and the
-UAVs' telemetry (once, for the mission's origin), puts each observation on its ground raster
+A ground-segment consumer: it reads ``aiip/*/*/fire`` (FireObservation, FIFO: none dropped), the
+UAVs' telemetry (once, for the mission's origin) and DACLE's alarms (``dacle/alarm/*``: a rejected
+alarm's ground stays out of the fire until DACLE re-opens it, so that the two agree), puts each observation on its ground raster
 (:class:`.core.event_monitor.EventMonitor`), and every ``period_s`` of mission time (the
 observations' exposure stamps, so a replay at any speed reports the same fronts) publishes
 ``ems/front``: the front lines and burnt polygon in WGS84, the rate of spread, flame height and
-length and fire base width, each with its 1-σ. An observation that cannot be placed is reported
+length and fire base width, each with its 1-σ, and the fire-like regions it withheld, with why. An observation that cannot be placed is reported
 under ``errors/ems`` and counted; the service goes on.
 """
 
 from __future__ import annotations
 
 import logging
+import threading
 
 from bbcs import keys, messages as m
 from bbcs.board import Blackboard, Entry
@@ -26,6 +28,9 @@ DEFAULT_EXTENT_M = (-150.0, -150.0, 250.0, 250.0)
 """The ground the fire may cover by default (m, mission frame): 400 m square around the origin, 1600²
 cells of 0.25 m, about 50 MB a UAV."""
 
+MAX_PENDING_VERDICTS = 1024
+"""Alarms kept between two observations (more are counted in ``verdicts_dropped``)."""
+
 
 class EmsConsumer(Consumer):
     """Fuses fire observations into ``ems/front`` every ``params.period_s`` seconds of mission time.
@@ -35,7 +40,7 @@ class EmsConsumer(Consumer):
     costs a warp of the camera's whole footprint."""
 
     name = "ems"
-    reads = ("aiip/*/*/fire", "uav/*/telemetry")
+    reads = ("aiip/*/*/fire", "uav/*/telemetry", "dacle/alarm/*")
     writes = ("ems/front",)
 
     def __init__(self, board: Blackboard, *, extent_m: tuple[float, float, float, float] = DEFAULT_EXTENT_M,
@@ -52,6 +57,10 @@ class EmsConsumer(Consumer):
         self.next_report_ns: int | None = None
         self.min_interval_ns = int(min_interval_s * 1e9)
         self.last_ns: dict[tuple[str, str], int] = {}      # (uav, camera): exposure of the last one mapped
+        self.verdicts: dict[str, m.Alarm] = {}      # DACLE's latest alarms not yet taken onto the map
+        self._verdicts_lock = threading.Lock()
+        self.verdicts_dropped = 0
+        self.rulings = 0                            # DACLE's verdicts taken onto the map
         self.observations = 0
         self.thinned = 0
         self.refused = 0
@@ -61,9 +70,30 @@ class EmsConsumer(Consumer):
         if self.origin is None:
             self.origin = origin_from(entry.message)
 
+    def _on_alarm(self, entry: Entry[m.Alarm]) -> None:
+        alarm = entry.message
+        with self._verdicts_lock:
+            older = self.verdicts.get(alarm.alarm_id)
+            if older is None and len(self.verdicts) >= MAX_PENDING_VERDICTS:
+                self.verdicts_dropped += 1
+                return
+            if older is None or older.stamp_ns <= alarm.stamp_ns:
+                self.verdicts[alarm.alarm_id] = alarm
+
+    def take_verdicts(self) -> None:
+        """Put DACLE's verdicts that came since the last observation on the map (needs the origin)."""
+        if self.origin is None:
+            return
+        with self._verdicts_lock:
+            alarms, self.verdicts = list(self.verdicts.values()), {}
+        for alarm in alarms:
+            self.monitor.rule(alarm, self.origin)
+        self.rulings += len(alarms)
+
     def handle(self, key: str, observation: m.FireObservation) -> None:
-        """Report the fronts due before this observation (those of every period ended before it was
-        exposed), then put it on the map."""
+        """Take DACLE's latest verdicts, report the fronts due before this observation (those of every
+        period ended before it was exposed), then put it on the map."""
+        self.take_verdicts()
         period_ns = int(self.params.period_s * 1e9)
         if self.next_report_ns is None:
             self.next_report_ns = (observation.stamp_ns // period_ns + 1) * period_ns
@@ -101,9 +131,12 @@ class EmsConsumer(Consumer):
     def run(self) -> None:
         mission = self.board.mission
         self.board.subscribe(keys.telemetry(mission, "*"), m.Telemetry, Callback(self._on_telemetry))
+        self.board.subscribe(keys.alarm(mission, "*"), m.Alarm, Callback(self._on_alarm))
+        for entry in self.board.get(keys.alarm(mission, "*"), m.Alarm, timeout=2.0):    # those of before it started
+            self._on_alarm(entry)
         observations = self.board.subscribe(keys.fire(mission, "*", "*"), m.FireObservation, Fifo(4096))
         self.board.declare_presence("ground", self.name)
         handle_until(observations, self.handle, self._stop)
         self.finish_records()
-        log.info("ems: %d observations, %d thinned, %d refused, %d fronts", self.observations, self.thinned,
-                 self.refused, self.published)
+        log.info("ems: %d observations, %d thinned, %d refused, %d fronts, %d DACLE verdicts taken (%d dropped)",
+                 self.observations, self.thinned, self.refused, self.published, self.rulings, self.verdicts_dropped)

@@ -4,8 +4,11 @@ front metrics as CSV (from ``ems/front`` and ``dacle/alarm/*`` messages, however
 The figure follows the COMETS papers': every front over the plot, one line per report time,
 labelled in seconds since the first, metres east and north on both axes (of a local tangent plane
 at the south-west corner of the fronts, or at a given origin), PNG and SVG. GeoJSON is RFC 7946: WGS84, (lon, lat)
-order, one Feature per front (MultiLineString, with the time and metrics as properties) and per
-burnt area (Polygon), one Point per alarm. The CSV has one row per front.
+order, one Feature per front (MultiLineString, with the time and metrics as properties), per
+burnt area (Polygon: the fire and each spot fire apart from it) and per fire-like region EMS withheld
+from the front (Polygon, ``kind`` "withheld", with its ``status``, unconfirmed or rejected, and the
+``reason``), one Point per alarm. The figure draws the last front's withheld regions, hatched. The CSV
+has one row per front.
 """
 
 from __future__ import annotations
@@ -17,7 +20,6 @@ from datetime import datetime, timezone
 from pathlib import Path
 
 import numpy as np
-import pymap3d
 
 from bbcs import messages as m
 from bbcs.files import output_folder
@@ -46,7 +48,7 @@ def metric_fields(front: m.FireFront) -> dict[str, float | None]:
 
 
 def fronts_geojson(fronts: list[m.FireFront]) -> dict:
-    """A FeatureCollection of the fronts (MultiLineString) and burnt areas (Polygon)."""
+    """A FeatureCollection of the fronts (MultiLineString), burnt areas and withheld regions (Polygon)."""
     features = []
     for front in fronts:
         properties = {"time": iso_time(front.stamp_ns), "stamp_ns": front.stamp_ns, "uavs": list(front.uavs),
@@ -55,11 +57,17 @@ def fronts_geojson(fronts: list[m.FireFront]) -> dict:
         if lines:
             features.append({"type": "Feature", "geometry": {"type": "MultiLineString", "coordinates": lines},
                              "properties": {"kind": "front", **properties}})
-        if len(front.burnt_lonlat_deg) >= 3:
+        for ring in (front.burnt_lonlat_deg, *front.other_burnt_lonlat_deg):
+            if len(ring) >= 3:
+                features.append({"type": "Feature", "geometry": {"type": "Polygon", "coordinates": [_ring(ring)]},
+                                 "properties": {"kind": "burnt", "time": properties["time"],
+                                                "stamp_ns": front.stamp_ns}})
+        for region in front.withheld:
             features.append({"type": "Feature",
-                             "geometry": {"type": "Polygon", "coordinates": [_ring(front.burnt_lonlat_deg)]},
-                             "properties": {"kind": "burnt", "time": properties["time"],
-                                            "stamp_ns": front.stamp_ns}})
+                             "geometry": {"type": "Polygon", "coordinates": [_ring(region.outline_lonlat_deg)]},
+                             "properties": {"kind": "withheld", "status": region.status.value, "reason": region.reason,
+                                            "alarm_id": region.alarm_id, "area_m2": round(region.area_m2, 2),
+                                            "time": properties["time"], "stamp_ns": front.stamp_ns}})
     return {"type": "FeatureCollection", "features": features}
 
 
@@ -117,13 +125,6 @@ def local_origin(fronts: list[m.FireFront]) -> LocalFrame:
     return LocalFrame(float(lat), float(lon))
 
 
-def to_metres(lonlat: np.ndarray, origin: LocalFrame) -> np.ndarray:
-    """(N, 2) east, north metres of (N, 2) lon, lat points."""
-    e, n, _ = pymap3d.geodetic2enu(lonlat[:, 1], lonlat[:, 0], np.zeros(len(lonlat)), origin.lat_deg,
-                                   origin.lon_deg, origin.alt_m)
-    return np.column_stack([e, n])
-
-
 def draw_evolution(fronts: list[m.FireFront], origin: LocalFrame, title: str):
     """The figure (matplotlib) of every front over the plot, metres on both axes."""
     import matplotlib
@@ -139,8 +140,13 @@ def draw_evolution(fronts: list[m.FireFront], origin: LocalFrame, title: str):
         for i, line in enumerate(front.front_lonlat_deg):
             if len(line) < 2:
                 continue
-            xy = to_metres(np.asarray(line), origin)
+            xy = origin.ground_enu_m(line)
             axes.plot(xy[:, 0], xy[:, 1], color=colour, linewidth=1.6, label=label if i == 0 else None)
+    for status, hatch in (("rejected", "xx"), ("unconfirmed", "..")):
+        for i, region in enumerate(r for r in fronts[-1].withheld if r.status.value == status):
+            xy = origin.ground_enu_m(region.outline_lonlat_deg)
+            axes.fill(xy[:, 0], xy[:, 1], facecolor="none", edgecolor="0.45", hatch=hatch, linewidth=0.8,
+                      label=f"withheld: {status}" if i == 0 else None)
     axes.set_xlabel("east (m)")
     axes.set_ylabel("north (m)")
     axes.set_aspect("equal", adjustable="datalim")

@@ -106,6 +106,9 @@ def test_the_dashboard_of_a_running_system_in_chromium(tmp_path):
             page.wait_for_function("document.querySelectorAll('#front polyline').length > 0", timeout=150_000)
             page.wait_for_function("document.querySelectorAll('#front-history polyline').length > 0",
                                    timeout=120_000)            # the next front: the first goes into the history
+            withheld = re.search(r"(\d+) fire-like regions withheld", page.inner_text("#front-figures"))
+            assert withheld is not None                         # the front was drawn to its end, withheld regions too
+            assert page.eval_on_selector_all("#withheld polygon", "(shapes) => shapes.length") <= int(withheld.group(1))
             assert page.get_attribute("#mosaic", "href").startswith("/api/map.png")
             page.wait_for_function("""() => ['raw', 'stabilised'].every((kind) => [...document.querySelectorAll(
                 `#video img.${kind}`)].some((img) => Number(img.dataset.loaded || 0) >= 2 && img.naturalWidth > 0))""",

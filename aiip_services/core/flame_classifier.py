@@ -7,8 +7,12 @@ context at the working scale (``WORK_PX`` on the longer side): how much brighter
 its surroundings at two scales, how far below the local maximum of brightness, the local texture, its
 brightness and red excess against the image's own brightest, and how much fire colour lies near it
 (flames are surrounded by their orange glow; sky is not). The model is a boosted tree ensemble trained by
-:mod:`aiip_services.flame_training` (scikit-learn) and stored as flat arrays (``.npz``, no pickle);
-here it is evaluated with numba. Pure numpy/OpenCV/numba: a BGR image in, a probability or mask out.
+:mod:`aiip_services.flame_training` (scikit-learn) and stored as flat arrays (``.npz``, no pickle).
+Here each tree is padded into a complete one and evaluated with numba without branches, by predication
+(Asadi, Lin & de Vries, "Runtime optimizations for tree-based machine learning models", IEEE TKDE 2014):
+``node = 2 node + 1 + (x > threshold)``, a fixed number of levels, a block of pixels tree by tree (the
+tree stays in cache; the pixels' descents overlap). Pure numpy/OpenCV/numba: a BGR image in, a
+probability or mask out.
 """
 
 from __future__ import annotations
@@ -41,6 +45,11 @@ def working_size(shape: tuple[int, ...]) -> tuple[int, int]:
 
 def features(bgr: np.ndarray) -> np.ndarray:
     """The pixel features (h·w, len(FEATURES)) float32 of a BGR uint8 image (h, w, 3) at working scale."""
+    return feature_planes(bgr).reshape(len(FEATURES), -1).T
+
+
+def feature_planes(bgr: np.ndarray) -> np.ndarray:
+    """The features as planes (len(FEATURES), h, w) float32 of a BGR uint8 image (h, w, 3)."""
     f = bgr.astype(np.float32)
     b, g, r = f[..., 0], f[..., 1], f[..., 2]
     hsv = cv2.cvtColor(bgr, cv2.COLOR_BGR2HSV).astype(np.float32)
@@ -58,7 +67,7 @@ def features(bgr: np.ndarray) -> np.ndarray:
     fire_colour = ((r >= 115) & (r >= g) & (g > b)).astype(np.float32)
     near = np.ones((31, 31), np.uint8)
     columns += [cv2.blur(fire_colour, (31, 31)), cv2.dilate(red_excess, near), cv2.dilate(s * (r > 150), near)]
-    return np.stack(columns, axis=-1).reshape(-1, len(columns))
+    return np.stack(columns, axis=0)
 
 
 DECIDED_LOG_ODDS = 3.0
@@ -68,19 +77,76 @@ models of fire_rgb_yang2021 no pixel changed side); most pixels of a frame stop 
 CHECK_EVERY = 5
 
 
+MAX_DEPTH = 10
+"""A model whose trees are deeper than this is refused (its complete trees would hold 2^depth leaves)."""
+BLOCK = 256
+"""Pixels evaluated together, tree by tree."""
+
+
+def complete_trees(feature: np.ndarray, threshold: np.ndarray, left: np.ndarray, right: np.ndarray,
+                   value: np.ndarray, roots: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The trees (flat node arrays, children below their parents) padded to complete trees of the deepest
+    one's depth D: split features (T, 2^D − 1), thresholds (T, 2^D − 1) and leaf values (T, 2^D), in
+    heap order (node k's children 2k + 1 and 2k + 2). A leaf above depth D becomes padding splits that
+    always go left (threshold +inf) to its value."""
+    depth = 0
+    for root in roots:
+        stack = [(int(root), 0)]
+        while stack:
+            node, d = stack.pop()
+            depth = max(depth, d)
+            if feature[node] >= 0:
+                stack += [(int(left[node]), d + 1), (int(right[node]), d + 1)]
+    if depth > MAX_DEPTH:
+        raise ValueError(f"its trees are {depth} deep, more than {MAX_DEPTH}")
+    inner = 2 ** depth - 1
+    split_feature = np.zeros((len(roots), inner), np.int64)
+    split_threshold = np.full((len(roots), inner), np.inf)
+    leaf_value = np.zeros((len(roots), inner + 1))
+    for t, root in enumerate(roots):
+        stack = [(int(root), 0, 0)]
+        while stack:
+            node, slot, d = stack.pop()
+            if feature[node] >= 0:
+                split_feature[t, slot], split_threshold[t, slot] = feature[node], threshold[node]
+                stack += [(int(left[node]), 2 * slot + 1, d + 1), (int(right[node]), 2 * slot + 2, d + 1)]
+            else:
+                for _ in range(depth - d):         # padding: always left, down to the leftmost leaf below
+                    slot = 2 * slot + 1
+                leaf_value[t, slot - inner] = value[node]
+    return split_feature, split_threshold, leaf_value
+
+
 @numba.njit(cache=True, nogil=True)
-def _ensemble(x, feature, threshold, left, right, value, roots, baseline):   # pragma: no cover - compiled
-    out = np.empty(x.shape[0])
-    for i in range(x.shape[0]):
-        total = baseline
-        for t in range(roots.shape[0]):
-            node = roots[t]
-            while feature[node] >= 0:
-                node = left[node] if x[i, feature[node]] <= threshold[node] else right[node]
-            total += value[node]
-            if (t + 1) % CHECK_EVERY == 0 and abs(total) > DECIDED_LOG_ODDS:
-                break
-        out[i] = total
+def _ensemble(planes, split_feature, split_threshold, leaf_value, baseline):   # pragma: no cover - compiled
+    n = planes.shape[1]
+    trees, inner = split_feature.shape
+    depth = 0
+    while (1 << depth) - 1 < inner:
+        depth += 1
+    out = np.full(n, baseline)
+    live = np.empty(BLOCK, np.int64)
+    for start in range(0, n, BLOCK):
+        count = min(BLOCK, n - start)
+        for k in range(count):
+            live[k] = start + k
+        for t in range(trees):
+            feature, threshold, value = split_feature[t], split_threshold[t], leaf_value[t]
+            for k in range(count):
+                i = live[k]
+                node = 0
+                for _ in range(depth):
+                    node = 2 * node + 1 + (planes[feature[node], i] > threshold[node])
+                out[i] += value[node - inner]
+            if (t + 1) % CHECK_EVERY == 0:
+                kept = 0
+                for k in range(count):
+                    if abs(out[live[k]]) <= DECIDED_LOG_ODDS:
+                        live[kept] = live[k]
+                        kept += 1
+                count = kept
+                if count == 0:
+                    break
     return out
 
 
@@ -99,14 +165,18 @@ class FlameModel:
     baseline: float
     cut: float = 0.5
 
+    def __post_init__(self) -> None:
+        compiled = complete_trees(self.feature, self.threshold, self.left, self.right, self.value, self.roots)
+        object.__setattr__(self, "_complete", compiled)
+
     def probability(self, bgr: np.ndarray) -> np.ndarray:
         """P(fire) (H, W) float32 of a BGR uint8 image (H, W, 3), computed at working scale."""
         if bgr.ndim != 3 or bgr.shape[2] != 3 or bgr.dtype != np.uint8:
             raise ValueError(f"a visual image is BGR uint8 (H, W, 3), not {bgr.dtype} {bgr.shape}")
         size = working_size(bgr.shape)
         small = cv2.resize(bgr, size, interpolation=cv2.INTER_AREA)
-        log_odds = _ensemble(features(small), self.feature, self.threshold, self.left, self.right, self.value,
-                             self.roots, self.baseline)
+        planes = feature_planes(small).reshape(len(FEATURES), -1)
+        log_odds = _ensemble(planes, *self._complete, self.baseline)
         p = (1.0 / (1.0 + np.exp(-np.clip(log_odds, -50.0, 50.0)))).astype(np.float32).reshape(size[1], size[0])
         return cv2.resize(p, (bgr.shape[1], bgr.shape[0]), interpolation=cv2.INTER_LINEAR)
 
@@ -141,6 +211,9 @@ class FlameModel:
             raise ValueError(f"{path}: a node points outside the model or back up its tree")
         if not (np.isfinite(arrays["threshold"]).all() and np.isfinite(arrays["value"]).all()):
             raise ValueError(f"{path}: non-finite thresholds or values")
-        return cls(feature, arrays["threshold"].astype(np.float64), arrays["left"].astype(np.int64),
-                   arrays["right"].astype(np.int64), arrays["value"].astype(np.float64),
-                   arrays["roots"].astype(np.int64), float(arrays["baseline"]), float(arrays["cut"]))
+        try:
+            return cls(feature, arrays["threshold"].astype(np.float64), arrays["left"].astype(np.int64),
+                       arrays["right"].astype(np.int64), arrays["value"].astype(np.float64),
+                       arrays["roots"].astype(np.int64), float(arrays["baseline"]), float(arrays["cut"]))
+        except ValueError as exc:
+            raise ValueError(f"{path}: {exc}") from None

@@ -2,8 +2,12 @@
 ground raster (:class:`.fire_map.FireMap`) into the front, the burnt area, the rate of spread and the
 fire base width, and the flames' height and length from the frames that could size them.
 
-Pure: observations in, a :class:`~bbcs.messages.FireFront` out (the mission's origin turns metres
-into WGS84).
+DACLE's verdicts come in too: a rejected alarm's ground is held out of the fire (:meth:`EventMonitor.rule`)
+until DACLE re-opens it or an infrared camera sees it fire-hot, and the front lists it, with every other
+fire-like region the evidence does not carry, as withheld, with the reason.
+
+Pure: observations and alarms in, a :class:`~bbcs.messages.FireFront` out (the mission's origin turns
+metres into WGS84 and back).
 """
 
 from __future__ import annotations
@@ -13,7 +17,6 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
-import pymap3d
 
 from bbcs import messages as m
 from bbcs.geodesy import LocalFrame
@@ -70,11 +73,26 @@ class EventMonitor:
             self.uavs[observation.uav] = t_s
         return cells
 
+    def rule(self, alarm: m.Alarm, origin: LocalFrame) -> None:
+        """Take DACLE's latest verdict on an alarm: rejected, its ground is held out of the fire (its
+        outline, or its place and reach when it has none); detected or confirmed, it is let back in."""
+        if alarm.state is not m.AlarmState.REJECTED:
+            self.map.rule_in(alarm.alarm_id)
+            return
+        if len(alarm.outline_lonlat_deg) >= 3:
+            outline = origin.ground_enu_m(alarm.outline_lonlat_deg)
+        else:
+            angles = np.linspace(0.0, 2 * np.pi, 16, endpoint=False)
+            reach_m = max(alarm.radius_m, self.grid.resolution_m)
+            outline = np.asarray(alarm.position_enu_m[:2]) + reach_m * np.column_stack([np.cos(angles), np.sin(angles)])
+        self.map.rule_out(alarm.alarm_id, outline, self.seconds(alarm.stamp_ns), alarm.reason)
+
     def front(self, stamp_ns: int, origin: LocalFrame) -> m.FireFront | None:
-        """The fused front at ``stamp_ns`` (None while no front is seen)."""
+        """The fused front at ``stamp_ns`` (None while neither a front nor a withheld region is seen)."""
         t_s = self.seconds(stamp_ns)
         lines = self.map.front_lines(t_s)
-        if not lines:
+        withheld = self.map.withheld(t_s)
+        if not lines and not withheld:
             return None
         period = self.params.period_s
         r = self.grid.resolution_m
@@ -85,19 +103,15 @@ class EventMonitor:
         recent = np.array([f for f in self.flames if f[0] <= t_s]).reshape(-1, 3)
         height, length = m.Estimate.median_of(recent[:, 1]), m.Estimate.median_of(recent[:, 2])
         width = self.map.base_width(t_s, lines=lines)
+        burnt = self.map.burnt_rings(t_s)
         return m.FireFront(
             stamp_ns=stamp_ns,
-            front_lonlat_deg=[lonlat(line, origin) for line in lines],
-            burnt_lonlat_deg=lonlat(self.map.burnt_polygon(t_s), origin),
+            front_lonlat_deg=[origin.ground_lonlat_deg(line) for line in lines],
+            burnt_lonlat_deg=origin.ground_lonlat_deg(burnt[0] if burnt else np.zeros((0, 2))),
+            other_burnt_lonlat_deg=[origin.ground_lonlat_deg(ring) for ring in burnt[1:]],
             rate_of_spread_mps=ros, flame_height_m=height, flame_length_m=length,
             base_width_m=None if width is None else m.Estimate(value=width, sigma=r),
-            uavs=sorted(u for u, seen in self.uavs.items() if seen >= t_s - period))
-
-
-def lonlat(points_enu_m: np.ndarray, origin: LocalFrame) -> np.ndarray:
-    """(N, 2) (lon, lat) degrees of ground points (N, 2) east, north at the origin's height."""
-    if len(points_enu_m) == 0:
-        return np.zeros((0, 2))
-    lat, lon, _ = pymap3d.enu2geodetic(points_enu_m[:, 0], points_enu_m[:, 1], np.zeros(len(points_enu_m)),
-                                       origin.lat_deg, origin.lon_deg, origin.alt_m)
-    return np.column_stack([lon, lat])
+            uavs=sorted(u for u, seen in self.uavs.items() if seen >= t_s - period),
+            withheld=[m.WithheldRegion(status=m.WithheldStatus(region.status), reason=region.reason[:512],
+                                       outline_lonlat_deg=origin.ground_lonlat_deg(region.ring_enu_m),
+                                       area_m2=region.area_m2, alarm_id=region.alarm_id) for region in withheld])

@@ -19,6 +19,7 @@ Pure numpy/OpenCV.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import cv2
 import numpy as np
@@ -95,6 +96,43 @@ SMOOTH = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (5, 5))
 ground by a low view, noise) are not burnt ground."""
 
 
+@dataclass(frozen=True)
+class Withheld:
+    """A region the sources' vote put on fire that the evidence does not carry: ``status`` is
+    ``"unconfirmed"`` (fire to the eye of too few UAVs, no infrared camera has seen it hot) or
+    ``"rejected"`` (an infrared camera saw it cold, or DACLE rejected the alarm there: ``alarm_id``);
+    ``ring_enu_m`` (N, 2) its exterior, east, north."""
+
+    status: str
+    reason: str
+    ring_enu_m: np.ndarray
+    area_m2: float
+    alarm_id: str | None = None
+
+
+@dataclass(frozen=True)
+class RuledOut:
+    """Where DACLE rejected an alarm at ``since_s`` (seconds of the map) and why: ``cells`` (rows, cols)
+    bool of the raster window ``box``. An infrared camera seeing a cell fire-hot after ``since_s`` lets it
+    back in (DACLE re-opens the alarm on such a look)."""
+
+    cells: np.ndarray
+    box: tuple[slice, slice]
+    since_s: float
+    reason: str
+
+
+class _Judgement(NamedTuple):
+    voted: np.ndarray       # (rows, cols) bool: the sources' vote
+    eyes: np.ndarray        # (rows, cols) int16: how many sources saw fire there
+    ruled_out: np.ndarray   # (rows, cols) bool: held out by DACLE's rejections
+    burnt: np.ndarray       # (rows, cols) bool: the vote the evidence carries, opened
+
+
+MAX_RULED_OUT = 256
+"""DACLE's rejected alarms kept (the oldest are forgotten beyond this)."""
+
+
 class Layer:
     """What one source (a UAV) has shown of the fire, per cell (seconds): when it first saw fire there,
     when it last saw it flaming (in visual: infrared sees embers hot long after the flames), when it
@@ -128,8 +166,10 @@ class FireMap:
         self.layers: dict[str, Layer] = {}
         self.visual_first_s = np.full(grid.shape, np.inf, np.float32)   # first seen on fire by a visual camera
         self.hot_first_s = np.full(grid.shape, np.inf, np.float32)      # first seen fire-hot by an infrared one
+        self.hot_last_s = np.full(grid.shape, -np.inf, np.float32)      # last seen fire-hot
+        self.ruled_out: dict[str, RuledOut] = {}      # DACLE's rejected alarms, by id
         self.vetoed = np.zeros(grid.shape, bool)      # seen cold by an infrared camera soon after a visual claim
-        self._burnt: dict[float, np.ndarray] = {}     # burnt(t) of the reports since the last observation
+        self._judged: dict[float, _Judgement] = {}    # of the reports since the last observation
 
     def layer(self, source: str) -> Layer:
         if source not in self.layers:
@@ -155,7 +195,7 @@ class FireMap:
                                     flags=cv2.INTER_LINEAR)
         in_view = steep > 0
         layer = self.layer(source)
-        self._burnt.clear()
+        self._judged.clear()
         window = np.s_[v0:v1, u0:u1]
         clear, first, flaming_s, viewed, steepness = (a[window] for a in (
             layer.clear_s, layer.first_s, layer.flaming_s, layer.viewed_s, layer.steepness))
@@ -165,9 +205,11 @@ class FireMap:
         first[on_fire] = np.minimum(first[on_fire], t_s)
         if flaming:
             flaming_s[on_fire] = t_s
-        visual_first, hot_first, vetoed = (a[window] for a in (self.visual_first_s, self.hot_first_s, self.vetoed))
+        visual_first, hot_first, hot_last, vetoed = (a[window] for a in (
+            self.visual_first_s, self.hot_first_s, self.hot_last_s, self.vetoed))
         if infrared:
             hot_first[on_fire] = np.minimum(hot_first[on_fire], t_s)
+            hot_last[on_fire] = np.maximum(hot_last[on_fire], t_s)
             vetoed[on_fire] = False
             cold = in_view & ~on_fire & (visual_first <= t_s) & (t_s <= visual_first + self.veto_s)
             if self.veto_s > 0:
@@ -183,7 +225,7 @@ class FireMap:
         cells = cells[((cells >= 0) & (cells < self.grid.shape)).all(axis=1)]
         v, u = cells[:, 0], cells[:, 1]
         layer = self.layer(source)
-        self._burnt.clear()
+        self._judged.clear()
         layer.first_s[v, u] = np.minimum(layer.first_s[v, u], t_s)
         layer.flaming_s[v, u] = t_s
         layer.viewed_s[v, u] = np.minimum(layer.viewed_s[v, u], t_s)
@@ -201,13 +243,26 @@ class FireMap:
         """Cells (rows, cols) bool burnt by ``t_s``: at least half of the sources that could tell saw fire
         there: those that had seen the cell before any source saw fire there (one that first looked
         later cannot tell ash from unburnt ground, nor embers gone cold: it abstains); a tie goes to the
-        steeper view. A report asks for the same times several times: the answer is kept until the next
-        observation."""
-        if t_s not in self._burnt:
-            self._burnt[t_s] = self._vote(t_s)
-        return self._burnt[t_s]
+        steeper view. Of that vote, the cells the evidence carries (:meth:`judge`)."""
+        return self.judge(t_s).burnt
 
-    def _vote(self, t_s: float) -> np.ndarray:
+    def judge(self, t_s: float) -> _Judgement:
+        """The vote at ``t_s`` and what the evidence makes of it: a voted cell burns where an infrared
+        camera saw it fire-hot, or where ``visual_quorum`` sources saw fire and no infrared camera saw it
+        cold (``vetoed``), unless DACLE rejected an alarm there (and no infrared camera has seen it hot
+        since). A report asks for the same times several times: the answer is kept until the next
+        observation or ruling."""
+        if t_s not in self._judged:
+            voted, eyes = self._vote(t_s)
+            ruled_out = self._ruled_out()
+            hot = self.hot_first_s <= t_s
+            agreed = (eyes >= self.visual_quorum) & ~self.vetoed       # fire to the eye alone: several, never cold
+            carried = voted & (hot | agreed) & ~ruled_out
+            burnt = cv2.morphologyEx(carried.astype(np.uint8), cv2.MORPH_OPEN, SMOOTH) > 0
+            self._judged[t_s] = _Judgement(voted, eyes, ruled_out, burnt)
+        return self._judged[t_s]
+
+    def _vote(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
         first_claim = np.full(self.grid.shape, np.inf, np.float32)
         for layer in self.layers.values():
             np.minimum(first_claim, layer.first_s, out=first_claim)
@@ -225,9 +280,93 @@ class FireMap:
             np.maximum(steepest_clear, np.where(voter & ~saw_fire, layer.steepness, 0), out=steepest_clear)
         tie_to_fire = steepest_fire >= steepest_clear       # a tie goes to the steeper view
         voted = (fire > 0) & ((2 * fire > seen) | ((2 * fire == seen) & tie_to_fire))
+        return voted, fire
+
+    # -- DACLE's verdicts -------------------------------------------------------
+
+    def rule_out(self, alarm_id: str, outline_enu_m: np.ndarray, since_s: float, reason: str,
+                 margin_m: float = 2.0) -> None:
+        """Hold the ground of a rejected alarm out of the fire: inside its outline (N, 2) east, north m
+        (around its points, when fewer than three), widened by ``margin_m``."""
+        rows, cols = self.grid.shape
+        canvas = np.zeros((rows, cols), np.uint8)
+        cells = self.grid.to_cells(np.asarray(outline_enu_m, np.float64).reshape(-1, 2))[:, ::-1].astype(np.int32)
+        if len(cells) >= 3:
+            cv2.fillPoly(canvas, [cells], 1)
+        else:
+            for u, v in cells:
+                cv2.circle(canvas, (int(u), int(v)), 0, 1, -1)
+        reach = 2 * int(np.ceil(margin_m / self.grid.resolution_m)) + 1
+        canvas = cv2.dilate(canvas, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (reach, reach)))
+        v, u = np.nonzero(canvas)
+        self.rule_in(alarm_id)
+        if not len(v):
+            return                                                  # off the raster
+        box = np.s_[v.min():v.max() + 1, u.min():u.max() + 1]
+        self.ruled_out[alarm_id] = RuledOut(canvas[box] > 0, box, since_s, reason)
+        while len(self.ruled_out) > MAX_RULED_OUT:
+            del self.ruled_out[min(self.ruled_out, key=lambda key: self.ruled_out[key].since_s)]
+
+    def rule_in(self, alarm_id: str) -> None:
+        """Forget DACLE's rejection of ``alarm_id`` (it re-opened or confirmed it)."""
+        self.ruled_out.pop(alarm_id, None)
+        self._judged.clear()
+
+    def _ruled_out(self, only: str | None = None) -> np.ndarray:
+        """Cells (rows, cols) bool held out by DACLE's rejections (``only`` that alarm's)."""
+        out = np.zeros(self.grid.shape, bool)
+        for alarm_id, ruling in self.ruled_out.items():
+            if only is None or alarm_id == only:
+                out[ruling.box] |= ruling.cells & ~(self.hot_last_s[ruling.box] > ruling.since_s)
+        return out
+
+    def withheld(self, t_s: float, min_area_m2: float = 1.0, most: int = 32) -> list[Withheld]:
+        """The regions of at least ``min_area_m2`` that the vote put on fire at ``t_s`` and the evidence
+        does not carry, largest first (at most ``most``), each with its status and reason."""
+        judgement = self.judge(t_s)
         hot = self.hot_first_s <= t_s
-        agreed = (fire >= self.visual_quorum) & ~self.vetoed          # fire to the eye alone: several, never cold
-        return cv2.morphologyEx((voted & (hot | agreed)).astype(np.uint8), cv2.MORPH_OPEN, SMOOTH) > 0
+        left = judgement.voted & ~hot
+        cell_m2 = self.grid.resolution_m ** 2
+        kinds: list[tuple[np.ndarray, str, str, str | None]] = []
+        for alarm_id, ruling in self.ruled_out.items():
+            kinds.append((judgement.voted & self._ruled_out(alarm_id), "rejected",
+                          f"DACLE rejected alarm {alarm_id}: {ruling.reason}", alarm_id))
+        free = ~judgement.ruled_out
+        kinds.append((left & self.vetoed & free, "rejected",
+                      f"an infrared camera saw it cold within {self.veto_s:g} s of its first sighting by eye", None))
+        kinds.append((left & ~self.vetoed & (judgement.eyes < self.visual_quorum) & free, "unconfirmed", "", None))
+        regions = []
+        for cells, status, reason, alarm_id in kinds:
+            for box, region in self._regions(cells, min_area_m2):
+                if status == "unconfirmed":
+                    eyes = int(judgement.eyes[box][region].max())
+                    reason = (f"fire to the eye of {eyes} UAV{'s' * (eyes != 1)} ({self.visual_quorum} needed); "
+                              "no infrared camera has seen it fire-hot")
+                regions.append(Withheld(status, reason, self._ring(box, region), float(region.sum()) * cell_m2,
+                                        alarm_id))
+        return sorted(regions, key=lambda r: -r.area_m2)[:most]
+
+    def _regions(self, cells: np.ndarray, min_area_m2: float) -> list[tuple[tuple[slice, slice], np.ndarray]]:
+        """The connected regions of ``cells`` (rows, cols) bool, opened, of at least ``min_area_m2``, largest
+        first: each its raster window and its cells (bool) in that window."""
+        opened = cv2.morphologyEx(cells.astype(np.uint8), cv2.MORPH_OPEN, SMOOTH)
+        count, labels, stats, _ = cv2.connectedComponentsWithStats(opened, connectivity=8)
+        min_cells = min_area_m2 / self.grid.resolution_m ** 2
+        found = []
+        for label in sorted(range(1, count), key=lambda k: -stats[k, cv2.CC_STAT_AREA]):
+            if stats[label, cv2.CC_STAT_AREA] < min_cells:
+                break
+            u, v, w, h = (int(stats[label, k]) for k in (cv2.CC_STAT_LEFT, cv2.CC_STAT_TOP, cv2.CC_STAT_WIDTH,
+                                                          cv2.CC_STAT_HEIGHT))
+            box = np.s_[v:v + h, u:u + w]
+            found.append((box, labels[box] == label))
+        return found
+
+    def _ring(self, box: tuple[slice, slice], region: np.ndarray) -> np.ndarray:
+        """Exterior ring (N, 2) east, north, closed, of a region (bool) in the raster window ``box``."""
+        contours, _ = cv2.findContours(region.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+        ring = max(contours, key=cv2.contourArea)[:, 0, ::-1].astype(np.float64) + (box[0].start, box[1].start)
+        return self.grid.to_ground(np.vstack([ring, ring[:1]]))
 
     def _latest(self, name: str) -> np.ndarray:
         """The latest time (rows, cols) any source saw ``name`` (``clear_s`` or ``flaming_s``)."""
@@ -274,13 +413,15 @@ class FireMap:
         """(N, 2) (row, column) of ground points (N, 2), clipped to the raster."""
         return np.clip(self.grid.to_cells(points_enu_m), 0, np.array(self.grid.shape) - 1)
 
+    def burnt_rings(self, t_s: float, min_area_m2: float = 1.0, most: int = 64) -> list[np.ndarray]:
+        """Exterior rings (N, 2) east, north of the burnt regions of at least ``min_area_m2`` (the fire
+        and any spot fire apart from it), largest first, at most ``most``."""
+        return [self._ring(box, region) for box, region in self._regions(self.burnt(t_s), min_area_m2)[:most]]
+
     def burnt_polygon(self, t_s: float) -> np.ndarray:
         """Exterior ring (N, 2) east, north of the largest burnt region (empty when nothing burnt)."""
-        contours, _ = cv2.findContours(self.burnt(t_s).astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
-        if not contours:
-            return np.zeros((0, 2))
-        ring = max(contours, key=cv2.contourArea)[:, 0, ::-1].astype(np.float64)
-        return self.grid.to_ground(np.vstack([ring, ring[:1]]))
+        rings = self.burnt_rings(t_s, 0.0, 1)
+        return rings[0] if rings else np.zeros((0, 2))
 
     def rate_of_spread(self, t_s: float, dt_s: float = 20.0, lines: list[np.ndarray] | None = None) -> np.ndarray:
         """(N,) m/s at the active front's points (``lines``: :meth:`front_lines` of ``t_s``, if at hand) whose

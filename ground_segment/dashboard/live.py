@@ -41,11 +41,7 @@ def _en(points) -> list[list[float]]:
 
 def lonlat_to_en(origin: LocalFrame, lonlat_deg) -> list[list[float]]:
     """(N, 2) lon/lat degrees onto the mission frame's ground, [[east, north], ...] metres."""
-    lonlat = np.asarray(lonlat_deg, dtype=np.float64).reshape(-1, 2)
-    if not len(lonlat):
-        return []
-    enu = origin.to_enu(lonlat[:, 1], lonlat[:, 0], np.full(len(lonlat), origin.alt_m))
-    return _en(np.asarray(enu)[:2].T)
+    return _en(origin.ground_enu_m(lonlat_deg))
 
 
 @dataclass(frozen=True)
@@ -253,7 +249,11 @@ class LiveView:
         def estimate(value: m.Estimate | None) -> list[float] | None:
             return None if value is None else [round(value.value, 2), round(value.sigma, 2)]
         return {"stamp_ns": front.stamp_ns, "lines": self._front_lines(front),
-                "burnt": lonlat_to_en(self.origin, front.burnt_lonlat_deg),
+                "burnt": [lonlat_to_en(self.origin, ring) for ring in (front.burnt_lonlat_deg,
+                                                                       *front.other_burnt_lonlat_deg)],
+                "withheld": [{"status": r.status.value, "reason": r.reason, "alarm_id": r.alarm_id,
+                              "area_m2": round(r.area_m2, 1), "outline": lonlat_to_en(self.origin, r.outline_lonlat_deg)}
+                             for r in front.withheld],
                 "history": [{"stamp_ns": f.stamp_ns, "lines": self._front_lines(f)} for f in self._front_history],
                 "rate_of_spread_mps": estimate(front.rate_of_spread_mps),
                 "flame_length_m": estimate(front.flame_length_m), "flame_height_m": estimate(front.flame_height_m),

@@ -104,6 +104,9 @@ def test_the_live_view_puts_everything_on_the_mission_ground(board_factory):
             writer.put(keys.front("demo"), m.FireFront(
                 stamp_ns=time.time_ns() + k, front_lonlat_deg=[lonlat(origin, [(e, n + k) for e, n in front_en])],
                 burnt_lonlat_deg=lonlat(origin, [(0, 0), (10, 0), (5, -5)]),
+                other_burnt_lonlat_deg=[lonlat(origin, [(20, 0), (22, 0), (21, 2)])],
+                withheld=[m.WithheldRegion(status="rejected", reason="DACLE rejected alarm a1: not fire-hot",
+                                           alarm_id="a1", outline_lonlat_deg=lonlat(origin, outline_en), area_m2=18.0)],
                 rate_of_spread_mps=m.Estimate(value=0.12, sigma=0.03), uavs=["karma"]))
         writer.put(keys.terrain_map("demo"), terrain(origin))
         writer.put(keys.tracks("demo", "heron", "visual"), m.TrackSet(
@@ -131,6 +134,11 @@ def test_the_live_view_puts_everything_on_the_mission_ground(board_factory):
         assert np.allclose(front["lines"][0], [(e, n + 2) for e, n in front_en], atol=0.1)
         assert np.allclose(front["history"][0]["lines"][0], front_en, atol=0.1)
         assert front["rate_of_spread_mps"] == [0.12, 0.03]
+        assert len(front["burnt"]) == 2 and np.allclose(front["burnt"][1], [(20, 0), (22, 0), (21, 2)], atol=0.1)
+        (held,) = front["withheld"]
+        assert (held["status"], held["alarm_id"], held["reason"]) == ("rejected", "a1",
+                                                                      "DACLE rejected alarm a1: not fire-hot")
+        assert np.allclose(held["outline"], outline_en, atol=0.1)
         assert got["map"]["data"]["east_max"] == 20.0 and got["map"]["data"]["north_max"] == 10.0
         assert got["tracks"]["data"] == [{"uav": "heron", "camera": "visual", "track_id": 7, "state": "found",
                                           "enu": [-31.2, 8.0]}]
@@ -243,6 +251,7 @@ def test_commands_from_the_page_are_acknowledged_refused_or_reported(dashboard, 
     assert status == 503 and "nobody listens on comets/demo/uav/kite/cmd/hold" in json.loads(body)["detail"]
 
     errors = board_factory("watcher").subscribe(keys.errors("demo", "dashboard"), m.ErrorReport, Fifo(8))
+    assert server.board.wait_for_subscribers(keys.errors("demo", "dashboard"), 20)    # the dashboard knows of it
     status, body, _ = http(url + "/api/command", {"uav": "heron", "verb": "gimbal", "pan_deg": 10})
     assert status == 422 and "command 'gimbal' needs tilt_deg" in json.loads(body)["detail"]
     report = errors.recv(timeout=20)

@@ -14,14 +14,16 @@ from bbcs.delivery import Fifo
 from bbcs.geodesy import origin_from
 from ground_segment.core.event_monitor import MonitorParams
 from ground_segment.ems import EmsConsumer
-from tests.ground_segment.test_fire_map import SPEED, burning, nadir_view
+from tests.ground_segment.test_dashboard import wait_until
+from tests.ground_segment.test_fire_map import SPEED, burning, nadir_view, red_vehicle
 
 T0_NS = 1_000 * 1_000_000_000          # a multiple of the period: fronts fall at T0 + 20 s, + 40 s, ...
 
 
-def observation(t: float, seq: int, **changes) -> m.FireObservation:
+def observation(t: float, seq: int, vehicle: bool = False, **changes) -> m.FireObservation:
+    """The straight front's burning band at ``t`` in a nadir view (and a red vehicle at (30, 20) m: ``vehicle``)."""
     H, shape = nadir_view(0, 40)
-    mask = burning(H, shape, t).astype(np.uint8)
+    mask = (burning(H, shape, t) | (vehicle & red_vehicle(H, shape))).astype(np.uint8)
     fields = dict(stamp_ns=T0_NS + int(t * 1e9), uav="karma", camera="visual", seq=seq, channel="visual",
                   threshold=190.0, fire_area_px=int(mask.sum()), mask_png=cv2.imencode(".png", mask)[1].tobytes(),
                   H_ground_from_image=H)
@@ -75,3 +77,57 @@ def test_one_observation_a_camera_every_interval_goes_on_the_map(board):
     ems.handle(key, observation(1.0, 99, camera="ir", channel="ir"))    # another camera has its own interval
     ems.handle(key, observation(3.0, 100, H_ground_from_image=None))   # bad input is refused, never thinned
     assert ems.observations == 7 + 1 and ems.thinned == 31 - 7 and ems.refused == 1
+
+
+def test_the_ems_holds_out_what_dacle_rejected_and_says_so_until_dacle_reopens_it(board_factory):
+    writer, reader = board_factory("dacle"), board_factory("reader")
+    ems = EmsConsumer(board_factory("ems"), extent_m=(-10, -10, 50, 50), params=MonitorParams(period_s=10.0))
+    worker = threading.Thread(target=ems.run, daemon=True)
+    telemetry = testing.telemetry("karma")
+    origin = origin_from(telemetry)
+    at_vehicle = origin.ground_lonlat_deg(np.array([[28.0, 18.0], [32.0, 18.0], [32.0, 22.0], [28.0, 22.0]]))
+
+    def verdict(t: float, state: m.AlarmState, reason: str) -> m.Alarm:
+        lon, lat = at_vehicle.mean(axis=0)
+        return m.Alarm(stamp_ns=T0_NS + int(t * 1e9), alarm_id="a-30-20", state=state,
+                       position_enu_m=(30.0, 20.0, 0.0), lat_deg=float(lat), lon_deg=float(lon), cov_m2=np.eye(2),
+                       outline_lonlat_deg=at_vehicle, radius_m=2.0, uavs=["karma", "heron"],
+                       first_detected_ns=T0_NS, reason=reason)
+
+    def vehicle_burnt(front: m.FireFront) -> bool:
+        rings = [origin.ground_enu_m(ring) for ring in (front.burnt_lonlat_deg, *front.other_burnt_lonlat_deg)]
+        return any((np.hypot(ring[:, 0] - 30.0, ring[:, 1] - 20.0) < 3.0).any() for ring in rings if len(ring))
+
+    seq = 0
+
+    def both_eyes(t0: float, t1: float) -> None:
+        nonlocal seq
+        for t in np.arange(t0, t1, 0.5):
+            for uav in ("karma", "heron"):
+                writer.put(keys.fire("demo", uav, "visual"), observation(float(t), seq, vehicle=t >= 5, uav=uav))
+            seq += 1
+
+    with reader.subscribe(keys.front("demo"), m.FireFront, Fifo(16)) as fronts:
+        worker.start()
+        assert reader.wait_for_presence("ground", "ems", 20)
+        writer.put(keys.telemetry("demo", "karma"), telemetry)
+        both_eyes(0.0, 11.0)          # two eyes agree on the vehicle, no infrared: in the fire (DACLE would confirm)
+        before = fronts.recv(timeout=20).message
+        writer.put(keys.alarm("demo", "a-30-20"), verdict(10.0, m.AlarmState.REJECTED,
+                                                          "not fire-hot: infrared marvin/ir saw at most 313 K there"))
+        assert wait_until(lambda: ems.rulings + len(ems.verdicts) == 1)
+        both_eyes(11.0, 21.0)
+        rejected = fronts.recv(timeout=20).message
+        writer.put(keys.alarm("demo", "a-30-20"), verdict(20.0, m.AlarmState.DETECTED, "seen again: infrared fire"))
+        assert wait_until(lambda: ems.rulings + len(ems.verdicts) == 2)
+        both_eyes(21.0, 31.0)
+        reopened = fronts.recv(timeout=20).message
+    ems.stop()
+    worker.join(10)
+    assert [f.stamp_ns - T0_NS for f in (before, rejected, reopened)] == [10_000_000_000, 20_000_000_000, 30_000_000_000]
+    assert vehicle_burnt(before) and before.withheld == []
+    assert not vehicle_burnt(rejected) and rejected.front_lonlat_deg       # the real front is still there
+    (held,) = rejected.withheld
+    assert held.status is m.WithheldStatus.REJECTED and held.alarm_id == "a-30-20"
+    assert "313 K" in held.reason and held.area_m2 == pytest.approx(np.pi * 4.0, rel=0.3)
+    assert vehicle_burnt(reopened) and reopened.withheld == []

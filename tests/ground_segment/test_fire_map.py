@@ -153,3 +153,53 @@ def test_ground_seen_cold_before_the_fire_came_is_no_evidence_against_it():
         for uav in ("karma", "heron"):
             fire_map.add(red_vehicle(H, shape), H, t, source=uav)
     assert fire_map.burnt(20.0).any() and not fire_map.vetoed.any()
+
+
+@pytest.mark.parametrize("hot", [False, True])
+def test_what_one_eye_sees_is_withheld_as_unconfirmed_until_an_infrared_look_decides(hot):
+    H, shape = nadir_view(0, 40)
+    fire_map = FireMap(GRID)
+    disc = red_vehicle(H, shape)
+    for t in np.arange(0.0, 10.0, 0.5):                     # a visual-only UAV, no infrared in view
+        fire_map.add(disc, H, t, source="karma")
+    (region,) = fire_map.withheld(10.0)
+    assert not fire_map.burnt(10.0).any()
+    assert region.status == "unconfirmed" and "1 UAV (2 needed)" in region.reason
+    assert region.area_m2 == pytest.approx(np.pi * 4.0, rel=0.3)
+    assert np.allclose(region.ring_enu_m.mean(axis=0), (30.0, 20.0), atol=0.5)
+    for t in np.arange(10.0, 15.0, 0.5):                    # then an infrared camera looks
+        fire_map.add(disc if hot else np.zeros(shape, bool), H, t, source="marvin", flaming=False, infrared=True)
+    for t in np.arange(15.0, 25.0, 0.5):
+        fire_map.add(disc, H, t, source="karma")
+    burnt_m2 = fire_map.burnt(25.0).sum() * GRID.resolution_m ** 2
+    statuses = [(r.status, "saw it cold" in r.reason) for r in fire_map.withheld(25.0)]
+    if hot:
+        assert burnt_m2 == pytest.approx(np.pi * 4.0, rel=0.3) and statuses == []
+    else:
+        assert burnt_m2 == 0 and statuses == [("rejected", True)]
+
+
+def test_a_rejected_alarm_stays_out_until_dacle_reopens_it_or_infrared_sees_it_hot():
+    H, shape = nadir_view(0, 40)
+    fire_map = FireMap(GRID)
+    disc = red_vehicle(H, shape)
+
+    def eyes(t0: float, t1: float) -> None:
+        for t in np.arange(t0, t1, 0.5):
+            for uav in ("karma", "heron"):
+                fire_map.add(disc, H, t, source=uav)
+    eyes(0.0, 10.0)
+    area = fire_map.burnt(10.0).sum()
+    assert area > 0                                          # two eyes agree, no infrared: fire
+    square = np.array([[28.5, 18.5], [31.5, 18.5], [31.5, 21.5], [28.5, 21.5]])
+    fire_map.rule_out("a1", square, 10.0, "not fire-hot", margin_m=1.0)
+    eyes(10.0, 20.0)
+    assert not fire_map.burnt(20.0).any()
+    (region,) = fire_map.withheld(20.0)
+    assert (region.status, region.alarm_id, region.reason) == ("rejected", "a1", "DACLE rejected alarm a1: not fire-hot")
+    fire_map.rule_in("a1")                                   # DACLE re-opened it
+    assert fire_map.burnt(20.0).sum() == area and fire_map.withheld(20.0) == []
+    fire_map.rule_out("a1", square, 20.0, "not fire-hot", margin_m=1.0)
+    assert not fire_map.burnt(20.0).any()
+    fire_map.add(disc, H, 21.0, source="marvin", flaming=False, infrared=True)    # stronger evidence: heat
+    assert fire_map.burnt(21.0).sum() == area

@@ -91,3 +91,25 @@ def test_a_mission_without_fronts_is_a_clear_error(board, store_factory, endpoin
                            str(tmp_path / "r"), "-e", endpoint], capture_output=True, text=True, timeout=120)
     assert done.returncode == 1 and "no fire fronts" in done.stderr
     assert not (tmp_path / "r").exists()
+
+
+def test_the_report_shows_what_ems_withheld_as_such_with_the_reason(tmp_path):
+    from ground_segment.reports import fronts_geojson, write_report
+
+    front, _ = truth_fronts(until_s=40.0)[-1]
+    square = np.array([[-8.2465, 40.1165], [-8.2464, 40.1165], [-8.2464, 40.1166], [-8.2465, 40.1166]])
+    held = [m.WithheldRegion(status="rejected", reason="DACLE rejected alarm a1: not fire-hot", alarm_id="a1",
+                             outline_lonlat_deg=square, area_m2=12.5),
+            m.WithheldRegion(status="unconfirmed", reason="fire to the eye of 1 UAV (2 needed)",
+                             outline_lonlat_deg=square + 0.001, area_m2=3.0)]
+    front = front.model_copy(update={"withheld": held, "other_burnt_lonlat_deg": [square - 0.001]})
+    features = fronts_geojson([front])["features"]
+    withheld = [f["properties"] for f in features if f["properties"]["kind"] == "withheld"]
+    assert [(p["status"], p["alarm_id"], p["area_m2"]) for p in withheld] == [("rejected", "a1", 12.5),
+                                                                               ("unconfirmed", None, 3.0)]
+    assert withheld[0]["reason"] == "DACLE rejected alarm a1: not fire-hot"
+    burnt = [f["geometry"]["coordinates"][0] for f in features if f["properties"]["kind"] == "burnt"]
+    assert len(burnt) == 2 and burnt[1][0] == list(square[0] - 0.001)        # the spot fire apart from the fire
+    files = write_report([front], [], tmp_path / "report", "demo")
+    svg = files.figure_svg.read_text()
+    assert "withheld: rejected" in svg and "withheld: unconfirmed" in svg     # the legend of the hatched regions

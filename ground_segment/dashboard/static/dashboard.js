@@ -201,15 +201,21 @@ function drawAlarms(data) {
 
 function drawFront(data) {
   if (!data) return;
-  const now = $("#front"), past = $("#front-history"), burnt = $("#burnt");
-  now.replaceChildren(); past.replaceChildren(); burnt.replaceChildren();
+  const now = $("#front"), past = $("#front-history"), burnt = $("#burnt"), withheld = $("#withheld");
+  now.replaceChildren(); past.replaceChildren(); burnt.replaceChildren(); withheld.replaceChildren();
   for (const line of data.lines) svg("polyline", { points: points(line), class: "current" }, now);
   for (const old of data.history) for (const line of old.lines) svg("polyline", { points: points(line) }, past);
-  if (data.burnt.length >= 3) svg("polygon", { points: points(data.burnt) }, burnt);
+  for (const ring of data.burnt) if (ring.length >= 3) svg("polygon", { points: points(ring) }, burnt);
+  for (const w of data.withheld) {
+    if (w.outline.length < 3) continue;
+    const shape = svg("polygon", { points: points(w.outline), class: `withheld ${w.status}` }, withheld);
+    svg("title", {}, shape).textContent = `not fire (${w.status}, ${w.area_m2} m²): ${w.reason}`;
+  }
   const est = (label, e, unit) => (e ? `${label} ${e[0].toFixed(2)} ± ${e[1].toFixed(2)} ${unit}` : `${label} -`);
   $("#front-figures").textContent = [est("rate of spread", data.rate_of_spread_mps, "m/s"),
     est("flame length", data.flame_length_m, "m"), est("flame height", data.flame_height_m, "m"),
-    `${data.history.length + 1} fronts`, `seen by ${data.uavs.join(", ") || "-"}`].join(" · ");
+    `${data.history.length + 1} fronts`, `seen by ${data.uavs.join(", ") || "-"}`,
+    `${data.withheld.length} fire-like regions withheld`].join(" · ");
 }
 
 function drawLatency(data) {
