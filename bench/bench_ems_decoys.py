@@ -4,10 +4,11 @@ the same frames in the same run.
 `gestosa_g520_decoys` (a red fire engine, a sun-heated rock and sun glint on a pond) and `gestosa_g520`,
 simulated for ``--until`` seconds (default 300) with every camera at its frame rate; each frame goes
 through the fire service's observation with its true geo-reference into DACLE (whose second looks steer
-the cameras, as live) and into three EMS cores: one fusing every detection as before
-(``visual_quorum=1, veto_s=0``), one with the evidence rule of docs/fire.md (fire to the eye alone
-needs two UAVs agreeing and no infrared camera seeing it cold within 30 s; ``MonitorParams()``), and
-one that also takes DACLE's alarms as DACLE publishes them (a rejected alarm's ground held out). Every
+the cameras, as live) and into four EMS cores: one fusing every detection as before
+(``visual_quorum=1, veto_s=0``), one with the evidence rule of docs/fire.md without growth (fire to the
+eye alone needs two UAVs agreeing and no infrared camera seeing it cold within 30 s), one with it
+(``MonitorParams()``: a voted cell touching fire the evidence carries is carried), and one that also
+takes DACLE's alarms as DACLE publishes them (a rejected alarm's ground held out). Every
 20 s from 40 s on: the vertices of the front lines and of the burnt polygons within 5 m of a decoy, the
 burnt area within 5 m of one (m²), each counted while the true fire is more than 10 m from that decoy
 (later it burns there for real), the front's mean distance to the true front, and the regions withheld.
@@ -30,8 +31,9 @@ from uav_agents.scenario import load_scenario
 from uav_agents.world import World
 
 CAMERAS = [("marvin", "ir"), ("marvin", "visual"), ("heron", "visual"), ("karma", "visual")]
-RULES = {"every detection": MonitorParams(visual_quorum=1, veto_s=0.0), "evidence": MonitorParams(),
-         "evidence + DACLE": MonitorParams()}
+RULES = {"every detection": MonitorParams(visual_quorum=1, veto_s=0.0),
+         "evidence, no growth": MonitorParams(grow_from_evidence=False),
+         "evidence": MonitorParams(), "evidence + DACLE": MonitorParams()}
 TAKES_VERDICTS = "evidence + DACLE"
 NEAR_M = 5.0
 
@@ -87,7 +89,7 @@ def main() -> int:
         print(f"== {name}, {args.until:.0f} s")
         rows = run(name, args.until)
         for rule, values in rows.items():
-            print(f"{rule:16s}: vertices within {NEAR_M:g} m of a decoy {sum(r['near'] for r in values)}, "
+            print(f"{rule:19s}: vertices within {NEAR_M:g} m of a decoy {sum(r['near'] for r in values)}, "
                   f"burnt area there at most {max(r['area'] for r in values):.1f} m², front mean distance "
                   f"{np.nanmean([r['distance'] for r in values]):.2f} m; withheld regions per front: "
                   f"{np.mean([r['unconfirmed'] for r in values]):.1f} unconfirmed, "

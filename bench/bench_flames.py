@@ -5,7 +5,8 @@
 2. False fire on scenes without fire, as a share of the frame: the real fire-free photos (dji_brighton's
    beach park, the UAV123 clips) and the simulator's decoys before the fire is lit (gestosa_g520_decoys,
    every UAV's visual camera), with the model trained on all eight fire photos (none of these scenes).
-3. Time a 640×480 frame on one core, against the colour rule.
+3. Time a 640×480 frame on one core (a frame without fire, two with), against the colour rule, and
+   against the same trees evaluated at every pixel (no coarse to fine).
 
 Run: ``.venv/bin/python bench/bench_flames.py`` (about 2 minutes). Licence: the fire photos are test data
 only (Yang et al., EAAI 2021); no model trained on them is shipped.
@@ -19,6 +20,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from aiip_services.core import flame_classifier
 from aiip_services.core.fire_segmentation import visual_mask
 from aiip_services.flame_training import chen_mask, iou, leave_one_image_out, read_samples, train
 from bench_fire_segmentation import timed_ms
@@ -47,6 +49,22 @@ def fire_free_scenes():
             yield "simulator decoys", cv2.imdecode(np.frombuffer(rendered.frame.data, np.uint8), cv2.IMREAD_COLOR)
 
 
+def features_alone(bgr: np.ndarray) -> np.ndarray:
+    """The classifier's features of a frame at working scale, without the trees."""
+    return flame_classifier.feature_planes(cv2.resize(bgr, flame_classifier.working_size(bgr.shape),
+                                                      interpolation=cv2.INTER_AREA))
+
+
+def evaluate_every_pixel(model):
+    """P(fire) at working scale with every pixel through the trees (no coarse to fine)."""
+    def probability(bgr: np.ndarray) -> np.ndarray:
+        planes = features_alone(bgr).reshape(len(flame_classifier.FEATURES), -1)
+        out = np.empty(planes.shape[1])
+        flame_classifier._ensemble(planes, np.arange(planes.shape[1]), out, *model._complete, model.baseline)
+        return out
+    return probability
+
+
 def main() -> int:
     folder = DATA / "fire_rgb_yang2021"
     if not folder.exists():
@@ -73,10 +91,18 @@ def main() -> int:
         v = np.array(values) * 100
         print(f"{name:18s} ({len(v):2d}) | " + " | ".join(f"{v[:, i].mean():.2f} %, {v[:, i].max():.2f} %"
                                                       for i in range(3)))
-    frame = cv2.resize(cv2.imread(str(sorted((DATA / "uav123" / "person12").glob("*.jpg"))[0])), (640, 480))
-    model.mask(frame)
-    ours, rule = timed_ms(model.mask, frame), timed_ms(visual_mask, frame)
-    print(f"time a 640x480 frame: model {ours:.1f} ms, colour rule {rule:.2f} ms, model / rule {ours / rule:.1f}")
+    frames = {"UAV123 person12 (no fire)": sorted((DATA / "uav123" / "person12").glob("*.jpg"))[0],
+              "fire1 (a hillside front)": folder / "images" / "fire1.jpg",
+              "fire5 (night, crews)": folder / "images" / "fire5.jpg"}
+    print("time a 640x480 frame on one core: model | every pixel evaluated | features alone | colour rule")
+    for name, path in frames.items():
+        frame = cv2.resize(cv2.imread(str(path)), (640, 480), interpolation=cv2.INTER_AREA)
+        model.mask(frame)
+        every = evaluate_every_pixel(model)
+        every(frame)
+        ours, full, alone, rule = (timed_ms(f, frame) for f in (model.mask, every, features_alone, visual_mask))
+        print(f"{name:26s} | {ours:.1f} ms | {full:.1f} ms | {alone:.1f} ms | {rule:.2f} ms   "
+              f"model / rule {ours / rule:.1f}, model / every pixel {ours / full:.2f}")
     return 0
 
 

@@ -71,10 +71,14 @@ def feature_planes(bgr: np.ndarray) -> np.ndarray:
 
 
 DECIDED_LOG_ODDS = 3.0
-"""A pixel whose running log-odds lies beyond ±this after a multiple of ``CHECK_EVERY`` trees is decided
-(P < 5 % or > 95 %): the later trees, shrunk by the learning rate, do not turn it (on the leave-one-out
-models of fire_rgb_yang2021 no pixel changed side); most pixels of a frame stop after the first trees."""
-CHECK_EVERY = 5
+"""A pixel whose running log-odds lies beyond ±this after any tree is decided (P < 5 % or > 95 %): the
+later trees, shrunk by the learning rate, seldom turn it (on the model of all eight fire photos of
+fire_rgb_yang2021, 1-118 pixels of 76 800 a photo, against the whole ensemble); most pixels of a frame
+stop after the first ten trees."""
+STRIDE = 2
+"""Coarse to fine: the pixels of every STRIDE-th row and column are evaluated first; a pixel between
+four such that are all decided the same way takes their mean, the others are evaluated (the flames'
+edges, anything undecided)."""
 
 
 MAX_DEPTH = 10
@@ -118,35 +122,66 @@ def complete_trees(feature: np.ndarray, threshold: np.ndarray, left: np.ndarray,
 
 
 @numba.njit(cache=True, nogil=True)
-def _ensemble(planes, split_feature, split_threshold, leaf_value, baseline):   # pragma: no cover - compiled
-    n = planes.shape[1]
+def _ensemble(planes, pixels, out, split_feature, split_threshold, leaf_value, baseline):  # pragma: no cover
+    """Log-odds into ``out`` (N,) of the ``pixels`` (M,) (indices into the planes (F, N))."""
     trees, inner = split_feature.shape
     depth = 0
     while (1 << depth) - 1 < inner:
         depth += 1
-    out = np.full(n, baseline)
     live = np.empty(BLOCK, np.int64)
-    for start in range(0, n, BLOCK):
-        count = min(BLOCK, n - start)
+    for start in range(0, pixels.shape[0], BLOCK):
+        count = min(BLOCK, pixels.shape[0] - start)
         for k in range(count):
-            live[k] = start + k
+            live[k] = pixels[start + k]
+            out[live[k]] = baseline
         for t in range(trees):
             feature, threshold, value = split_feature[t], split_threshold[t], leaf_value[t]
+            kept = 0
             for k in range(count):
                 i = live[k]
                 node = 0
                 for _ in range(depth):
                     node = 2 * node + 1 + (planes[feature[node], i] > threshold[node])
                 out[i] += value[node - inner]
-            if (t + 1) % CHECK_EVERY == 0:
-                kept = 0
-                for k in range(count):
-                    if abs(out[live[k]]) <= DECIDED_LOG_ODDS:
-                        live[kept] = live[k]
-                        kept += 1
-                count = kept
-                if count == 0:
-                    break
+                if abs(out[i]) <= DECIDED_LOG_ODDS:
+                    live[kept] = i
+                    kept += 1
+            count = kept
+            if count == 0:
+                break
+
+
+@numba.njit(cache=True, nogil=True)
+def _coarse_to_fine(planes, height, width, split_feature, split_threshold, leaf_value, baseline):  # pragma: no cover
+    """Log-odds (height·width,) of every pixel, coarse to fine (:data:`STRIDE`)."""
+    out = np.empty(height * width)
+    if height < 2 or width < 2:
+        _ensemble(planes, np.arange(height * width), out, split_feature, split_threshold, leaf_value, baseline)
+        return out
+    rows = np.append(np.arange(0, height - 1, STRIDE), height - 1)
+    cols = np.append(np.arange(0, width - 1, STRIDE), width - 1)
+    coarse = np.empty(rows.shape[0] * cols.shape[0], np.int64)
+    for a in range(rows.shape[0]):
+        for b in range(cols.shape[0]):
+            coarse[a * cols.shape[0] + b] = rows[a] * width + cols[b]
+    _ensemble(planes, coarse, out, split_feature, split_threshold, leaf_value, baseline)
+    pending = np.zeros(height * width, np.bool_)     # to evaluate (a pixel on two cells' border: either says)
+    for a in range(rows.shape[0] - 1):
+        r0, r1 = rows[a], rows[a + 1]
+        for b in range(cols.shape[0] - 1):
+            c0, c1 = cols[b], cols[b + 1]
+            corners = (out[r0 * width + c0], out[r0 * width + c1], out[r1 * width + c0], out[r1 * width + c1])
+            low, high = min(corners), max(corners)
+            decided = low > DECIDED_LOG_ODDS or high < -DECIDED_LOG_ODDS
+            for r in range(r0, r1 + 1):
+                for c in range(c0, c1 + 1):
+                    if (r == r0 or r == r1) and (c == c0 or c == c1):
+                        continue                      # a coarse pixel
+                    if decided:
+                        out[r * width + c] = 0.25 * (corners[0] + corners[1] + corners[2] + corners[3])
+                    else:
+                        pending[r * width + c] = True
+    _ensemble(planes, np.flatnonzero(pending), out, split_feature, split_threshold, leaf_value, baseline)
     return out
 
 
@@ -176,7 +211,7 @@ class FlameModel:
         size = working_size(bgr.shape)
         small = cv2.resize(bgr, size, interpolation=cv2.INTER_AREA)
         planes = feature_planes(small).reshape(len(FEATURES), -1)
-        log_odds = _ensemble(planes, *self._complete, self.baseline)
+        log_odds = _coarse_to_fine(planes, size[1], size[0], *self._complete, self.baseline)
         p = (1.0 / (1.0 + np.exp(-np.clip(log_odds, -50.0, 50.0)))).astype(np.float32).reshape(size[1], size[0])
         return cv2.resize(p, (bgr.shape[1], bgr.shape[0]), interpolation=cv2.INTER_LINEAR)
 

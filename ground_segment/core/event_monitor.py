@@ -30,6 +30,7 @@ class MonitorParams:
     ros_window_s: float = 40.0       # the rate of spread is the front's advance over this long
     visual_quorum: int = 2           # fire to the eye alone needs this many UAVs agreeing ...
     veto_s: float = 30.0             # ... and no infrared camera seeing it cold this soon after (0: no veto)
+    grow_from_evidence: bool = True  # fewer eyes suffice where the claim touches fire the evidence carries
 
 
 class EventMonitor:
@@ -38,7 +39,8 @@ class EventMonitor:
     def __init__(self, grid: GroundGrid, params: MonitorParams = MonitorParams()) -> None:
         self.grid = grid
         self.params = params
-        self.map = FireMap(grid, params.active_s, veto_s=params.veto_s, visual_quorum=params.visual_quorum)
+        self.map = FireMap(grid, params.active_s, veto_s=params.veto_s, visual_quorum=params.visual_quorum,
+                           grow_from_evidence=params.grow_from_evidence)
         self.t0_ns: int | None = None
         self.flames: deque[tuple[float, float, float]] = deque()    # (t_s, height_m, length_m) per frame
         self.uavs: dict[str, float] = {}                             # uav: last t_s it saw fire

@@ -126,7 +126,8 @@ class _Judgement(NamedTuple):
     voted: np.ndarray       # (rows, cols) bool: the sources' vote
     eyes: np.ndarray        # (rows, cols) int16: how many sources saw fire there
     ruled_out: np.ndarray   # (rows, cols) bool: held out by DACLE's rejections
-    burnt: np.ndarray       # (rows, cols) bool: the vote the evidence carries, opened
+    carried: np.ndarray     # (rows, cols) bool: the vote the evidence carries
+    burnt: np.ndarray       # (rows, cols) bool: that, opened
 
 
 MAX_RULED_OUT = 256
@@ -156,8 +157,10 @@ class FireMap:
     """
 
     def __init__(self, grid: GroundGrid, active_s: float = 10.0, flaming_reach_m: float = 2.0,
-                 smooth_m: float = 2.0, veto_s: float = 30.0, visual_quorum: int = 2) -> None:
+                 smooth_m: float = 2.0, veto_s: float = 30.0, visual_quorum: int = 2,
+                 grow_from_evidence: bool = True) -> None:
         self.grid = grid
+        self.grow_from_evidence = grow_from_evidence
         self.smooth_m = smooth_m
         self.active_s = active_s
         self.flaming_reach_m = flaming_reach_m
@@ -249,17 +252,26 @@ class FireMap:
     def judge(self, t_s: float) -> _Judgement:
         """The vote at ``t_s`` and what the evidence makes of it: a voted cell burns where an infrared
         camera saw it fire-hot, or where ``visual_quorum`` sources saw fire and no infrared camera saw it
-        cold (``vetoed``), unless DACLE rejected an alarm there (and no infrared camera has seen it hot
-        since). A report asks for the same times several times: the answer is kept until the next
-        observation or ruling."""
+        cold (``vetoed``); with ``grow_from_evidence``, also any voted cell that touches such fire (fire
+        spreads from fire: the edge one UAV alone sees goes with the fire behind it, and ground an
+        infrared camera once saw cold burns when that fire reaches it; an isolated thing of fire colour
+        does not); never where DACLE rejected an alarm (unless an infrared camera saw it hot since). A
+        report asks for the same times several times: the answer is kept until the next observation or
+        ruling."""
         if t_s not in self._judged:
             voted, eyes = self._vote(t_s)
             ruled_out = self._ruled_out()
             hot = self.hot_first_s <= t_s
             agreed = (eyes >= self.visual_quorum) & ~self.vetoed       # fire to the eye alone: several, never cold
             carried = voted & (hot | agreed) & ~ruled_out
+            if self.grow_from_evidence and carried.any():
+                claimed = voted & ~ruled_out | carried
+                count, labels = cv2.connectedComponents(claimed.astype(np.uint8), connectivity=8)
+                touching = np.zeros(count, bool)
+                touching[labels[carried]] = True
+                carried = touching[labels] & claimed
             burnt = cv2.morphologyEx(carried.astype(np.uint8), cv2.MORPH_OPEN, SMOOTH) > 0
-            self._judged[t_s] = _Judgement(voted, eyes, ruled_out, burnt)
+            self._judged[t_s] = _Judgement(voted, eyes, ruled_out, carried, burnt)
         return self._judged[t_s]
 
     def _vote(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
@@ -324,8 +336,7 @@ class FireMap:
         """The regions of at least ``min_area_m2`` that the vote put on fire at ``t_s`` and the evidence
         does not carry, largest first (at most ``most``), each with its status and reason."""
         judgement = self.judge(t_s)
-        hot = self.hot_first_s <= t_s
-        left = judgement.voted & ~hot
+        left = judgement.voted & ~judgement.carried
         cell_m2 = self.grid.resolution_m ** 2
         kinds: list[tuple[np.ndarray, str, str, str | None]] = []
         for alarm_id, ruling in self.ruled_out.items():

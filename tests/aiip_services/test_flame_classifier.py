@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 from aiip_services.core.fire_segmentation import visual_mask
-from aiip_services.core.flame_classifier import FEATURES, FlameModel, features
+from aiip_services.core import flame_classifier
+from aiip_services.core.flame_classifier import FEATURES, FlameModel, feature_planes, features, working_size
 from aiip_services.flame_training import chen_mask, iou, read_samples, train
 from tests.conftest import SHARED_DATA
 
@@ -102,3 +103,19 @@ def test_train_flames_writes_a_model_that_fire_mask_uses(tmp_path):
     done = subprocess.run([sys.executable, "-m", "bbcs", "aiip", "fire-mask", str(YANG / "images" / "fire4.jpg"),
                            "--flame-model", str(bad), "--out", str(out)], capture_output=True, text=True, timeout=120)
     assert done.returncode == 2 and "is not a flame model" in done.stderr and "Traceback" not in done.stderr
+
+
+@needs_yang
+def test_coarse_to_fine_calls_the_pixels_what_evaluating_every_one_calls_them(samples):
+    model = train(samples[1:])
+    compiled = model._complete
+    for sample in samples[:1] + samples[4:5]:                     # a hillside front; the night scene
+        size = working_size(sample.bgr.shape)
+        planes = feature_planes(cv2.resize(sample.bgr, size, interpolation=cv2.INTER_AREA)).reshape(len(FEATURES), -1)
+        every = np.empty(planes.shape[1])
+        flame_classifier._ensemble(planes, np.arange(planes.shape[1]), every, *compiled, model.baseline)
+        fast = flame_classifier._coarse_to_fine(planes, size[1], size[0], *compiled, model.baseline)
+        assert (every > 0).sum() > 1000                                  # fire in view
+        assert ((fast > 0) != (every > 0)).sum() <= 0.005 * (every > 0).sum()
+    for shape in ((1, 9, 3), (9, 1, 3), (2, 2, 3)):                     # no pixel left out of tiny images
+        assert np.isfinite(model.probability(np.full(shape, 200, np.uint8))).all()
