@@ -6,7 +6,9 @@
    beach park, the UAV123 clips) and the simulator's decoys before the fire is lit (gestosa_g520_decoys,
    every UAV's visual camera), with the model trained on all eight fire photos (none of these scenes).
 3. Time a 640×480 frame on one core (a frame without fire, two with), against the colour rule, and
-   against the same trees evaluated at every pixel (no coarse to fine).
+   against the same trees evaluated at every pixel (no coarse to fine); and the fire service's whole
+   observation of the simulator's burning gestosa_g520 (heron's visual camera, 640×480, at 60 s) with
+   the model and with the colour rule.
 
 Run: ``.venv/bin/python bench/bench_flames.py`` (about 2 minutes). Licence: the fire photos are test data
 only (Yang et al., EAAI 2021); no model trained on them is shipped.
@@ -65,6 +67,29 @@ def evaluate_every_pixel(model):
     return probability
 
 
+def service_ms(model) -> tuple[float, float]:
+    """The fire service's observation of one simulator visual frame with fire (ms): with the model, with
+    the colour rule (decoding excluded)."""
+    from aiip_services.fire_service import FireService
+    from aiip_services.offline import true_georef
+    from uav_agents.scenario import load_scenario
+    from uav_agents.world import World
+
+    world = World(load_scenario("gestosa_g520"))
+    while world.t_s < 60.0:
+        world.step(0.5)
+    rendered = world.render("heron", "visual", 1, 10**12)
+    image = cv2.imdecode(np.frombuffer(rendered.frame.data, np.uint8), cv2.IMREAD_COLOR)
+    ref = true_georef(rendered, "heron", "visual", rendered.frame.stamp_ns, world.ground)
+    K = world.intrinsics[("heron", "visual")]
+    times = []
+    for service in (FireService(board=None, flames=model), FireService(board=None)):
+        observe = lambda img: service.observe(rendered.frame, img, K, ref)  # noqa: E731
+        observe(image)
+        times.append(timed_ms(observe, image))
+    return times[0], times[1]
+
+
 def main() -> int:
     folder = DATA / "fire_rgb_yang2021"
     if not folder.exists():
@@ -103,6 +128,9 @@ def main() -> int:
         ours, full, alone, rule = (timed_ms(f, frame) for f in (model.mask, every, features_alone, visual_mask))
         print(f"{name:26s} | {ours:.1f} ms | {full:.1f} ms | {alone:.1f} ms | {rule:.2f} ms   "
               f"model / rule {ours / rule:.1f}, model / every pixel {ours / full:.2f}")
+    with_model, with_rule = service_ms(model)
+    print(f"the fire service's observation of a simulator frame with fire: with the model {with_model:.1f} ms, "
+          f"with the colour rule {with_rule:.1f} ms (ratio {with_model / with_rule:.1f})")
     return 0
 
 

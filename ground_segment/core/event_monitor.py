@@ -76,9 +76,10 @@ class EventMonitor:
         return cells
 
     def rule(self, alarm: m.Alarm, origin: LocalFrame) -> None:
-        """Take DACLE's latest verdict on an alarm: rejected, its ground is held out of the fire (its
-        outline, or its place and reach when it has none); detected or confirmed, it is let back in."""
-        if alarm.state is not m.AlarmState.REJECTED:
+        """Take DACLE's latest verdict on an alarm: rejected, or still to be confirmed (detected,
+        confirming), its ground is held out of the fire (its outline, or its place and reach when it has
+        none); confirmed, it is let in."""
+        if alarm.state is m.AlarmState.CONFIRMED:
             self.map.rule_in(alarm.alarm_id)
             return
         if len(alarm.outline_lonlat_deg) >= 3:
@@ -87,7 +88,8 @@ class EventMonitor:
             angles = np.linspace(0.0, 2 * np.pi, 16, endpoint=False)
             reach_m = max(alarm.radius_m, self.grid.resolution_m)
             outline = np.asarray(alarm.position_enu_m[:2]) + reach_m * np.column_stack([np.cos(angles), np.sin(angles)])
-        self.map.rule_out(alarm.alarm_id, outline, self.seconds(alarm.stamp_ns), alarm.reason)
+        self.map.rule_out(alarm.alarm_id, outline, self.seconds(alarm.stamp_ns), alarm.reason,
+                          pending=alarm.state is not m.AlarmState.REJECTED)
 
     def front(self, stamp_ns: int, origin: LocalFrame) -> m.FireFront | None:
         """The fused front at ``stamp_ns`` (None while neither a front nor a withheld region is seen)."""

@@ -112,14 +112,15 @@ class Withheld:
 
 @dataclass(frozen=True)
 class RuledOut:
-    """Where DACLE rejected an alarm at ``since_s`` (seconds of the map) and why: ``cells`` (rows, cols)
-    bool of the raster window ``box``. An infrared camera seeing a cell fire-hot after ``since_s`` lets it
-    back in (DACLE re-opens the alarm on such a look)."""
+    """Where DACLE rejected an alarm (or, ``pending``, is still confirming it) at ``since_s`` (seconds of
+    the map) and why: ``cells`` (rows, cols) bool of the raster window ``box``. An infrared camera seeing
+    a cell fire-hot after ``since_s`` lets it back in (the look on which DACLE confirms or re-opens)."""
 
     cells: np.ndarray
     box: tuple[slice, slice]
     since_s: float
     reason: str
+    pending: bool = False
 
 
 class _Judgement(NamedTuple):
@@ -255,7 +256,8 @@ class FireMap:
         cold (``vetoed``); with ``grow_from_evidence``, also any voted cell that touches such fire (fire
         spreads from fire: the edge one UAV alone sees goes with the fire behind it, and ground an
         infrared camera once saw cold burns when that fire reaches it; an isolated thing of fire colour
-        does not); never where DACLE rejected an alarm (unless an infrared camera saw it hot since). A
+        does not); never where DACLE rejected an alarm or is still confirming one (unless an infrared
+        camera saw it hot since). A
         report asks for the same times several times: the answer is kept until the next observation or
         ruling."""
         if t_s not in self._judged:
@@ -297,9 +299,10 @@ class FireMap:
     # -- DACLE's verdicts -------------------------------------------------------
 
     def rule_out(self, alarm_id: str, outline_enu_m: np.ndarray, since_s: float, reason: str,
-                 margin_m: float = 2.0) -> None:
-        """Hold the ground of a rejected alarm out of the fire: inside its outline (N, 2) east, north m
-        (around its points, when fewer than three), widened by ``margin_m``."""
+                 margin_m: float = 2.0, pending: bool = False) -> None:
+        """Hold the ground of a rejected alarm (``pending``: one DACLE is still confirming) out of the
+        fire: inside its outline (N, 2) east, north m (around its points, when fewer than three),
+        widened by ``margin_m``."""
         rows, cols = self.grid.shape
         canvas = np.zeros((rows, cols), np.uint8)
         cells = self.grid.to_cells(np.asarray(outline_enu_m, np.float64).reshape(-1, 2))[:, ::-1].astype(np.int32)
@@ -315,12 +318,12 @@ class FireMap:
         if not len(v):
             return                                                  # off the raster
         box = np.s_[v.min():v.max() + 1, u.min():u.max() + 1]
-        self.ruled_out[alarm_id] = RuledOut(canvas[box] > 0, box, since_s, reason)
+        self.ruled_out[alarm_id] = RuledOut(canvas[box] > 0, box, since_s, reason, pending)
         while len(self.ruled_out) > MAX_RULED_OUT:
             del self.ruled_out[min(self.ruled_out, key=lambda key: self.ruled_out[key].since_s)]
 
     def rule_in(self, alarm_id: str) -> None:
-        """Forget DACLE's rejection of ``alarm_id`` (it re-opened or confirmed it)."""
+        """Forget DACLE's hold on ``alarm_id`` (it confirmed it)."""
         self.ruled_out.pop(alarm_id, None)
         self._judged.clear()
 
@@ -340,8 +343,9 @@ class FireMap:
         cell_m2 = self.grid.resolution_m ** 2
         kinds: list[tuple[np.ndarray, str, str, str | None]] = []
         for alarm_id, ruling in self.ruled_out.items():
-            kinds.append((judgement.voted & self._ruled_out(alarm_id), "rejected",
-                          f"DACLE rejected alarm {alarm_id}: {ruling.reason}", alarm_id))
+            verdict = ("unconfirmed", "is confirming") if ruling.pending else ("rejected", "rejected")
+            kinds.append((judgement.voted & self._ruled_out(alarm_id), verdict[0],
+                          f"DACLE {verdict[1]} alarm {alarm_id}: {ruling.reason}", alarm_id))
         free = ~judgement.ruled_out
         kinds.append((left & self.vetoed & free, "rejected",
                       f"an infrared camera saw it cold within {self.veto_s:g} s of its first sighting by eye", None))
@@ -349,7 +353,7 @@ class FireMap:
         regions = []
         for cells, status, reason, alarm_id in kinds:
             for box, region in self._regions(cells, min_area_m2):
-                if status == "unconfirmed":
+                if status == "unconfirmed" and alarm_id is None:
                     eyes = int(judgement.eyes[box][region].max())
                     reason = (f"fire to the eye of {eyes} UAV{'s' * (eyes != 1)} ({self.visual_quorum} needed); "
                               "no infrared camera has seen it fire-hot")

@@ -79,3 +79,17 @@ def test_the_simulated_flames_are_sized_and_stand_on_the_front(burning_world):
     assert np.median(heights) == pytest.approx(truth.flame_height_m, rel=0.2)
     assert np.median(lengths) == pytest.approx(truth.flame_length_m, rel=0.35)
     assert np.median(offsets) < 1.0                    # the flames stand on the front (within 4 s of it)
+
+
+def test_flames_whose_centre_lies_beyond_the_horizon_have_no_geometry_and_raise_no_warning():
+    import warnings
+
+    from bbcs.camera import intrinsics
+
+    H = np.array([[1.0, 0, 0], [0, 1.0, 0], [0, -0.01, 1.0]])       # the horizon at row 100, the ground above it
+    fire = np.zeros((480, 640), bool)
+    fire[120:200, 200:400] = True                                   # below the horizon row: off the ground
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        geometry = front_geometry(fire, fire.copy(), intrinsics(640, 480, 60.0), H)
+    assert len(geometry.base_px) == 0 and len(geometry.base_enu_m) == 0

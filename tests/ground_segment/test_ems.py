@@ -79,7 +79,7 @@ def test_one_observation_a_camera_every_interval_goes_on_the_map(board):
     assert ems.observations == 7 + 1 and ems.thinned == 31 - 7 and ems.refused == 1
 
 
-def test_the_ems_holds_out_what_dacle_rejected_and_says_so_until_dacle_reopens_it(board_factory):
+def test_the_ems_holds_out_what_dacle_has_not_confirmed_and_says_so_until_it_does(board_factory):
     writer, reader = board_factory("dacle"), board_factory("reader")
     ems = EmsConsumer(board_factory("ems"), extent_m=(-10, -10, 50, 50), params=MonitorParams(period_s=10.0))
     worker = threading.Thread(target=ems.run, daemon=True)
@@ -107,27 +107,30 @@ def test_the_ems_holds_out_what_dacle_rejected_and_says_so_until_dacle_reopens_i
                 writer.put(keys.fire("demo", uav, "visual"), observation(float(t), seq, vehicle=t >= 5, uav=uav))
             seq += 1
 
+    verdicts = [(m.AlarmState.CONFIRMING, "asked marvin/ir for a second look"),
+                (m.AlarmState.REJECTED, "not fire-hot: infrared marvin/ir saw at most 313 K there"),
+                (m.AlarmState.CONFIRMED, "fire-hot in infrared")]
+    fronts_seen = []
     with reader.subscribe(keys.front("demo"), m.FireFront, Fifo(16)) as fronts:
         worker.start()
         assert reader.wait_for_presence("ground", "ems", 20)
         writer.put(keys.telemetry("demo", "karma"), telemetry)
-        both_eyes(0.0, 11.0)          # two eyes agree on the vehicle, no infrared: in the fire (DACLE would confirm)
-        before = fronts.recv(timeout=20).message
-        writer.put(keys.alarm("demo", "a-30-20"), verdict(10.0, m.AlarmState.REJECTED,
-                                                          "not fire-hot: infrared marvin/ir saw at most 313 K there"))
-        assert wait_until(lambda: ems.rulings + len(ems.verdicts) == 1)
-        both_eyes(11.0, 21.0)
-        rejected = fronts.recv(timeout=20).message
-        writer.put(keys.alarm("demo", "a-30-20"), verdict(20.0, m.AlarmState.DETECTED, "seen again: infrared fire"))
-        assert wait_until(lambda: ems.rulings + len(ems.verdicts) == 2)
-        both_eyes(21.0, 31.0)
-        reopened = fronts.recv(timeout=20).message
+        both_eyes(0.0, 11.0)          # two eyes agree on the vehicle, and DACLE has said nothing yet: in the fire
+        fronts_seen.append(fronts.recv(timeout=20).message)
+        for k, (state, reason) in enumerate(verdicts, start=1):
+            writer.put(keys.alarm("demo", "a-30-20"), verdict(10.0 * k, state, reason))
+            assert wait_until(lambda: ems.rulings + len(ems.verdicts) == k)
+            both_eyes(10.0 * k + 1, 10.0 * k + 11)
+            fronts_seen.append(fronts.recv(timeout=20).message)
     ems.stop()
     worker.join(10)
-    assert [f.stamp_ns - T0_NS for f in (before, rejected, reopened)] == [10_000_000_000, 20_000_000_000, 30_000_000_000]
+    assert [f.stamp_ns - T0_NS for f in fronts_seen] == [10_000_000_000 * k for k in range(1, 5)]
+    before, confirming, rejected, confirmed = fronts_seen
     assert vehicle_burnt(before) and before.withheld == []
-    assert not vehicle_burnt(rejected) and rejected.front_lonlat_deg       # the real front is still there
-    (held,) = rejected.withheld
-    assert held.status is m.WithheldStatus.REJECTED and held.alarm_id == "a-30-20"
-    assert "313 K" in held.reason and held.area_m2 == pytest.approx(np.pi * 4.0, rel=0.3)
-    assert vehicle_burnt(reopened) and reopened.withheld == []
+    for held_front, status, words in ((confirming, m.WithheldStatus.UNCONFIRMED, "is confirming"),
+                                      (rejected, m.WithheldStatus.REJECTED, "313 K")):
+        assert not vehicle_burnt(held_front) and held_front.front_lonlat_deg      # the real front is still there
+        (held,) = held_front.withheld
+        assert held.status is status and held.alarm_id == "a-30-20" and words in held.reason
+        assert held.area_m2 == pytest.approx(np.pi * 4.0, rel=0.3)
+    assert vehicle_burnt(confirmed) and confirmed.withheld == []
