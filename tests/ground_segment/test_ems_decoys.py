@@ -20,8 +20,8 @@ pytestmark = pytest.mark.timeout(1200)          # 300 simulated seconds of four 
 @pytest.fixture(scope="module")
 def snapshots():
     """Every 20 s from 40 to 300 s: (burnt cells on the ground (N, 2), front points (M, 2), the true
-    front, the decoys the true fire is still more than 10 m from, the withheld regions, the ids of the
-    alarms DACLE holds rejected)."""
+    front, the decoys the true fire is still more than 10 m from, the withheld regions, DACLE's alarms'
+    states by id)."""
     scenario = load_scenario("gestosa_g520_decoys")
     world = World(scenario)
     params = MonitorParams()
@@ -39,9 +39,9 @@ def snapshots():
             burnt = monitor.map.burnt(t_s)
             cells = monitor.grid.to_ground(np.argwhere(burnt)) if burnt.any() else np.zeros((0, 2))
             away = decoys[[world.fire.distance_to_burnt(d, world.t_s) > 2 * NEAR_M for d in decoys]]
-            rejected = {a.alarm_id for a in run.book.alarms.values() if a.state is m.AlarmState.REJECTED}
+            states = {a.alarm_id: a.state for a in run.book.alarms.values()}
             out.append((cells, monitor.map.front_enu_m(t_s), world.fire.active_front(world.t_s, params.active_s), away,
-                        monitor.map.withheld(t_s), rejected))
+                        monitor.map.withheld(t_s), states))
     closed_loop(world, CAMERAS, 300.0, georef="truth", each_step=beside_dacle)
     return out
 
@@ -61,10 +61,13 @@ def test_the_front_stays_within_a_metre_of_the_truth(snapshots):
     assert len(distances) >= 12 and np.mean(distances) <= 1.0
 
 
-def test_what_dacle_rejected_the_front_lists_as_withheld_by_that_alarm(snapshots):
-    assert any(rejected for *_, rejected in snapshots)                   # the decoys raised alarms DACLE rejected
-    for _, _, _, away, withheld, rejected in snapshots:
-        cited = {region.alarm_id for region in withheld if region.alarm_id is not None}
-        assert cited <= rejected                                       # only alarms DACLE holds rejected now
+def test_what_dacle_has_rejected_or_not_confirmed_the_front_lists_as_withheld_by_that_alarm(snapshots):
+    assert any(m.AlarmState.REJECTED in states.values() for *_, states in snapshots)   # the decoys' alarms
+    for _, _, _, _, withheld, states in snapshots:
         for region in withheld:
-            assert region.status in ("unconfirmed", "rejected") and region.reason
+            assert region.reason
+            if region.alarm_id is None:
+                continue
+            state = states[region.alarm_id]                                # an alarm DACLE holds, in its state
+            assert state is not m.AlarmState.CONFIRMED
+            assert region.status == ("rejected" if state is m.AlarmState.REJECTED else "unconfirmed")
