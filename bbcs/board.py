@@ -289,11 +289,14 @@ class Blackboard:
         """Answer queries on the concrete ``key`` with ``handler(parameters)``, a message of ``model``.
 
         A ValueError from the handler is the reply's error (the asker sees its text); any other
-        exception is logged and answered with a generic error. Closed with the blackboard.
+        exception is logged and answered with a generic error. A wildcard listing without parameters
+        (``comets bb ls``) gets no answer (:func:`keys.is_listing`). Closed with the blackboard.
         """
         self.parse_key(key)
 
         def on_query(query: zenoh.Query) -> None:
+            if keys.is_listing(str(query.key_expr), dict(query.parameters), key):
+                return
             try:
                 message = handler(dict(query.parameters))
                 query.reply(key, codec.encode(message), encoding=codec.encoding_of(model),

@@ -297,6 +297,13 @@ def mission_root(mission: str) -> str:
     return f"{ROOT}/{mission}/**"
 
 
+def is_listing(queried: str, parameters: dict[str, str], key: str) -> bool:
+    """Whether a query for the key expression ``queried`` with ``parameters`` only sweeps over the
+    queryable at ``key`` (a wildcard listing such as ``comets/demo/**``, at most with ``_time``): it is
+    not a question for a queryable that needs parameters, which then keeps quiet."""
+    return queried != key and not (set(parameters) - {"_time"})
+
+
 # -- parsing ------------------------------------------------------------------
 
 def _segment_offsets(key: str) -> list[tuple[str, int]]:

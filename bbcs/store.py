@@ -285,6 +285,9 @@ class Store:
         """``store/<name>/durable?key=K;t=NS;id=HEX;wait=S``: answer once the sample put under K with that
         timestamp is committed, or when the wait runs out. A record carried by the query is not taken
         (the store would write it on behalf of an asker who may not write K): reported, and ignored."""
+        if keys.is_listing(str(query.key_expr), dict(query.parameters), keys.durable(self.board.mission, self.name)):
+            query.drop()                                      # a wildcard listing: not a durability query
+            return
         try:
             params = query.parameters
             identity = (keys.validate_selector(params.get("key") or ""), int(params.get("t") or ""),

@@ -136,3 +136,21 @@ def test_up_starts_everything_and_stops_cleanly(tmp_path):
             proc.send_signal(signal.SIGINT)
             proc.wait(60)
     assert (tmp_path / "store" / "store.sqlite3").exists()
+
+
+def test_a_wildcard_listing_passes_over_queryables_that_need_parameters_quietly(board, store_factory, endpoint):
+    store_factory(board)
+
+    def geolocate(parameters: dict[str, str]) -> m.GeoPoint:
+        raise ValueError("geolocate needs numeric x and y parameters, e.g. ?x=320;y=240")
+    board.answer(keys.geolocate("demo", "marvin", "ir"), m.GeoPoint, geolocate)
+    board.put(keys.telemetry("demo", "marvin"), testing.telemetry("marvin"))
+    testing.wait_durable(board, "store", 1)
+    for args in (("bb", "ls"), ("bb", "get", "comets/demo/**"), ("bb", "get", "comets/demo/**?_time=[now(-1h)..]")):
+        done = comets(*args, endpoint=endpoint)
+        assert done.returncode == 0, done.stderr
+        assert "comets/demo/uav/marvin/telemetry" in done.stdout
+        assert "geolocate" not in done.stdout + done.stderr and "refused" not in done.stderr, done.stderr
+        assert "WARNING" not in done.stderr and "failed" not in done.stderr, done.stderr
+    asked = comets("bb", "get", "comets/demo/aiip/marvin/ir/geolocate", endpoint=endpoint)   # asked by name
+    assert asked.returncode != 0 and "geolocate needs numeric x and y" in asked.stderr
