@@ -127,7 +127,7 @@ class FireService:
         if flames is not None and flames.any():
             labels[flames] = m.MASK_FLAMES
             _, up, px_per_m = vertical_at(flames, K, H, ground)
-            if np.isfinite(up).all() and px_per_m >= self.front.min_px_per_m:   # flames' bases: burning ground
+            if px_per_m >= self.front.min_px_per_m:      # where flames show their base, it is burning ground
                 labels[standing_edge(flames, fire, up)] = m.MASK_GROUND_FIRE
         fields: dict = {"mask_png": cv2.imencode(".png", labels)[1].tobytes()}     # a blank one is small
         height = length = None

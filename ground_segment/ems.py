@@ -1,13 +1,14 @@
 """The Event Monitoring Service (EMS): every UAV's fire observations fused into the fire front.
 
 A ground-segment consumer: it reads ``aiip/*/*/fire`` (FireObservation, FIFO: none dropped), the
-UAVs' telemetry (once, for the mission's origin) and DACLE's alarms (``dacle/alarm/*``: a rejected
-alarm's ground stays out of the fire until DACLE re-opens it, so that the two agree), puts each observation on its ground raster
-(:class:`.core.event_monitor.EventMonitor`), and every ``period_s`` of mission time (the
-observations' exposure stamps, so a replay at any speed reports the same fronts) publishes
-``ems/front``: the front lines and burnt polygon in WGS84, the rate of spread, flame height and
-length and fire base width, each with its 1-σ, and the fire-like regions it withheld, with why. An observation that cannot be placed is reported
-under ``errors/ems`` and counted; the service goes on.
+UAVs' telemetry (once, for the mission's origin) and DACLE's alarms (``dacle/alarm/*``: the ground of
+an alarm DACLE rejected or has not confirmed stays out of the fire until it confirms it, so that the
+two agree), puts each observation on its ground raster (:class:`.core.event_monitor.EventMonitor`),
+and every ``period_s`` of mission time (the observations' exposure stamps, so a replay at any speed
+reports the same fronts) publishes ``ems/front``: the front lines and burnt polygons in WGS84, the
+rate of spread, flame height and length and fire base width, each with its 1-σ, and the fire-like
+regions it withheld, with why. An observation that cannot be placed is reported under
+``errors/ems`` and counted; the service goes on.
 """
 
 from __future__ import annotations

@@ -213,8 +213,8 @@ def front_geometry(fire: np.ndarray, flames: np.ndarray, K: np.ndarray, H_ground
         return FrontGeometry.empty()
     H = np.asarray(H_ground_from_image, np.float64)
     P, up, px_per_m = vertical_at(flames, K, H, ground)
-    if not (np.isfinite(up).all() and np.isfinite(px_per_m)):
-        return FrontGeometry.empty()                # the flames' centre is off the ground (a horizon view)
+    if not np.isfinite(px_per_m):                   # NaN with ``up``: the flames' centre is off the ground
+        return FrontGeometry.empty()
     base_px, top_px, slices = flame_runs(fire, flames, up, params)
     if len(base_px) == 0:
         return FrontGeometry.empty(px_per_m)

@@ -2,9 +2,10 @@
 ground raster (:class:`.fire_map.FireMap`) into the front, the burnt area, the rate of spread and the
 fire base width, and the flames' height and length from the frames that could size them.
 
-DACLE's verdicts come in too: a rejected alarm's ground is held out of the fire (:meth:`EventMonitor.rule`)
-until DACLE re-opens it or an infrared camera sees it fire-hot, and the front lists it, with every other
-fire-like region the evidence does not carry, as withheld, with the reason.
+DACLE's verdicts come in too: the ground of an alarm it rejected or has not confirmed yet is held out of
+the fire (:meth:`EventMonitor.rule`) until DACLE confirms it or an infrared camera sees it fire-hot, and
+the front lists it, with every other fire-like region the evidence does not carry, as withheld, with
+the reason.
 
 Pure: observations and alarms in, a :class:`~bbcs.messages.FireFront` out (the mission's origin turns
 metres into WGS84 and back).

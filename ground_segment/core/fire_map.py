@@ -126,13 +126,13 @@ class RuledOut:
 class _Judgement(NamedTuple):
     voted: np.ndarray       # (rows, cols) bool: the sources' vote
     eyes: np.ndarray        # (rows, cols) int16: how many sources saw fire there
-    ruled_out: np.ndarray   # (rows, cols) bool: held out by DACLE's rejections
+    ruled_out: np.ndarray   # (rows, cols) bool: held out by DACLE's verdicts
     carried: np.ndarray     # (rows, cols) bool: the vote the evidence carries
     burnt: np.ndarray       # (rows, cols) bool: that, opened
 
 
 MAX_RULED_OUT = 256
-"""DACLE's rejected alarms kept (the oldest are forgotten beyond this)."""
+"""DACLE's held alarms kept (rejected or not yet confirmed; the oldest are forgotten beyond this)."""
 
 
 class Layer:
@@ -171,7 +171,7 @@ class FireMap:
         self.visual_first_s = np.full(grid.shape, np.inf, np.float32)   # first seen on fire by a visual camera
         self.hot_first_s = np.full(grid.shape, np.inf, np.float32)      # first seen fire-hot by an infrared one
         self.hot_last_s = np.full(grid.shape, -np.inf, np.float32)      # last seen fire-hot
-        self.ruled_out: dict[str, RuledOut] = {}      # DACLE's rejected alarms, by id
+        self.ruled_out: dict[str, RuledOut] = {}      # DACLE's rejected and not yet confirmed alarms, by id
         self.vetoed = np.zeros(grid.shape, bool)      # seen cold by an infrared camera soon after a visual claim
         self._judged: dict[float, _Judgement] = {}    # of the reports since the last observation
 
@@ -257,9 +257,8 @@ class FireMap:
         spreads from fire: the edge one UAV alone sees goes with the fire behind it, and ground an
         infrared camera once saw cold burns when that fire reaches it; an isolated thing of fire colour
         does not); never where DACLE rejected an alarm or is still confirming one (unless an infrared
-        camera saw it hot since). A
-        report asks for the same times several times: the answer is kept until the next observation or
-        ruling."""
+        camera saw it hot since). A report asks for the same times several times: the answer is kept
+        until the next observation or ruling."""
         if t_s not in self._judged:
             voted, eyes = self._vote(t_s)
             ruled_out = self._ruled_out()
@@ -267,11 +266,10 @@ class FireMap:
             agreed = (eyes >= self.visual_quorum) & ~self.vetoed       # fire to the eye alone: several, never cold
             carried = voted & (hot | agreed) & ~ruled_out
             if self.grow_from_evidence and carried.any():
-                claimed = voted & ~ruled_out | carried
-                count, labels = cv2.connectedComponents(claimed.astype(np.uint8), connectivity=8)
+                count, labels = cv2.connectedComponents((voted & ~ruled_out).astype(np.uint8), connectivity=8)
                 touching = np.zeros(count, bool)
-                touching[labels[carried]] = True
-                carried = touching[labels] & claimed
+                touching[labels[carried]] = True                # never the background: carried is claimed
+                carried = touching[labels]
             burnt = cv2.morphologyEx(carried.astype(np.uint8), cv2.MORPH_OPEN, SMOOTH) > 0
             self._judged[t_s] = _Judgement(voted, eyes, ruled_out, carried, burnt)
         return self._judged[t_s]
@@ -327,12 +325,15 @@ class FireMap:
         self.ruled_out.pop(alarm_id, None)
         self._judged.clear()
 
-    def _ruled_out(self, only: str | None = None) -> np.ndarray:
-        """Cells (rows, cols) bool held out by DACLE's rejections (``only`` that alarm's)."""
+    def _held(self, ruling: RuledOut) -> np.ndarray:
+        """The cells of a ruling's window (bool) it still holds out: those no infrared camera saw hot since."""
+        return ruling.cells & ~(self.hot_last_s[ruling.box] > ruling.since_s)
+
+    def _ruled_out(self) -> np.ndarray:
+        """Cells (rows, cols) bool held out by DACLE's verdicts."""
         out = np.zeros(self.grid.shape, bool)
-        for alarm_id, ruling in self.ruled_out.items():
-            if only is None or alarm_id == only:
-                out[ruling.box] |= ruling.cells & ~(self.hot_last_s[ruling.box] > ruling.since_s)
+        for ruling in self.ruled_out.values():
+            out[ruling.box] |= self._held(ruling)
         return out
 
     def withheld(self, t_s: float, min_area_m2: float = 1.0, most: int = 32) -> list[Withheld]:
@@ -344,7 +345,9 @@ class FireMap:
         kinds: list[tuple[np.ndarray, str, str, str | None]] = []
         for alarm_id, ruling in self.ruled_out.items():
             verdict = ("unconfirmed", "is confirming") if ruling.pending else ("rejected", "rejected")
-            kinds.append((judgement.voted & self._ruled_out(alarm_id), verdict[0],
+            held = np.zeros(self.grid.shape, bool)
+            held[ruling.box] = self._held(ruling)
+            kinds.append((judgement.voted & held, verdict[0],
                           f"DACLE {verdict[1]} alarm {alarm_id}: {ruling.reason}", alarm_id))
         free = ~judgement.ruled_out
         kinds.append((left & self.vetoed & free, "rejected",
