@@ -106,9 +106,12 @@ def test_up_starts_everything_and_stops_cleanly(tmp_path):
             assert georef.recv(timeout=60).message.source.startswith("telemetry")
             fire = board.subscribe(keys.fire("demo", "marvin", "ir"), m.FireObservation, Fifo(4))
             assert fire.recv(timeout=60).message.H_ground_from_image is not None
-            front = fronts.recv(timeout=120)                  # within two periods of the start, if not too busy
+            front = None                    # a front may first list only withheld regions (DACLE still confirming)
+            while front is None and (entry := fronts.recv(timeout=120)) is not None:
+                if entry.message.front_lonlat_deg:
+                    front = entry.message
             assert front is not None, (tmp_path / "up.log").read_text()[-3000:]
-            assert front.message.front_lonlat_deg and front.message.uavs
+            assert front.uavs
             terrain = maps.recv(timeout=60)
             assert terrain is not None and terrain.message.frames > 0
             confirmed = None                                  # the fire, ignited 10 s in, confirmed by a second UAV
