@@ -1,7 +1,7 @@
 """The fire service: fire seen in every geo-referenced frame, its flames sized and their bases placed.
 
 For every frame with a geo-reference (``aiip/<uav>/<cam>/georef``; frames and geo-references wait
-for each other, :class:`~aiip_services.motion_worker.FramePairing`), it segments the fire
+for each other, :class:`~service_layer.pairing.FramePairing`), it segments the fire
 (:mod:`.core.fire_segmentation`: infrared by the floor of burning in kelvin, visual by colour, and the
 visual fire confirmed by the same UAV's infrared view when it has one), finds the flame tips and their
 bases (:mod:`.core.fire_front`), places the bases on the ground with their covariance (through the
@@ -14,15 +14,14 @@ from __future__ import annotations
 
 import logging
 import threading
-from collections import Counter
 
 import cv2
 import numpy as np
 
 from bbcs import keys, messages as m
-from bbcs.board import Blackboard, Entry
-from bbcs.delivery import Callback
-from aiip_services.motion_worker import FramePairing, process_each, refuse_frame
+from bbcs.board import Blackboard
+from service_layer.pictures import Picture
+from service_layer.service import StreamService
 from aiip_services.core.fire_regions import fire_regions
 from aiip_services.core.flame_classifier import FlameModel
 from aiip_services.core.fire_front import FrontParams, front_geometry, standing_edge, vertical_at
@@ -36,46 +35,29 @@ INFRARED_KEPT_S = 0.5
 """A visual frame is confirmed by its UAV's infrared mask exposed at most this long before or after."""
 
 
-def kelvin_of(frame: m.Frame, counts: np.ndarray) -> np.ndarray:
-    """The temperatures (H, W) float32 kelvin of an infrared frame's decoded counts (H, W)."""
-    return counts * np.float32(frame.ir_scale_k_per_count) + np.float32(frame.ir_offset_k)
-
-
-class FireService:
+class FireService(StreamService):
     """Fire observations of the streams of ``uav``/``camera`` (wildcards allowed).
 
     At most ``backlog`` geo-referenced frames wait to be observed; when frames come faster than they
     are observed, the oldest waiting one is dropped (and counted in ``skipped``), so an observation
     is never older than the backlog's worth of work."""
 
+    name = "fire"
+    reads = ("uav/{uav}/camera/{camera}/info", "uav/{uav}/camera/{camera}/frame", "aiip/{uav}/{camera}/georef")
+    writes = ("aiip/{uav}/{camera}/fire",)
+    pairs = "georef"
+    backlog = 5
+
     def __init__(self, board: Blackboard, *, uav: str = "*", camera: str = "*",
                  infrared: InfraredParams = InfraredParams(), visual: VisualParams = VisualParams(),
-                 front: FrontParams = FrontParams(), backlog: int = 5, flames: FlameModel | None = None) -> None:
+                 front: FrontParams = FrontParams(), flames: FlameModel | None = None) -> None:
         """``flames``: a trained flame classifier for the visual frames (else the colour rule)."""
-        self.board = board
+        super().__init__(board, uav=uav, camera=camera)
         self.flames = flames
-        self.uav, self.camera = uav, camera
         self.infrared, self.visual, self.front = infrared, visual, front
-        self.camera_info: dict[tuple[str, str], m.CameraInfo] = {}
         self.infrared_seen: dict[str, tuple[int, np.ndarray, np.ndarray]] = {}   # uav: stamp, mask, H_ground
-        self.skipped: Counter[str] = Counter()
-        self.pairing = FramePairing(self.skipped, queued=backlog, admit=board and board.admit_stream)
-        self.published = 0
         self.unconfirmed_px = 0
         self._lock = threading.Lock()
-
-    # -- inputs -----------------------------------------------------------------
-
-    def _on_camera_info(self, entry: Entry[m.CameraInfo]) -> None:
-        self.camera_info[(entry.message.uav, entry.message.camera)] = entry.message
-
-    def _on_frame(self, entry: Entry[m.Frame]) -> None:
-        self.pairing.frame(entry.message)
-
-    def _on_georef(self, entry: Entry[m.GeoReference]) -> None:
-        self.pairing.result(entry.message)
-
-    # -- work -------------------------------------------------------------------
 
     def process(self, georef: m.GeoReference, frame: m.Frame | None) -> m.FireObservation | None:
         """Observe the fire in one geo-referenced frame; publish and return the observation."""
@@ -86,34 +68,28 @@ class FireService:
         if info is None:
             self.skipped["no camera info yet"] += 1
             return None
-        image = cv2.imdecode(np.frombuffer(frame.data, np.uint8), cv2.IMREAD_UNCHANGED)
-        if image is None:
-            refuse_frame(self.board, self.skipped, frame, "undecodable image")
+        picture = self.picture(frame)
+        if picture is None:
             return None
-        if image.shape[:2] != (frame.height_px, frame.width_px):
-            refuse_frame(self.board, self.skipped, frame, "image size differs from the frame's")
-            return None
-        observation = self.observe(frame, image, np.asarray(info.camera_matrix_px), georef)
+        observation = self.observe(picture, np.asarray(info.camera_matrix_px), georef)
         self.board.put(keys.fire(self.board.mission, frame.uav, frame.camera), observation)
-        self.published += 1
+        self.processed += 1
         return observation
 
-    def observe(self, frame: m.Frame, image: np.ndarray, K: np.ndarray, georef: m.GeoReference) -> m.FireObservation:
-        """The fire observation of a decoded frame (H, W) or (H, W, 3) with intrinsics K (3×3)."""
+    def observe(self, picture: Picture, K: np.ndarray, georef: m.GeoReference) -> m.FireObservation:
+        """The fire observation of a decoded frame with intrinsics K (3×3)."""
+        frame, image = picture.frame, picture.pixels
         H = np.asarray(georef.H_ground_from_image, np.float64)
         ground = Plane(georef.ground_up_m, tuple(georef.ground_slope))
         size = (frame.width_px, frame.height_px)
         flames = kelvin = None
         if frame.channel == m.Channel.IR:
-            counts = image if image.ndim == 2 else image[..., 0]
-            kelvin = kelvin_of(frame, counts)
+            kelvin = picture.kelvin
             fire, threshold = infrared_mask(kelvin, self.infrared, Unit.kelvin)
             value = threshold.value
             with self._lock:
                 self.infrared_seen[frame.uav] = (frame.stamp_ns, fire, H)
         else:
-            if image.ndim != 3 or image.dtype != np.uint8:
-                raise ValueError(f"a visual frame decodes to 8-bit BGR, not {image.dtype} {image.shape}")
             fire = self.flames.mask(image) if self.flames is not None else visual_mask(image, self.visual)
             infrared = self._infrared_in(frame, H, size)
             if infrared is not None:
@@ -162,18 +138,5 @@ class FireService:
         return tuple(cv2.warpPerspective(mask.astype(np.uint8), H_visual_from_ir, size, flags=cv2.INTER_NEAREST) > 0
                      for mask in (hot, np.ones_like(hot)))
 
-    # -- lifecycle --------------------------------------------------------------
-
-    def run(self) -> None:
-        mission = self.board.mission
-        self.board.subscribe(keys.camera_info(mission, self.uav, self.camera), m.CameraInfo,
-                             Callback(self._on_camera_info))
-        self.board.subscribe(keys.frame(mission, self.uav, self.camera), m.Frame, Callback(self._on_frame))
-        self.board.subscribe(keys.georef(mission, self.uav, self.camera), m.GeoReference, Callback(self._on_georef))
-        self.board.declare_presence("aiip", "fire")
-        process_each(self.pairing.pairs, self.process, self.skipped, "fire observation")
-        log.info("fire: %d observations, %d visual fire pixels not confirmed by infrared, skipped: %s",
-                 self.published, self.unconfirmed_px, dict(self.skipped))
-
-    def stop(self) -> None:
-        self.pairing.close()
+    def summary(self) -> str:
+        return f"{self.processed} observations, {self.unconfirmed_px} visual fire pixels not confirmed by infrared"

@@ -15,7 +15,7 @@ Landmarks come from ``mission/landmarks`` (or a file given to the service); the 
 or a height given to the service, else the plane up = 0. Every pixel whose ray meets the ground within
 ``max_range_m`` gets its ground point, whatever else the frame shows (the sky of an oblique view).
 Frames and motions wait for each other (a few per camera,
-:class:`~aiip_services.motion_worker.FramePairing`); pairs are processed in order on one
+:class:`~service_layer.pairing.FramePairing`); pairs are processed in order on one
 worker thread, and when they arrive faster than that, the oldest waiting are dropped
 and counted.
 """
@@ -24,18 +24,16 @@ from __future__ import annotations
 
 import logging
 import threading
-from collections import Counter, OrderedDict, deque
+from collections import OrderedDict, deque
 from dataclasses import dataclass
 
-import cv2
 import numpy as np
 
 from bbcs import keys, messages as m
-from bbcs.board import Blackboard, Entry
-from bbcs.delivery import Callback
-from bbcs.geodesy import LocalFrame, origin_from
+from bbcs.board import Blackboard
+from bbcs.geodesy import LocalFrame
 from bbcs.ground import DEFAULT_RANGE_M, HIT, Elevation, Ground, Plane, fitted_plane, from_message, refusal
-from aiip_services.motion_worker import FramePairing, process_each
+from service_layer.service import StreamService
 from aiip_services.core import landmarks as markers
 from aiip_services.core.geofilter import GeoFilter, GeoFilterParams
 from aiip_services.core.georef import (Camera, PoseSample, homography_covariance, interpolate, locate,
@@ -87,8 +85,15 @@ class Stream:
         self.lock = threading.Lock()
 
 
-class GeorefService:
+class GeorefService(StreamService):
     """Geo-references every stabilised camera stream of ``uav``/``camera`` (wildcards allowed)."""
+
+    name = "georef"
+    reads = ("uav/{uav}/telemetry", "uav/{uav}/camera/{camera}/info", "uav/{uav}/camera/{camera}/frame",
+             "mission/landmarks", "mission/terrain", "aiip/{uav}/{camera}/motion")
+    writes = ("aiip/{uav}/{camera}/georef",)
+    pairs = "motion"
+    needs_mission_frame = True
 
     def __init__(self, board: Blackboard, *, uav: str = "*", camera: str = "*",
                  landmarks: list[m.Landmark] | None = None, params: GeoFilterParams = GeoFilterParams(),
@@ -96,8 +101,7 @@ class GeorefService:
                  max_range_m: float = DEFAULT_RANGE_M) -> None:
         """``ground``: the ground, if given (else ``mission/terrain``, else the plane up = 0); ``dem``: a
         callable that reads it once the mission's origin is known (``LocalFrame -> Ground``)."""
-        self.board = board
-        self.uav, self.camera = uav, camera
+        super().__init__(board, uav=uav, camera=camera)
         self.params = params
         self.given_ground = ground is not None or dem is not None
         self.ground: Ground = ground or Plane()
@@ -106,60 +110,55 @@ class GeorefService:
         self.pixel_sigma_px = pixel_sigma_px
         self.given_landmarks = landmarks
         self.landmarks: list[m.Landmark] = list(landmarks or [])
-        self.telemetry: dict[str, deque[PoseSample]] = {}
-        self.camera_info: dict[tuple[str, str], m.CameraInfo] = {}
+        self.poses: dict[str, deque[PoseSample]] = {}
         self.streams: dict[tuple[str, str], Stream] = {}
-        self.origin: LocalFrame | None = None
-        self.skipped: Counter[str] = Counter()
-        self.pairing = FramePairing(self.skipped, admit=board and board.admit_stream)
-        self.published = 0
         self.sightings = 0
-        self.stop_event = threading.Event()
         self._lock = threading.Lock()
 
     # -- inputs -----------------------------------------------------------------
 
-    def _on_telemetry(self, entry: Entry[m.Telemetry]) -> None:
-        t = entry.message
+    @property
+    def origin(self) -> LocalFrame | None:
+        """The mission frame (None until it is known)."""
+        return self.mission.frame if self.mission is not None else None
+
+    def on_mission_frame(self, frame: LocalFrame) -> None:
         with self._lock:
-            if self.origin is None:
-                self.origin = origin_from(t)
-                if self._dem is not None:           # a DEM file is placed in the mission frame once it is known
-                    try:
-                        self.ground = self._dem(self.origin)
-                    except ValueError as exc:
-                        self.board.report_problem("dem", "unusable_terrain", str(exc))
-                        log.error("georef: %s; the ground stays the plane up = 0", exc)
-                    self._dem = None
-            samples = self.telemetry.setdefault(t.uav, deque())
+            dem, self._dem = self._dem, None
+        if dem is not None:                           # a DEM file is placed in the mission frame once it is known
+            try:
+                self.ground = dem(frame)
+            except ValueError as exc:
+                self.board.report_problem("dem", "unusable_terrain", str(exc))
+                log.error("georef: %s; the ground stays the plane up = 0", exc)
+
+    def on_telemetry(self, t: m.Telemetry) -> None:
+        with self._lock:
+            samples = self.poses.setdefault(t.uav, deque())
             samples.append(PoseSample.from_telemetry(t))
             while samples and samples[-1].stamp_ns - samples[0].stamp_ns > TELEMETRY_KEPT_S * 1e9:
                 samples.popleft()
 
-    def _on_camera_info(self, entry: Entry[m.CameraInfo]) -> None:
-        info = entry.message
-        self.camera_info[(info.uav, info.camera)] = info
+    def on_message(self, key: str, message) -> None:
+        if isinstance(message, m.Landmarks):
+            self._take_landmarks(message)
+        elif isinstance(message, m.TerrainModel):
+            self._take_terrain(key, message)
 
-    def _on_frame(self, entry: Entry[m.Frame]) -> None:
-        self.pairing.frame(entry.message)
-
-    def _on_landmarks(self, entry: Entry[m.Landmarks]) -> None:
+    def _take_landmarks(self, landmarks: m.Landmarks) -> None:
         if self.given_landmarks is None:
-            self.landmarks = list(entry.message.landmarks)
+            self.landmarks = list(landmarks.landmarks)
             log.info("georef: %d landmarks from the blackboard", len(self.landmarks))
 
-    def _on_terrain(self, entry: Entry[m.TerrainModel]) -> None:
+    def _take_terrain(self, key: str, terrain: m.TerrainModel) -> None:
         if self.given_ground:
             return
         try:
-            self.ground = from_message(entry.message)
+            self.ground = from_message(terrain)
         except ValueError as exc:
-            self.board.report_problem(entry.key, "unusable_terrain", str(exc))
+            self.board.report_problem(key, "unusable_terrain", str(exc))
             return
         log.info("georef: the ground is %s", describe_ground(self.ground))
-
-    def _on_motion(self, entry: Entry[m.FrameMotion]) -> None:
-        self.pairing.result(entry.message)
 
     def _stream(self, uav: str, camera: str) -> Stream:
         """The camera's stream, created (with its geolocate queryable) on its first motion."""
@@ -175,7 +174,7 @@ class GeorefService:
 
     def _pose_at(self, uav: str, stamp_ns: int) -> PoseSample | None:
         with self._lock:
-            samples = list(self.telemetry.get(uav, ()))
+            samples = list(self.poses.get(uav, ()))
         if not samples:
             return None
         after = next((s for s in samples if s.stamp_ns >= stamp_ns), None)
@@ -239,7 +238,7 @@ class GeorefService:
                                                  filt.cov_x.copy(), camera, pose, source)
             while len(stream.history) > HISTORY_KEPT:
                 stream.history.popitem(last=False)
-        self.published += 1
+        self.processed += 1
         return georef
 
     def _plane_of(self, x: np.ndarray) -> Plane:
@@ -260,12 +259,10 @@ class GeorefService:
         radius = markers.search_radii(filt, centres)
         if not radius.any():
             return False                             # none can be in view
-        gray = cv2.imdecode(np.frombuffer(frame.data, np.uint8), cv2.IMREAD_GRAYSCALE)
-        if gray is None:
+        picture = self.picture(frame)
+        if picture is None:
             return False
-        if gray.dtype != np.uint8:
-            gray = cv2.normalize(gray, None, 0, 255, cv2.NORM_MINMAX).astype(np.uint8)
-        found = markers.find(gray, filt.H_ground_from_image, centres, sides, radius)
+        found = markers.find(picture.grey, filt.H_ground_from_image, centres, sides, radius)
         if not found:
             return False
         used = filt.update_landmarks(np.array([s.pixel for s in found]), centres[[s.index for s in found]])
@@ -340,29 +337,16 @@ class GeorefService:
         up = float(self.ground.height_at(ground)[0])
         return (float(ground[0, 0]), float(ground[0, 1]), up), cov[0], located.source
 
-    # -- lifecycle --------------------------------------------------------------
-
-    def run(self) -> None:
+    def setup(self) -> None:
         mission = self.board.mission
-        self.board.subscribe(keys.telemetry(mission, self.uav), m.Telemetry, Callback(self._on_telemetry))
-        self.board.subscribe(keys.camera_info(mission, self.uav, self.camera), m.CameraInfo,
-                             Callback(self._on_camera_info))
-        self.board.subscribe(keys.frame(mission, self.uav, self.camera), m.Frame, Callback(self._on_frame))
-        self.board.subscribe(keys.landmarks(mission), m.Landmarks, Callback(self._on_landmarks))
         if self.given_landmarks is None:
             stored = self.board.latest(keys.landmarks(mission), m.Landmarks, timeout=2.0)
             if stored is not None:
-                self._on_landmarks(stored)
-        self.board.subscribe(keys.terrain(mission), m.TerrainModel, Callback(self._on_terrain))
+                self._take_landmarks(stored.message)
         if not self.given_ground:
             stored = self.board.latest(keys.terrain(mission), m.TerrainModel, timeout=2.0)
             if stored is not None:
-                self._on_terrain(stored)
-        self.board.subscribe(keys.motion(mission, self.uav, self.camera), m.FrameMotion, Callback(self._on_motion))
-        self.board.declare_presence("aiip", "georef")
-        process_each(self.pairing.pairs, self.process, self.skipped, "georef")
-        log.info("georef: %d published, %d landmark sightings used, skipped: %s", self.published, self.sightings,
-                 dict(self.skipped))
+                self._take_terrain(stored.key, stored.message)
 
-    def stop(self) -> None:
-        self.pairing.close()
+    def summary(self) -> str:
+        return f"{self.processed} published, {self.sightings} landmark sightings used"

@@ -19,6 +19,7 @@ from bbcs.ground import Plane
 from aiip_services.core.geofilter import GeoFilter
 from aiip_services.core.georef import Camera, PoseSample, homography_covariance
 from aiip_services.fire_service import FireService
+from service_layer.pictures import decode
 
 
 def telemetry_georef(telemetry: m.Telemetry, info: m.CameraInfo, seq: int, stamp_ns: int,
@@ -75,6 +76,6 @@ def fire_chain(world, cameras: list[tuple[str, str]], until_s: float, *, georef:
                    else telemetry_georef(telemetry[uav], infos[(uav, cam)], rendered.frame.seq, stamp, world.ground))
             if ref is None:
                 continue
-            image = cv2.imdecode(np.frombuffer(rendered.frame.data, np.uint8), cv2.IMREAD_UNCHANGED)
-            observations.append(service.observe(rendered.frame, image, world.intrinsics[(uav, cam)], ref))
+            picture = decode(rendered.frame)
+            observations.append(service.observe(picture, world.intrinsics[(uav, cam)], ref))
         yield Step(stamp, telemetry, infos, observations, frames)

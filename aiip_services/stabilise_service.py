@@ -22,33 +22,19 @@ from __future__ import annotations
 import logging
 import threading
 import time
-from collections import Counter
 
 import cv2
 import numpy as np
 
 from bbcs import keys, messages as m
 from bbcs.arrays import no_points
-from bbcs.board import Blackboard, Entry
-from bbcs.delivery import Buffer, Callback
+from bbcs.board import Blackboard
+from bbcs.delivery import Buffer
 from aiip_services.core.homography import warm_up
-from aiip_services.core.intensity import equalised
-from aiip_services.motion_worker import refuse_frame
 from aiip_services.core.stabilisation import Stabiliser
+from service_layer.service import StreamService
 
 log = logging.getLogger(__name__)
-
-
-def decode(frame: m.Frame) -> np.ndarray | None:
-    """The frame as an 8-bit image (H, W) or (H, W, 3), or None if it does not decode.
-
-    16-bit infrared is equalised to 8 bits per frame (:func:`.core.intensity.equalised`: normalised
-    correlation needs only the order of the values).
-    """
-    image = cv2.imdecode(np.frombuffer(frame.data, np.uint8), cv2.IMREAD_UNCHANGED)
-    if image is not None and image.dtype != np.uint8:
-        image = equalised(image if image.ndim == 2 else image[..., 0])
-    return image
 
 
 class Stream:
@@ -69,12 +55,12 @@ class Stream:
         stabilised_pub = board.publisher(keys.stabilised(mission, self.uav, self.camera), m.StabilisedFrame)
         while (frame := self.waiting.pop()) is not None:
             start = time.perf_counter()
-            image = decode(frame)
-            if image is None or image.shape[:2] != (frame.height_px, frame.width_px):
-                refuse_frame(board, self.service.skipped, frame, "undecodable image, or not of the frame's size")
+            picture = self.service.picture(frame)
+            if picture is None:
                 continue
+            image = picture.pixels if picture.pixels.dtype == np.uint8 else picture.grey   # infrared: equalised
             try:
-                step = self.stabiliser.step(cv2.cvtColor(image, cv2.COLOR_BGR2GRAY) if image.ndim == 3 else image)
+                step = self.stabiliser.step(picture.grey)
             except Exception:                     # one frame's failure never ends the stream
                 log.exception("stabilising %s/%s frame %d failed", self.uav, self.camera, frame.seq)
                 self.service.skipped["internal error (see the log)"] += 1
@@ -115,23 +101,22 @@ class Stream:
         self.waiting.close()
 
 
-class StabiliseService:
+class StabiliseService(StreamService):
     """Stabilises every camera stream under ``uav/<uav>/camera/<camera>/frame`` (wildcards allowed)."""
+
+    name = "stabiliser"
+    reads = ("uav/{uav}/camera/{camera}/frame",)
+    writes = ("aiip/{uav}/{camera}/motion", "aiip/{uav}/{camera}/stabilised")
 
     def __init__(self, board: Blackboard, *, uav: str = "*", camera: str = "*", scale: float = 0.5) -> None:
         if not 0 < scale <= 1:
             raise ValueError("scale must be in (0, 1]")
-        self.board = board
-        self.selector = keys.frame(board.mission, uav, camera)
+        super().__init__(board, uav=uav, camera=camera)
         self.scale = scale
         self.streams: dict[tuple[str, str], Stream] = {}
-        self.skipped: Counter[str] = Counter()
-        self.processed = 0
-        self.stop_event = threading.Event()
         self._lock = threading.Lock()
 
-    def _on_frame(self, entry: Entry[m.Frame]) -> None:
-        frame = entry.message
+    def on_frame(self, frame: m.Frame) -> None:
         if not self.board.admit_stream(frame.uav, frame.camera):
             self.skipped["refused: too many camera streams for its UAV"] += 1
             return
@@ -145,16 +130,13 @@ class StabiliseService:
         if stream.waiting.dropped > dropped:
             self.skipped["dropped: the stream is faster than the stabiliser"] += 1
 
-    def run(self) -> None:
+    def setup(self) -> None:
         warm_up()
-        self.board.subscribe(self.selector, m.Frame, Callback(self._on_frame, direct=True))
-        self.board.declare_presence("aiip", "stabiliser")
-        self.stop_event.wait()
-        for stream in self.streams.values():
-            stream.stop()
-        for stream in self.streams.values():
-            stream.thread.join(10)              # each finishes its frame before the board closes
-        log.info("stabiliser: %d frames processed, skipped: %s", self.processed, dict(self.skipped))
 
-    def stop(self) -> None:
-        self.stop_event.set()
+    def teardown(self) -> None:
+        with self._lock:
+            streams = list(self.streams.values())
+        for stream in streams:
+            stream.stop()
+        for stream in streams:
+            stream.thread.join(10)              # each finishes its frame before the board closes

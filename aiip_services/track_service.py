@@ -17,39 +17,39 @@ from __future__ import annotations
 
 import logging
 import threading
-from collections import Counter, OrderedDict
+from collections import OrderedDict
 
 import cv2
 import numpy as np
 
 from bbcs import keys, messages as m
 from bbcs.ground import Plane
-from bbcs.board import Blackboard, Entry
-from bbcs.delivery import Callback
-from aiip_services.motion_worker import FramePairing, process_each, refuse_frame
+from bbcs.board import Blackboard
 from aiip_services.core.georef import locate_by_homography
 from aiip_services.core.gimbal_control import GimbalLimits, steer
 from aiip_services.core.tracker import Tracker, warm_up
-from aiip_services.stabilise_service import decode
+from service_layer.service import StreamService
 
 log = logging.getLogger(__name__)
 GEOREFS_KEPT = 16
 
 
-class TrackService:
+class TrackService(StreamService):
     """Follows the requested objects in the streams of ``uav``/``camera`` (wildcards allowed)."""
 
+    name = "tracker"
+    reads = ("uav/{uav}/cmd/track", "uav/{uav}/camera/{camera}/info", "uav/{uav}/camera/{camera}/frame",
+             "aiip/{uav}/{camera}/georef", "aiip/{uav}/{camera}/motion")
+    writes = ("aiip/{uav}/{camera}/tracks", "uav/{uav}/cmd/gimbal")
+    pairs = "motion"
+    backlog = 64
+
     def __init__(self, board: Blackboard, *, uav: str = "*", camera: str = "*", steer: bool = True) -> None:
-        self.board = board
-        self.uav, self.camera = uav, camera
+        super().__init__(board, uav=uav, camera=camera)
         self.steer = steer
         self.tracks: dict[tuple[str, str], OrderedDict[str, tuple[int, Tracker]]] = {}
         self.previous: dict[tuple[str, str], tuple[int, int, np.ndarray]] = {}   # seq, stamp, grey
         self.georefs: dict[tuple[str, str], OrderedDict[int, m.GeoReference]] = {}
-        self.camera_info: dict[tuple[str, str], m.CameraInfo] = {}
-        self.skipped: Counter[str] = Counter()
-        self.pairing = FramePairing(self.skipped, admit=board and board.admit_stream)
-        self.published = 0
         self.gimbal_commands = 0
         self.last_box: dict[int, tuple[float, float, float, float]] = {}
         self._next_id = 0
@@ -57,17 +57,25 @@ class TrackService:
 
     # -- inputs -----------------------------------------------------------------
 
-    def _on_command(self, entry: Entry[m.Command]) -> None:
-        command = entry.message
+    def on_message(self, key: str, message) -> None:
+        if isinstance(message, m.Command):
+            self._start_track(key, message)
+        elif isinstance(message, m.GeoReference):
+            self._keep_georef(message)
+
+    def wants(self, uav: str, camera: str, frame: m.Frame | None) -> bool:
+        return (uav, camera) in self.tracks          # frames and motions matter only where something is tracked
+
+    def _start_track(self, key: str, command: m.Command) -> None:
         camera = command.camera
         if camera is None:
-            self.board.report_problem(entry.key, "invalid_command", "a track command needs the camera")
+            self.board.report_problem(key, "invalid_command", "a track command needs the camera")
             return
         template = cv2.imdecode(np.frombuffer(command.template_png, np.uint8), cv2.IMREAD_GRAYSCALE)
         try:
             tracker = Tracker(template)
         except (ValueError, AttributeError) as exc:
-            self.board.report_problem(entry.key, "invalid_template", f"command {command.command_id}: {exc}")
+            self.board.report_problem(key, "invalid_template", f"command {command.command_id}: {exc}")
             return
         with self._lock:
             streams = self.tracks.setdefault((command.uav, camera), OrderedDict())
@@ -76,24 +84,12 @@ class TrackService:
             streams[command.command_id] = (track_id, tracker)
         log.info("tracking %s on %s/%s as track %d", command.command_id, command.uav, camera, track_id)
 
-    def _on_frame(self, entry: Entry[m.Frame]) -> None:
-        if (entry.message.uav, entry.message.camera) in self.tracks:     # frames matter only where something is tracked
-            self.pairing.frame(entry.message)
-
-    def _on_georef(self, entry: Entry[m.GeoReference]) -> None:
-        g = entry.message
+    def _keep_georef(self, g: m.GeoReference) -> None:
         with self._lock:
             kept = self.georefs.setdefault((g.uav, g.camera), OrderedDict())
             kept[g.seq] = g
             while len(kept) > GEOREFS_KEPT:
                 kept.popitem(last=False)
-
-    def _on_camera_info(self, entry: Entry[m.CameraInfo]) -> None:
-        self.camera_info[(entry.message.uav, entry.message.camera)] = entry.message
-
-    def _on_motion(self, entry: Entry[m.FrameMotion]) -> None:
-        if (entry.message.uav, entry.message.camera) in self.tracks:
-            self.pairing.result(entry.message)
 
     # -- work -------------------------------------------------------------------
 
@@ -105,11 +101,10 @@ class TrackService:
         if frame is None:
             self.skipped["the frame of a motion did not arrive"] += 1
             return None
-        image = decode(frame)
-        if image is None:
-            refuse_frame(self.board, self.skipped, frame, "undecodable image")
+        picture = self.picture(frame)
+        if picture is None:
             return None
-        gray = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY) if image.ndim == 3 else image
+        gray = picture.grey
         previous = self.previous.get(stream)
         self.previous[stream] = (motion.seq, motion.stamp_ns, gray)
         interval_s = 1.0 if previous is None else max((motion.stamp_ns - previous[1]) / 1e9, 1e-3)
@@ -143,7 +138,7 @@ class TrackService:
         track_set = m.TrackSet(stamp_ns=motion.stamp_ns, uav=motion.uav, camera=motion.camera, seq=motion.seq,
                                tracks=results)
         self.board.put(keys.tracks(self.board.mission, motion.uav, motion.camera), track_set)
-        self.published += 1
+        self.processed += 1
         return track_set
 
     def _georef(self, stream: tuple[str, str], seq: int) -> m.GeoReference | None:
@@ -169,21 +164,8 @@ class TrackService:
             stamp_ns=frame.stamp_ns, uav=frame.uav, verb=m.CommandVerb.GIMBAL, camera=frame.camera,
             command_id=f"track-{self.gimbal_commands}", issuer="tracker", pan_deg=pan, tilt_deg=tilt))
 
-    # -- lifecycle --------------------------------------------------------------
-
-    def run(self) -> None:
-        mission = self.board.mission
-        self.board.subscribe(keys.command(mission, self.uav, "track"), m.Command, Callback(self._on_command))
-        self.board.subscribe(keys.camera_info(mission, self.uav, self.camera), m.CameraInfo,
-                             Callback(self._on_camera_info))
-        self.board.subscribe(keys.frame(mission, self.uav, self.camera), m.Frame, Callback(self._on_frame))
-        self.board.subscribe(keys.georef(mission, self.uav, self.camera), m.GeoReference, Callback(self._on_georef))
-        self.board.subscribe(keys.motion(mission, self.uav, self.camera), m.FrameMotion, Callback(self._on_motion))
+    def setup(self) -> None:
         warm_up()
-        self.board.declare_presence("aiip", "tracker")
-        process_each(self.pairing.pairs, self.process, self.skipped, "tracking")
-        log.info("tracker: %d track sets, %d gimbal commands, skipped: %s", self.published, self.gimbal_commands,
-                 dict(self.skipped))
 
-    def stop(self) -> None:
-        self.pairing.close()
+    def summary(self) -> str:
+        return f"{self.processed} track sets, {self.gimbal_commands} gimbal commands"

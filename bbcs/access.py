@@ -7,12 +7,12 @@ deny). The users are roles:
 - ``uav-<name>``, one per UAV: writes only under its own ``uav/<name>/`` (telemetry, state, camera
   info, frames, acknowledgements; in simulation its ``truth/uav/<name>/``), receives only the commands
   addressed to it (``uav/<name>/cmd/*``) and the mission plan;
-- ``aiip``: the image-processing services: read everything, write ``aiip/**``, gimbal commands and
-  the tracker's acknowledgements;
+- ``aiip``: the image-processing services and their plug-ins: read everything, write ``aiip/**``,
+  ``ext/**``, gimbal commands and the tracker's acknowledgements;
 - ``ground``: the station, its consumers, the dashboard and the operators' commands: read and query
-  everything, write ``dacle/**``, ``ems/**``, ``tms/**``, ``mission/**`` and commands;
+  everything, write ``dacle/**``, ``ems/**``, ``tms/**``, ``mission/**``, ``ext/**`` and commands;
 - ``store``: read everything, answer every query;
-- ``world``: the simulator: ``truth/**``, the surveyed landmarks and the terrain model;
+- ``world``: the simulator: ``truth/**``, the surveyed landmarks, the terrain model and the mission's origin;
 - ``admin``: everything (``comets up`` itself, ``comets bb``).
 
 Everyone may declare its own presence (``alive/<its role>/*``), watch everyone's, and report refused
@@ -71,10 +71,11 @@ def writable(user: str, mission: str) -> list[str] | None:
                f"{root}/uav/{uav}/ack", f"{root}/truth/uav/{uav}/**"]
     elif user in ROLES:
         own = {
-            "aiip": [f"{root}/aiip/**", f"{root}/uav/*/cmd/gimbal", f"{root}/uav/*/ack"],
+            "aiip": [f"{root}/aiip/**", f"{root}/ext/**", f"{root}/uav/*/cmd/gimbal", f"{root}/uav/*/ack"],
             "ground": [f"{root}/dacle/**", f"{root}/ems/**", f"{root}/tms/**", f"{root}/mission/**",
-                       f"{root}/uav/*/cmd/**"],
-            "world": [f"{root}/truth/**", f"{root}/mission/landmarks", f"{root}/mission/terrain"],
+                       f"{root}/ext/**", f"{root}/uav/*/cmd/**"],
+            "world": [f"{root}/truth/**", f"{root}/mission/landmarks", f"{root}/mission/terrain",
+                      f"{root}/mission/origin"],
             "store": [],
         }[user]
     else:

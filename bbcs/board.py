@@ -25,7 +25,7 @@ from typing import Generic, TypeVar
 
 import zenoh
 
-from bbcs import access, codec, keys, qos
+from bbcs import access, codec, extensions, keys, qos
 from bbcs.delivery import Buffer, Callback, Delivery, Fifo, Ring
 from bbcs.endpoints import why_refused
 from bbcs.errors import AccessDenied, BlackboardError, CodecError, InvalidKeyError, SchemaMismatch, SessionError
@@ -58,7 +58,7 @@ def timestamp_ns(sample: zenoh.Sample) -> int:
 
 
 def expected_model(key: keys.Key, what: str) -> type[Message] | None:
-    """The model expected under ``key`` (None: any, under ``truth/``)."""
+    """The model expected under ``key`` (None: any, under ``truth/``; a plug-in's own under ``ext/``)."""
     if key.kind == keys.KeyKind.ALIVE:
         raise InvalidKeyError(str(key), f"no messages are {what} under {key.kind.value} keys")
     return BY_SCHEMA[key.schema] if key.schema else None
@@ -154,7 +154,9 @@ class Blackboard:
     def _check_write(self, key: str, model: type[Message]) -> keys.Key:
         parsed = self.parse_key(key)
         expected = expected_model(parsed, "written")
-        if expected is not None and expected is not model:
+        if parsed.kind is keys.KeyKind.EXT:
+            extensions.check_write(parsed, model)
+        elif expected is not None and expected is not model:
             raise SchemaMismatch(f"{key} takes {expected.schema_name} messages, not {model.schema_name}")
         if self.settings.zenoh.user is not None:
             self._check_rights(key)
@@ -233,6 +235,9 @@ class Blackboard:
         """Decode a payload read under ``key``, or count and report it and return None."""
         try:
             parsed = self.parse_key(key)
+            if parsed.kind is keys.KeyKind.EXT:
+                return extensions.decode(parsed, payload, model, max_bytes=self.settings.max_payload_bytes,
+                                         max_image_pixels=self.settings.max_image_pixels)
             expected = expected_model(parsed, "read")
             if model is not None and expected is not None and expected is not model:
                 raise SchemaMismatch(f"{key} carries {expected.schema_name}, not {model.schema_name}")

@@ -133,11 +133,11 @@ def decode(payload, model=None, *, max_bytes=DEFAULT_MAX_PAYLOAD_BYTES, max_imag
     return from_body(body, model, max_image_pixels=max_image_pixels)
 
 
-def from_body(body: dict, model: type[M] | None = None, *,
-              max_image_pixels: int = DEFAULT_MAX_IMAGE_PIXELS) -> M | Message:
-    """Validate an unpacked payload map into its message model."""
+def from_body(body: dict, model: type[M] | None = None, *, max_image_pixels: int = DEFAULT_MAX_IMAGE_PIXELS,
+              schemas: dict[str, type[Message]] = BY_SCHEMA) -> M | Message:
+    """Validate an unpacked payload map into its message model (among ``schemas``: the key space's own)."""
     schema, version = body.pop("_schema"), body.pop("_v")
-    cls = BY_SCHEMA.get(schema)
+    cls = schemas.get(schema)
     if cls is None:
         raise UnknownSchema(f"unknown schema {schema!r}")
     if model is not None and cls is not model:

@@ -54,12 +54,14 @@ class KeyKind(StrEnum):
     PLAN = "plan"
     LANDMARKS = "landmarks"
     TERRAIN = "terrain"
+    ORIGIN = "origin"
     STATUS = "status"
     TRUTH = "truth"
     ERRORS = "errors"
     ALIVE = "alive"
     STORE_STATS = "store_stats"
     DURABLE = "durable"
+    EXT = "ext"
 
 
 @dataclass(frozen=True)
@@ -74,7 +76,7 @@ class KeyPattern:
     kind: KeyKind
     tokens: tuple[str, ...]
     schema: str | None
-    open_tail: bool = False  # truth/...: one or more free segments follow
+    open_tail: bool = False  # truth/..., ext/<plugin>/...: one or more free segments follow
 
 
 PATTERNS: tuple[KeyPattern, ...] = (
@@ -96,12 +98,14 @@ PATTERNS: tuple[KeyPattern, ...] = (
     KeyPattern(KeyKind.PLAN, ("mission", "plan"), "MissionPlan"),
     KeyPattern(KeyKind.LANDMARKS, ("mission", "landmarks"), "Landmarks"),
     KeyPattern(KeyKind.TERRAIN, ("mission", "terrain"), "TerrainModel"),
+    KeyPattern(KeyKind.ORIGIN, ("mission", "origin"), "MissionOrigin"),
     KeyPattern(KeyKind.STATUS, ("mission", "status"), "MissionStatus"),
     KeyPattern(KeyKind.TRUTH, ("truth",), None, open_tail=True),
     KeyPattern(KeyKind.ERRORS, ("errors", "{component}"), "ErrorReport"),
     KeyPattern(KeyKind.ALIVE, ("alive", "{role}", "{name}"), None),
     KeyPattern(KeyKind.STORE_STATS, ("store", "{name}", "stats"), "StoreStats"),
     KeyPattern(KeyKind.DURABLE, ("store", "{name}", "durable"), "DurableReceipt"),
+    KeyPattern(KeyKind.EXT, ("ext", "{plugin}"), None, open_tail=True),   # schemas the plug-in declares
 )
 
 
@@ -178,7 +182,7 @@ def _build(kind: KeyKind, mission: str, tail: tuple[str, ...] = (), **parts: str
     for name, value in parts.items():
         validate_segment(value, what=name, wildcard=True)
     for value in tail:
-        validate_segment(value, what="truth path segment", wildcard=True)
+        validate_segment(value, what=f"{kind.value} path segment", wildcard=True)
     return _check_length(_format(_BY_KIND[kind], mission, parts, tail))
 
 
@@ -264,6 +268,11 @@ def terrain(mission: str) -> str:
     return _build(KeyKind.TERRAIN, mission)
 
 
+def origin(mission: str) -> str:
+    """Where the mission frame's origin is (``MissionOrigin``): the ENU origin in WGS84 and the height datum."""
+    return _build(KeyKind.ORIGIN, mission)
+
+
 def status(mission: str) -> str:
     return _build(KeyKind.STATUS, mission)
 
@@ -272,6 +281,15 @@ def truth(mission: str, *path: str) -> str:
     if not path:
         raise InvalidKeyError(f"{ROOT}/{mission}/truth", "truth keys need at least one segment after 'truth'")
     return _build(KeyKind.TRUTH, mission, tail=path)
+
+
+def ext(mission: str, plugin: str, *path: str) -> str:
+    """A key of plug-in ``plugin``'s own space, ``ext/<plugin>/<path...>``: it carries the schemas the
+    plug-in declares (:mod:`bbcs.extensions`)."""
+    if not path:
+        raise InvalidKeyError(f"{ROOT}/{mission}/ext/{plugin}", "ext keys need at least one segment after the "
+                              "plug-in's name")
+    return _build(KeyKind.EXT, mission, tail=path, plugin=plugin)
 
 
 def errors(mission: str, component: str) -> str:

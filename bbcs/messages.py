@@ -404,6 +404,25 @@ class TerrainModel(Message):
     source: Annotated[str, Field(max_length=512)] = ""
 
 
+class HeightDatum(StrEnum):
+    ELLIPSOID = "ellipsoid"
+    GEOID = "geoid"
+
+
+class MissionOrigin(Message):
+    """The mission frame (``mission/origin``): the WGS84 point (``alt_m`` above the ellipsoid) that is ENU
+    (0, 0, 0), and the datum the terrain's heights are given in (above the ellipsoid, or above the geoid,
+    which lies ``geoid_height_m`` above the ellipsoid at the origin). ``source``: who set it (a scenario,
+    a mission file)."""
+
+    lat_deg: Latitude
+    lon_deg: Longitude
+    alt_m: FiniteFloat = 0.0
+    height_datum: HeightDatum = HeightDatum.ELLIPSOID
+    geoid_height_m: FiniteFloat = 0.0
+    source: Annotated[str, Field(max_length=512)] = ""
+
+
 class Landmark(BaseModel):
     """A surveyed ground-control marker (``bbcs.landmarks`` says what it looks like): its position as
     ``enu_m`` (east, north in the mission frame) or ``lat_deg`` and ``lon_deg``, and its side."""
@@ -759,7 +778,7 @@ class TruthFire(Message):
 
 ALL_MESSAGES: tuple[type[Message], ...] = (
     Telemetry, UavState, CameraInfo, Frame, Command, CommandAck, FrameMotion, StabilisedFrame,
-    TrackSet, GeoReference, GeoPoint, Landmarks, TerrainModel, FireObservation, Alarm, FireFront, TerrainMap,
+    TrackSet, GeoReference, GeoPoint, Landmarks, TerrainModel, MissionOrigin, FireObservation, Alarm, FireFront, TerrainMap,
     MissionPlan, MissionStatus, ErrorReport, StoreStats, DurableReceipt, TruthPose, TruthFrame, TruthFire,
 )
 BY_SCHEMA: dict[str, type[Message]] = {m.schema_name: m for m in ALL_MESSAGES}

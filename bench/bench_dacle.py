@@ -79,14 +79,16 @@ def bench_dacle(seconds: float) -> None:
         parts = [f"{uav} ({len(e['fused'])}) {e['fused'].mean():.2f} / {e['own'].mean():.2f} / {e['single'].mean():.2f}"
                  for uav, e in sorted(paired_errors(snaps, truth).items())]
         print(f"{decoy.name} | {len(snaps)} | {fused:.2f} | {nees.mean():.2f} / {np.percentile(nees, 95):.2f} | " + ", ".join(parts))
+    from service_layer.pictures import decode
+
     service = FireService(board=None)
     world = World(scenario)
     observe_s = []
     for stamp, frames in world.frames_at_rates(CAMERAS, 5.0, epoch_ns=10**12):
         for uav, cam, rendered in frames:
-            image = cv2.imdecode(np.frombuffer(rendered.frame.data, np.uint8), cv2.IMREAD_UNCHANGED)
+            picture = decode(rendered.frame)
             t0 = time.perf_counter()
-            service.observe(rendered.frame, image, world.intrinsics[(uav, cam)],
+            service.observe(picture, world.intrinsics[(uav, cam)],
                             true_georef(rendered, uav, cam, stamp, world.ground))
             observe_s.append(time.perf_counter() - t0)
     ours = np.median(run.seconds_per_observation)

@@ -34,6 +34,7 @@ import numpy as np
 from bbcs import messages as m
 from bbcs.geodesy import LocalFrame
 from aiip_services.fire_service import FireService
+from service_layer.pictures import Picture
 from aiip_services.offline import true_georef
 from ground_segment.core.event_monitor import EventMonitor, MonitorParams
 from ground_segment.core.fire_map import GroundGrid
@@ -79,7 +80,7 @@ def main() -> int:
             georef = true_georef(rendered, uav, camera, rendered.frame.stamp_ns, world.ground)
             start = time.perf_counter()
             image = cv2.imdecode(np.frombuffer(rendered.frame.data, np.uint8), cv2.IMREAD_UNCHANGED)
-            observation = service.observe(rendered.frame, image, world.intrinsics[(uav, camera)], georef)
+            observation = service.observe(Picture(rendered.frame, image), world.intrinsics[(uav, camera)], georef)
             ours_ms.append((time.perf_counter() - start) * 1e3)
             start = time.perf_counter()
             otsu_contours(cv2.imdecode(np.frombuffer(rendered.frame.data, np.uint8), cv2.IMREAD_UNCHANGED))

@@ -71,6 +71,7 @@ def service_ms(model) -> tuple[float, float]:
     """The fire service's observation of one simulator visual frame with fire (ms): with the model, with
     the colour rule (decoding excluded)."""
     from aiip_services.fire_service import FireService
+    from service_layer.pictures import Picture
     from aiip_services.offline import true_georef
     from uav_agents.scenario import load_scenario
     from uav_agents.world import World
@@ -84,7 +85,7 @@ def service_ms(model) -> tuple[float, float]:
     K = world.intrinsics[("heron", "visual")]
     times = []
     for service in (FireService(board=None, flames=model), FireService(board=None)):
-        observe = lambda img: service.observe(rendered.frame, img, K, ref)  # noqa: E731
+        observe = lambda img: service.observe(Picture(rendered.frame, img), K, ref)  # noqa: E731
         observe(image)
         times.append(timed_ms(observe, image))
     return times[0], times[1]

@@ -11,8 +11,10 @@ A consumer is a class with
 Subclassing :class:`Consumer` gives all of that: override :meth:`Consumer.handle` and the base class
 subscribes to every ``reads`` (FIFO: nothing dropped) and hands each message over in arrival order;
 :meth:`Consumer.setup` and :meth:`Consumer.teardown` run before and after. :meth:`Consumer.put_record`
-writes a record that must not be lost (acknowledged by a store's disk, :mod:`bbcs.durable`). DACLE, EMS and TMS are
-consumers (they override ``run``).
+writes a record that must not be lost (acknowledged by a store's disk, :mod:`bbcs.durable`). A consumer
+is a :class:`~service_layer.service.StreamService` whose messages all go to ``handle`` in one queue; a
+consumer may also subclass ``StreamService`` itself (TMS does, to pair frames with geo-references).
+DACLE, EMS and TMS are consumers.
 
 A package offers its consumers through the entry-point group ``comets.consumers``
 (``[project.entry-points."comets.consumers"] name = "package.module:Class"``). :func:`discover`
@@ -32,7 +34,7 @@ from typing import ClassVar
 
 from bbcs import keys
 from bbcs.delivery import Callback
-from bbcs.durable import Outbox
+from service_layer.service import StreamService
 
 API_VERSION = 1
 ENTRY_POINT_GROUP = "comets.consumers"
@@ -48,30 +50,14 @@ def handle_until(subscription, handle: Callable[[str, object], object], stop: th
             handle(entry.key, entry.message)
 
 
-class Consumer:
-    """Base class of a consumer: subscribe to ``reads``, hand each message to :meth:`handle`."""
+class Consumer(StreamService):
+    """Base of a consumer: subscribe to ``reads``, hand each message to :meth:`handle`, in arrival order."""
 
-    api_version: ClassVar[int] = API_VERSION
-    name: ClassVar[str] = ""
-    reads: ClassVar[tuple[str, ...]] = ()
-    writes: ClassVar[tuple[str, ...]] = ()
+    role = "consumer"
     queue_size: ClassVar[int] = 4096
 
     def __init__(self, board) -> None:
-        self.board = board
-        self._stop = threading.Event()
-        self._outbox: Outbox | None = None
-
-    def put_record(self, key: str, message) -> None:
-        """Write a record that must not be lost (an alarm, a front): sent at once, then confirmed on a store's
-        disk in the background, re-sent until it is (:class:`bbcs.durable.Outbox`)."""
-        if self._outbox is None:
-            self._outbox = Outbox(self.board)
-        self._outbox.put(key, message)
-
-    def finish_records(self, timeout: float = 5.0) -> bool:
-        """Wait up to ``timeout`` s for the records put to be on disk (at the end of ``run``); whether they are."""
-        return self._outbox is None or self._outbox.close(timeout)
+        super().__init__(board)
 
     def setup(self) -> None:
         """Called once before the first message (subscribe to more, declare what you need)."""
@@ -80,18 +66,16 @@ class Consumer:
         """One message of ``reads``, with its full key; raise to report it as failed (the station goes on)."""
         raise NotImplementedError(f"{type(self).__name__} reads {self.reads} but does not handle them")
 
-    def teardown(self) -> None:
-        """Called once after the last message."""
-
     def run(self) -> None:
         inbox: queue.Queue = queue.Queue(self.queue_size)       # bounded: a slow consumer holds its writers back
-        for read in self.reads:
-            self.board.subscribe(f"{keys.mission_root(self.board.mission)}/{read}", None,
-                                 Callback(lambda entry: inbox.put(entry)))
+        for selector in self.selectors():
+            self.board.subscribe(selector, None, Callback(lambda entry: inbox.put(entry)))
         self.setup()
-        self.board.declare_presence("consumer", self.name)
+        if self.needs_mission_frame:
+            self.mission.start()
+        self.board.declare_presence(self.role, self.name)
         try:
-            while not self._stop.is_set():
+            while not self.stopping:
                 try:
                     entry = inbox.get(timeout=0.5)
                 except queue.Empty:
@@ -100,9 +84,6 @@ class Consumer:
         finally:
             self.teardown()
             self.finish_records()
-
-    def stop(self) -> None:
-        self._stop.set()
 
 
 @dataclass(frozen=True)

@@ -19,7 +19,7 @@ import numpy as np
 from bbcs import keys, messages as m
 from bbcs.board import Blackboard, Entry
 from bbcs.delivery import Callback, Fifo
-from bbcs.geodesy import LocalFrame, origin_from
+from bbcs.geodesy import LocalFrame
 from ground_segment.consumer import Consumer, handle_until
 from ground_segment.core.alarms import AlarmBook, AlarmTrack, DacleParams
 from ground_segment.core.second_look import CameraState, could_look
@@ -34,12 +34,11 @@ class DacleConsumer(Consumer):
     reads = ("aiip/*/*/fire", "uav/*/telemetry", "uav/*/state", "uav/*/camera/*/info")
     writes = ("dacle/alarm/*", "uav/*/cmd/look_at")
 
+    needs_mission_frame = True
+
     def __init__(self, board: Blackboard, params: DacleParams = DacleParams()) -> None:
         super().__init__(board)
         self.book = AlarmBook(params)
-        self.origin: LocalFrame | None = None
-        self.telemetry: dict[str, m.Telemetry] = {}
-        self.camera_info: dict[tuple[str, str], m.CameraInfo] = {}
         self.states: dict[str, m.UavState] = {}
         self.views: dict[tuple[str, str], np.ndarray] = {}
         self.observations = self.refused = self.published = self.asked = 0
@@ -47,11 +46,15 @@ class DacleConsumer(Consumer):
 
     # -- inputs -----------------------------------------------------------------
 
+    @property
+    def origin(self) -> LocalFrame | None:
+        """The mission frame (None until it is known)."""
+        return self.mission.frame
+
     def _on_telemetry(self, entry: Entry[m.Telemetry]) -> None:
         with self._lock:
             self.telemetry[entry.message.uav] = entry.message
-            if self.origin is None:
-                self.origin = origin_from(entry.message)
+        self.mission.offer(entry.message)
 
     def _on_camera_info(self, entry: Entry[m.CameraInfo]) -> None:
         with self._lock:
@@ -122,6 +125,7 @@ class DacleConsumer(Consumer):
         self.board.subscribe(keys.camera_info(mission, "*", "*"), m.CameraInfo, Callback(self._on_camera_info))
         self.board.subscribe(keys.state(mission, "*"), m.UavState, Callback(self._on_state))
         observations = self.board.subscribe(keys.fire(mission, "*", "*"), m.FireObservation, Fifo(4096))
+        self.mission.start(follow_telemetry=False)
         self.board.declare_presence("ground", self.name)
         handle_until(observations, self.handle, self._stop)
         self.finish_records()

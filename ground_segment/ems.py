@@ -1,7 +1,7 @@
 """The Event Monitoring Service (EMS): every UAV's fire observations fused into the fire front.
 
 A ground-segment consumer: it reads ``aiip/*/*/fire`` (FireObservation, FIFO: none dropped), the
-UAVs' telemetry (once, for the mission's origin) and DACLE's alarms (``dacle/alarm/*``: the ground of
+mission frame (:class:`~service_layer.mission_frame.MissionFrame`) and DACLE's alarms (``dacle/alarm/*``: the ground of
 an alarm DACLE rejected or has not confirmed stays out of the fire until it confirms it, so that the
 two agree), puts each observation on its ground raster (:class:`.core.event_monitor.EventMonitor`),
 and every ``period_s`` of mission time (the observations' exposure stamps, so a replay at any speed
@@ -19,7 +19,7 @@ import threading
 from bbcs import keys, messages as m
 from bbcs.board import Blackboard, Entry
 from bbcs.delivery import Callback, Fifo
-from bbcs.geodesy import LocalFrame, origin_from
+from bbcs.geodesy import LocalFrame
 from ground_segment.consumer import Consumer, handle_until
 from ground_segment.core.event_monitor import EventMonitor, MonitorParams
 from ground_segment.core.fire_map import GroundGrid
@@ -41,8 +41,9 @@ class EmsConsumer(Consumer):
     costs a warp of the camera's whole footprint."""
 
     name = "ems"
-    reads = ("aiip/*/*/fire", "uav/*/telemetry", "dacle/alarm/*")
+    reads = ("aiip/*/*/fire", "mission/origin", "dacle/alarm/*")
     writes = ("ems/front",)
+    needs_mission_frame = True
 
     def __init__(self, board: Blackboard, *, extent_m: tuple[float, float, float, float] = DEFAULT_EXTENT_M,
                  resolution_m: float = 0.25, params: MonitorParams = MonitorParams(),
@@ -54,7 +55,6 @@ class EmsConsumer(Consumer):
         super().__init__(board)
         self.params = params
         self.monitor = EventMonitor(GroundGrid(east_min, north_min, east_max, north_max, resolution_m), params)
-        self.origin: LocalFrame | None = None
         self.next_report_ns: int | None = None
         self.min_interval_ns = int(min_interval_s * 1e9)
         self.last_ns: dict[tuple[str, str], int] = {}      # (uav, camera): exposure of the last one mapped
@@ -67,9 +67,10 @@ class EmsConsumer(Consumer):
         self.refused = 0
         self.published = 0
 
-    def _on_telemetry(self, entry: Entry[m.Telemetry]) -> None:
-        if self.origin is None:
-            self.origin = origin_from(entry.message)
+    @property
+    def origin(self) -> LocalFrame | None:
+        """The mission frame (None until it is known)."""
+        return self.mission.frame
 
     def _on_alarm(self, entry: Entry[m.Alarm]) -> None:
         alarm = entry.message
@@ -119,7 +120,7 @@ class EmsConsumer(Consumer):
 
     def report(self, stamp_ns: int) -> m.FireFront | None:
         if self.origin is None:
-            log.warning("ems: no telemetry yet, so no origin for the front at %d", stamp_ns)
+            log.warning("ems: no mission frame yet (no mission/origin, no telemetry) for the front at %d", stamp_ns)
             return None
         front = self.monitor.front(stamp_ns, self.origin)
         if front is None:
@@ -131,7 +132,7 @@ class EmsConsumer(Consumer):
 
     def run(self) -> None:
         mission = self.board.mission
-        self.board.subscribe(keys.telemetry(mission, "*"), m.Telemetry, Callback(self._on_telemetry))
+        self.mission.start()
         self.board.subscribe(keys.alarm(mission, "*"), m.Alarm, Callback(self._on_alarm))
         for entry in self.board.get(keys.alarm(mission, "*"), m.Alarm, timeout=2.0):    # those of before it started
             self._on_alarm(entry)

@@ -12,18 +12,14 @@ from __future__ import annotations
 
 import logging
 import threading
-from collections import Counter
 
 import cv2
 import numpy as np
 
 from bbcs import keys, messages as m
-from bbcs.board import Blackboard, Entry
-from bbcs.delivery import Callback
-from bbcs.geodesy import LocalFrame, origin_from
+from bbcs.board import Blackboard
 from aiip_services.core.georef import locate_by_homography
-from aiip_services.motion_worker import FramePairing, process_each, refuse_frame
-from ground_segment.consumer import Consumer
+from service_layer.service import StreamService
 from ground_segment.core.mosaic import Mosaic, MosaicParams
 
 log = logging.getLogger(__name__)
@@ -41,12 +37,15 @@ def placement_sigma_m(georef: m.GeoReference, width_px: int, height_px: int) -> 
     return float(np.sqrt(max(np.linalg.eigvalsh(cov[0]).max(), 0.0)))
 
 
-class TmsConsumer(Consumer):
+class TmsConsumer(StreamService):
     """Keeps the mosaic of every visual camera's geo-referenced frames; publishes ``tms/map``."""
 
     name = "tms"
-    reads = ("uav/*/camera/*/frame", "aiip/*/*/georef", "uav/*/telemetry")
+    role = "ground"
+    reads = ("uav/*/camera/*/frame", "aiip/*/*/georef")
     writes = ("tms/map",)
+    pairs = "georef"
+    needs_mission_frame = True
 
     def __init__(self, board: Blackboard, *, extent_m: tuple[float, float, float, float] = DEFAULT_EXTENT_M,
                  resolution_m: float = 0.25, period_s: float = 5.0, min_interval_s: float = 1.0,
@@ -55,24 +54,13 @@ class TmsConsumer(Consumer):
         self.mosaic = Mosaic(extent_m, resolution_m, params)
         self.period_ns = int(period_s * 1e9)
         self.min_interval_ns = int(min_interval_s * 1e9)
-        self.origin: LocalFrame | None = None
-        self.skipped: Counter[str] = Counter()
-        self.pairing = FramePairing(self.skipped, admit=board and board.admit_stream)
         self.last_added_ns: dict[tuple[str, str], int] = {}
         self.next_publish_ns: int | None = None
         self.published = 0
         self._lock = threading.Lock()
 
-    def _on_telemetry(self, entry: Entry[m.Telemetry]) -> None:
-        if self.origin is None:
-            self.origin = origin_from(entry.message)
-
-    def _on_frame(self, entry: Entry[m.Frame]) -> None:
-        if entry.message.channel == m.Channel.VISUAL:
-            self.pairing.frame(entry.message)
-
-    def _on_georef(self, entry: Entry[m.GeoReference]) -> None:
-        self.pairing.result(entry.message)
+    def wants(self, uav: str, camera: str, frame: m.Frame | None) -> bool:
+        return frame is None or frame.channel == m.Channel.VISUAL
 
     def process(self, georef: m.GeoReference, frame: m.Frame | None) -> bool:
         """Put one geo-referenced frame on the map (at most one a camera every ``min_interval_s``);
@@ -82,16 +70,15 @@ class TmsConsumer(Consumer):
         stream = (frame.uav, frame.camera)
         if frame.stamp_ns - self.last_added_ns.get(stream, -self.min_interval_ns) < self.min_interval_ns:
             return False
-        image = cv2.imdecode(np.frombuffer(frame.data, np.uint8), cv2.IMREAD_COLOR)
-        if image is None or image.shape[:2] != (frame.height_px, frame.width_px):
-            refuse_frame(self.board, self.skipped, frame, "undecodable image, or not of the frame's size")
+        picture = self.picture(frame)
+        if picture is None:
             return False
         sigma = placement_sigma_m(georef, frame.width_px, frame.height_px)
         if sigma is None:
             self.skipped["the frame's centre is not on the ground"] += 1
             return False
         with self._lock:
-            self.mosaic.add(image, np.asarray(georef.H_ground_from_image), sigma)
+            self.mosaic.add(picture.pixels, np.asarray(georef.H_ground_from_image), sigma)
         self.last_added_ns[stream] = frame.stamp_ns
         if self.next_publish_ns is None:
             self.next_publish_ns = frame.stamp_ns + self.period_ns
@@ -101,6 +88,7 @@ class TmsConsumer(Consumer):
         return True
 
     def terrain_map(self, stamp_ns: int) -> m.TerrainMap:
+        origin = self.mission.frame
         with self._lock:
             image, seen, frames = self.mosaic.image.copy(), self.mosaic.seen, self.mosaic.frames
         mosaic = self.mosaic
@@ -108,28 +96,17 @@ class TmsConsumer(Consumer):
             stamp_ns=stamp_ns, width_px=mosaic.width, height_px=mosaic.height, encoding=m.ImageEncoding.JPEG,
             data=cv2.imencode(".jpg", image, [cv2.IMWRITE_JPEG_QUALITY, 90])[1].tobytes(),
             east_min_m=mosaic.east_min, north_min_m=mosaic.north_min, resolution_m_per_px=mosaic.resolution_m,
-            origin_lat_deg=self.origin.lat_deg, origin_lon_deg=self.origin.lon_deg, origin_alt_m=self.origin.alt_m,
+            origin_lat_deg=origin.lat_deg, origin_lon_deg=origin.lon_deg, origin_alt_m=origin.alt_m,
             coverage_png=cv2.imencode(".png", seen.astype(np.uint8) * 255)[1].tobytes(), frames=frames)
 
     def publish(self, stamp_ns: int) -> m.TerrainMap | None:
-        if self.origin is None:
-            self.skipped["no telemetry yet for the mission's origin"] += 1
+        if self.mission.frame is None:
+            self.skipped["no mission frame yet (no mission/origin, no telemetry)"] += 1
             return None
         terrain = self.terrain_map(stamp_ns)
         self.board.put(keys.terrain_map(self.board.mission), terrain)
         self.published += 1
         return terrain
 
-    def run(self) -> None:
-        mission = self.board.mission
-        self.board.subscribe(keys.telemetry(mission, "*"), m.Telemetry, Callback(self._on_telemetry))
-        self.board.subscribe(keys.frame(mission, "*", "*"), m.Frame, Callback(self._on_frame))
-        self.board.subscribe(keys.georef(mission, "*", "*"), m.GeoReference, Callback(self._on_georef))
-        self.board.declare_presence("ground", self.name)
-        process_each(self.pairing.pairs, self.process, self.skipped, "terrain map frame")
-        log.info("tms: %d frames on the map, %d maps published, skipped: %s", self.mosaic.frames, self.published,
-                 dict(self.skipped))
-
-    def stop(self) -> None:
-        super().stop()
-        self.pairing.close()
+    def summary(self) -> str:
+        return f"{self.mosaic.frames} frames on the map, {self.published} maps published"

@@ -18,7 +18,7 @@ from bbcs import codec, keys, messages as m, testing
 from bbcs.delivery import Fifo
 from bbcs.errors import InvalidKeyError
 from aiip_services.fire_service import FireService
-from aiip_services.stabilise_service import decode
+from service_layer.pictures import FrameRefused, decode
 
 SERVICES = {"stabiliser": ["aiip", "stabilise-service"], "fire": ["aiip", "fire-service"],
             "georef": ["aiip", "georef-service"], "tracker": ["aiip", "track-service"], "ems": ["ems"],
@@ -162,7 +162,10 @@ def png_header(width: int, height: int) -> bytes:
 def test_any_image_bytes_decode_or_are_refused_by_the_services(data, encoding):
     header = testing.jpeg_header(640, 480) if encoding == "jpeg" else png_header(640, 480)
     bad = frame("karma", "visual", 1, header + data, m.ImageEncoding(encoding))     # passes the header check
-    image = decode(bad)                                       # the stabiliser's and tracker's decoder
+    try:
+        image = decode(bad).grey                              # the stabiliser's and tracker's decoder
+    except FrameRefused:
+        image = None
     assert image is None or image.dtype == np.uint8
     service = FireService(board=None)
     service.camera_info[("karma", "visual")] = m.CameraInfo(

@@ -3,8 +3,9 @@
 ``comets world --scenario NAME`` publishes ``truth/fire`` (front lines,
 burnt polygon, rate of spread, intensity, flame length, height and tilt)
 once per simulated second, on the same epoch as the agents, and, once at the start, the
-scenario's ground-control markers under ``mission/landmarks`` and its ground (a plane, level or on
-a slope) under ``mission/terrain``: the cartography a station would publish.
+mission frame's origin under ``mission/origin``, the scenario's ground-control markers under
+``mission/landmarks`` and its ground (a plane, level or on a slope) under ``mission/terrain``: the
+cartography a station would publish.
 """
 
 from __future__ import annotations
@@ -55,6 +56,10 @@ class WorldService:
 
     def run(self) -> None:
         self.board.declare_presence("world", self.scenario.name)
+        origin = self.scenario.origin
+        self.board.put(keys.origin(self.board.mission), m.MissionOrigin(
+            stamp_ns=self.start_ns, lat_deg=origin.lat_deg, lon_deg=origin.lon_deg, alt_m=origin.alt_m,
+            source=f"scenario {self.scenario.name}"))
         if self.scenario.landmarks:                  # the surveyed markers, as a station would publish them
             self.board.put(keys.landmarks(self.board.mission),
                            m.Landmarks(stamp_ns=self.start_ns, landmarks=self.scenario.landmarks))

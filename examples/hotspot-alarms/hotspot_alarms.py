@@ -16,8 +16,6 @@ from __future__ import annotations
 import numpy as np
 
 from bbcs import keys, messages as m
-from bbcs.delivery import Callback
-from bbcs.geodesy import origin_from
 from ground_segment.consumer import Consumer
 
 MIN_K = 600.0
@@ -29,18 +27,14 @@ class HotspotAlarms(Consumer):
     name = "hotspot-alarms"
     reads = ("aiip/*/*/fire",)
     writes = ("dacle/alarm/*",)
+    needs_mission_frame = True                # self.mission.frame: the mission's ENU frame, once known
 
     def setup(self) -> None:
-        self.origin = None
         self.first_seen: dict[str, int] = {}
-        self.board.subscribe(keys.telemetry(self.board.mission, "*"), m.Telemetry, Callback(self._on_telemetry))
-
-    def _on_telemetry(self, entry) -> None:
-        if self.origin is None:
-            self.origin = origin_from(entry.message)
 
     def handle(self, key: str, observation: m.FireObservation) -> None:
-        if self.origin is None or observation.channel != m.Channel.IR:
+        origin = self.mission.frame
+        if origin is None or observation.channel != m.Channel.IR:
             return
         for region in observation.regions:
             if region.peak_k is None or region.peak_k < MIN_K:
@@ -48,7 +42,7 @@ class HotspotAlarms(Consumer):
             east, north = (int(np.floor(v / CELL_M)) for v in region.enu_m[:2])
             alarm_id = f"hotspot-{east}_{north}"
             first = self.first_seen.setdefault(alarm_id, observation.stamp_ns)
-            lat, lon, _ = self.origin.to_geodetic(region.enu_m)
+            lat, lon, _ = origin.to_geodetic(region.enu_m)
             self.board.put(keys.alarm(self.board.mission, alarm_id), m.Alarm(
                 stamp_ns=observation.stamp_ns, alarm_id=alarm_id, state=m.AlarmState.DETECTED,
                 position_enu_m=region.enu_m, lat_deg=lat, lon_deg=lon, cov_m2=region.cov_m2,

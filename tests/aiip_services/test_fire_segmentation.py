@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from aiip_services.core.fire_segmentation import Unit, infrared_mask, infrared_threshold, visual_mask
-from aiip_services.fire_service import kelvin_of
+from service_layer.pictures import Picture
 from aiip_services.flame_training import iou
 from aiip_services.thermal_scenes import fire_free_crops, flame3_frames, palette_of, render_palette, with_sky, with_spot_fire
 from tests.conftest import SHARED_DATA
@@ -215,7 +215,7 @@ def test_simulated_frames_give_fire_where_the_front_burns_and_none_before():
             arrival = render.warp_grid(world.intrinsics[("marvin", camera)], rendered.pose, world.fire.G_ground_from_grid,
                                        world.fire.arrival_s, (spec.width_px, spec.height_px), np.inf)
             burning = (arrival <= world.t_s) & (arrival > world.t_s - RESIDENCE_S)
-            mask = infrared_mask(kelvin_of(rendered.frame, image), unit=Unit.kelvin)[0] if camera == "ir" else visual_mask(image)
+            mask = infrared_mask(Picture(rendered.frame, image).kelvin, unit=Unit.kelvin)[0] if camera == "ir" else visual_mask(image)
             seen[(t_s, camera)] = (mask, burning)
     for camera in ("ir", "visual"):
         mask, burning = seen[(40.0, camera)]

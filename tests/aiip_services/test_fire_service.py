@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from aiip_services.fire_service import FireService
+from service_layer.pictures import Picture
 from aiip_services.offline import true_georef
 from bbcs import keys, messages as m, testing
 from bbcs.delivery import Fifo
@@ -108,7 +109,7 @@ def test_visual_fire_the_infrared_does_not_see_is_left_out(burning_world):
             x, y, w = rendered.H_image_from_ground @ np.array([east, north, 1.0])
             cv2.circle(image, (int(x / w), int(y / w)), 15, (30, 160, 250), -1)
         georef = true_georef(rendered, "marvin", camera, rendered.frame.stamp_ns, world.ground)
-        return service.observe(rendered.frame, image, world.intrinsics[("marvin", camera)], georef)
+        return service.observe(Picture(rendered.frame, image), world.intrinsics[("marvin", camera)], georef)
 
     infrared = world.render("marvin", "ir", 0, 0)
     visual = world.render("marvin", "visual", 0, 0)

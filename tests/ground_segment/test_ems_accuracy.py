@@ -9,6 +9,7 @@ import pytest
 from bbcs import messages as m
 from bbcs.geodesy import LocalFrame
 from aiip_services.fire_service import FireService
+from service_layer.pictures import Picture
 from aiip_services.offline import true_georef
 from ground_segment.core.event_monitor import EventMonitor, MonitorParams
 from ground_segment.core.fire_map import GroundGrid
@@ -31,7 +32,7 @@ def fronts():
         for uav, camera, rendered in frames:
             georef = true_georef(rendered, uav, camera, stamp, world.ground)
             image = cv2.imdecode(np.frombuffer(rendered.frame.data, np.uint8), cv2.IMREAD_UNCHANGED)
-            monitor.add(service.observe(rendered.frame, image, world.intrinsics[(uav, camera)], georef))
+            monitor.add(service.observe(Picture(rendered.frame, image), world.intrinsics[(uav, camera)], georef))
         if world.t_s >= 60 - 1e-9 and abs((world.t_s + 1e-9) % 20) < 0.05 - 2e-9:
             front = monitor.front(stamp, origin)
             ours = monitor.map.front_enu_m(monitor.seconds(stamp))

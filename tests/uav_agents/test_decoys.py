@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from aiip_services.core.fire_segmentation import Unit, infrared_mask, visual_mask
-from aiip_services.fire_service import kelvin_of
+from service_layer.pictures import Picture
 from uav_agents.errors import ScenarioError
 from uav_agents.scenario import load_scenario
 from uav_agents.world import World
@@ -22,7 +22,7 @@ def seen(world, uav, camera):
     pixels outside every decoy's disc (grown by 3 px)."""
     rendered = world.render(uav, camera, 1, 1)
     image = cv2.imdecode(np.frombuffer(rendered.frame.data, np.uint8), cv2.IMREAD_UNCHANGED)
-    mask = infrared_mask(kelvin_of(rendered.frame, image), unit=Unit.kelvin)[0] if camera == "ir" else visual_mask(image)
+    mask = infrared_mask(Picture(rendered.frame, image).kelvin, unit=Unit.kelvin)[0] if camera == "ir" else visual_mask(image)
     flagged, discs = {}, np.zeros(mask.shape, np.uint8)
     for decoy in world.scenario.decoys:
         ring = np.array([[decoy.enu_m[0] + decoy.radius_m * np.cos(a), decoy.enu_m[1] + decoy.radius_m * np.sin(a), 1]

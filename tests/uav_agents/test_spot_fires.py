@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from aiip_services.core.fire_segmentation import Unit, infrared_mask
-from aiip_services.fire_service import kelvin_of
+from service_layer.pictures import Picture
 from uav_agents.errors import ScenarioError
 from uav_agents.scenario import load_scenario
 from uav_agents.world import World
@@ -22,7 +22,7 @@ def world():
 def infrared(world, uav):
     rendered = world.render(uav, "ir", 0, 0)
     counts = cv2.imdecode(np.frombuffer(rendered.frame.data, np.uint8), cv2.IMREAD_UNCHANGED)
-    return rendered, kelvin_of(rendered.frame, counts)
+    return rendered, Picture(rendered.frame, counts).kelvin
 
 
 def test_sun_baked_ground_alone_is_no_fire_and_says_why(world):

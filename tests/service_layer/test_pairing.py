@@ -2,7 +2,7 @@
 
 from collections import Counter
 
-from aiip_services.motion_worker import FramePairing, process_each
+from service_layer.pairing import FramePairing, process_each
 from bbcs import messages as m, testing
 
 

@@ -1,6 +1,5 @@
-"""What the services that follow the stabiliser share: frames paired with a result of theirs (the
-stabiliser's motion, the geo-reference), whichever arrives first, and the worker loop that takes the
-pairs one at a time, in order.
+"""Frames paired with a result of the same (uav, camera, seq) (the stabiliser's motion, the
+geo-reference), whichever arrives first, and the worker loop that takes the pairs one at a time, in order.
 
 A frame and its result come from different publishers (the agent, a service) and can arrive in
 either order; each waits for the other (a few per camera). A frame whose result never comes is

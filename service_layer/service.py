@@ -1,0 +1,180 @@
+"""The service layer, API version 1: what every image service and ground consumer does, in one place.
+
+A service is a :class:`StreamService` subclass with
+
+- ``name`` (a key segment), ``role`` (its presence role: ``aiip`` for image services), ``reads`` and
+  ``writes``: key expressions under ``comets/<mission>/``, where ``{uav}`` and ``{camera}`` stand for
+  the streams it was asked to serve (``uav/{uav}/camera/{camera}/frame``). ``reads`` is what it
+  subscribes to: nothing else arrives;
+- ``pairs``: ``"motion"`` or ``"georef"`` when each frame must wait for that result of the same
+  (uav, camera, seq) (:class:`~service_layer.pairing.FramePairing`); :meth:`process` then gets every
+  (result, frame) on one worker thread, in order (at most ``backlog`` waiting, the oldest dropped and
+  counted);
+- hooks it overrides: :meth:`process`, :meth:`on_frame` (unpaired frames), :meth:`on_message`
+  (everything else it reads), :meth:`on_telemetry`, :meth:`setup`, :meth:`teardown`. The ``on_`` hooks
+  run on the blackboard's receiving thread, in arrival order: they keep, queue or hand over, and
+  leave the work to :meth:`process` or threads of their own.
+
+The base keeps the latest ``CameraInfo`` of each stream and ``Telemetry`` of each UAV it reads, the
+mission frame (:class:`~service_layer.mission_frame.MissionFrame`, when ``needs_mission_frame``), decodes
+a frame once (:meth:`picture`), counts skipped input by reason (``skipped``, reported at the end and,
+for corrupt frames, under ``errors/<component>``), declares its presence, runs until :meth:`stop`.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+from collections import Counter
+from typing import ClassVar
+
+from bbcs import keys, messages as m
+from bbcs.board import Entry
+from bbcs.delivery import Callback
+from bbcs.durable import Outbox
+from service_layer.mission_frame import MissionFrame
+from service_layer.pairing import FramePairing, Result, process_each, refuse_frame
+from service_layer.pictures import FrameRefused, Picture, picture_of
+
+log = logging.getLogger(__name__)
+API_VERSION = 1
+PAIRED = {"motion": m.FrameMotion, "georef": m.GeoReference}
+
+
+class StreamService:
+    """Base of a service on the blackboard's streams; see the module's docstring."""
+
+    api_version: ClassVar[int] = API_VERSION
+    name: ClassVar[str] = ""
+    role: ClassVar[str] = "aiip"
+    reads: ClassVar[tuple[str, ...]] = ()
+    writes: ClassVar[tuple[str, ...]] = ()
+    pairs: ClassVar[str | None] = None
+    backlog: ClassVar[int] = 64
+    needs_mission_frame: ClassVar[bool] = False
+
+    def __init__(self, board, *, uav: str = "*", camera: str = "*") -> None:
+        self.board = board
+        self.uav, self.camera = uav, camera
+        self.skipped: Counter[str] = Counter()
+        self.camera_info: dict[tuple[str, str], m.CameraInfo] = {}
+        self.telemetry: dict[str, m.Telemetry] = {}
+        self.processed = 0
+        self.mission = MissionFrame(board, self.on_mission_frame) if board is not None else None
+        self._paired = PAIRED[self.pairs] if self.pairs else None
+        self.pairing = (FramePairing(self.skipped, queued=self.backlog, admit=board and board.admit_stream)
+                        if self.pairs else None)
+        self._stop = threading.Event()
+        self._outbox: Outbox | None = None
+
+    # -- what it reads ----------------------------------------------------------
+
+    def selectors(self) -> list[str]:
+        """The key expressions of ``reads`` for this instance's streams."""
+        root = keys.mission_root(self.board.mission)[:-2]
+        return [keys.validate_selector(root + read.format(uav=self.uav, camera=self.camera)) for read in self.reads]
+
+    def _route(self, entry: Entry) -> None:
+        message = entry.message
+        if isinstance(message, m.CameraInfo):
+            self.camera_info[(message.uav, message.camera)] = message
+        elif isinstance(message, m.Telemetry):
+            self.telemetry[message.uav] = message
+            if self.needs_mission_frame and self.mission.frame is None:
+                self.mission.offer(message)
+            self.on_telemetry(message)
+        elif isinstance(message, m.Frame):
+            if self.pairing is None:
+                self.on_frame(message)
+            elif self.wants(message.uav, message.camera, message):
+                self.pairing.frame(message)
+        elif self._paired is not None and isinstance(message, self._paired):
+            if self.wants(message.uav, message.camera, None):
+                self.pairing.result(message)
+                return
+            self.on_message(entry.key, message)
+        else:
+            self.on_message(entry.key, message)
+
+    # -- hooks ------------------------------------------------------------------
+
+    def setup(self) -> None:
+        """Called once after the subscriptions are declared, before the mission frame is looked up and the
+        presence declared (read what is stored, warm up)."""
+
+    def wants(self, uav: str, camera: str, frame: m.Frame | None) -> bool:
+        """Whether a stream's frame (``frame``) or result (``frame`` None) goes to the pairing (default: all)."""
+        return True
+
+    def process(self, result: Result, frame: m.Frame | None) -> object:
+        """One (result, frame) of a paired service (``frame`` None: it never came)."""
+        raise NotImplementedError(f"{type(self).__name__} pairs frames with {self.pairs} but does not process them")
+
+    def on_frame(self, frame: m.Frame) -> None:
+        """A frame, for a service that does not pair them."""
+
+    def on_telemetry(self, telemetry: m.Telemetry) -> None:
+        """A telemetry sample (already kept as the UAV's latest in ``telemetry``)."""
+
+    def on_message(self, key: str, message) -> None:
+        """Anything else it reads, with its full key."""
+
+    def on_mission_frame(self, frame) -> None:
+        """The mission frame is known (``self.mission.frame``), or changed."""
+
+    def teardown(self) -> None:
+        """Called once after the last input."""
+
+    def summary(self) -> str:
+        """One line of what it did, for the log at the end."""
+        return f"{self.processed} processed"
+
+    # -- helpers ----------------------------------------------------------------
+
+    def picture(self, frame: m.Frame) -> Picture | None:
+        """The frame decoded (once in this process); None when it cannot be (counted and reported)."""
+        try:
+            return picture_of(frame)
+        except FrameRefused as exc:
+            refuse_frame(self.board, self.skipped, frame, str(exc))
+            return None
+
+    def put_record(self, key: str, message) -> None:
+        """Write a record that must not be lost (an alarm, a front): sent at once, then confirmed on a store's
+        disk in the background, re-sent until it is (:class:`bbcs.durable.Outbox`)."""
+        if self._outbox is None:
+            self._outbox = Outbox(self.board)
+        self._outbox.put(key, message)
+
+    def finish_records(self, timeout: float = 5.0) -> bool:
+        """Wait up to ``timeout`` s for the records put to be on disk (at the end of ``run``); whether they are."""
+        return self._outbox is None or self._outbox.close(timeout)
+
+    @property
+    def stopping(self) -> bool:
+        return self._stop.is_set()
+
+    # -- lifecycle --------------------------------------------------------------
+
+    def run(self) -> None:
+        for selector in self.selectors():      # routed on Zenoh's thread: in the order they came (camera info
+            self.board.subscribe(selector, None, Callback(self._route, direct=True))   # before its frames)
+        self.setup()
+        if self.needs_mission_frame:
+            reads_telemetry = any(read.startswith("uav/") and read.endswith("/telemetry") for read in self.reads)
+            self.mission.start(follow_telemetry=not reads_telemetry)
+        self.board.declare_presence(self.role, self.name)
+        try:
+            if self.pairing is not None:
+                process_each(self.pairing.pairs, self.process, self.skipped, self.name)
+            else:
+                self._stop.wait()
+        finally:
+            self.teardown()
+            self.finish_records()
+        log.info("%s: %s, skipped: %s", self.name, self.summary(), dict(self.skipped))
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self.pairing is not None:
+            self.pairing.close()
