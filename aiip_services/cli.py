@@ -503,6 +503,53 @@ def geolocate(
                    f"{shape['azimuth_deg']:.0f} deg east of north")
 
 
+services_app = typer.Typer(help="The image services installed (entry-point group comets.services).",
+                           no_args_is_help=True)
+
+
+@services_app.command("list")
+def services_list() -> None:
+    """List every image service offered by the installed packages: its API version, what it reads and writes,
+    the schemas it declares, where it comes from, and why it cannot be used if it cannot."""
+    from bbcs.extensions import load_installed
+    from service_layer.plugins import discover
+
+    schemas = {name for loaded in load_installed() for name in loaded.schemas}
+    found = discover()
+    if not found:
+        raise options.fail("no services installed (entry-point group comets.services)")
+    for d in found:
+        if d.plugin is None:
+            typer.echo(f"{d.name:20} unusable  {d.target}: {d.problem}")
+            continue
+        c = d.plugin
+        declared = [s.schema_name for s in getattr(c, "schemas", ())]
+        typer.echo(f"{d.name:20} api {getattr(c, 'api_version', 1)}     {d.target}\n{'':20} reads  "
+                   f"{', '.join(c.reads) or '-'}\n{'':20} writes {', '.join(c.writes) or '-'}")
+        if declared:
+            named = [n if n in schemas else f"{n} (not offered under comets.schemas)" for n in declared]
+            typer.echo(f"{'':20} schemas {', '.join(named)}")
+
+
+@services_app.command("run")
+def services_run(
+    names: Annotated[list[str], typer.Argument(help="The services to run (comets services list), each isolated.")],
+    connect: options.Connect = None, listen: options.Listen = None, mode: options.Mode = None,
+    config: options.Config = None, mission: options.Mission = None,
+) -> None:
+    """Run installed image services in one process, each isolated: one that fails to load or raises is reported
+    under errors/services and the others go on."""
+    from bbcs.extensions import load_installed
+    from service_layer.host import Host
+    from service_layer.plugins import discover
+
+    load_installed()
+    found = discover()
+    settings = options.settings(mission=mission, connect=connect, listen=listen, mode=mode, config=config)
+    run_until_stopped(settings, "services", lambda board: Host(board, found, names),
+                      f"services running {', '.join(names)} (Ctrl-C to stop)")
+
+
 def up_roles(choices: dict) -> list[tuple[str, str, list[str]]]:
     """The AIIP services ``comets up`` starts: the stabiliser, the geo-reference, the tracker (which
     waits for track commands) and the fire service for every camera."""
@@ -512,3 +559,4 @@ def up_roles(choices: dict) -> list[tuple[str, str, list[str]]]:
 
 def register(root: typer.Typer) -> None:
     root.add_typer(app, name="aiip")
+    root.add_typer(services_app, name="services")

@@ -208,10 +208,10 @@ def consumers_list() -> None:
     if not found:
         raise options.fail("no consumers installed (entry-point group comets.consumers)")
     for d in found:
-        if d.consumer is None:
+        if d.plugin is None:
             typer.echo(f"{d.name:20} unusable  {d.target}: {d.problem}")
         else:
-            c = d.consumer
+            c = d.plugin
             typer.echo(f"{d.name:20} api {getattr(c, 'api_version', 1)}     {d.target}\n{'':20} reads  "
                        f"{', '.join(c.reads) or '-'}\n{'':20} writes {', '.join(c.writes) or '-'}")
 
@@ -226,12 +226,13 @@ def station(
     under errors/station and the others go on."""
     from bbcs.cli.roles import run_until_stopped
     from ground_segment.consumer import discover
-    from ground_segment.station import Station
+    from service_layer.host import Host
 
     found = discover()
-    names = consumer or [d.name for d in found if d.consumer is not None]
+    names = consumer or [d.name for d in found if d.plugin is not None]
     settings = options.settings(mission=mission, connect=connect, listen=listen, mode=mode, config=config)
-    run_until_stopped(settings, "station", lambda board: Station(board, found, names),
+    run_until_stopped(settings, "station", lambda board: Host(board, found, names, what="consumer",
+                                                              presence=("station", "station")),
                       f"station running {', '.join(names) or 'no consumer'} (Ctrl-C to stop)")
 
 

@@ -20,7 +20,7 @@ A package offers its consumers through the entry-point group ``comets.consumers`
 (``[project.entry-points."comets.consumers"] name = "package.module:Class"``). :func:`discover`
 lists them, with the reason for each that cannot be used (it does not import, it is not a consumer,
 its API is newer); ``comets consumers list`` prints that, and ``comets station --consumer NAME`` runs
-them, each isolated (:mod:`ground_segment.station`).
+them, each isolated (:mod:`service_layer.host`).
 """
 
 from __future__ import annotations
@@ -28,16 +28,15 @@ from __future__ import annotations
 import queue
 import threading
 from collections.abc import Callable
-from dataclasses import dataclass
-from importlib.metadata import entry_points
 from typing import ClassVar
 
-from bbcs import keys
 from bbcs.delivery import Callback
+from service_layer import plugins
+from service_layer.plugins import Discovered
 from service_layer.service import StreamService
 
 API_VERSION = 1
-ENTRY_POINT_GROUP = "comets.consumers"
+ENTRY_POINT_GROUP = plugins.CONSUMERS
 
 
 def handle_until(subscription, handle: Callable[[str, object], object], stop: threading.Event,
@@ -86,43 +85,11 @@ class Consumer(StreamService):
             self.finish_records()
 
 
-@dataclass(frozen=True)
-class Discovered:
-    """An entry of ``comets.consumers``: its name, where it points, the class when it can be used, else
-    why not."""
-
-    name: str
-    target: str
-    consumer: type | None
-    problem: str | None = None
-
-
 def check(candidate) -> str | None:
     """Why an object is not a consumer this API can run, or None."""
-    if not isinstance(candidate, type):
-        return f"it is a {type(candidate).__name__}, not a class"
-    missing = [attribute for attribute in ("name", "reads", "writes", "run", "stop") if not hasattr(candidate, attribute)]
-    if missing:
-        return f"it lacks {', '.join(missing)}"
-    version = getattr(candidate, "api_version", API_VERSION)
-    if not isinstance(version, int) or version > API_VERSION:
-        return f"it needs consumer API {version}; this is API {API_VERSION}"
-    try:
-        keys.validate_segment(candidate.name, what="consumer name")
-    except ValueError as exc:
-        return str(exc).splitlines()[0]
-    return None
+    return plugins.check(candidate, "consumer", API_VERSION)
 
 
 def discover() -> list[Discovered]:
     """Every consumer offered under ``comets.consumers``, loaded; each that cannot be used says why."""
-    found = []
-    for ep in sorted(entry_points(group=ENTRY_POINT_GROUP), key=lambda e: e.name):
-        try:
-            candidate = ep.load()
-        except Exception as exc:                      # a third party's import error must not stop the listing
-            found.append(Discovered(ep.name, ep.value, None, f"does not load: {type(exc).__name__}: {exc}"))
-            continue
-        problem = check(candidate)
-        found.append(Discovered(ep.name, ep.value, None if problem else candidate, problem))
-    return found
+    return plugins.discover(ENTRY_POINT_GROUP, "consumer", API_VERSION)

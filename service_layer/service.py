@@ -6,6 +6,8 @@ A service is a :class:`StreamService` subclass with
   ``writes``: key expressions under ``comets/<mission>/``, where ``{uav}`` and ``{camera}`` stand for
   the streams it was asked to serve (``uav/{uav}/camera/{camera}/frame``). ``reads`` is what it
   subscribes to: nothing else arrives;
+- ``schemas``: for a plug-in, the :class:`~bbcs.extensions.ExtensionMessage` classes it publishes under
+  ``ext/<name>/...`` (offer them under ``comets.schemas`` too, so that stores and tools decode them);
 - ``pairs``: ``"motion"`` or ``"georef"`` when each frame must wait for that result of the same
   (uav, camera, seq) (:class:`~service_layer.pairing.FramePairing`); :meth:`process` then gets every
   (result, frame) on one worker thread, in order (at most ``backlog`` waiting, the oldest dropped and
@@ -52,6 +54,8 @@ class StreamService:
     pairs: ClassVar[str | None] = None
     backlog: ClassVar[int] = 64
     needs_mission_frame: ClassVar[bool] = False
+    schemas: ClassVar[tuple[type, ...]] = ()
+    """The :class:`~bbcs.extensions.ExtensionMessage` schemas it publishes under ``ext/<name>/``."""
 
     def __init__(self, board, *, uav: str = "*", camera: str = "*") -> None:
         self.board = board

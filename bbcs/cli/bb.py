@@ -26,6 +26,7 @@ from bbcs.cli.roles import wait_for_stop_signal
 from bbcs.codec import validation_summary
 from bbcs.delivery import Callback
 from bbcs.errors import BlackboardError
+from bbcs.extensions import SCHEMAS as EXTENSION_SCHEMAS, UndeclaredExtension, load_installed
 from bbcs.files import MAX_DOCUMENT_BYTES, FileRefused, parse_json
 from bbcs.messages import BY_SCHEMA
 
@@ -43,8 +44,16 @@ def _stamp(time_ns: int) -> str:
 
 
 def entry_line(entry: Entry) -> str:
-    return json.dumps({"key": entry.key, "schema": entry.message.schema_name, "time_ns": entry.time_ns,
-                       "stamp": _stamp(entry.time_ns), "value": entry.message.model_dump(mode="json")})
+    """One JSON line; a plug-in's payload whose schema is not installed here keeps its own schema name, with
+    ``"installed": false``."""
+    message = entry.message
+    line = {"key": entry.key, "schema": message.schema_name, "time_ns": entry.time_ns, "stamp": _stamp(entry.time_ns)}
+    if isinstance(message, UndeclaredExtension):
+        line.update(schema=message.declared_schema, installed=False,
+                    value={"stamp_ns": message.stamp_ns, **message.fields})
+    else:
+        line["value"] = message.model_dump(mode="json")
+    return json.dumps(line)
 
 
 def raw_line(sample: zenoh.Sample) -> str:
@@ -55,6 +64,7 @@ def raw_line(sample: zenoh.Sample) -> str:
 
 def _open(mission, connect, listen, mode, config) -> Blackboard:
     settings = options.settings(mission=mission, connect=connect, listen=listen, mode=mode, config=config)
+    load_installed()                                   # the plug-ins' schemas, to decode what they publish
     try:
         return Blackboard(settings, component="cli").open()
     except BlackboardError as exc:
@@ -160,9 +170,11 @@ def put(
     config: options.Config = None, mission: options.Mission = None,
 ) -> None:
     """Validate a message and write it under a key."""
-    model = BY_SCHEMA.get(schema)
+    load_installed()
+    model = BY_SCHEMA.get(schema) or EXTENSION_SCHEMAS.get(schema)
     if model is None:
-        raise options.fail(f"unknown schema {schema!r}; known: {', '.join(sorted(BY_SCHEMA))}", 2)
+        known = sorted(BY_SCHEMA) + sorted(EXTENSION_SCHEMAS)
+        raise options.fail(f"unknown schema {schema!r}; known: {', '.join(known)}", 2)
     text = sys.stdin.read(MAX_DOCUMENT_BYTES + 1) if json_text == "-" else json_text
     if len(text) > MAX_DOCUMENT_BYTES:
         raise options.fail(f"--json is over {MAX_DOCUMENT_BYTES} characters", 2)

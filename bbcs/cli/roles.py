@@ -13,6 +13,7 @@ import typer
 from bbcs.board import Blackboard
 from bbcs.cli import options
 from bbcs.errors import BlackboardError
+from bbcs.extensions import load_installed
 from bbcs.router import Router
 from bbcs.store import Store
 
@@ -105,6 +106,7 @@ def store(
     """Run a store: the blackboard's memory, answering get for any selector."""
     settings = options.settings(mission=mission, connect=connect, listen=listen, mode=mode, config=config,
                                 data_dir=data)
+    load_installed()                             # the plug-ins' schemas: what they publish is validated
     try:
         with Blackboard(settings, component=name) as board, \
                 Store(board, settings.data_dir, name=name, history=history, bulky_history=frame_history,

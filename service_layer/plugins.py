@@ -1,0 +1,59 @@
+"""Plug-ins found through entry points: the image services (``comets.services``) and the ground consumers
+(``comets.consumers``), each checked against the API it claims, each that cannot be used with the reason.
+
+A package offers a service with ``[project.entry-points."comets.services"] name = "package.module:Class"``;
+the class is a :class:`~service_layer.service.StreamService` (or anything with ``name``, ``reads``,
+``writes``, ``run`` and ``stop``, built from the blackboard alone).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from importlib.metadata import entry_points
+
+from bbcs import keys
+from service_layer.service import API_VERSION
+
+SERVICES = "comets.services"
+CONSUMERS = "comets.consumers"
+
+
+@dataclass(frozen=True)
+class Discovered:
+    """An entry point: its name, where it points, the class when it can be used, else why not."""
+
+    name: str
+    target: str
+    plugin: type | None
+    problem: str | None = None
+
+
+def check(candidate, what: str = "service", api_version: int = API_VERSION) -> str | None:
+    """Why an object is not a ``what`` (service, consumer) of API ``api_version`` this code can run, or None."""
+    if not isinstance(candidate, type):
+        return f"it is a {type(candidate).__name__}, not a class"
+    missing = [attribute for attribute in ("name", "reads", "writes", "run", "stop") if not hasattr(candidate, attribute)]
+    if missing:
+        return f"it lacks {', '.join(missing)}"
+    version = getattr(candidate, "api_version", api_version)
+    if not isinstance(version, int) or version > api_version:
+        return f"it needs {what} API {version}; this is API {api_version}"
+    try:
+        keys.validate_segment(candidate.name, what=f"{what} name")
+    except ValueError as exc:
+        return str(exc).splitlines()[0]
+    return None
+
+
+def discover(group: str = SERVICES, what: str = "service", api_version: int = API_VERSION) -> list[Discovered]:
+    """Every plug-in offered under the entry-point ``group``, loaded; each that cannot be used says why."""
+    found = []
+    for ep in sorted(entry_points(group=group), key=lambda e: e.name):
+        try:
+            candidate = ep.load()
+        except Exception as exc:                      # a third party's import error must not stop the listing
+            found.append(Discovered(ep.name, ep.value, None, f"does not load: {type(exc).__name__}: {exc}"))
+            continue
+        problem = check(candidate, what, api_version)
+        found.append(Discovered(ep.name, ep.value, None if problem else candidate, problem))
+    return found
