@@ -391,9 +391,9 @@ def georef_service(
 ) -> None:
     """Geo-reference every stabilised frame: publish aiip/<uav>/<cam>/georef, answer .../geolocate?x=..;y=.."""
     from aiip_services.georef_service import GeorefService
-    from bbcs.dem import read_elevation
-    from bbcs.ground import Plane
-    from bbcs.landmarks import load_landmarks
+    from geometry.dem import read_elevation
+    from geometry.ground import Plane
+    from geometry.landmarks import load_landmarks
 
     try:
         given = load_landmarks(landmarks) if landmarks is not None else None
@@ -477,7 +477,7 @@ def geolocate(
     """Locate a pixel on the ground (the plane, or a terrain model) from a camera and pose: lat, lon, ENU and
     the 1-sigma ellipse."""
     from aiip_services import locating
-    from bbcs.dem import ElevationFileError
+    from geometry.errors import ElevationFileError
 
     x, y = _vector(pixel, 2, "--pixel")
     try:

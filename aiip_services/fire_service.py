@@ -28,7 +28,7 @@ from aiip_services.core.fire_front import FrontParams, front_geometry, standing_
 from aiip_services.core.fire_segmentation import (InfraredParams, VisualParams, confirmed_by_infrared,
                                                   Unit, flame_masks, infrared_mask, visual_mask)
 from aiip_services.core.georef import locate_by_homography
-from bbcs.ground import Plane
+from geometry.ground import Plane
 
 log = logging.getLogger(__name__)
 INFRARED_KEPT_S = 0.5

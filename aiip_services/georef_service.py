@@ -31,8 +31,8 @@ import numpy as np
 
 from bbcs import keys, messages as m
 from bbcs.board import Blackboard
-from bbcs.geodesy import LocalFrame
-from bbcs.ground import DEFAULT_RANGE_M, HIT, Elevation, Ground, Plane, fitted_plane, from_message, refusal
+from geometry.geodesy import LocalFrame
+from geometry.ground import DEFAULT_RANGE_M, HIT, Elevation, Ground, Plane, fitted_plane, from_message, refusal
 from service_layer.service import StreamService
 from aiip_services.core import landmarks as markers
 from aiip_services.core.geofilter import GeoFilter, GeoFilterParams

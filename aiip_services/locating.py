@@ -17,10 +17,10 @@ from pydantic import ValidationError
 from aiip_services.core.georef import Camera, locate_on_ground
 from aiip_services.georef_service import ellipse
 from bbcs import codec, messages as m
-from bbcs.dem import read_elevation
+from geometry.dem import read_elevation
 from bbcs.files import read_text
-from bbcs.geodesy import LocalFrame, origin_from
-from bbcs.ground import DEFAULT_RANGE_M, HIT, Ground, Plane, refusal
+from geometry.geodesy import LocalFrame, origin_from
+from geometry.ground import DEFAULT_RANGE_M, HIT, Ground, Plane, refusal
 
 
 @dataclass(frozen=True)
@@ -53,13 +53,9 @@ def from_photo(image: Path, ground_alt_m: float | None, sigma_m: float, sigma_de
                frame: LocalFrame | None = None) -> Viewpoint:
     """A Viewpoint from a photo's metadata, in ``frame`` or else a frame whose origin is on the ground under
     the camera (the ground's altitude ``ground_alt_m``, or the photo's relative altitude below it)."""
-    from uav_agents.errors import ReplayError
-    from uav_agents.recorded import read_frame
+    from geometry.recorded import read_frame
 
-    try:
-        recorded = read_frame(image, "visual")
-    except ReplayError as exc:
-        raise ValueError(str(exc)) from None
+    recorded = read_frame(image, "visual")              # RecordingError (a ValueError) says why not
     p = recorded.pose
     height = p.relative_alt_m if ground_alt_m is None else p.alt_m - ground_alt_m
     if height is None:

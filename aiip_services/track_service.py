@@ -23,7 +23,7 @@ import cv2
 import numpy as np
 
 from bbcs import keys, messages as m
-from bbcs.ground import Plane
+from geometry.ground import Plane
 from bbcs.board import Blackboard
 from aiip_services.core.georef import locate_by_homography
 from aiip_services.core.gimbal_control import GimbalLimits, steer

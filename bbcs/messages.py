@@ -424,7 +424,7 @@ class MissionOrigin(Message):
 
 
 class Landmark(BaseModel):
-    """A surveyed ground-control marker (``bbcs.landmarks`` says what it looks like): its position as
+    """A surveyed ground-control marker (``geometry.landmarks`` says what it looks like): its position as
     ``enu_m`` (east, north in the mission frame) or ``lat_deg`` and ``lon_deg``, and its side."""
 
     model_config = ConfigDict(extra="forbid", frozen=True)

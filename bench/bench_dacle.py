@@ -25,9 +25,9 @@ import cv2
 import numpy as np
 
 from aiip_services.fire_service import FireService
-from aiip_services.offline import telemetry_georef, true_georef
+from evaluation.fire_chain import telemetry_georef, true_georef
 from ground_segment.core.mosaic import Mosaic, local_shifts_m
-from ground_segment.dacle_offline import closed_loop, paired_errors, snapshots_at
+from evaluation.dacle_loop import closed_loop, paired_errors, snapshots_at
 from ground_segment.tms import DEFAULT_EXTENT_M, placement_sigma_m
 from uav_agents.scenario import load_scenario
 from uav_agents.world import World

@@ -21,7 +21,7 @@ import numpy as np
 from bbcs import keys, messages as m, testing
 from bbcs.board import Blackboard
 from bbcs.delivery import Fifo
-from bbcs.geodesy import origin_from
+from geometry.geodesy import origin_from
 from live_system import comets_up
 
 

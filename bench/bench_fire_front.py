@@ -32,10 +32,10 @@ import cv2
 import numpy as np
 
 from bbcs import messages as m
-from bbcs.geodesy import LocalFrame
+from geometry.geodesy import LocalFrame
 from aiip_services.fire_service import FireService
 from service_layer.pictures import Picture
-from aiip_services.offline import true_georef
+from evaluation.fire_chain import true_georef
 from ground_segment.core.event_monitor import EventMonitor, MonitorParams
 from ground_segment.core.fire_map import GroundGrid
 from uav_agents.fire import RESIDENCE_S

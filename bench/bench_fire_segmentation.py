@@ -3,7 +3,7 @@ OpenCV's Otsu and a fixed 100 °C threshold, in the same run.
 
 For each of the five frames of ``../shared/data/flame3_wilamette`` (640×512): the radiometric TIFF (°C),
 the thermal JPG as the camera made it (its grey levels), and the derived scenes of
-:mod:`aiip_services.thermal_scenes`: the view tilted up with 160 rows of cold sky (−35 to −5 °C; its JPG
+:mod:`evaluation.thermal_scenes`: the view tilted up with 160 rows of cold sky (−35 to −5 °C; its JPG
 rendered on the camera's palette stretched from the sky to the fire), every 128×128 crop with no fire
 within 24 px (the TIFF, the real JPG's crop, and the crop re-stretched as a camera looking at it alone
 would), the sky alone, and spot fires of 4, 9 and 20 pixels pasted into fire-free crops. Scored by
@@ -26,7 +26,7 @@ import numpy as np
 
 from aiip_services.core.fire_segmentation import InfraredParams, Unit, infrared_mask
 from aiip_services.flame_training import iou
-from aiip_services.thermal_scenes import (ThermalFrame, fire_free_crops, flame3_frames, palette_of,
+from evaluation.thermal_scenes import (ThermalFrame, fire_free_crops, flame3_frames, palette_of,
                                           render_palette, with_sky, with_spot_fire)
 
 FLAME3 = Path(__file__).resolve().parents[2] / "shared" / "data" / "flame3_wilamette"

@@ -72,7 +72,7 @@ def service_ms(model) -> tuple[float, float]:
     the colour rule (decoding excluded)."""
     from aiip_services.fire_service import FireService
     from service_layer.pictures import Picture
-    from aiip_services.offline import true_georef
+    from evaluation.fire_chain import true_georef
     from uav_agents.scenario import load_scenario
     from uav_agents.world import World
 

@@ -1,7 +1,7 @@
 """Geo-location of real photos with their metadata: the same ground feature seen in two overlapping
 dji_brighton photos (DJI Phantom 3, nadir, about 40 m up), located from each photo's EXIF GPS and DJI
 gimbal attitude alone, on the plane of the take-off point and on the ODM point cloud ``model.laz``
-(aiip_services.overlap).
+(evaluation.overlap).
 
     .venv/bin/python bench/bench_georef_real.py
 
@@ -20,9 +20,9 @@ from pathlib import Path
 import numpy as np
 
 from aiip_services import locating
-from aiip_services.overlap import agreement, correspondences
-from bbcs.dem import read_elevation
-from bbcs.ground import Plane
+from evaluation.overlap import agreement, correspondences
+from geometry.dem import read_elevation
+from geometry.ground import Plane
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "dji_brighton"
 SIGMA_M, SIGMA_DEG = 3.0, 2.0

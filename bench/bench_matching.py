@@ -24,7 +24,7 @@ import cv2
 import numpy as np
 
 from aiip_services.core.homography import corner_error_px, estimate, fit
-from bbcs.camera import CameraPose, homography_image_from_ground, intrinsics
+from geometry.camera import CameraPose, homography_image_from_ground, intrinsics
 from uav_agents.render import render_ground
 from uav_agents.scenario import load_scenario
 from uav_agents.terrain import procedural

@@ -3,7 +3,7 @@ baselines in the same run, on one core (``cv2.setNumThreads(1)``).
 
     .venv/bin/python bench/bench_real.py [--quick] [--section matching|pairs|unrelated|clips|tracking|georef]
 
-1. **matching**: known motions applied to real photographs (``aiip_services.evaluation``): 640×480 pairs
+1. **matching**: known motions applied to real photographs (``evaluation.known_motions``): 640×480 pairs
    cut from DJI nadir photos, UAV123 frames, fire photos, graf, FLAME 3 (visual, the thermal JPEG, the
    radiometric TIFF equalised) and uav_pairs, shifted by 1-25 % of the width, turned up to 10°, zoomed
    0.8-1.25, in perspective; then at 5-10 % with tone curves, blur, noise and JPEG. Ours (the whole
@@ -42,7 +42,7 @@ from aiip_services.core.intensity import matchable
 from aiip_services.core.matching import MatchParams
 from aiip_services.core.stabilisation import Stabiliser
 from aiip_services.core.tracker import Tracker, TrackerParams, score
-from aiip_services.evaluation import Motion, scene_correspondences, warped_pair
+from evaluation.known_motions import Motion, scene_correspondences, warped_pair
 from bench_matching import lk, orb
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data"

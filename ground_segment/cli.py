@@ -256,7 +256,8 @@ def command(
     from pydantic import ValidationError
 
     from bbcs.codec import validation_summary
-    from ground_segment.control import NobodyListens, send_command
+    from ground_segment.control import send_command
+    from ground_segment.errors import NobodyListens
 
     position = None
     if target is not None:
@@ -332,7 +333,8 @@ def plan(
     import time
 
     from bbcs.files import FileRefused, read_document
-    from ground_segment.core.planning import PlanError, plan as make_plan, read_mission
+    from ground_segment.core.planning import plan as make_plan, read_mission
+    from ground_segment.errors import PlanError
 
     try:
         data = read_document(mission_file)

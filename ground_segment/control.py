@@ -13,10 +13,7 @@ from bbcs import keys, messages as m
 from bbcs.board import Blackboard
 from bbcs.delivery import Fifo
 from bbcs.durable import put_confirmed
-
-
-class NobodyListens(RuntimeError):
-    """No agent subscribes to the command's key: the UAV's agent is not running."""
+from ground_segment.errors import NobodyListens
 
 
 @dataclass(frozen=True)

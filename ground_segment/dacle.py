@@ -19,7 +19,7 @@ import numpy as np
 from bbcs import keys, messages as m
 from bbcs.board import Blackboard, Entry
 from bbcs.delivery import Callback, Fifo
-from bbcs.geodesy import LocalFrame
+from geometry.geodesy import LocalFrame
 from ground_segment.consumer import Consumer, handle_until
 from ground_segment.core.alarms import AlarmBook, AlarmTrack, DacleParams
 from ground_segment.core.second_look import CameraState, could_look

@@ -19,7 +19,7 @@ import threading
 from bbcs import keys, messages as m
 from bbcs.board import Blackboard, Entry
 from bbcs.delivery import Callback, Fifo
-from bbcs.geodesy import LocalFrame
+from geometry.geodesy import LocalFrame
 from ground_segment.consumer import Consumer, handle_until
 from ground_segment.core.event_monitor import EventMonitor, MonitorParams
 from ground_segment.core.fire_map import GroundGrid

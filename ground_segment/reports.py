@@ -23,7 +23,7 @@ import numpy as np
 
 from bbcs import messages as m
 from bbcs.files import output_folder
-from bbcs.geodesy import LocalFrame
+from geometry.geodesy import LocalFrame
 
 METRICS = ("rate_of_spread_mps", "flame_length_m", "flame_height_m", "base_width_m")
 

@@ -14,13 +14,13 @@ from collections.abc import Callable
 
 from bbcs import keys, messages as m
 from bbcs.delivery import Callback
-from bbcs.geodesy import LocalFrame, origin_from
+from geometry.geodesy import LocalFrame, origin_from
 
 log = logging.getLogger(__name__)
 
 
 class MissionFrame:
-    """The mission's :class:`~bbcs.geodesy.LocalFrame` (``frame``, None until known) on ``board``;
+    """The mission's :class:`~geometry.geodesy.LocalFrame` (``frame``, None until known) on ``board``;
     ``on_known(frame)`` is called when it is first known or changes."""
 
     def __init__(self, board, on_known: Callable[[LocalFrame], None] | None = None) -> None:

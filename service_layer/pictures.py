@@ -15,13 +15,10 @@ import numpy as np
 
 from bbcs import messages as m
 from aiip_services.core.intensity import equalised
+from service_layer.errors import FrameRefused
 
 KEPT = 8
 """Decoded frames kept per process (a frame is used by its stages within a few frames' time)."""
-
-
-class FrameRefused(ValueError):
-    """A frame whose image cannot be used; the message says why (counted and reported by the service)."""
 
 
 class Picture:

@@ -36,7 +36,8 @@ from bbcs.delivery import Callback
 from bbcs.durable import Outbox
 from service_layer.mission_frame import MissionFrame
 from service_layer.pairing import FramePairing, Result, process_each, refuse_frame
-from service_layer.pictures import FrameRefused, Picture, picture_of
+from service_layer.errors import FrameRefused
+from service_layer.pictures import Picture, picture_of
 
 log = logging.getLogger(__name__)
 API_VERSION = 1

@@ -16,8 +16,9 @@ import typer
 from bbcs.cli import options
 from bbcs.cli.roles import run_until_stopped
 from uav_agents.agent import Agent
+from geometry.errors import RecordingError
 from uav_agents.errors import AgentError
-from uav_agents.recorded import recording
+from geometry.recorded import recording
 from uav_agents.replay import Replayer
 from uav_agents.scenario import Scenario, load_scenario
 from uav_agents.world_service import WorldService
@@ -61,12 +62,12 @@ def agent(
         name = uav or "replay"
         try:
             images = recording(replay)          # refuse an empty or missing folder before joining
-        except AgentError as exc:
+        except (AgentError, RecordingError) as exc:
             raise options.fail(str(exc), 2) from None
         run_until_stopped(settings, f"agent-{name}",
                           lambda board: Replayer(board, replay, uav=name, rate_hz=rate, height_agl_m=height_agl,
                                                  start_ns=epoch_ns),
-                          f"replaying {len(images)} images of {replay} as {name}", errors=(AgentError,))
+                          f"replaying {len(images)} images of {replay} as {name}", errors=(AgentError, RecordingError))
         return
     if uav is None:
         raise options.fail("--uav is needed (or --replay DIR)", 2)
@@ -77,7 +78,7 @@ def agent(
         raise options.fail(str(exc), 2) from None
     run_until_stopped(settings, f"agent-{uav}",
                       lambda board: Agent(board, world, uav, speed=speed, duration_s=duration, start_ns=epoch_ns),
-                      f"agent {uav} of {world.name} running at {speed}x (Ctrl-C to stop)", errors=(AgentError,))
+                      f"agent {uav} of {world.name} running at {speed}x (Ctrl-C to stop)", errors=(AgentError, RecordingError))
 
 
 def world(
@@ -91,7 +92,7 @@ def world(
     spec = _scenario(scenario)
     run_until_stopped(settings, "world",
                       lambda board: WorldService(board, spec, speed=speed, duration_s=duration, start_ns=epoch_ns),
-                      f"world of {spec.name} running at {speed}x (Ctrl-C to stop)", errors=(AgentError,))
+                      f"world of {spec.name} running at {speed}x (Ctrl-C to stop)", errors=(AgentError, RecordingError))
 
 
 def up_roles(choices: dict) -> list[tuple[str, str, list[str]]]:

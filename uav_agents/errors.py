@@ -2,10 +2,13 @@
 
     AgentError
     ├── ScenarioError   a scenario file or field that cannot be used (names both)
-    └── ReplayError     a recorded frame or folder that cannot be replayed
+    └── ReplayError     a recorded frame or folder that cannot be replayed (also a
+                        geometry.errors.RecordingError, as what geometry.recorded cannot read)
 """
 
 from __future__ import annotations
+
+from geometry.errors import RecordingError
 
 
 class AgentError(Exception):
@@ -21,5 +24,5 @@ class ScenarioError(AgentError, ValueError):
         super().__init__(f"{where}: {reason}")
 
 
-class ReplayError(AgentError, ValueError):
+class ReplayError(AgentError, RecordingError):
     """A recorded frame that cannot be replayed (unreadable, no pose, ...)."""

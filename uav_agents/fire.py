@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from bbcs.outline import outline_runs
+from geometry.outline import outline_runs
 from uav_agents.errors import ScenarioError
 from uav_agents.fire_engine import SpreadInputs, arrival_map
 from uav_agents.scenario import FireSpec

@@ -13,8 +13,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from bbcs.camera import CameraPose, ground_visible_mask, homography_image_from_ground, project
-from bbcs.ground import Plane
+from geometry.camera import CameraPose, ground_visible_mask, homography_image_from_ground, project
+from geometry.ground import Plane
 from uav_agents.terrain import Terrain
 
 SKY_BGR = (235, 206, 170)

@@ -2,7 +2,7 @@
 
 ``comets agent --replay DIR`` publishes each recorded image as a frame of
 ``uav/<uav>/camera/<visual|ir>/frame`` with telemetry of the pose it was
-taken from and camera info from its metadata (:mod:`uav_agents.recorded`),
+taken from and camera info from its metadata (:mod:`geometry.recorded`),
 at ``rate_hz`` images a second. Images that share a name stem (a visual and
 a thermal shot) share one sequence number and stamp. A radiometric TIFF
 beside a thermal image becomes a 16-bit PNG of kelvin (×10); without one,
@@ -26,9 +26,10 @@ import numpy as np
 from bbcs import keys, messages as m
 from bbcs.board import Blackboard
 from uav_agents.agent import pace_to
+from geometry.errors import RecordingError
 from uav_agents.errors import ReplayError
-from bbcs.geodesy import LocalFrame
-from uav_agents.recorded import RecordedFrame, read_frame, read_poses_csv, recording
+from geometry.geodesy import LocalFrame
+from geometry.recorded import RecordedFrame, read_frame, read_poses_csv, recording
 from uav_agents.render import encode_ir_png
 
 log = logging.getLogger(__name__)
@@ -76,7 +77,7 @@ class Replayer:
                 poses[folder] = read_poses_csv(folder)
             try:
                 recorded = read_frame(path, channel, poses[folder])
-            except ReplayError as exc:
+            except RecordingError as exc:
                 self.skipped += 1
                 board.report_problem(str(path), "replay", str(exc))
                 continue

@@ -15,7 +15,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from bbcs.landmarks import marker_pattern
+from geometry.landmarks import marker_pattern
 from uav_agents.errors import ScenarioError
 
 
@@ -90,7 +90,7 @@ def orthophoto(path: Path, extent_m: tuple[float, float, float, float]) -> Terra
 
 
 def paint_markers(terrain: Terrain, landmarks) -> None:
-    """Paint each landmark's marker (:func:`bbcs.landmarks.marker_pattern`) into the texture, in place."""
+    """Paint each landmark's marker (:func:`geometry.landmarks.marker_pattern`) into the texture, in place."""
     r = terrain.resolution_m_per_px
     for landmark in landmarks:
         if landmark.enu_m is None:

@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from bbcs.camera import pan_tilt_towards
+from geometry.camera import pan_tilt_towards
 
 
 @dataclass(frozen=True)

@@ -18,9 +18,9 @@ import numpy as np
 from bbcs import messages as m
 from uav_agents import render, terrain as terrain_mod
 from uav_agents.fire import FLAME_K, RESIDENCE_S, Fire
-from bbcs.camera import CameraPose, homography_image_from_ground, intrinsics, rot_x, rot_y, rot_z
-from bbcs.ground import Plane
-from bbcs.geodesy import LocalFrame
+from geometry.camera import CameraPose, homography_image_from_ground, intrinsics, rot_x, rot_y, rot_z
+from geometry.ground import Plane
+from geometry.geodesy import LocalFrame
 from uav_agents.scenario import CameraSpec, Scenario, VehicleSpec
 from uav_agents.sensors import NavigationNoise, NoiseSpec
 from uav_agents.vehicles import MOTION_OF_KIND, Gimbal, Vehicle, VehicleState

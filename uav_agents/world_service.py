@@ -17,7 +17,7 @@ import time
 from bbcs import keys, messages as m
 from bbcs.arrays import no_points
 from bbcs.board import Blackboard
-from bbcs.ground import Plane, to_message
+from geometry.ground import Plane, to_message
 from uav_agents.agent import pace_to
 from uav_agents.fire import Fire, FrontMetrics
 from uav_agents.scenario import Scenario

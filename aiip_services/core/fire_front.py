@@ -25,7 +25,7 @@ import cv2
 import numpy as np
 
 from aiip_services.core.georef import to_ground
-from bbcs.ground import Plane
+from geometry.ground import Plane
 
 
 @dataclass(frozen=True)

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from bbcs.outline import convex_outline
+from geometry.outline import convex_outline
 from aiip_services.core.georef import ground_per_pixel, locate_by_homography, to_ground
 
 CENTROID_SIGMA_PX = 1.0

@@ -37,7 +37,7 @@ import numpy as np
 from aiip_services.core.georef import (FLAT, Camera, GeorefFailure, PoseSample, choose_control, control_from_pose,
                                        ground_per_pixel, homography_from_control, jacobian, pose_jacobian,
                                        position_effect, to_ground)
-from bbcs.ground import DEFAULT_RANGE_M, Ground
+from geometry.ground import DEFAULT_RANGE_M, Ground
 
 
 @dataclass(frozen=True)

@@ -1,7 +1,7 @@
 """Geo-location of image points on the ground (a plane or a terrain), from the camera pose, with
 uncertainty.
 
-A pixel's ray, from the camera's centre through the pixel, meets the ground (:mod:`bbcs.ground`) at its
+A pixel's ray, from the camera's centre through the pixel, meets the ground (:mod:`geometry.ground`) at its
 ground point. The image-to-ground relation of a frame is represented by the ground positions ``x`` (8,)
 (east, north) of four **control pixels**: a state in metres whose covariance is easy to read, and which
 a homography can be rebuilt from (:func:`homography_from_control`), exact for a plane, a local
@@ -28,8 +28,8 @@ from functools import cached_property
 import cv2
 import numpy as np
 
-from bbcs.camera import CameraPose
-from bbcs.ground import DEFAULT_RANGE_M, HIT, Ground, Plane, refusal
+from geometry.camera import CameraPose
+from geometry.ground import DEFAULT_RANGE_M, HIT, Ground, Plane, refusal
 
 FLAT = Plane()
 """The default ground: the plane up = 0 of the mission frame."""
@@ -119,7 +119,7 @@ def camera_pose(pose_vector: np.ndarray, camera: Camera) -> CameraPose:
 def meet_ground(pose_vector: np.ndarray, camera: Camera, pixels: np.ndarray, ground: Ground = FLAT,
                 max_range_m: float = DEFAULT_RANGE_M) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Where the rays of pixels (N, 2) meet the ground: points (N, 3) ENU m (NaN where they do not), why
-    not (N,) (:data:`bbcs.ground.HIT` where they do), the camera's centre (3,) and the rays' world
+    not (N,) (:data:`geometry.ground.HIT` where they do), the camera's centre (3,) and the rays' world
     directions (N, 3)."""
     pose = camera_pose(pose_vector, camera)
     directions = camera.rays(pixels) @ pose.R_world_from_cam.T
@@ -261,7 +261,7 @@ def locate_on_ground(pose_vector: np.ndarray, pose_cov: np.ndarray, camera: Came
                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Ground points (N, 3) ENU m of pixels (N, 2) by intersecting their rays with the ground itself (a
     terrain, not its homography), their covariances (N, 2, 2) over (east, north) from the pose's (6×6:
-    m, deg) and the pixel noise, and why not (N,) (:data:`bbcs.ground.HIT` where located)."""
+    m, deg) and the pixel noise, and why not (N,) (:data:`geometry.ground.HIT` where located)."""
     pixels = np.asarray(pixels, np.float64).reshape(-1, 2)
     points, why, centre, directions = meet_ground(pose_vector, camera, pixels, ground, max_range_m)
     n = len(pixels)

@@ -2,7 +2,7 @@
 that keeps it in view.
 
 The pixel's ray is taken into the gimbal's base frame (through the camera's current pan, tilt and
-mount, :mod:`bbcs.camera` conventions); the pan and tilt that point the optical axis along it are
+mount, :mod:`geometry.camera` conventions); the pan and tilt that point the optical axis along it are
 solved for directly (no small-angle approximation). Going there in a straight line is not always
 possible: near nadir a two-axis unit must pan far (up to 180°) before tilting toward an object
 behind or beside it, and the pan turns the view about its centre, which takes an object far from
@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from bbcs.camera import r_body_from_camera, r_ned_from_body, rot_y, rot_z, R_BODY_FROM_CAM0
+from geometry.camera import r_body_from_camera, r_ned_from_body, rot_y, rot_z, R_BODY_FROM_CAM0
 
 
 @dataclass(frozen=True)

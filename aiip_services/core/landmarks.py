@@ -1,7 +1,7 @@
 """Finding ground-control markers in a frame, around where the current geo-reference puts them.
 
 For each landmark the marker's expected look is rendered from its pattern
-(:func:`bbcs.landmarks.marker_pattern`) through the predicted image-to-ground
+(:func:`geometry.landmarks.marker_pattern`) through the predicted image-to-ground
 homography, at the image pixels around its predicted position (4×4 samples a
 pixel), and searched for by normalised correlation (only the marker's own
 pixels count) within a window that covers the prediction's uncertainty. The

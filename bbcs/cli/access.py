@@ -62,7 +62,7 @@ def secrets(
     import secrets as random
 
     from bbcs.access import router_config, users, write_private
-    from bbcs.certs import make_certificates
+    from bbcs.cli.certificates import make_certificates
 
     if (out / "access" / "credentials.txt").exists() and not force:
         raise options.fail(f"{out} already holds secrets (--force replaces them)", 2)

@@ -1,4 +1,4 @@
-"""`comets certs`: a development authority and certificates for mutual TLS (:mod:`bbcs.certs`)."""
+"""`comets certs`: a development authority and certificates for mutual TLS (:mod:`bbcs.cli.certificates`)."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ from typing import Annotated
 import typer
 
 from bbcs.access import users
-from bbcs.certs import make_certificates
+from bbcs.cli.certificates import make_certificates
 
 
 def certs(

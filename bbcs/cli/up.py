@@ -26,7 +26,7 @@ from bbcs.board import Blackboard
 from bbcs.cli import options
 from bbcs.endpoints import PortInUse, check_listen
 from bbcs.errors import BlackboardError
-from bbcs.launch import Supervisor
+from bbcs.cli.launch import Supervisor
 from bbcs.router import Router
 from bbcs.settings import ZenohSettings
 

@@ -31,8 +31,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from bbcs import messages as m
-from bbcs.geodesy import LocalFrame
-from bbcs.outline import convex_outline, outline_distance
+from geometry.geodesy import LocalFrame
+from geometry.outline import convex_outline, outline_distance
 from ground_segment.core.second_look import CameraState, best_camera, in_view
 
 

@@ -8,13 +8,11 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
+from ground_segment.errors import UndisplayableImage
+
 IR_STRETCH_PERCENTILES = (1.0, 99.9)
 """The infrared frame's temperatures at these percentiles go to the colour scale's ends: the ground's
 contrast shows, and anything hotter (a fire) is at the bright end."""
-
-
-class UndisplayableImage(ValueError):
-    """The bytes are not an image OpenCV can decode."""
 
 
 def _decode(data: bytes, flags: int) -> np.ndarray:

@@ -20,7 +20,7 @@ import cv2
 import numpy as np
 
 from bbcs import messages as m
-from bbcs.geodesy import LocalFrame
+from geometry.geodesy import LocalFrame
 from ground_segment.core.fire_map import FireMap, GroundGrid
 
 

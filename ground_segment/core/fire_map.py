@@ -25,7 +25,7 @@ import cv2
 import numpy as np
 
 from aiip_services.core.georef import ground_per_pixel
-from bbcs.outline import outline_runs, smooth_polyline
+from geometry.outline import outline_runs, smooth_polyline
 
 
 @dataclass(frozen=True)

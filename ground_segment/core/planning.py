@@ -21,6 +21,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
 from bbcs import messages as m
+from ground_segment.errors import PlanError
 
 
 @dataclass(frozen=True)
@@ -34,10 +35,6 @@ CAPABILITIES = {
     "helicopter": Capability(frozenset({"survey", "close_view"}), (10.0, 150.0)),
     "teleoperated": Capability(frozenset({"close_view", "operator"}), (10.0, 120.0)),
 }
-
-
-class PlanError(ValueError):
-    """A mission that cannot be planned, and why."""
 
 
 Metres = Annotated[float, Field(ge=-1e6, le=1e6, allow_inf_nan=False)]

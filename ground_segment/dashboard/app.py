@@ -31,8 +31,9 @@ from pydantic import BaseModel, Field, ValidationError
 
 from bbcs import messages as m
 from bbcs.codec import validation_summary
-from ground_segment.control import NobodyListens, send_command
-from ground_segment.core.display import UndisplayableImage, infrared_jpeg, map_png
+from ground_segment.control import send_command
+from ground_segment.core.display import infrared_jpeg, map_png
+from ground_segment.errors import NobodyListens, UndisplayableImage
 from ground_segment.dashboard.guard import Guard, allowed_hosts
 from ground_segment.dashboard.live import LiveView
 

@@ -20,7 +20,7 @@ import numpy as np
 from bbcs import keys, messages as m
 from bbcs.board import Blackboard, Entry
 from bbcs.delivery import Callback
-from bbcs.geodesy import LocalFrame, origin_from
+from geometry.geodesy import LocalFrame, origin_from
 from ground_segment.monitor import FleetWatch
 
 TRAIL_POINTS = 240

@@ -1,14 +1,14 @@
-"""Elevation files read into the mission frame (bbcs.dem), and geo-location on a real terrain: the
+"""Elevation files read into the mission frame (geometry.dem), and geo-location on a real terrain: the
 dji_brighton photos located on the OpenDroneMap point cloud of the place."""
 
 import numpy as np
 import pytest
 
 from aiip_services import locating
-from aiip_services.overlap import agreement, correspondences
-from bbcs.dem import ElevationFileError, read_elevation
-from bbcs.geodesy import LocalFrame
-from bbcs.ground import Plane
+from evaluation.overlap import agreement, correspondences
+from geometry.dem import ElevationFileError, read_elevation
+from geometry.geodesy import LocalFrame
+from geometry.ground import Plane
 from tests.conftest import SHARED_DATA
 
 BRIGHTON = SHARED_DATA / "dji_brighton"

@@ -8,7 +8,7 @@ import pytest
 from aiip_services.core.fire_front import (front_geometry, lean_and_heights, projection_from_homography,
                                            standing_edge)
 from aiip_services.core.fire_segmentation import flame_masks, visual_mask
-from bbcs.camera import project
+from geometry.camera import project
 
 
 @pytest.mark.parametrize("uav", ["karma", "marvin", "heron"])
@@ -84,7 +84,7 @@ def test_the_simulated_flames_are_sized_and_stand_on_the_front(burning_world):
 def test_flames_whose_centre_lies_beyond_the_horizon_have_no_geometry_and_raise_no_warning():
     import warnings
 
-    from bbcs.camera import intrinsics
+    from geometry.camera import intrinsics
 
     H = np.array([[1.0, 0, 0], [0, 1.0, 0], [0, -0.01, 1.0]])       # the horizon at row 100, the ground above it
     fire = np.zeros((480, 640), bool)

@@ -11,7 +11,7 @@ import pytest
 from aiip_services.core.fire_segmentation import Unit, infrared_mask, infrared_threshold, visual_mask
 from service_layer.pictures import Picture
 from aiip_services.flame_training import iou
-from aiip_services.thermal_scenes import fire_free_crops, flame3_frames, palette_of, render_palette, with_sky, with_spot_fire
+from evaluation.thermal_scenes import fire_free_crops, flame3_frames, palette_of, render_palette, with_sky, with_spot_fire
 from tests.conftest import SHARED_DATA
 
 FLAME3 = SHARED_DATA / "flame3_wilamette"

@@ -8,7 +8,7 @@ import pytest
 
 from aiip_services.fire_service import FireService
 from service_layer.pictures import Picture
-from aiip_services.offline import true_georef
+from evaluation.fire_chain import true_georef
 from bbcs import keys, messages as m, testing
 from bbcs.delivery import Fifo
 

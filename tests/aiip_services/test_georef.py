@@ -9,8 +9,8 @@ from aiip_services.core.geofilter import GeoFilter, GeoFilterParams, telemetry_o
 from aiip_services.core.georef import (Camera, GeorefFailure, PoseSample, choose_control, control_from_pose,
                                        homography_from_control, interpolate, locate, locate_on_ground)
 from aiip_services.core.stabilisation import Stabiliser
-from bbcs.camera import CameraPose, intrinsics
-from bbcs.ground import BEYOND, HIT, NO_DATA, SKY, Elevation, Plane
+from geometry.camera import CameraPose, intrinsics
+from geometry.ground import BEYOND, HIT, NO_DATA, SKY, Elevation, Plane
 from uav_agents.scenario import load_scenario
 from uav_agents.world import World
 

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from aiip_services.core.gimbal_control import GimbalLimits, angles_towards, project, ray_in_base, steer
-from bbcs.camera import intrinsics, r_body_from_camera
+from geometry.camera import intrinsics, r_body_from_camera
 from uav_agents.vehicles import Gimbal
 
 K = intrinsics(640, 480, 60)

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from aiip_services.core.homography import HomographyFailure, corner_error_px, estimate, fit
-from aiip_services.evaluation import scene_correspondences
+from evaluation.known_motions import scene_correspondences
 from tests.conftest import SHARED_DATA
 
 GRAF = SHARED_DATA / "graf"
@@ -143,7 +143,7 @@ def test_real_photographs_warped_by_known_homographies_are_recovered_whatever_th
     and warped: shifts up to a quarter of the width, turns up to 10 deg, zooms 0.8-1.25, perspective,
     with non-linear tone changes and motion blur on the second view."""
     from aiip_services.core.intensity import matchable
-    from aiip_services.evaluation import Motion, warped_pair
+    from evaluation.known_motions import Motion, warped_pair
 
     def source(path, factor):
         image = matchable(cv2.imread(str(SHARED_DATA / path), cv2.IMREAD_UNCHANGED))

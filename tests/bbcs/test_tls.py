@@ -10,7 +10,7 @@ import pytest
 
 from bbcs import codec, keys, messages as m, testing
 from bbcs.board import Blackboard
-from bbcs.certs import make_certificates
+from bbcs.cli.certificates import make_certificates
 from bbcs.delivery import Fifo
 from bbcs.errors import SessionError
 from bbcs.settings import Settings, ZenohSettings

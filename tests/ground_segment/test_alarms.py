@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from bbcs import messages as m
-from bbcs.geodesy import LocalFrame
+from geometry.geodesy import LocalFrame
 from ground_segment.core.alarms import AlarmBook, DacleParams, information_fusion
 from ground_segment.core.second_look import CameraState
 

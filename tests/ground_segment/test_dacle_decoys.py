@@ -8,7 +8,7 @@ vehicles (the full 120 s run is bench/bench_dacle.py)."""
 import numpy as np
 import pytest
 
-from ground_segment.dacle_offline import closed_loop, paired_errors, snapshots_at
+from evaluation.dacle_loop import closed_loop, paired_errors, snapshots_at
 from uav_agents.scenario import load_scenario
 from uav_agents.world import World
 

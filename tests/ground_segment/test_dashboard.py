@@ -16,7 +16,7 @@ from websockets.sync.client import connect as ws_connect
 
 from bbcs import keys, messages as m, testing
 from bbcs.delivery import Fifo
-from bbcs.geodesy import LocalFrame, origin_from
+from geometry.geodesy import LocalFrame, origin_from
 from ground_segment.core.display import UndisplayableImage, infrared_jpeg, map_png
 from ground_segment.dashboard.live import FRONT_HISTORY, LiveView, lonlat_to_en
 from bbcs.endpoints import PortInUse

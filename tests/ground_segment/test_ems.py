@@ -11,7 +11,7 @@ import pytest
 
 from bbcs import keys, messages as m, testing
 from bbcs.delivery import Fifo
-from bbcs.geodesy import origin_from
+from geometry.geodesy import origin_from
 from ground_segment.core.event_monitor import MonitorParams
 from ground_segment.ems import EmsConsumer
 from tests.ground_segment.test_dashboard import wait_until

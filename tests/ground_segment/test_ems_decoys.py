@@ -8,7 +8,7 @@ import pytest
 from bbcs import messages as m
 from ground_segment.core.event_monitor import EventMonitor, MonitorParams
 from ground_segment.core.fire_map import GroundGrid
-from ground_segment.dacle_offline import closed_loop
+from evaluation.dacle_loop import closed_loop
 from uav_agents.scenario import load_scenario
 from uav_agents.world import World
 

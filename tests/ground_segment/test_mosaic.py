@@ -5,7 +5,7 @@ import cv2
 import numpy as np
 import pytest
 
-from aiip_services.offline import true_georef
+from evaluation.fire_chain import true_georef
 from ground_segment.core.mosaic import Mosaic, local_shifts_m
 from uav_agents.scenario import load_scenario
 from uav_agents.world import World
@@ -75,7 +75,7 @@ def test_the_surest_view_wins_and_the_latest_of_equals():
 
 
 def test_nothing_comes_from_beyond_the_horizon():
-    from bbcs.camera import CameraPose, homography_image_from_ground
+    from geometry.camera import CameraPose, homography_image_from_ground
     mosaic = Mosaic((-100, -50, 100, 400), 0.5)
     K = np.array([[300.0, 0, 160], [0, 300.0, 120], [0, 0, 1]])
     pose = CameraPose.from_vehicle(np.array([0.0, 0.0, 20.0]), 0, 0, 0, 0.0, -10.0)   # the top rows see the sky

@@ -15,7 +15,7 @@ import rasterio
 
 from bbcs import keys, messages as m, testing
 from bbcs.delivery import Fifo
-from bbcs.geodesy import origin_from
+from geometry.geodesy import origin_from
 from ground_segment.gis_export import utm_epsg
 from ground_segment.tms import TmsConsumer
 

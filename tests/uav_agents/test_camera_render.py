@@ -4,7 +4,7 @@ import cv2
 import numpy as np
 import pytest
 
-from bbcs.camera import (CameraPose, ground_visible_mask, homography_image_from_ground, intrinsics,
+from geometry.camera import (CameraPose, ground_visible_mask, homography_image_from_ground, intrinsics,
                                project)
 from uav_agents.render import Body, draw_bodies, encode_ir_png, render_ground
 from uav_agents.terrain import Terrain, procedural

@@ -14,7 +14,7 @@ from bbcs import keys, messages as m
 from bbcs.delivery import Fifo
 from tests.conftest import SHARED_DATA
 from uav_agents.errors import ReplayError
-from uav_agents.recorded import read_frame
+from geometry.recorded import read_frame
 from uav_agents.replay import Replayer
 
 FLAME3 = SHARED_DATA / "flame3_wilamette"

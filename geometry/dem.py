@@ -1,4 +1,4 @@
-"""Elevation files read into the mission's ground (:class:`bbcs.ground.Elevation`): a GeoTIFF digital
+"""Elevation files read into the mission's ground (:class:`geometry.ground.Elevation`): a GeoTIFF digital
 elevation model (rasterio) or a point cloud (LAS/LAZ, laspy), in any coordinate system they declare.
 
 The file's heights are taken for ellipsoidal (WGS84) heights, as GPS gives them; a model in another
@@ -17,17 +17,13 @@ from pathlib import Path
 import numpy as np
 import pymap3d
 
-from bbcs.errors import BlackboardError
-from bbcs.geodesy import LocalFrame
-from bbcs.ground import Elevation
+from geometry.errors import ElevationFileError
+from geometry.geodesy import LocalFrame
+from geometry.ground import Elevation
 
 MAX_CELLS = 4_000_000
 """The largest grid read (2000 × 2000 cells): a coarser resolution is chosen for larger areas."""
 MAX_POINTS = 50_000_000
-
-
-class ElevationFileError(BlackboardError, ValueError):
-    """An elevation file that cannot be used: ``str`` names the file and the problem."""
 
 
 def read_elevation(path: Path, frame: LocalFrame, *, extent_m: tuple[float, float, float, float] | None = None,

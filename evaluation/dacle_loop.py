@@ -1,5 +1,5 @@
 """DACLE's closed loop in simulated time, without a blackboard: a World's fire observations
-(:func:`aiip_services.offline.fire_chain`) into the alarm book, its second looks applied to the world's
+(:func:`evaluation.fire_chain.fire_chain`) into the alarm book, its second looks applied to the world's
 vehicles as their agents would. For tests and benchmarks against the simulator's truth.
 """
 
@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from bbcs import messages as m
-from aiip_services.offline import Step, fire_chain
+from evaluation.fire_chain import Step, fire_chain
 from ground_segment.core.alarms import AlarmBook, DacleParams
 from ground_segment.core.second_look import CameraState, could_look
 

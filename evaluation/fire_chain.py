@@ -11,11 +11,10 @@ from __future__ import annotations
 from collections.abc import Iterator
 from dataclasses import dataclass
 
-import cv2
 import numpy as np
 
 from bbcs import messages as m
-from bbcs.ground import Plane
+from geometry.ground import Plane
 from aiip_services.core.geofilter import GeoFilter
 from aiip_services.core.georef import Camera, PoseSample, homography_covariance
 from aiip_services.fire_service import FireService

@@ -16,9 +16,9 @@ import cv2
 import numpy as np
 
 from aiip_services import locating
-from aiip_services.evaluation import scene_correspondences
+from evaluation.known_motions import scene_correspondences
 from aiip_services.core.georef import locate_on_ground
-from bbcs.ground import HIT, Ground
+from geometry.ground import HIT, Ground
 
 CHI2_2DOF_99 = 9.21
 

@@ -30,7 +30,7 @@ import numpy as np
 from PIL import Image, UnidentifiedImageError
 
 from bbcs.images import ImageRefused, check_file
-from uav_agents.errors import ReplayError
+from geometry.errors import RecordingError
 
 GPS_IFD, EXIF_IFD = 0x8825, 0x8769
 MAKER_NOTE, FOCAL_35 = 37500, 41989
@@ -72,7 +72,7 @@ def _degrees(dms) -> float:
 def _gps(exif) -> tuple[float, float, float]:
     gps = exif.get_ifd(GPS_IFD)
     if not gps or 2 not in gps or 4 not in gps:
-        raise ReplayError("no EXIF GPS position")
+        raise RecordingError("no EXIF GPS position")
     lat = _degrees(gps[2]) * (-1 if gps.get(1) == "S" else 1)
     lon = _degrees(gps[4]) * (-1 if gps.get(3) == "W" else 1)
     alt = float(gps.get(6, 0.0)) * (-1 if gps.get(5) in (b"\x01", 1) else 1)
@@ -105,7 +105,7 @@ def read_poses_csv(folder: Path) -> dict[str, RecordedPose]:
                                                   float(row["yaw_deg"]), float(row["pitch_deg"]),
                                                   float(row["roll_deg"]))
             except (KeyError, ValueError) as exc:
-                raise ReplayError(f"{path}: bad row {row}: {exc}") from None
+                raise RecordingError(f"{path}: bad row {row}: {exc}") from None
     return poses
 
 
@@ -124,18 +124,18 @@ def _intrinsics(exif, width: int, height: int, channel: str, folder: Path) -> np
         else:
             hfov = KNOWN_HFOV_DEG.get((exif.get(271), exif.get(272), "thermal" if channel == "ir" else "visual"))
             if hfov is None:
-                raise ReplayError("no focal length in EXIF and no camera.json in the folder")
+                raise RecordingError("no focal length in EXIF and no camera.json in the folder")
             f = width / 2 / np.tan(np.radians(hfov) / 2)
     return np.array([[f, 0.0, (width - 1) / 2], [0.0, f, (height - 1) / 2], [0.0, 0.0, 1.0]])
 
 
 def read_frame(path: Path, channel: str, poses: dict[str, RecordedPose] | None = None) -> RecordedFrame:
-    """Read one recorded image; ReplayError names what is missing or unreadable."""
+    """Read one recorded image; RecordingError names what is missing or unreadable."""
     path = Path(path)
     try:
         check_file(path)                      # its header, before anything decodes it
     except ImageRefused as exc:
-        raise ReplayError(str(exc)) from None
+        raise RecordingError(str(exc)) from None
     try:
         raw = path.read_bytes()
         with Image.open(path) as image:
@@ -144,18 +144,18 @@ def read_frame(path: Path, channel: str, poses: dict[str, RecordedPose] | None =
             exif = image.getexif()
             width, height = image.size
     except (OSError, UnidentifiedImageError, SyntaxError) as exc:
-        raise ReplayError(f"{path}: unreadable image: {exc}") from None
+        raise RecordingError(f"{path}: unreadable image: {exc}") from None
     if cv2.imdecode(np.frombuffer(raw, np.uint8), cv2.IMREAD_UNCHANGED) is None:
-        raise ReplayError(f"{path}: the image data is corrupt")
+        raise RecordingError(f"{path}: the image data is corrupt")
     known = (poses or {}).get(path.name)
     if known is None:
         try:
             lat, lon, alt = _gps(exif)
-        except ReplayError as exc:
-            raise ReplayError(f"{path}: {exc} (and no poses.csv row)") from None
+        except RecordingError as exc:
+            raise RecordingError(f"{path}: {exc} (and no poses.csv row)") from None
         attitude = _attitude(raw, exif)
         if attitude is None:
-            raise ReplayError(f"{path}: no gimbal attitude (XMP or DJI maker note) and no poses.csv row")
+            raise RecordingError(f"{path}: no gimbal attitude (XMP or DJI maker note) and no poses.csv row")
         known = RecordedPose(lat, lon, alt, attitude[0], attitude[1], attitude[2], attitude[3])
     temperature = None
     if channel == "ir":
@@ -163,12 +163,12 @@ def read_frame(path: Path, channel: str, poses: dict[str, RecordedPose] | None =
         if tiff.exists():
             temperature = cv2.imread(str(tiff), cv2.IMREAD_UNCHANGED)
             if temperature is None or temperature.shape != (height, width):
-                raise ReplayError(f"{tiff}: unreadable or not the size of {path.name}")
+                raise RecordingError(f"{tiff}: unreadable or not the size of {path.name}")
             temperature = temperature.astype(np.float32)
     try:
         K = _intrinsics(exif, width, height, channel, path.parent)
-    except ReplayError as exc:
-        raise ReplayError(f"{path}: {exc}") from None
+    except RecordingError as exc:
+        raise RecordingError(f"{path}: {exc}") from None
     return RecordedFrame(path, channel, width, height, known, K, temperature)
 
 
@@ -180,12 +180,12 @@ def recording(folder: Path) -> list[tuple[Path, str]]:
     """
     folder = Path(folder)
     if not folder.is_dir():
-        raise ReplayError(f"{folder}: not a folder")
+        raise RecordingError(f"{folder}: not a folder")
     channels = {"rgb": "visual", "visual": "visual", "thermal": "ir", "ir": "ir"}
     found = [(p, channels[sub.name]) for sub in sorted(folder.iterdir()) if sub.is_dir() and sub.name in channels
              for p in sorted(sub.iterdir()) if p.suffix.lower() in IMAGE_SUFFIXES]
     if not found:
         found = [(p, "visual") for p in sorted(folder.iterdir()) if p.suffix.lower() in IMAGE_SUFFIXES]
     if not found:
-        raise ReplayError(f"{folder}: no images (expected rgb/ and thermal/ sub-folders, or images)")
+        raise RecordingError(f"{folder}: no images (expected rgb/ and thermal/ sub-folders, or images)")
     return sorted(found, key=lambda item: (item[0].stem, item[1]))

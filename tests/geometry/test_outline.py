@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from bbcs.outline import outline_runs, smooth_polyline
+from geometry.outline import outline_runs, smooth_polyline
 
 
 def test_an_outline_is_cut_where_it_leaves_the_kept_pixels():
@@ -27,7 +27,7 @@ def test_a_staircase_is_smoothed_onto_its_line_and_resampled_evenly():
 
 
 def test_convex_outlines_and_the_gap_between_two():
-    from bbcs.outline import convex_outline, outline_distance
+    from geometry.outline import convex_outline, outline_distance
     square = convex_outline(np.array([[0, 0], [2, 0], [2, 2], [0, 2], [1, 1]], float))
     assert len(square) == 4                                        # the inner point is not on the hull
     circle = np.column_stack([np.cos(np.linspace(0, 2 * np.pi, 100)), np.sin(np.linspace(0, 2 * np.pi, 100))])

@@ -6,7 +6,7 @@ bilinearly. ``intersect`` finds, for rays from one camera centre, the first poin
 ground within ``max_range_m`` (the horizontal distance), or says why not: at or above the horizon, beyond
 the range, over a hole of the terrain model, off its edge.
 
-Pure numpy. Reading elevation files (GeoTIFF, LAS/LAZ) is :mod:`bbcs.dem`.
+Pure numpy. Reading elevation files (GeoTIFF, LAS/LAZ) is :mod:`geometry.dem`.
 """
 
 from __future__ import annotations
