@@ -36,8 +36,8 @@ from geometry.ground import DEFAULT_RANGE_M, HIT, Elevation, Ground, Plane, fitt
 from service_layer.service import StreamService
 from aiip_services.core import landmarks as markers
 from aiip_services.core.geofilter import GeoFilter, GeoFilterParams
-from aiip_services.core.georef import (Camera, PoseSample, homography_covariance, interpolate, locate,
-                                       locate_on_ground)
+from aiip_services.core.georef import PoseSample, homography_covariance, interpolate, locate, locate_on_ground
+from geometry.camera import CameraModel
 
 log = logging.getLogger(__name__)
 TELEMETRY_KEPT_S = 10.0
@@ -53,7 +53,7 @@ class Located:
     control_px: np.ndarray
     x: np.ndarray
     cov_x: np.ndarray
-    camera: Camera
+    camera: CameraModel
     pose: PoseSample
     source: str
 
@@ -197,10 +197,7 @@ class GeorefService(StreamService):
         if pose is None:
             self.skipped["no telemetry near the frame's exposure"] += 1
             return None
-        pan = frame.pan_deg if frame is not None and frame.pan_deg is not None else info.pan_deg
-        tilt = frame.tilt_deg if frame is not None and frame.tilt_deg is not None else info.tilt_deg
-        camera = Camera(np.asarray(info.camera_matrix_px, np.float64), info.width_px, info.height_px, pan, tilt,
-                        tuple(info.mount_rpy_deg))
+        camera = CameraModel.of(info, frame)
         filt = stream.filter
         tracked = (filt is not None and filt.ready and motion.status == "ok" and motion.H_prev_from_cur is not None
                    and motion.prev_seq == stream.filtered_seq)

@@ -14,7 +14,8 @@ from pathlib import Path
 import numpy as np
 from pydantic import ValidationError
 
-from aiip_services.core.georef import Camera, locate_on_ground
+from aiip_services.core.georef import locate_on_ground
+from geometry.camera import CameraModel
 from aiip_services.georef_service import ellipse
 from bbcs import codec, messages as m
 from geometry.dem import read_elevation
@@ -31,7 +32,7 @@ class Viewpoint:
     frame: LocalFrame
     pose: np.ndarray
     cov: np.ndarray
-    camera: Camera
+    camera: CameraModel
 
 
 def from_messages(camera_file: Path, pose_file: Path, jitter_deg: float = 0.5) -> Viewpoint:
@@ -43,8 +44,7 @@ def from_messages(camera_file: Path, pose_file: Path, jitter_deg: float = 0.5) -
         raise ValueError(f"the camera or pose file is not valid: {codec.validation_summary(exc)}") from None
     cov = np.asarray(telemetry.pose_cov_m_deg, np.float64).copy()
     cov[3:, 3:] += np.eye(3) * jitter_deg ** 2
-    camera = Camera(np.asarray(info.camera_matrix_px, np.float64), info.width_px, info.height_px, info.pan_deg,
-                    info.tilt_deg, tuple(info.mount_rpy_deg))
+    camera = CameraModel.of(info)
     pose = np.array([*telemetry.position_enu_m, telemetry.roll_deg, telemetry.pitch_deg, telemetry.yaw_deg])
     return Viewpoint(origin_from(telemetry), pose, cov, camera)
 
@@ -62,7 +62,7 @@ def from_photo(image: Path, ground_alt_m: float | None, sigma_m: float, sigma_de
         raise ValueError(f"{image}: no relative altitude in its metadata: give --ground-alt")
     frame = frame or LocalFrame(p.lat_deg, p.lon_deg, p.alt_m - height)
     cov = np.diag([sigma_m ** 2] * 3 + [sigma_deg ** 2] * 3)
-    camera = Camera(recorded.camera_matrix_px, recorded.width_px, recorded.height_px, 0.0, p.pitch_deg)
+    camera = CameraModel(recorded.camera_matrix_px, recorded.width_px, recorded.height_px, 0.0, p.pitch_deg)
     return Viewpoint(frame, np.array([*frame.to_enu(p.lat_deg, p.lon_deg, p.alt_m), 0.0, 0.0, p.yaw_deg]), cov, camera)
 
 

@@ -26,7 +26,8 @@ from bbcs import keys, messages as m
 from geometry.ground import Plane
 from bbcs.board import Blackboard
 from aiip_services.core.georef import locate_by_homography
-from aiip_services.core.gimbal_control import GimbalLimits, steer
+from aiip_services.core.gimbal_control import steer
+from geometry.camera import CameraModel
 from aiip_services.core.tracker import Tracker, warm_up
 from service_layer.service import StreamService
 
@@ -154,11 +155,9 @@ class TrackService(StreamService):
         info = self.camera_info.get((frame.uav, frame.camera))
         if info is None or not info.has_pan_tilt or frame.pan_deg is None or frame.tilt_deg is None:
             return
-        limits = GimbalLimits(tuple(info.pan_limits_deg), tuple(info.tilt_limits_deg), info.max_rate_dps or 30.0)
-        if limits.pan_deg == (0.0, 0.0):
-            limits = GimbalLimits((-180.0, 180.0), limits.tilt_deg, limits.max_rate_dps)
-        pan, tilt = steer(np.asarray(info.camera_matrix_px), (frame.width_px, frame.height_px),
-                          (frame.pan_deg, frame.tilt_deg), centre, limits, interval_s, tuple(info.mount_rpy_deg))
+        camera = CameraModel.of(info, frame)
+        pan, tilt = steer(camera.K, camera.size_px, (camera.pan_deg, camera.tilt_deg), centre, camera.gimbal,
+                          interval_s, camera.mount_rpy_deg)
         self.gimbal_commands += 1
         self.board.put(keys.command(self.board.mission, frame.uav, "gimbal"), m.Command(
             stamp_ns=frame.stamp_ns, uav=frame.uav, verb=m.CommandVerb.GIMBAL, camera=frame.camera,

@@ -106,7 +106,7 @@ def bench_tms() -> None:
             telemetry = {uav: world.telemetry(uav, 0.05, stamp) for uav, _ in cameras}
             for uav, cam, rendered in frames:
                 ref = (true_georef(rendered, uav, cam, stamp, world.ground) if georef == "truth" else
-                       telemetry_georef(telemetry[uav], world.camera_info(uav, cam, stamp), rendered.frame.seq, stamp,
+                       telemetry_georef(telemetry[uav], world.camera_info(uav, cam, stamp), rendered.frame,
                                         world.ground))
                 image = cv2.imdecode(np.frombuffer(rendered.frame.data, np.uint8), cv2.IMREAD_COLOR)
                 H = np.asarray(ref.H_ground_from_image)

@@ -23,7 +23,8 @@ import numpy as np
 
 from aiip_services.core import landmarks as markers
 from aiip_services.core.geofilter import GeoFilter, telemetry_only
-from aiip_services.core.georef import Camera, PoseSample, locate
+from aiip_services.core.georef import PoseSample, locate
+from geometry.camera import CameraModel
 from aiip_services.core.stabilisation import Stabiliser
 from uav_agents.scenario import load_scenario
 from uav_agents.world import World
@@ -57,7 +58,7 @@ def main() -> None:
             run["seq"] += 1
             gray = cv2.imdecode(np.frombuffer(rendered.frame.data, np.uint8), cv2.IMREAD_GRAYSCALE)
             step = run["stabiliser"].step(gray)
-            camera = Camera(world.intrinsics[(uav, "visual")], 640, 480, rendered.frame.pan_deg, rendered.frame.tilt_deg)
+            camera = CameraModel(world.intrinsics[(uav, "visual")], 640, 480, rendered.frame.pan_deg, rendered.frame.tilt_deg)
             pose = PoseSample.from_telemetry(telemetry)
             estimates = {}
             start = time.perf_counter()

@@ -16,16 +16,18 @@ import numpy as np
 from bbcs import messages as m
 from geometry.ground import Plane
 from aiip_services.core.geofilter import GeoFilter
-from aiip_services.core.georef import Camera, PoseSample, homography_covariance
+from aiip_services.core.georef import PoseSample, homography_covariance
+from geometry.camera import CameraModel
 from aiip_services.fire_service import FireService
 from service_layer.pictures import decode
 
 
-def telemetry_georef(telemetry: m.Telemetry, info: m.CameraInfo, seq: int, stamp_ns: int,
+def telemetry_georef(telemetry: m.Telemetry, info: m.CameraInfo, frame: m.Frame,
                      ground: Plane = Plane()) -> m.GeoReference | None:
-    """The geo-reference of a frame from its UAV's telemetry alone (None when the view misses the ground)."""
-    camera = Camera(np.asarray(info.camera_matrix_px, np.float64), info.width_px, info.height_px, info.pan_deg,
-                    info.tilt_deg, tuple(info.mount_rpy_deg))
+    """The geo-reference of a frame from its UAV's telemetry alone, its camera pointed as the frame says (None
+    when the view misses the ground)."""
+    seq, stamp_ns = frame.seq, frame.stamp_ns
+    camera = CameraModel.of(info, frame)
     geofilter = GeoFilter(camera, ground=ground)
     if geofilter.update_telemetry(PoseSample.from_telemetry(telemetry)) is not None:
         return None
@@ -72,7 +74,7 @@ def fire_chain(world, cameras: list[tuple[str, str]], until_s: float, *, georef:
         observations = []
         for uav, cam, rendered in frames:
             ref = (true_georef(rendered, uav, cam, stamp, world.ground) if georef == "truth"
-                   else telemetry_georef(telemetry[uav], infos[(uav, cam)], rendered.frame.seq, stamp, world.ground))
+                   else telemetry_georef(telemetry[uav], infos[(uav, cam)], rendered.frame, world.ground))
             if ref is None:
                 continue
             picture = decode(rendered.frame)

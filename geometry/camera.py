@@ -19,6 +19,7 @@ rotation and translation.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -82,6 +83,85 @@ class CameraPose:
     @property
     def t_cam_from_world(self) -> np.ndarray:
         return -self.R_cam_from_world @ self.centre_enu_m
+
+
+@dataclass(frozen=True)
+class GimbalLimits:
+    """What a pan-tilt unit can do: pan and tilt ranges (deg, as the gimbal's angles) and its fastest turn (deg/s)."""
+
+    pan_deg: tuple[float, float] = (-180.0, 180.0)
+    tilt_deg: tuple[float, float] = (-90.0, 0.0)
+    max_rate_dps: float = 30.0
+
+    @classmethod
+    def stated(cls, pan_deg, tilt_deg, max_rate_dps: float) -> GimbalLimits:
+        """The limits a CameraInfo states; a range or rate of zero is one it does not state (the widest, 30 deg/s)."""
+        default = cls()
+        return cls(tuple(pan_deg) if tuple(pan_deg) != (0.0, 0.0) else default.pan_deg,
+                   tuple(tilt_deg) if tuple(tilt_deg) != (0.0, 0.0) else default.tilt_deg,
+                   max_rate_dps or default.max_rate_dps)
+
+
+@dataclass(frozen=True)
+class CameraModel:
+    """One camera, the same for the simulator, the AIIP and DACLE: intrinsics K (3×3, OpenCV), image size (px),
+    the gimbal's angles for a frame (deg), the mount on the body (roll, pitch, yaw deg), distortion
+    coefficients (OpenCV order, none: an ideal pinhole), its pan-tilt unit's limits (None: it cannot turn),
+    and whose it is (uav, camera, channel)."""
+
+    K: np.ndarray
+    width_px: int
+    height_px: int
+    pan_deg: float = 0.0
+    tilt_deg: float = -90.0
+    mount_rpy_deg: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    distortion: tuple[float, ...] = ()
+    gimbal: GimbalLimits | None = None
+    uav: str = ""
+    camera: str = ""
+    channel: str = "visual"
+
+    @classmethod
+    def of(cls, info, frame=None) -> CameraModel:
+        """The camera a CameraInfo describes, pointed as ``frame`` (a Frame) says when it gives its gimbal's
+        angles, else as the info says."""
+        pan = frame.pan_deg if frame is not None and frame.pan_deg is not None else info.pan_deg
+        tilt = frame.tilt_deg if frame is not None and frame.tilt_deg is not None else info.tilt_deg
+        gimbal = (GimbalLimits.stated(info.pan_limits_deg, info.tilt_limits_deg, info.max_rate_dps)
+                  if info.has_pan_tilt else None)
+        return cls(np.asarray(info.camera_matrix_px, np.float64), info.width_px, info.height_px, float(pan),
+                   float(tilt), tuple(info.mount_rpy_deg), tuple(info.distortion), gimbal, info.uav, info.camera,
+                   str(info.channel))
+
+    @property
+    def size_px(self) -> tuple[int, int]:
+        return self.width_px, self.height_px
+
+    @cached_property
+    def control_px(self) -> np.ndarray:
+        """The default control pixels (4, 2): a quarter of the frame around its centre."""
+        cx, cy = (self.width_px - 1) / 2, (self.height_px - 1) / 2
+        dx, dy = self.width_px / 4, self.height_px / 4
+        return np.array([[cx - dx, cy - dy], [cx + dx, cy - dy], [cx + dx, cy + dy], [cx - dx, cy + dy]])
+
+    @cached_property
+    def centre_px(self) -> np.ndarray:
+        return np.array([(self.width_px - 1) / 2, (self.height_px - 1) / 2])
+
+    @cached_property
+    def K_inv(self) -> np.ndarray:
+        return np.linalg.inv(self.K)
+
+    def rays(self, pixels: np.ndarray) -> np.ndarray:
+        """Directions (N, 3) of pixels' rays (N, 2) in camera axes (z = 1)."""
+        pixels = np.asarray(pixels, np.float64).reshape(-1, 2)
+        return np.column_stack([pixels, np.ones(len(pixels))]) @ self.K_inv.T
+
+    def pose(self, position_enu_m, roll_deg: float, pitch_deg: float, yaw_deg: float,
+             jitter: np.ndarray | None = None) -> CameraPose:
+        """Where it is and looks on a vehicle at that position (3,) ENU m and attitude (deg)."""
+        return CameraPose.from_vehicle(position_enu_m, roll_deg, pitch_deg, yaw_deg, self.pan_deg, self.tilt_deg,
+                                       self.mount_rpy_deg, jitter)
 
 
 def pan_tilt_towards(position_enu_m, yaw_deg: float, target_enu_m) -> tuple[float, float]:

@@ -18,7 +18,7 @@ import numpy as np
 from bbcs import messages as m
 from uav_agents import render, terrain as terrain_mod
 from uav_agents.fire import FLAME_K, RESIDENCE_S, Fire
-from geometry.camera import CameraPose, homography_image_from_ground, intrinsics, rot_x, rot_y, rot_z
+from geometry.camera import CameraModel, CameraPose, homography_image_from_ground, intrinsics, rot_x, rot_y, rot_z
 from geometry.ground import Plane
 from geometry.geodesy import LocalFrame
 from uav_agents.scenario import CameraSpec, Scenario, VehicleSpec
@@ -135,8 +135,8 @@ class World:
             a = stream(self.scenario.seed, uav, camera, "vibration", seq).normal(0, spec.vibration_deg, 3)
             jitter = rot_x(a[0]) @ rot_y(a[1]) @ rot_z(a[2])
         s = vehicle.state
-        return CameraPose.from_vehicle(s.position_enu_m, s.roll_deg, s.pitch_deg, s.yaw_deg,
-                                       gimbal.pan_deg, gimbal.tilt_deg, jitter=jitter)
+        model = CameraModel(self.intrinsics[(uav, camera)], spec.width_px, spec.height_px, gimbal.pan_deg, gimbal.tilt_deg)
+        return model.pose(s.position_enu_m, s.roll_deg, s.pitch_deg, s.yaw_deg, jitter)
 
     def bodies(self, except_uav: str) -> list[render.Body]:
         return [render.Body(v.name, v.state.position_enu_m.copy(), self.scenario.vehicle(v.name).radius_m)

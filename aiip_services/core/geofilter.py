@@ -34,9 +34,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from aiip_services.core.georef import (FLAT, Camera, GeorefFailure, PoseSample, choose_control, control_from_pose,
+from aiip_services.core.georef import (FLAT, GeorefFailure, PoseSample, choose_control, control_from_pose,
                                        ground_per_pixel, homography_from_control, jacobian, pose_jacobian,
                                        position_effect, to_ground)
+from geometry.camera import CameraModel
 from geometry.ground import DEFAULT_RANGE_M, Ground
 
 
@@ -53,7 +54,7 @@ class GeoFilter:
     """``x`` (8,) control ground positions (m) with the covariance ``P`` (8×8) of its averaging errors;
     ``b_hat`` (3,) the GPS bias estimate with covariance ``B`` (3×3)."""
 
-    def __init__(self, camera: Camera, params: GeoFilterParams = GeoFilterParams(), ground: Ground = FLAT,
+    def __init__(self, camera: CameraModel, params: GeoFilterParams = GeoFilterParams(), ground: Ground = FLAT,
                  max_range_m: float = DEFAULT_RANGE_M) -> None:
         self.camera = camera
         self.params = params
@@ -218,7 +219,7 @@ class GeoFilter:
         return used
 
 
-def telemetry_only(pose: PoseSample, camera: Camera, params: GeoFilterParams = GeoFilterParams(),
+def telemetry_only(pose: PoseSample, camera: CameraModel, params: GeoFilterParams = GeoFilterParams(),
                    ground: Ground = FLAT, max_range_m: float = DEFAULT_RANGE_M
                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | GeorefFailure:
     """One frame's geo-reference from its telemetry alone: the control pixels (4, 2) chosen for the

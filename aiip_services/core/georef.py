@@ -23,12 +23,11 @@ the reason.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import cached_property
 
 import cv2
 import numpy as np
 
-from geometry.camera import CameraPose
+from geometry.camera import CameraModel, CameraPose
 from geometry.ground import DEFAULT_RANGE_M, HIT, Ground, Plane, refusal
 
 FLAT = Plane()
@@ -69,38 +68,6 @@ def interpolate(before: PoseSample, after: PoseSample, stamp_ns: int) -> PoseSam
 
 
 @dataclass(frozen=True)
-class Camera:
-    """What the geo-location needs of a camera: intrinsics K (3×3), image size, mount and gimbal angles."""
-
-    K: np.ndarray
-    width_px: int
-    height_px: int
-    pan_deg: float = 0.0
-    tilt_deg: float = -90.0
-    mount_rpy_deg: tuple[float, float, float] = (0.0, 0.0, 0.0)
-
-    @cached_property
-    def control_px(self) -> np.ndarray:
-        """The default control pixels (4, 2): a quarter of the frame around its centre."""
-        cx, cy = (self.width_px - 1) / 2, (self.height_px - 1) / 2
-        dx, dy = self.width_px / 4, self.height_px / 4
-        return np.array([[cx - dx, cy - dy], [cx + dx, cy - dy], [cx + dx, cy + dy], [cx - dx, cy + dy]])
-
-    @cached_property
-    def centre_px(self) -> np.ndarray:
-        return np.array([(self.width_px - 1) / 2, (self.height_px - 1) / 2])
-
-    @cached_property
-    def K_inv(self) -> np.ndarray:
-        return np.linalg.inv(self.K)
-
-    def rays(self, pixels: np.ndarray) -> np.ndarray:
-        """Directions (N, 3) of pixels' rays (N, 2) in camera axes (z = 1)."""
-        pixels = np.asarray(pixels, np.float64).reshape(-1, 2)
-        return np.column_stack([pixels, np.ones(len(pixels))]) @ self.K_inv.T
-
-
-@dataclass(frozen=True)
 class GeorefFailure:
     """No ground position: falsy, with the reason."""
 
@@ -110,13 +77,12 @@ class GeorefFailure:
         return False
 
 
-def camera_pose(pose_vector: np.ndarray, camera: Camera) -> CameraPose:
+def camera_pose(pose_vector: np.ndarray, camera: CameraModel) -> CameraPose:
     """The camera's pose from the vehicle's pose vector (6,) (east, north, up m, roll, pitch, yaw deg)."""
-    return CameraPose.from_vehicle(pose_vector[:3], *pose_vector[3:6], pan_deg=camera.pan_deg,
-                                   tilt_deg=camera.tilt_deg, mount_rpy_deg=camera.mount_rpy_deg)
+    return camera.pose(pose_vector[:3], *pose_vector[3:6])
 
 
-def meet_ground(pose_vector: np.ndarray, camera: Camera, pixels: np.ndarray, ground: Ground = FLAT,
+def meet_ground(pose_vector: np.ndarray, camera: CameraModel, pixels: np.ndarray, ground: Ground = FLAT,
                 max_range_m: float = DEFAULT_RANGE_M) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Where the rays of pixels (N, 2) meet the ground: points (N, 3) ENU m (NaN where they do not), why
     not (N,) (:data:`geometry.ground.HIT` where they do), the camera's centre (3,) and the rays' world
@@ -127,7 +93,7 @@ def meet_ground(pose_vector: np.ndarray, camera: Camera, pixels: np.ndarray, gro
     return points, why, pose.centre_enu_m, directions
 
 
-def choose_control(pose_vector: np.ndarray, camera: Camera, ground: Ground = FLAT,
+def choose_control(pose_vector: np.ndarray, camera: CameraModel, ground: Ground = FLAT,
                    max_range_m: float = DEFAULT_RANGE_M, samples: tuple[int, int] = (9, 9)
                    ) -> np.ndarray | GeorefFailure:
     """Control pixels (4, 2) that see the ground within range from this pose: the default quarter of the
@@ -158,7 +124,7 @@ def choose_control(pose_vector: np.ndarray, camera: Camera, ground: Ground = FLA
     return np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]])
 
 
-def control_from_pose(pose_vector: np.ndarray, camera: Camera, ground: Ground = FLAT,
+def control_from_pose(pose_vector: np.ndarray, camera: CameraModel, ground: Ground = FLAT,
                       control_px: np.ndarray | None = None, max_range_m: float = DEFAULT_RANGE_M
                       ) -> np.ndarray | GeorefFailure:
     """Ground positions x (8,) (east, north per control pixel, the camera's default ones if not given)
@@ -193,7 +159,7 @@ def position_effect(ground_xy: np.ndarray, camera_enu_m: np.ndarray, ground: Gro
     return hit_jacobians(points, np.asarray(camera_enu_m, np.float64), ground)[:, :2, :].reshape(-1, 3)
 
 
-def pose_jacobian(pose_vector: np.ndarray, camera: Camera, ground: Ground = FLAT,
+def pose_jacobian(pose_vector: np.ndarray, camera: CameraModel, ground: Ground = FLAT,
                   control_px: np.ndarray | None = None, max_range_m: float = DEFAULT_RANGE_M) -> np.ndarray:
     """∂x/∂pose (8×6): for position, :func:`position_effect`; for attitude, the rays' directions turned by
     0.01° (central differences of the rotation only) carried by the same first-order relation."""
@@ -256,7 +222,7 @@ def locate(x: np.ndarray, cov_x: np.ndarray, pixels: np.ndarray, control_px: np.
     return ground, cov, valid
 
 
-def locate_on_ground(pose_vector: np.ndarray, pose_cov: np.ndarray, camera: Camera, pixels: np.ndarray,
+def locate_on_ground(pose_vector: np.ndarray, pose_cov: np.ndarray, camera: CameraModel, pixels: np.ndarray,
                      ground: Ground = FLAT, pixel_sigma_px: float = 1.0, max_range_m: float = DEFAULT_RANGE_M
                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Ground points (N, 3) ENU m of pixels (N, 2) by intersecting their rays with the ground itself (a

@@ -24,14 +24,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from geometry.camera import r_body_from_camera, r_ned_from_body, rot_y, rot_z, R_BODY_FROM_CAM0
-
-
-@dataclass(frozen=True)
-class GimbalLimits:
-    pan_deg: tuple[float, float] = (-180.0, 180.0)
-    tilt_deg: tuple[float, float] = (-90.0, 0.0)
-    max_rate_dps: float = 30.0
+from geometry.camera import GimbalLimits, r_body_from_camera, r_ned_from_body, rot_y, rot_z, R_BODY_FROM_CAM0
 
 
 @dataclass(frozen=True)

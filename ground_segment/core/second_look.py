@@ -14,23 +14,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from geometry.camera import pan_tilt_towards
+from geometry.camera import CameraModel, pan_tilt_towards
 
 
 @dataclass(frozen=True)
 class CameraState:
-    """What the ground knows of one camera: intrinsics K (3×3), image size (w, h) px, its pan-tilt unit,
-    its UAV's latest position (3,) ENU m and heading (deg), and its latest view (H_ground_from_image,
-    3×3, or None)."""
+    """What the ground knows of one camera: the camera (:class:`~geometry.camera.CameraModel`: intrinsics,
+    size, pan-tilt unit), its UAV's latest position (3,) ENU m and heading (deg), and its latest view
+    (H_ground_from_image, 3×3, or None)."""
 
-    uav: str
-    camera: str
-    channel: str
-    K: np.ndarray
-    size_px: tuple[int, int]
-    has_pan_tilt: bool
-    pan_limits_deg: tuple[float, float]
-    tilt_limits_deg: tuple[float, float]
+    model: CameraModel
     position_enu_m: np.ndarray
     yaw_deg: float
     view: np.ndarray | None = None
@@ -38,10 +31,14 @@ class CameraState:
     @classmethod
     def of(cls, info, telemetry, view: np.ndarray | None = None) -> CameraState:
         """From a CameraInfo, its UAV's latest Telemetry and the camera's latest view."""
-        return cls(info.uav, info.camera, info.channel, np.asarray(info.camera_matrix_px, np.float64),
-                   (info.width_px, info.height_px), info.has_pan_tilt, tuple(info.pan_limits_deg),
-                   tuple(info.tilt_limits_deg), np.asarray(telemetry.position_enu_m, np.float64), telemetry.yaw_deg,
+        return cls(CameraModel.of(info), np.asarray(telemetry.position_enu_m, np.float64), telemetry.yaw_deg,
                    None if view is None else np.asarray(view, np.float64))
+
+    uav = property(lambda self: self.model.uav)
+    camera = property(lambda self: self.model.camera)
+    channel = property(lambda self: self.model.channel)
+    K = property(lambda self: self.model.K)
+    size_px = property(lambda self: self.model.size_px)
 
     @property
     def name(self) -> str:
@@ -70,10 +67,11 @@ def aim_deg(camera: CameraState, target_enu_m) -> tuple[float, float]:
 
 def can_turn_to(camera: CameraState, target_enu_m, tolerance_deg: float = 1.0) -> bool:
     """Whether the camera's pan-tilt unit reaches the angles that look at the point."""
-    if not camera.has_pan_tilt:
+    gimbal = camera.model.gimbal
+    if gimbal is None:
         return False
     pan, tilt = aim_deg(camera, target_enu_m)
-    (pan_lo, pan_hi), (tilt_lo, tilt_hi) = camera.pan_limits_deg, camera.tilt_limits_deg
+    (pan_lo, pan_hi), (tilt_lo, tilt_hi) = gimbal.pan_deg, gimbal.tilt_deg
     return (pan_lo - tolerance_deg <= pan <= pan_hi + tolerance_deg
             and tilt_lo - tolerance_deg <= tilt <= tilt_hi + tolerance_deg)
 
@@ -98,4 +96,4 @@ def best_camera(cameras: list[CameraState], target_enu_m, *, channel: str | None
 def could_look(cameras: list[CameraState], place_m) -> bool:
     """Whether any of the cameras can be brought to look at a ground place (2,): it has a pan-tilt unit
     (its limits may forbid the angles now, not once its UAV has turned), or its latest view holds it."""
-    return any(c.has_pan_tilt or (c.view is not None and in_view(c.view, c.size_px, place_m)) for c in cameras)
+    return any(c.model.gimbal is not None or (c.view is not None and in_view(c.view, c.size_px, place_m)) for c in cameras)

@@ -6,8 +6,9 @@ import pytest
 
 from aiip_services.core import landmarks as markers
 from aiip_services.core.geofilter import GeoFilter, GeoFilterParams, telemetry_only
-from aiip_services.core.georef import (Camera, GeorefFailure, PoseSample, choose_control, control_from_pose,
+from aiip_services.core.georef import (GeorefFailure, PoseSample, choose_control, control_from_pose,
                                        homography_from_control, interpolate, locate, locate_on_ground)
+from geometry.camera import CameraModel
 from aiip_services.core.stabilisation import Stabiliser
 from geometry.camera import CameraPose, intrinsics
 from geometry.ground import BEYOND, HIT, NO_DATA, SKY, Elevation, Plane
@@ -29,7 +30,7 @@ def test_ground_points_are_exact_against_the_simulator_truth_without_noise():
     for uav in ("karma", "heron"):                   # marvin's camera vibrates: not noise-free
         rendered = world.render(uav, "visual", 0, 0)
         s = world.vehicles[uav].state
-        camera = Camera(world.intrinsics[(uav, "visual")], 640, 480, rendered.frame.pan_deg, rendered.frame.tilt_deg)
+        camera = CameraModel(world.intrinsics[(uav, "visual")], 640, 480, rendered.frame.pan_deg, rendered.frame.tilt_deg)
         x = control_from_pose(np.array([*s.position_enu_m, s.roll_deg, s.pitch_deg, s.yaw_deg]), camera, world.ground)
         ours = cv2.perspectiveTransform(grid().reshape(-1, 1, 2), homography_from_control(x, camera.control_px))
         truth = cv2.perspectiveTransform(grid().reshape(-1, 1, 2), np.linalg.inv(rendered.H_image_from_ground))
@@ -37,7 +38,7 @@ def test_ground_points_are_exact_against_the_simulator_truth_without_noise():
 
 
 def test_the_stated_covariance_is_consistent_with_the_actual_errors():
-    camera = Camera(intrinsics(640, 480, 60), 640, 480, 0.0, -55.0)
+    camera = CameraModel(intrinsics(640, 480, 60), 640, 480, 0.0, -55.0)
     true_pose = np.array([0.0, -40.0, 60.0, 1.0, -2.0, 20.0])
     pixels = grid(n=5)
     x_true = control_from_pose(true_pose, camera)
@@ -62,7 +63,7 @@ def test_the_stated_covariance_is_consistent_with_the_actual_errors():
 
 
 def test_a_camera_looking_above_the_horizon_is_a_clear_failure():
-    camera = Camera(intrinsics(640, 480, 60), 640, 480, 0.0, 30.0)         # looking up: no ground at all
+    camera = CameraModel(intrinsics(640, 480, 60), 640, 480, 0.0, 30.0)         # looking up: no ground at all
     result = choose_control(np.array([0.0, 0.0, 50.0, 0.0, 0.0, 0.0]), camera)
     assert isinstance(result, GeorefFailure) and "horizon" in result.reason
     result = control_from_pose(np.array([0.0, 0.0, 50.0, 0.0, 0.0, 0.0]), camera)
@@ -73,7 +74,7 @@ def test_an_oblique_camera_that_sees_the_horizon_locates_every_ground_pixel():
     """Level but for 5 deg down, 50 m up: the horizon crosses the frame a little above its centre. Every
     pixel whose ray meets the ground within 5 km is located, matching an independent ray-plane
     intersection to a centimetre; the sky, and the ground beyond the range, are refused with the reason."""
-    camera = Camera(intrinsics(640, 480, 60), 640, 480, 0.0, -5.0)
+    camera = CameraModel(intrinsics(640, 480, 60), 640, 480, 0.0, -5.0)
     pose = np.array([10.0, -20.0, 50.0, 0.5, -0.3, 30.0])
     control_px, x, cov_x = telemetry_only(PoseSample(0, pose[:3], pose[3:], COV), camera)
     horizon_y = 239.5 - camera.K[1, 1] * np.tan(np.radians(5.0))  # about 191 px (the roll tilts it a little)
@@ -103,7 +104,7 @@ def test_a_terrain_with_a_known_slope_is_met_where_its_plane_is():
     east, north = np.meshgrid(cells, cells[::-1])
     plane = Plane(12.0, (0.15, -0.08))
     dem = Elevation((12.0 + 0.15 * east - 0.08 * north).astype(np.float32), -600.0, 600.0, res, "slope")
-    camera = Camera(intrinsics(640, 480, 60), 640, 480, 0.0, -35.0)
+    camera = CameraModel(intrinsics(640, 480, 60), 640, 480, 0.0, -35.0)
     pose = np.array([0.0, -50.0, 120.0, 0.0, 0.0, 20.0])
     pixels = grid(n=6)
     on_plane, cov_plane, why_plane = locate_on_ground(pose, COV, camera, pixels, plane)
@@ -127,7 +128,7 @@ def test_rays_pass_over_a_hole_higher_than_the_terrain_and_meet_the_ground_beyon
     full = (5.0 + 0.05 * east).astype(np.float32)
     lake = full.copy()
     lake[np.hypot(east, north - 20.0) < 30.0] = np.nan             # 30 m round, under the camera's near view
-    camera = Camera(intrinsics(640, 480, 60), 640, 480, 0.0, -30.0)
+    camera = CameraModel(intrinsics(640, 480, 60), 640, 480, 0.0, -30.0)
     pose = np.array([0.0, 0.0, 40.0, 0.0, 0.0, 0.0])               # looking north, over the lake
     pixels = grid(n=8)
     on_full, _, why_full = locate_on_ground(pose, COV, camera, pixels, Elevation(full, -200.0, 200.0, res, "full"))
@@ -148,7 +149,7 @@ def test_pose_interpolation_takes_the_short_way_round():
 
 
 def test_four_landmarks_fix_a_biased_telemetry_estimate():
-    camera = Camera(intrinsics(640, 480, 60), 640, 480, 0.0, -60.0)
+    camera = CameraModel(intrinsics(640, 480, 60), 640, 480, 0.0, -60.0)
     true_pose = np.array([10.0, -30.0, 50.0, 0.0, 0.0, 0.0])
     x_true = control_from_pose(true_pose, camera)
     biased = true_pose + np.array([3.0, -2.0, 4.0, 0.5, -0.5, 1.5])        # a bad GPS and IMU moment
@@ -165,7 +166,7 @@ def test_four_landmarks_fix_a_biased_telemetry_estimate():
 
 
 def test_a_false_sighting_far_from_its_prediction_is_left_out():
-    camera = Camera(intrinsics(640, 480, 60), 640, 480, 0.0, -60.0)
+    camera = CameraModel(intrinsics(640, 480, 60), 640, 480, 0.0, -60.0)
     pose = np.array([10.0, -30.0, 50.0, 0.0, 0.0, 0.0])
     filt = GeoFilter(camera)
     filt.update_telemetry(PoseSample(0, pose[:3], pose[3:], np.diag([0.01, 0.01, 0.01, 1e-4, 1e-4, 1e-4])))
@@ -196,7 +197,7 @@ def marvin_run():
         seq += 1
         gray = cv2.imdecode(np.frombuffer(rendered.frame.data, np.uint8), cv2.IMREAD_GRAYSCALE)
         step = stabiliser.step(gray)
-        camera = Camera(world.intrinsics[("marvin", "visual")], 640, 480, rendered.frame.pan_deg,
+        camera = CameraModel(world.intrinsics[("marvin", "visual")], 640, 480, rendered.frame.pan_deg,
                         rendered.frame.tilt_deg)
         pose = PoseSample.from_telemetry(telemetry)
         if filt is None or step.H_prev_from_cur is None:

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from aiip_services.core import gimbal_control
-from aiip_services.core.gimbal_control import GimbalLimits
+from geometry.camera import GimbalLimits
 from aiip_services.core.stabilisation import Stabiliser
 from aiip_services.core.tracker import Tracker, TrackerParams, score
 from uav_agents.scenario import load_scenario

@@ -7,6 +7,7 @@ import pytest
 from bbcs import messages as m
 from geometry.geodesy import LocalFrame
 from ground_segment.core.alarms import AlarmBook, DacleParams, information_fusion
+from geometry.camera import CameraModel, GimbalLimits
 from ground_segment.core.second_look import CameraState
 
 T0 = 10**12
@@ -141,7 +142,8 @@ def cameras(marvin_view=None):
     K = np.array([[500.0, 0, 320], [0, 500.0, 240], [0, 0, 1]])
 
     def state(uav, camera, channel, position, view=None):
-        return CameraState(uav, camera, channel, K, (640, 480), True, (-170.0, 170.0), (-90.0, 0.0),
+        gimbal = GimbalLimits((-170.0, 170.0), (-90.0, 0.0))
+        return CameraState(CameraModel(K, 640, 480, gimbal=gimbal, uav=uav, camera=camera, channel=channel),
                            np.asarray(position, float), 0.0, view)
     return [state("karma", "visual", "visual", (50, -110, 160), H_PLOT), state("heron", "visual", "visual", (140, 50, 40)),
             state("marvin", "visual", "visual", (50, -20, 45)), state("marvin", "ir", "ir", (50, -20, 45), marvin_view)]

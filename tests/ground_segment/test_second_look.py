@@ -3,14 +3,16 @@
 import numpy as np
 import pytest
 
+from geometry.camera import CameraModel, GimbalLimits
 from ground_segment.core.second_look import CameraState, aim_deg, best_camera, can_turn_to, in_view, metres_per_pixel
 
 K = np.array([[500.0, 0, 320], [0, 500.0, 240], [0, 0, 1]])
 
 
 def camera(uav, position, yaw=0.0, channel="visual", pan_tilt=True, pan_limits=(-170.0, 170.0), view=None):
-    return CameraState(uav, channel, channel, K, (640, 480), pan_tilt, pan_limits,
-                       (-90.0, 0.0), np.asarray(position, float), yaw, view)
+    gimbal = GimbalLimits(pan_limits, (-90.0, 0.0)) if pan_tilt else None
+    return CameraState(CameraModel(K, 640, 480, gimbal=gimbal, uav=uav, camera=channel, channel=channel),
+                       np.asarray(position, float), yaw, view)
 
 
 def test_aim_is_pan_from_the_heading_and_tilt_below_the_horizon():
