@@ -35,6 +35,7 @@ from collections import deque
 from bbcs import keys, messages as m
 from bbcs.board import Blackboard, Entry
 from bbcs.delivery import Callback
+from bbcs.vehicle_kinds import KINDS
 from uav_agents.scenario import Scenario
 from uav_agents.vehicles import outside_envelope
 from uav_agents.world import World
@@ -177,7 +178,7 @@ class Agent:
     def _state(self, stamp_ns: int) -> m.UavState:
         capabilities = sorted({c.channel for c in self.spec.cameras}
                               | ({"pan_tilt"} if any(c.has_pan_tilt for c in self.spec.cameras) else set())
-                              | ({"hover"} if self.spec.kind != "airship" else {"survey"}))
+                              | KINDS[self.spec.kind].flight)
         return m.UavState(stamp_ns=stamp_ns, uav=self.uav, kind=self.spec.kind, mode=m.UavMode.MISSION,
                           capabilities=capabilities, cameras=[c.name for c in self.spec.cameras],
                           battery_fraction=max(0.0, 1.0 - self.world.t_s / (4 * self.scenario.duration_s)))

@@ -13,7 +13,7 @@ from typing import Annotated, Literal
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from bbcs.files import FileRefused, read_document
-from bbcs.messages import Landmark
+from bbcs.messages import Landmark, UavKind
 
 from uav_agents.errors import ScenarioError
 
@@ -152,7 +152,7 @@ class NoiseModel(Strict):
 
 class VehicleSpec(Strict):
     name: Name
-    kind: Literal["airship", "helicopter", "teleoperated"]
+    kind: UavKind
     start_enu_m: Vec3
     waypoints_enu_m: list[Vec3] = Field(default_factory=list)
     telemetry_hz: Annotated[float, Field(ge=10, le=50)] = 20.0

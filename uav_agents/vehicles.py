@@ -11,29 +11,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from bbcs.vehicle_kinds import MotionSpec
 from geometry.camera import pan_tilt_towards
-
-
-@dataclass(frozen=True)
-class MotionSpec:
-    """How a kind of vehicle moves (all 1-σ values are per √s of the OU gusts)."""
-
-    max_speed_mps: float
-    response_s: float          # time constant of reaching a commanded velocity
-    gust_sigma_mps: float      # random velocity disturbance (wind, operator)
-    gust_tau_s: float
-    attitude_wobble_deg: float
-    height_m: tuple[float, float]        # the heights above the ground it may be sent to (min, max)
-    arrive_radius_m: float = 1.0
-
-
-AIRSHIP = MotionSpec(max_speed_mps=3.0, response_s=20.0, gust_sigma_mps=0.4, gust_tau_s=30.0,
-                     attitude_wobble_deg=1.0, height_m=(30.0, 1000.0))
-HELICOPTER = MotionSpec(max_speed_mps=6.0, response_s=2.0, gust_sigma_mps=0.15, gust_tau_s=3.0,
-                        attitude_wobble_deg=0.5, height_m=(5.0, 500.0))
-TELEOPERATED = MotionSpec(max_speed_mps=5.0, response_s=1.0, gust_sigma_mps=0.8, gust_tau_s=1.5,
-                          attitude_wobble_deg=2.5, height_m=(3.0, 300.0))
-MOTION_OF_KIND = {"airship": AIRSHIP, "helicopter": HELICOPTER, "teleoperated": TELEOPERATED}
 
 
 def outside_envelope(target_enu_m, area_m: tuple[float, float, float, float], height_m: tuple[float, float],

@@ -23,7 +23,8 @@ from geometry.ground import Plane
 from geometry.geodesy import LocalFrame
 from uav_agents.scenario import CameraSpec, Scenario, VehicleSpec
 from uav_agents.sensors import NavigationNoise, NoiseSpec
-from uav_agents.vehicles import MOTION_OF_KIND, Gimbal, Vehicle, VehicleState
+from bbcs.vehicle_kinds import KINDS
+from uav_agents.vehicles import Gimbal, Vehicle, VehicleState
 
 
 def stream(seed: int, *names: str | int) -> np.random.Generator:
@@ -77,7 +78,7 @@ class World:
         gimbals = {c.name: Gimbal(c.pan_deg, c.tilt_deg, c.pan_limits_deg, c.tilt_limits_deg,
                                   c.max_rate_dps, movable=c.has_pan_tilt) for c in spec.cameras}
         state = VehicleState(np.array(spec.start_enu_m, dtype=np.float64), np.zeros(3))
-        vehicle = Vehicle(spec.name, spec.kind, MOTION_OF_KIND[spec.kind], state,
+        vehicle = Vehicle(spec.name, spec.kind, KINDS[spec.kind].motion, state,
                           stream(self.scenario.seed, spec.name, "motion"),
                           [np.array(w, dtype=np.float64) for w in spec.waypoints_enu_m], gimbals)
         for camera in spec.cameras:

@@ -8,33 +8,20 @@ fits what the vehicle can do.
 - ``operator`` (the teleoperated helicopter's): the same station as instructions for its pilot, in words,
   with the waypoints as a suggestion.
 
-What a kind of UAV can fly is :data:`CAPABILITIES`; a role it cannot take, an altitude outside its
+What a kind of UAV can fly is its :data:`bbcs.vehicle_kinds.KINDS` row; a role it cannot take, an altitude outside its
 range, a target that does not exist or lies outside the area is a :class:`PlanError` naming the UAV.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import Annotated, Literal
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
 from bbcs import messages as m
+from bbcs.vehicle_kinds import KINDS
 from ground_segment.errors import PlanError
-
-
-@dataclass(frozen=True)
-class Capability:
-    roles: frozenset[str]
-    altitude_m: tuple[float, float]
-
-
-CAPABILITIES = {
-    "airship": Capability(frozenset({"survey"}), (80.0, 400.0)),
-    "helicopter": Capability(frozenset({"survey", "close_view"}), (10.0, 150.0)),
-    "teleoperated": Capability(frozenset({"close_view", "operator"}), (10.0, 120.0)),
-}
 
 
 Metres = Annotated[float, Field(ge=-1e6, le=1e6, allow_inf_nan=False)]
@@ -50,7 +37,7 @@ class Target(BaseModel):
 class UavRole(BaseModel):
     model_config = ConfigDict(extra="forbid")
     name: m.Segment
-    kind: Literal["airship", "helicopter", "teleoperated"]
+    kind: m.UavKind
     role: Literal["survey", "close_view", "operator"]
     altitude_m: Annotated[float, Field(gt=0, le=10_000, allow_inf_nan=False)]
     target: str | None = None
@@ -104,10 +91,10 @@ def plan(mission: Mission) -> m.MissionPlan:
             raise PlanError(f"target {name} at ({point[0]:g}, {point[1]:g}) lies outside the area {mission.area_m}")
     tasks = []
     for uav in mission.uavs:
-        capability = CAPABILITIES[uav.kind]
-        if uav.role not in capability.roles:
-            raise PlanError(f"{uav.name}: a {uav.kind} cannot fly {uav.role} (it can: {', '.join(sorted(capability.roles))})")
-        low, high = capability.altitude_m
+        kind = KINDS[uav.kind]
+        if uav.role not in kind.tasks:
+            raise PlanError(f"{uav.name}: a {uav.kind} cannot fly {uav.role} (it can: {', '.join(sorted(kind.tasks))})")
+        low, high = kind.planned_altitude_m
         if not low <= uav.altitude_m <= high:
             raise PlanError(f"{uav.name}: a {uav.kind} flies between {low:g} and {high:g} m, not {uav.altitude_m:g} m")
         if uav.role == "survey":
