@@ -3,8 +3,9 @@
 :class:`LiveView` subscribes to the mission's keys and keeps, in sections the page draws separately,
 the fleet (status, trails), the cameras (latest raw and stabilised frame), the terrain map, the tracks
 on the ground, the alarms, the fire front with its history, the latency from exposure to each result,
-the commands' acknowledgements and the errors reported. Every position is ENU metres of the mission
-frame (origin from the first telemetry), rounded to 0.1 m. Each section carries a version that grows
+the commands' acknowledgements, the errors reported and the plug-ins' result streams (``ext/``). Every
+position is ENU metres of the mission frame (``mission/origin``, :class:`~service_layer.mission_frame.MissionFrame`),
+rounded to 0.1 m. Each section carries a version that grows
 when it changes; :meth:`LiveView.changes` gives the sections newer than a reader's versions.
 """
 
@@ -20,8 +21,10 @@ import numpy as np
 from bbcs import keys, messages as m
 from bbcs.board import Blackboard, Entry
 from bbcs.delivery import Callback
-from geometry.geodesy import LocalFrame, origin_from
+from bbcs.extensions import UndeclaredExtension
+from geometry.geodesy import LocalFrame
 from ground_segment.monitor import FleetWatch
+from service_layer.mission_frame import MissionFrame
 
 TRAIL_POINTS = 240
 """Positions kept per UAV for its trail (one per TRAIL_STEP_S of telemetry)."""
@@ -32,7 +35,9 @@ TRACK_TIMEOUT_S = 5.0
 LATENCY_WINDOW = 300
 """Latest samples each latency figure is taken over."""
 ACKS_KEPT = 20
-SECTIONS = ("fleet", "cameras", "map", "tracks", "alarms", "front", "latency", "acks", "errors")
+EXTENSION_KEYS = 256
+"""Plug-in result keys listed (more are counted in ``extensions_unlisted``)."""
+SECTIONS = ("fleet", "cameras", "map", "tracks", "alarms", "front", "latency", "acks", "errors", "extensions")
 
 
 def _en(points) -> list[list[float]]:
@@ -66,7 +71,7 @@ class LiveView:
         self.fleet = FleetWatch(board, frames=False)        # the frames come through here, decoded once
         self._lock = threading.Lock()
         self._versions = dict.fromkeys(SECTIONS, 0)
-        self.origin: LocalFrame | None = None
+        self.mission_frame = MissionFrame(board)
         self._trails: dict[str, deque] = {}
         self._trail_stamp: dict[str, int] = {}
         self.frames: dict[tuple[str, str], m.Frame] = {}
@@ -79,6 +84,8 @@ class LiveView:
         self._latency = {kind: deque(maxlen=LATENCY_WINDOW) for kind in ("frame", "stabilised", "tracks", "fire")}
         self._acks: deque = deque(maxlen=ACKS_KEPT)
         self._errors: dict[str, dict] = {}
+        self._extensions: dict[str, dict] = {}
+        self.extensions_unlisted = 0
         mission = board.mission
         self._subscriptions = [board.subscribe(selector, model, Callback(handler)) for selector, model, handler in (
             (keys.telemetry(mission, "*"), m.Telemetry, self._on_telemetry),
@@ -91,7 +98,9 @@ class LiveView:
             (keys.terrain_map(mission), m.TerrainMap, self._on_terrain),
             (keys.ack(mission, "*"), m.CommandAck, self._on_ack),
             (keys.errors(mission, "*"), m.ErrorReport, self._on_error),
+            (f"{keys.mission_root(mission)[:-2]}ext/**", None, self._on_extension),
         )]
+        self.mission_frame.start(follow_telemetry=False)
 
     # -- what arrives ----------------------------------------------------------
 
@@ -102,11 +111,15 @@ class LiveView:
         self._latency[kind].append((time.time_ns() - stamp_ns) / 1e6)
         self._changed("latency")
 
+    @property
+    def origin(self) -> LocalFrame | None:
+        """The mission frame (None until it is known)."""
+        return self.mission_frame.frame
+
     def _on_telemetry(self, entry: Entry[m.Telemetry]) -> None:
         sample = entry.message
+        self.mission_frame.offer(sample)
         with self._lock:
-            if self.origin is None:
-                self.origin = origin_from(sample)
             last = self._trail_stamp.get(sample.uav)
             if last is None or sample.stamp_ns - last >= TRAIL_STEP_S * 1e9:
                 self._trail_stamp[sample.uav] = sample.stamp_ns
@@ -180,6 +193,20 @@ class LiveView:
                                               "reason": report.reason, "count": report.count,
                                               "key": report.key}
             self._changed("errors")
+
+    def _on_extension(self, entry: Entry) -> None:
+        message = entry.message
+        undeclared = isinstance(message, UndeclaredExtension)
+        with self._lock:
+            known = self._extensions.get(entry.key)
+            if known is None:
+                if len(self._extensions) >= EXTENSION_KEYS:
+                    self.extensions_unlisted += 1
+                    return
+                known = self._extensions[entry.key] = {"key": entry.key, "count": 0}
+            known.update(count=known["count"] + 1, stamp_ns=message.stamp_ns, installed=not undeclared,
+                         schema=message.declared_schema if undeclared else message.schema_name)
+            self._changed("extensions")
 
     # -- what the page reads ---------------------------------------------------
 
@@ -268,6 +295,9 @@ class LiveView:
 
     def _errors_data(self) -> list[dict]:
         return sorted(self._errors.values(), key=lambda e: e["component"])
+
+    def _extensions_data(self) -> list[dict]:
+        return [dict(x) for _, x in sorted(self._extensions.items())]
 
     def close(self) -> None:
         for subscription in self._subscriptions:

@@ -10,12 +10,14 @@ import urllib.error
 import urllib.request
 
 import cv2
+import msgpack
 import numpy as np
 import pytest
 from websockets.sync.client import connect as ws_connect
 
 from bbcs import keys, messages as m, testing
 from bbcs.delivery import Fifo
+from bbcs.extensions import ExtensionMessage
 from geometry.geodesy import LocalFrame, origin_from
 from ground_segment.core.display import UndisplayableImage, infrared_jpeg, map_png
 from ground_segment.dashboard.live import FRONT_HISTORY, LiveView, lonlat_to_en
@@ -194,6 +196,38 @@ def http(url: str, body: dict | None = None) -> tuple[int, bytes, dict]:
             return answer.status, answer.read(), dict(answer.headers)
     except urllib.error.HTTPError as error:
         return error.code, error.read(), dict(error.headers)
+
+
+class Haze(ExtensionMessage):
+    plugin = "haze"
+    level: float
+
+
+def test_the_live_view_lists_the_plugins_result_streams_and_takes_the_mission_frame_from_the_blackboard(board_factory):
+    writer = board_factory("writer")
+    with LiveView(board_factory("dashboard")) as view:
+        assert writer.wait_for_subscribers(keys.origin("demo"))
+        writer.put(keys.origin("demo"), m.MissionOrigin(stamp_ns=1, lat_deg=40.2, lon_deg=-8.4, alt_m=300.0))
+        assert wait_until(lambda: view.origin is not None)
+        assert (view.origin.lat_deg, view.origin.lon_deg, view.origin.alt_m) == (40.2, -8.4, 300.0)
+        for level in (0.1, 0.2, 0.3):
+            writer.put(keys.ext("demo", "haze", "karma", "level"), Haze(stamp_ns=5, level=level))
+        undeclared = msgpack.packb({"_schema": "smoke.Plume", "_v": 2, "stamp_ns": 9, "height_m": 40.0})
+        writer.session.put(keys.ext("demo", "smoke", "heron", "plume"), undeclared)
+        writer.session.put(keys.ext("demo", "smoke", "heron", "bad"), msgpack.packb({"_schema": "haze.Haze", "_v": 1,
+                                                                                      "stamp_ns": 9, "level": 1.0}))
+        seen: dict[str, int] = {}
+        got: dict = {}
+
+        def complete() -> bool:
+            got.update(view.changes(seen))
+            listed = got.get("extensions", {}).get("data", [])
+            return len(listed) == 2 and listed[0]["count"] == 3
+        assert wait_until(complete), got.get("extensions")
+    assert got["extensions"]["data"] == [      # another plug-in's schema under smoke's keys is refused, not listed
+        {"key": "comets/demo/ext/haze/karma/level", "count": 3, "stamp_ns": 5, "installed": True, "schema": "haze.Haze"},
+        {"key": "comets/demo/ext/smoke/heron/plume", "count": 1, "stamp_ns": 9, "installed": False,
+         "schema": "smoke.Plume"}]
 
 
 def test_the_page_and_its_assets_are_served_locally(dashboard):

@@ -240,8 +240,17 @@ function drawErrors(data) {
   }));
 }
 
+function drawExtensions(data) {
+  $("#extensions").replaceChildren(...data.map((x) => {
+    const li = document.createElement("li");
+    li.textContent = `${x.key}: ${x.count} × ${x.schema}${x.installed ? "" : " (schema not installed here)"}`;
+    return li;
+  }));
+}
+
 const DRAW = { fleet: drawFleet, cameras: drawCameras, map: drawMap, tracks: drawTracks, alarms: drawAlarms,
-               front: drawFront, latency: drawLatency, acks: drawAcks, errors: drawErrors };
+               front: drawFront, latency: drawLatency, acks: drawAcks, errors: drawErrors,
+               extensions: drawExtensions };
 
 function apply(message) {
   comets.messages += 1;
