@@ -512,23 +512,13 @@ def services_list() -> None:
     """List every image service offered by the installed packages: its API version, what it reads and writes,
     the schemas it declares, where it comes from, and why it cannot be used if it cannot."""
     from bbcs.extensions import load_installed
-    from service_layer.plugins import discover
+    from service_layer.plugins import discover, listing
 
     schemas = {name for loaded in load_installed() for name in loaded.schemas}
     found = discover()
     if not found:
         raise options.fail("no services installed (entry-point group comets.services)")
-    for d in found:
-        if d.plugin is None:
-            typer.echo(f"{d.name:20} unusable  {d.target}: {d.problem}")
-            continue
-        c = d.plugin
-        declared = [s.schema_name for s in getattr(c, "schemas", ())]
-        typer.echo(f"{d.name:20} api {getattr(c, 'api_version', 1)}     {d.target}\n{'':20} reads  "
-                   f"{', '.join(c.reads) or '-'}\n{'':20} writes {', '.join(c.writes) or '-'}")
-        if declared:
-            named = [n if n in schemas else f"{n} (not offered under comets.schemas)" for n in declared]
-            typer.echo(f"{'':20} schemas {', '.join(named)}")
+    typer.echo("\n".join(listing(found, schemas)))
 
 
 @services_app.command("run")

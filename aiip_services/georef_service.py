@@ -256,7 +256,7 @@ class GeorefService(StreamService):
         radius = markers.search_radii(filt, centres)
         if not radius.any():
             return False                             # none can be in view
-        picture = self.picture(frame)
+        picture = self.picture(frame, grey_only=True)
         if picture is None:
             return False
         found = markers.find(picture.grey, filt.H_ground_from_image, centres, sides, radius)

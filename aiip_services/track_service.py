@@ -102,7 +102,7 @@ class TrackService(StreamService):
         if frame is None:
             self.skipped["the frame of a motion did not arrive"] += 1
             return None
-        picture = self.picture(frame)
+        picture = self.picture(frame, grey_only=True)
         if picture is None:
             return None
         gray = picture.grey

@@ -203,17 +203,12 @@ def consumers_list() -> None:
     """List every consumer offered by the installed packages: its API version, what it reads and writes, where
     it comes from, and why it cannot be used if it cannot."""
     from ground_segment.consumer import discover
+    from service_layer.plugins import listing
 
     found = discover()
     if not found:
         raise options.fail("no consumers installed (entry-point group comets.consumers)")
-    for d in found:
-        if d.plugin is None:
-            typer.echo(f"{d.name:20} unusable  {d.target}: {d.problem}")
-        else:
-            c = d.plugin
-            typer.echo(f"{d.name:20} api {getattr(c, 'api_version', 1)}     {d.target}\n{'':20} reads  "
-                       f"{', '.join(c.reads) or '-'}\n{'':20} writes {', '.join(c.writes) or '-'}")
+    typer.echo("\n".join(listing(found)))
 
 
 def station(

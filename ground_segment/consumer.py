@@ -26,8 +26,7 @@ them, each isolated (:mod:`service_layer.host`).
 from __future__ import annotations
 
 import queue
-import threading
-from collections.abc import Callable
+import logging
 from typing import ClassVar
 
 from bbcs.delivery import Callback
@@ -35,22 +34,14 @@ from service_layer import plugins
 from service_layer.plugins import Discovered
 from service_layer.service import StreamService
 
+log = logging.getLogger(__name__)
 API_VERSION = 1
 ENTRY_POINT_GROUP = plugins.CONSUMERS
 
 
-def handle_until(subscription, handle: Callable[[str, object], object], stop: threading.Event,
-                 poll_s: float = 0.5) -> None:
-    """Call ``handle(key, message)`` on every entry of ``subscription`` (a FIFO: none is dropped) until
-    ``stop`` is set; it is checked at least every ``poll_s`` seconds."""
-    while not stop.is_set():
-        entry = subscription.recv(timeout=poll_s)
-        if entry is not None:
-            handle(entry.key, entry.message)
-
-
 class Consumer(StreamService):
-    """Base of a consumer: subscribe to ``reads``, hand each message to :meth:`handle`, in arrival order."""
+    """Base of a consumer: subscribe to ``reads``, hand each message to :meth:`handle`, in arrival order
+    (camera info and telemetry are kept as their streams' latest as they arrive, and handed on too)."""
 
     role = "consumer"
     queue_size: ClassVar[int] = 4096
@@ -65,13 +56,17 @@ class Consumer(StreamService):
         """One message of ``reads``, with its full key; raise to report it as failed (the station goes on)."""
         raise NotImplementedError(f"{type(self).__name__} reads {self.reads} but does not handle them")
 
+    def _intake(self, inbox: queue.Queue, entry) -> None:
+        self.keep(entry.message)
+        inbox.put(entry)
+
     def run(self) -> None:
         inbox: queue.Queue = queue.Queue(self.queue_size)       # bounded: a slow consumer holds its writers back
         for selector in self.selectors():
-            self.board.subscribe(selector, None, Callback(lambda entry: inbox.put(entry)))
+            self.board.subscribe(selector, None, Callback(lambda entry: self._intake(inbox, entry)))
         self.setup()
         if self.needs_mission_frame:
-            self.mission.start()
+            self.mission.start(follow_telemetry=not self.reads_telemetry)
         self.board.declare_presence(self.role, self.name)
         try:
             while not self.stopping:
@@ -83,6 +78,7 @@ class Consumer(StreamService):
         finally:
             self.teardown()
             self.finish_records()
+        log.info("%s: %s", self.name, self.summary())
 
 
 def check(candidate) -> str | None:

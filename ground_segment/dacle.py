@@ -17,10 +17,9 @@ import threading
 import numpy as np
 
 from bbcs import keys, messages as m
-from bbcs.board import Blackboard, Entry
-from bbcs.delivery import Callback, Fifo
+from bbcs.board import Blackboard
 from geometry.geodesy import LocalFrame
-from ground_segment.consumer import Consumer, handle_until
+from ground_segment.consumer import Consumer
 from ground_segment.core.alarms import AlarmBook, AlarmTrack, DacleParams
 from ground_segment.core.second_look import CameraState, could_look
 
@@ -31,6 +30,7 @@ class DacleConsumer(Consumer):
     """Alarms from fire observations, confirmed or rejected by second looks."""
 
     name = "dacle"
+    role = "ground"
     reads = ("aiip/*/*/fire", "uav/*/telemetry", "uav/*/state", "uav/*/camera/*/info")
     writes = ("dacle/alarm/*", "uav/*/cmd/look_at")
 
@@ -51,36 +51,36 @@ class DacleConsumer(Consumer):
         """The mission frame (None until it is known)."""
         return self.mission.frame
 
-    def _on_telemetry(self, entry: Entry[m.Telemetry]) -> None:
-        with self._lock:
-            self.telemetry[entry.message.uav] = entry.message
-        self.mission.offer(entry.message)
-
-    def _on_camera_info(self, entry: Entry[m.CameraInfo]) -> None:
-        with self._lock:
-            self.camera_info[(entry.message.uav, entry.message.camera)] = entry.message
-
-    def _on_state(self, entry: Entry[m.UavState]) -> None:
-        with self._lock:
-            self.states[entry.message.uav] = entry.message
-
     def fleet_known(self) -> bool:
         """Whether every UAV heard from has said which cameras it has, and each of them its info: until
         then DACLE cannot tell that no infrared camera could look."""
+        telemetry, infos = set(self.telemetry), set(self.camera_info)     # kept as they arrive: a snapshot
         with self._lock:
-            uavs = set(self.telemetry) | {uav for uav, _ in self.camera_info}
-            return all(uav in self.states and all((uav, cam) in self.camera_info for cam in self.states[uav].cameras)
-                       for uav in uavs)
+            states = dict(self.states)
+        uavs = telemetry | {uav for uav, _ in infos}
+        return all(uav in states and all((uav, cam) in infos for cam in states[uav].cameras) for uav in uavs)
 
     def cameras(self) -> list[CameraState]:
         """Every camera with both its info and its UAV's telemetry, with its latest view."""
+        telemetry, infos = dict(self.telemetry), list(self.camera_info.items())
         with self._lock:
-            return [CameraState.of(info, self.telemetry[uav], self.views.get((uav, cam)))
-                    for (uav, cam), info in self.camera_info.items() if uav in self.telemetry]
+            views = dict(self.views)
+        return [CameraState.of(info, telemetry[uav], views.get((uav, cam)))
+                for (uav, cam), info in infos if uav in telemetry]
 
     # -- work -------------------------------------------------------------------
 
-    def handle(self, key: str, observation: m.FireObservation) -> list[m.Alarm]:
+    def handle(self, key: str, message) -> list[m.Alarm]:
+        """A UAV's state is kept (telemetry and camera info already are, as they arrive); an observation is
+        weighed (:meth:`weigh`)."""
+        if isinstance(message, m.UavState):
+            with self._lock:
+                self.states[message.uav] = message
+        elif isinstance(message, m.FireObservation):
+            return self.weigh(key, message)
+        return []
+
+    def weigh(self, key: str, observation: m.FireObservation) -> list[m.Alarm]:
         """Weigh one observation; send the second looks it calls for; publish and return the alarms due."""
         info = self.camera_info.get((observation.uav, observation.camera))
         size = None if info is None else (info.width_px, info.height_px)
@@ -117,18 +117,7 @@ class DacleConsumer(Consumer):
             log.info("dacle: alarm %s %s: %s", alarm.alarm_id, alarm.state.value, alarm.reason)
         return message
 
-    # -- lifecycle --------------------------------------------------------------
-
-    def run(self) -> None:
-        mission = self.board.mission
-        self.board.subscribe(keys.telemetry(mission, "*"), m.Telemetry, Callback(self._on_telemetry))
-        self.board.subscribe(keys.camera_info(mission, "*", "*"), m.CameraInfo, Callback(self._on_camera_info))
-        self.board.subscribe(keys.state(mission, "*"), m.UavState, Callback(self._on_state))
-        observations = self.board.subscribe(keys.fire(mission, "*", "*"), m.FireObservation, Fifo(4096))
-        self.mission.start(follow_telemetry=False)
-        self.board.declare_presence("ground", self.name)
-        handle_until(observations, self.handle, self._stop)
-        self.finish_records()
+    def summary(self) -> str:
         states = [a.state.value for a in self.book.alarms.values()]
-        log.info("dacle: %d observations, %d refused, %d alarms (%s), %d second looks asked", self.observations,
-                 self.refused, len(states), ", ".join(f"{states.count(s)} {s}" for s in sorted(set(states))), self.asked)
+        return (f"{self.observations} observations, {self.refused} refused, {len(states)} alarms ("
+                f"{', '.join(f'{states.count(s)} {s}' for s in sorted(set(states)))}), {self.asked} second looks asked")

@@ -17,10 +17,9 @@ import logging
 import threading
 
 from bbcs import keys, messages as m
-from bbcs.board import Blackboard, Entry
-from bbcs.delivery import Callback, Fifo
+from bbcs.board import Blackboard
 from geometry.geodesy import LocalFrame
-from ground_segment.consumer import Consumer, handle_until
+from ground_segment.consumer import Consumer
 from ground_segment.core.event_monitor import EventMonitor, MonitorParams
 from ground_segment.core.fire_map import GroundGrid
 
@@ -41,7 +40,8 @@ class EmsConsumer(Consumer):
     costs a warp of the camera's whole footprint."""
 
     name = "ems"
-    reads = ("aiip/*/*/fire", "mission/origin", "dacle/alarm/*")
+    role = "ground"
+    reads = ("aiip/*/*/fire", "dacle/alarm/*")
     writes = ("ems/front",)
     needs_mission_frame = True
 
@@ -72,8 +72,7 @@ class EmsConsumer(Consumer):
         """The mission frame (None until it is known)."""
         return self.mission.frame
 
-    def _on_alarm(self, entry: Entry[m.Alarm]) -> None:
-        alarm = entry.message
+    def _take_alarm(self, alarm: m.Alarm) -> None:
         with self._verdicts_lock:
             older = self.verdicts.get(alarm.alarm_id)
             if older is None and len(self.verdicts) >= MAX_PENDING_VERDICTS:
@@ -92,7 +91,14 @@ class EmsConsumer(Consumer):
             self.monitor.rule(alarm, self.origin)
         self.rulings += len(alarms)
 
-    def handle(self, key: str, observation: m.FireObservation) -> None:
+    def handle(self, key: str, message: m.FireObservation | m.Alarm) -> None:
+        """An alarm of DACLE's waits for the next observation; an observation is weighed (:meth:`observe`)."""
+        if isinstance(message, m.Alarm):
+            self._take_alarm(message)
+        else:
+            self.observe(key, message)
+
+    def observe(self, key: str, observation: m.FireObservation) -> None:
         """Take DACLE's latest verdicts, report the fronts due before this observation (those of every
         period ended before it was exposed), then put it on the map."""
         self.take_verdicts()
@@ -130,15 +136,10 @@ class EmsConsumer(Consumer):
         log.info("ems: front at %d from %s", stamp_ns, ", ".join(front.uavs))
         return front
 
-    def run(self) -> None:
-        mission = self.board.mission
-        self.mission.start()
-        self.board.subscribe(keys.alarm(mission, "*"), m.Alarm, Callback(self._on_alarm))
-        for entry in self.board.get(keys.alarm(mission, "*"), m.Alarm, timeout=2.0):    # those of before it started
-            self._on_alarm(entry)
-        observations = self.board.subscribe(keys.fire(mission, "*", "*"), m.FireObservation, Fifo(4096))
-        self.board.declare_presence("ground", self.name)
-        handle_until(observations, self.handle, self._stop)
-        self.finish_records()
-        log.info("ems: %d observations, %d thinned, %d refused, %d fronts, %d DACLE verdicts taken (%d dropped)",
-                 self.observations, self.thinned, self.refused, self.published, self.rulings, self.verdicts_dropped)
+    def setup(self) -> None:
+        for entry in self.board.get(keys.alarm(self.board.mission, "*"), m.Alarm, timeout=2.0):   # those of before
+            self._take_alarm(entry.message)
+
+    def summary(self) -> str:
+        return (f"{self.observations} observations, {self.thinned} thinned, {self.refused} refused, {self.published} "
+                f"fronts, {self.rulings} DACLE verdicts taken ({self.verdicts_dropped} dropped)")

@@ -22,11 +22,17 @@ KEPT = 8
 
 
 class Picture:
-    """A decoded frame. ``pixels``: (H, W, 3) uint8 BGR for visual, (H, W) uint16 (or uint8) counts for infrared."""
+    """A decoded frame. ``pixels``: (H, W, 3) uint8 BGR for visual, (H, W) uint16 (or uint8) counts for
+    infrared; decoded when first asked for if only the grey levels were (FrameRefused then)."""
 
-    def __init__(self, frame: m.Frame, pixels: np.ndarray) -> None:
+    def __init__(self, frame: m.Frame, pixels: np.ndarray | None = None) -> None:
         self.frame = frame
-        self.pixels = pixels
+        if pixels is not None:
+            self.__dict__["pixels"] = pixels
+
+    @cached_property
+    def pixels(self) -> np.ndarray:
+        return _decoded(self.frame, cv2.IMREAD_UNCHANGED)
 
     @cached_property
     def grey(self) -> np.ndarray:
@@ -47,31 +53,44 @@ class Picture:
         return counts * np.float32(self.frame.ir_scale_k_per_count) + np.float32(self.frame.ir_offset_k)
 
 
-def decode(frame: m.Frame) -> Picture:
-    """The frame's image decoded (no cache); FrameRefused when it does not decode or is not of the frame's size."""
-    pixels = cv2.imdecode(np.frombuffer(frame.data, np.uint8), cv2.IMREAD_UNCHANGED)
+def _decoded(frame: m.Frame, flags: int) -> np.ndarray:
+    """The frame's image decoded with OpenCV ``flags``; FrameRefused when it does not decode, is not of the
+    frame's size, or (all of it) is not 8-bit BGR for a visual frame."""
+    pixels = cv2.imdecode(np.frombuffer(frame.data, np.uint8), flags)
     if pixels is None:
         raise FrameRefused("undecodable image")
     if pixels.shape[:2] != (frame.height_px, frame.width_px):
         raise FrameRefused(f"image of {pixels.shape[1]}x{pixels.shape[0]} px, not the frame's "
                            f"{frame.width_px}x{frame.height_px}")
-    if frame.channel == m.Channel.VISUAL and (pixels.ndim != 3 or pixels.dtype != np.uint8):
+    whole = flags == cv2.IMREAD_UNCHANGED
+    if whole and frame.channel == m.Channel.VISUAL and (pixels.ndim != 3 or pixels.dtype != np.uint8):
         raise FrameRefused(f"a visual frame decodes to 8-bit BGR, not {pixels.dtype} of shape {pixels.shape}")
-    return Picture(frame, pixels)
+    return pixels
+
+
+def decode(frame: m.Frame, *, grey_only: bool = False) -> Picture:
+    """The frame's image decoded (no cache): all of it, or for a visual frame only its grey levels
+    (``grey_only``: JPEG decodes them without the colour); FrameRefused as :func:`_decoded`."""
+    picture = Picture(frame)
+    if grey_only and frame.channel == m.Channel.VISUAL:
+        picture.__dict__["grey"] = _decoded(frame, cv2.IMREAD_GRAYSCALE)
+    else:
+        picture.__dict__["pixels"] = _decoded(frame, cv2.IMREAD_UNCHANGED)
+    return picture
 
 
 _kept: OrderedDict[tuple, Picture] = OrderedDict()
 _lock = threading.Lock()
 
 
-def picture_of(frame: m.Frame) -> Picture:
+def picture_of(frame: m.Frame, *, grey_only: bool = False) -> Picture:
     """The frame decoded, once in this process for the last :data:`KEPT` frames; FrameRefused as :func:`decode`."""
     identity = (frame.uav, frame.camera, frame.seq, frame.stamp_ns)
     with _lock:
         kept = _kept.get(identity)
-        if kept is not None and kept.frame is frame:
+        if kept is not None and kept.frame is frame and (grey_only or "pixels" in kept.__dict__):
             return kept
-    picture = decode(frame)
+    picture = decode(frame, grey_only=grey_only)
     with _lock:
         _kept[identity] = picture
         while len(_kept) > KEPT:

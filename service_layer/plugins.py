@@ -45,6 +45,25 @@ def check(candidate, what: str = "service", api_version: int = API_VERSION) -> s
     return None
 
 
+def listing(found: list[Discovered], schemas_offered: set[str] = frozenset()) -> list[str]:
+    """The lines ``comets services list`` and ``comets consumers list`` print: each plug-in's name, API version
+    and origin, what it reads and writes and the schemas it declares (those not offered under
+    ``comets.schemas`` said so), or why it cannot be used."""
+    lines = []
+    for d in found:
+        if d.plugin is None:
+            lines.append(f"{d.name:20} unusable  {d.target}: {d.problem}")
+            continue
+        c = d.plugin
+        lines += [f"{d.name:20} api {getattr(c, 'api_version', API_VERSION)}     {d.target}",
+                  f"{'':20} reads  {', '.join(c.reads) or '-'}", f"{'':20} writes {', '.join(c.writes) or '-'}"]
+        declared = [s.schema_name for s in getattr(c, "schemas", ())]
+        if declared:
+            named = [n if n in schemas_offered else f"{n} (not offered under comets.schemas)" for n in declared]
+            lines.append(f"{'':20} schemas {', '.join(named)}")
+    return lines
+
+
 def discover(group: str = SERVICES, what: str = "service", api_version: int = API_VERSION) -> list[Discovered]:
     """Every plug-in offered under the entry-point ``group``, loaded; each that cannot be used says why."""
     found = []

@@ -14,8 +14,8 @@ A service is a :class:`StreamService` subclass with
   counted);
 - hooks it overrides: :meth:`process`, :meth:`on_frame` (unpaired frames), :meth:`on_message`
   (everything else it reads), :meth:`on_telemetry`, :meth:`setup`, :meth:`teardown`. The ``on_`` hooks
-  run on the blackboard's receiving thread, in arrival order: they keep, queue or hand over, and
-  leave the work to :meth:`process` or threads of their own.
+  run on each subscription's receiving thread (camera info is kept before the frames it describes
+  arrive): they keep, queue or hand over, and leave the work to :meth:`process` or threads of their own.
 
 The base keeps the latest ``CameraInfo`` of each stream and ``Telemetry`` of each UAV it reads, the
 mission frame (:class:`~service_layer.mission_frame.MissionFrame`, when ``needs_mission_frame``), decodes
@@ -79,16 +79,30 @@ class StreamService:
         root = keys.mission_root(self.board.mission)[:-2]
         return [keys.validate_selector(root + read.format(uav=self.uav, camera=self.camera)) for read in self.reads]
 
-    def _route(self, entry: Entry) -> None:
-        message = entry.message
+    @property
+    def reads_telemetry(self) -> bool:
+        """Whether it reads the UAVs' telemetry itself (then the mission frame needs no subscription of its own)."""
+        return any(read.startswith("uav/") and read.endswith("/telemetry") for read in self.reads)
+
+    def keep(self, message) -> bool:
+        """Keep a CameraInfo or Telemetry as its stream's latest (and hand the telemetry on to
+        :meth:`on_telemetry`); whether it was one."""
         if isinstance(message, m.CameraInfo):
             self.camera_info[(message.uav, message.camera)] = message
-        elif isinstance(message, m.Telemetry):
+            return True
+        if isinstance(message, m.Telemetry):
             self.telemetry[message.uav] = message
             if self.needs_mission_frame and self.mission.frame is None:
                 self.mission.offer(message)
             self.on_telemetry(message)
-        elif isinstance(message, m.Frame):
+            return True
+        return False
+
+    def _route(self, entry: Entry) -> None:
+        message = entry.message
+        if self.keep(message):
+            return
+        if isinstance(message, m.Frame):
             if self.pairing is None:
                 self.on_frame(message)
             elif self.wants(message.uav, message.camera, message):
@@ -136,10 +150,11 @@ class StreamService:
 
     # -- helpers ----------------------------------------------------------------
 
-    def picture(self, frame: m.Frame) -> Picture | None:
-        """The frame decoded (once in this process); None when it cannot be (counted and reported)."""
+    def picture(self, frame: m.Frame, *, grey_only: bool = False) -> Picture | None:
+        """The frame decoded (once in this process; ``grey_only``: its grey levels are all that is needed); None
+        when it cannot be (counted and reported)."""
         try:
-            return picture_of(frame)
+            return picture_of(frame, grey_only=grey_only)
         except FrameRefused as exc:
             refuse_frame(self.board, self.skipped, frame, str(exc))
             return None
@@ -162,12 +177,13 @@ class StreamService:
     # -- lifecycle --------------------------------------------------------------
 
     def run(self) -> None:
-        for selector in self.selectors():      # routed on Zenoh's thread: in the order they came (camera info
-            self.board.subscribe(selector, None, Callback(self._route, direct=True))   # before its frames)
+        for read, selector in zip(self.reads, self.selectors()):
+            # camera info (rare) is kept on Zenoh's own thread, before the frames it describes are handed over;
+            # the rest is decoded on the subscription's thread, so that Zenoh never waits for the interpreter
+            self.board.subscribe(selector, None, Callback(self._route, direct=read.endswith("/info")))
         self.setup()
         if self.needs_mission_frame:
-            reads_telemetry = any(read.startswith("uav/") and read.endswith("/telemetry") for read in self.reads)
-            self.mission.start(follow_telemetry=not reads_telemetry)
+            self.mission.start(follow_telemetry=not self.reads_telemetry)
         self.board.declare_presence(self.role, self.name)
         try:
             if self.pairing is not None:

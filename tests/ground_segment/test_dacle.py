@@ -109,19 +109,18 @@ def uav_state(uav: str, cameras: list[str]) -> m.UavState:
 
 
 def test_two_visual_uavs_confirm_only_once_dacle_knows_the_fleet_has_no_infrared():
-    from bbcs.board import Entry
     dacle = offline(DacleConsumer(Board()))
     for uav, east in (("karma", 10.0), ("heron", 140.0)):
-        dacle._on_telemetry(Entry(keys.telemetry("demo", uav), testing.telemetry(uav, east_m=east), 0))
+        dacle.keep(testing.telemetry(uav, east_m=east))
     looks = [("karma", 0.0), ("heron", 0.1), ("karma", 0.5), ("heron", 0.6)]
     for seq, (uav, t) in enumerate(looks):
         dacle.handle("k", observation(uav, "visual", t, [region(30, 30)], seq=seq))
     alarm, = dacle.book.alarms.values()
     assert not dacle.fleet_known() and alarm.state == "confirming"        # an infrared camera may yet exist
     for uav in ("karma", "heron"):
-        dacle._on_state(Entry(keys.state("demo", uav), uav_state(uav, ["visual"]), 0))
+        dacle.handle(keys.state("demo", uav), uav_state(uav, ["visual"]))
         info = infrared_info().model_copy(update={"uav": uav, "camera": "visual", "channel": "visual"})
-        dacle._on_camera_info(Entry(keys.camera_info("demo", uav, "visual"), info, 0))
+        dacle.keep(info)
     assert dacle.fleet_known()
     dacle.handle("k", observation("karma", "visual", 1.0, [region(30, 30)], seq=9))
     assert alarm.state == "confirmed" and "no infrared camera can look" in alarm.reason

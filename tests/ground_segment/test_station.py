@@ -2,39 +2,29 @@
 folder of its own), discovered through comets.consumers, run by ``comets station`` on a real blackboard;
 its crashing and broken siblings reported and isolated."""
 
-import os
 import signal
 import subprocess
 import sys
-from pathlib import Path
 
 import pytest
 
 from bbcs import keys, messages as m, testing
 from bbcs.delivery import Fifo
 from ground_segment.consumer import API_VERSION, Consumer, check
+from tests.examples import installed, listed, names
 from tests.ground_segment.test_alarms import observation, region
 
-EXAMPLE = Path(__file__).resolve().parents[2] / "examples" / "hotspot-alarms"
 
 
 @pytest.fixture(scope="module")
 def example_path(tmp_path_factory):
-    """PYTHONPATH under which the example package is installed."""
-    target = tmp_path_factory.mktemp("site")
-    done = subprocess.run([sys.executable, "-m", "pip", "install", "--quiet", "--no-deps",
-                           "--target", str(target), str(EXAMPLE)], capture_output=True, text=True, timeout=300)
-    assert done.returncode == 0, done.stderr
-    return {**os.environ, "PYTHONPATH": os.pathsep.join([str(target), os.environ.get("PYTHONPATH", "")])}
+    """The environment under which the example package is installed."""
+    return installed("hotspot-alarms", tmp_path_factory)
 
 
 def test_the_installed_consumers_are_listed_with_what_is_wrong_with_the_broken_one(example_path):
-    done = subprocess.run([sys.executable, "-m", "bbcs", "consumers", "list"], capture_output=True, text=True,
-                          timeout=60, env=example_path)
-    assert done.returncode == 0, done.stderr
-    lines = done.stdout.splitlines()
-    names = [line.split()[0] for line in lines if line and not line.startswith(" ")]
-    assert names == ["broken", "crashy", "dacle", "ems", "hotspot-alarms", "tms"]
+    lines = listed("consumers", example_path)
+    assert names(lines) == ["broken", "crashy", "dacle", "ems", "hotspot-alarms", "tms"]
     broken = next(line for line in lines if line.startswith("broken"))
     assert "unusable" in broken and "does not load: ModuleNotFoundError" in broken
     hotspot = lines.index(next(line for line in lines if line.startswith("hotspot-alarms")))

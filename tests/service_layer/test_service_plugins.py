@@ -4,11 +4,9 @@ results under ext/smoke/ kept by a store that does not have its schema and decod
 which does; its broken sibling reported and skipped."""
 
 import json
-import os
 import signal
 import subprocess
 import sys
-from pathlib import Path
 
 import cv2
 import numpy as np
@@ -18,8 +16,8 @@ from bbcs import keys, messages as m
 from bbcs.delivery import Fifo
 from bbcs.errors import SchemaMismatch
 from bbcs.extensions import ExtensionMessage
+from tests.examples import installed, listed, names
 
-EXAMPLE = Path(__file__).resolve().parents[2] / "examples" / "smoke-detector"
 SIZE = (320, 240)
 SMOKE_AT, DECOY_AT = (160, 100), (285, 100)     # grey drifting texture above the fire, and beside it
 
@@ -27,11 +25,7 @@ SMOKE_AT, DECOY_AT = (160, 100), (285, 100)     # grey drifting texture above th
 @pytest.fixture(scope="module")
 def example_path(tmp_path_factory):
     """The environment under which the example package is installed."""
-    target = tmp_path_factory.mktemp("site")
-    done = subprocess.run([sys.executable, "-m", "pip", "install", "--quiet", "--no-deps",
-                           "--target", str(target), str(EXAMPLE)], capture_output=True, text=True, timeout=300)
-    assert done.returncode == 0, done.stderr
-    return {**os.environ, "PYTHONPATH": os.pathsep.join([str(target), os.environ.get("PYTHONPATH", "")])}
+    return installed("smoke-detector", tmp_path_factory)
 
 
 def scene(t: int) -> bytes:
@@ -62,12 +56,8 @@ def publish(board, seq: int) -> None:
 
 def test_the_installed_services_are_listed_with_the_schemas_they_declare_and_what_is_wrong_with_the_broken_one(
         example_path):
-    done = subprocess.run([sys.executable, "-m", "bbcs", "services", "list"], capture_output=True, text=True,
-                          timeout=60, env=example_path)
-    assert done.returncode == 0, done.stderr
-    lines = done.stdout.splitlines()
-    names = [line.split()[0] for line in lines if line and not line.startswith(" ")]
-    assert names == ["fire", "georef", "smoke", "smoke-broken", "stabiliser", "tracker"]
+    lines = listed("services", example_path)
+    assert names(lines) == ["fire", "georef", "smoke", "smoke-broken", "stabiliser", "tracker"]
     broken = next(line for line in lines if line.startswith("smoke-broken"))
     assert "unusable" in broken and "does not load: ModuleNotFoundError" in broken
     smoke = lines.index(next(line for line in lines if line.startswith("smoke ")))
@@ -117,16 +107,16 @@ def test_the_example_publishes_smoke_under_ext_which_the_store_keeps_and_bb_get_
 
 
 def test_a_plugin_writes_only_its_own_schemas_under_its_own_keys(board):
-    class Haze(ExtensionMessage):
-        plugin = "haze"
+    class Fog(ExtensionMessage):
+        plugin = "fog"
         level: float
 
-    assert Haze.schema_name == "haze.Haze"
-    board.put(keys.ext("demo", "haze", "karma", "level"), Haze(stamp_ns=1, level=0.5))
-    for key, message in ((keys.ext("demo", "smoke", "karma", "level"), Haze(stamp_ns=1, level=0.5)),
-                         (keys.ext("demo", "haze", "karma", "level"), m.MissionStatus(stamp_ns=1, mission="demo",
+    assert Fog.schema_name == "fog.Fog"
+    board.put(keys.ext("demo", "fog", "karma", "level"), Fog(stamp_ns=1, level=0.5))
+    for key, message in ((keys.ext("demo", "smoke", "karma", "level"), Fog(stamp_ns=1, level=0.5)),
+                         (keys.ext("demo", "fog", "karma", "level"), m.MissionStatus(stamp_ns=1, mission="demo",
                                                                                        state="running"))):
-        with pytest.raises(SchemaMismatch, match="takes haze.\\* schemas|takes smoke.\\* schemas"):
+        with pytest.raises(SchemaMismatch, match="takes fog.\\* schemas|takes smoke.\\* schemas"):
             board.put(key, message)
     with pytest.raises(ValueError, match="ext keys need at least one segment"):
-        keys.ext("demo", "haze")
+        keys.ext("demo", "fog")
