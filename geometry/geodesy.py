@@ -26,6 +26,19 @@ class LocalFrame:
         e, n, u = pymap3d.geodetic2enu(lat_deg, lon_deg, alt_m, self.lat_deg, self.lon_deg, self.alt_m)
         return np.array([e, n, u], dtype=np.float64)
 
+    def enu_m(self, lat_lon_alt) -> np.ndarray:
+        """(N, 3) east, north, up metres of (N, 3) (lat deg, lon deg, alt m above the ellipsoid)."""
+        points = np.asarray(lat_lon_alt, dtype=np.float64).reshape(-1, 3)
+        e, n, u = pymap3d.geodetic2enu(points[:, 0], points[:, 1], points[:, 2], self.lat_deg, self.lon_deg, self.alt_m)
+        return np.column_stack([e, n, u])
+
+    def geodetic(self, points_enu_m) -> np.ndarray:
+        """(N, 3) (lat deg, lon deg, alt m above the ellipsoid) of (N, 3) east, north, up metres."""
+        points = np.asarray(points_enu_m, dtype=np.float64).reshape(-1, 3)
+        lat, lon, alt = pymap3d.enu2geodetic(points[:, 0], points[:, 1], points[:, 2], self.lat_deg, self.lon_deg,
+                                             self.alt_m)
+        return np.column_stack([lat, lon, alt])
+
     def ground_enu_m(self, lonlat_deg) -> np.ndarray:
         """(N, 2) east, north metres of (N, 2) (lon, lat) degrees taken at the origin's height."""
         lonlat = np.asarray(lonlat_deg, dtype=np.float64).reshape(-1, 2)

@@ -17,6 +17,7 @@ import time
 from bbcs import keys, messages as m
 from bbcs.arrays import no_points
 from bbcs.board import Blackboard
+from bbcs.durable import put_confirmed
 from geometry.ground import Plane, to_message
 from uav_agents.agent import pace_to
 from uav_agents.fire import Fire, FrontMetrics
@@ -57,7 +58,7 @@ class WorldService:
     def run(self) -> None:
         self.board.declare_presence("world", self.scenario.name)
         origin = self.scenario.origin
-        self.board.put(keys.origin(self.board.mission), m.MissionOrigin(
+        put_confirmed(self.board, keys.origin(self.board.mission), m.MissionOrigin(     # kept: every service reads it
             stamp_ns=self.start_ns, lat_deg=origin.lat_deg, lon_deg=origin.lon_deg, alt_m=origin.alt_m,
             source=f"scenario {self.scenario.name}"))
         if self.scenario.landmarks:                  # the surveyed markers, as a station would publish them
