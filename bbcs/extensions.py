@@ -89,7 +89,11 @@ def decode(key: keys.Key, payload: bytes, model: type[Message] | None, *, max_by
     version, stamp = body.pop("_v"), body.pop("stamp_ns", None)
     if not isinstance(stamp, int) or isinstance(stamp, bool) or stamp < 0:
         raise MalformedPayload(f"{schema} payload lacks a stamp_ns (a non-negative integer)")
-    return UndeclaredExtension(stamp_ns=stamp, declared_schema=schema, declared_version=version, fields=_plain(body))
+    try:
+        return UndeclaredExtension(stamp_ns=stamp, declared_schema=schema, declared_version=version,
+                                   fields=_plain(body))
+    except RecursionError:
+        raise MalformedPayload(f"{schema} payload is nested too deeply") from None
 
 
 @dataclass(frozen=True)

@@ -9,6 +9,7 @@ import subprocess
 import sys
 
 import cv2
+import msgpack
 import numpy as np
 import pytest
 
@@ -120,3 +121,17 @@ def test_a_plugin_writes_only_its_own_schemas_under_its_own_keys(board):
             board.put(key, message)
     with pytest.raises(ValueError, match="ext keys need at least one segment"):
         keys.ext("demo", "fog")
+
+
+def test_an_undeclared_payload_nested_too_deeply_is_refused_and_counted(board_factory):
+    writer, reader = board_factory("writer"), board_factory("reader")
+    with reader.subscribe(keys.ext("demo", "deep", "**"), None, Fifo(8)) as got:
+        assert writer.wait_for_subscribers(keys.ext("demo", "deep", "x"))
+        head = msgpack.packb({"_schema": "deep.Thing", "_v": 1, "stamp_ns": 1})
+        deep = b"\x84" + head[1:] + msgpack.packb("value") + b"\x91" * 900 + b"\x01"    # a list in a list ... 900 deep
+        writer.session.put(keys.ext("demo", "deep", "x"), deep)
+        writer.session.put(keys.ext("demo", "deep", "x"), msgpack.packb({"_schema": "deep.Thing", "_v": 1,
+                                                                         "stamp_ns": 2, "value": [[1]]}))
+        entry = got.recv(timeout=10)
+    assert entry.message.stamp_ns == 2 and entry.message.fields == {"value": [[1]]}
+    assert got.rejected == 1 and reader.rejections.total == 1
