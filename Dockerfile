@@ -7,9 +7,12 @@ RUN apt-get update \
 WORKDIR /opt/comets-z
 COPY pyproject.toml README.md ./
 COPY bbcs bbcs
+COPY geometry geometry
+COPY service_layer service_layer
 COPY uav_agents uav_agents
 COPY aiip_services aiip_services
 COPY ground_segment ground_segment
+COPY evaluation evaluation
 RUN pip install --no-cache-dir . && useradd --create-home comets && mkdir /data && chown comets /data
 USER comets
 # Every role is a Zenoh client of the router service; the mission is set per deployment.
