@@ -15,6 +15,7 @@ from importlib.metadata import entry_points
 import typer
 
 from bbcs.cli import access, bb, certs, roles, up
+from bbcs.cli.launch import stop_with_parent
 
 log = logging.getLogger("comets")
 
@@ -40,6 +41,7 @@ def _load_plugins() -> None:
 def main() -> None:
     logging.basicConfig(level=os.environ.get("COMETS_LOG", "WARNING").upper(),
                         format="%(asctime)s %(name)s %(levelname)s: %(message)s")
+    stop_with_parent()                               # a child of comets up ends with it
     _load_plugins()
     app()
 

@@ -1,20 +1,42 @@
 """Starting and stopping the child processes of ``comets up``.
 
-Each role runs as its own process (``python -m bbcs.cli <role> ...``); the
-supervisor notices a child that dies, and on stop sends SIGINT, then SIGTERM,
-then SIGKILL to whatever is left, so no process outlives ``comets up``.
+Each role runs as its own process (``python -m bbcs <role> ...``), in a session of its own, so that a
+signal to ``comets up``'s process group (``timeout``, a container's stop, Ctrl-C) reaches ``comets up``
+alone, which then stops its children in order: the producers first (world and agents), then the image
+services, then the ground segment, the store last, so that every record put on the way is confirmed on
+its disk. Each stage gets SIGINT, then SIGTERM, then SIGKILL. A child whose parent dies (``comets up``
+killed outright) gets SIGTERM from the kernel (:func:`stop_with_parent`), so no process outlives it.
 """
 
 from __future__ import annotations
 
+import ctypes
 import logging
+import os
 import signal
 import subprocess
 import sys
 import threading
+import time
 from dataclasses import dataclass, field
 
 log = logging.getLogger(__name__)
+PARENT_ENV = "COMETS_STOP_WITH_PARENT"
+PR_SET_PDEATHSIG = 1
+
+
+def stop_with_parent() -> None:
+    """In a child of ``comets up`` (``COMETS_STOP_WITH_PARENT`` names it): ask the kernel for SIGTERM when
+    the parent dies (Linux), and stop now if it already has."""
+    parent = os.environ.get(PARENT_ENV)
+    if not parent or not parent.isdigit():
+        return
+    try:
+        ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
+    except (OSError, AttributeError):                # not Linux: the supervisor's own stop must do
+        return
+    if os.getppid() != int(parent):
+        os.kill(os.getpid(), signal.SIGTERM)
 
 
 @dataclass
@@ -23,6 +45,7 @@ class Child:
     argv: list[str]
     process: subprocess.Popen
     watcher: threading.Thread = field(repr=False, default=None)
+    stage: int = 0
 
 
 class Supervisor:
@@ -37,10 +60,12 @@ class Supervisor:
         self.exited = exited or threading.Event()
         self.stopping = False
 
-    def start(self, name: str, *args: str) -> Child:
+    def start(self, name: str, *args: str, stage: int = 0) -> Child:
+        """Start ``comets <args>``; ``stage``: when it stops (lower first)."""
         argv = [sys.executable, "-m", "bbcs", *args]
-        process = subprocess.Popen(argv, stdin=subprocess.DEVNULL)
-        child = Child(name, argv, process)
+        process = subprocess.Popen(argv, stdin=subprocess.DEVNULL, start_new_session=True,
+                                   env={**os.environ, PARENT_ENV: str(os.getpid())})
+        child = Child(name, argv, process, stage=stage)
         child.watcher = threading.Thread(target=self._watch, args=(child,), daemon=True, name=f"watch-{name}")
         child.watcher.start()
         self.children.append(child)
@@ -58,10 +83,18 @@ class Supervisor:
         return [c for c in self.children if c.process.poll() is not None]
 
     def stop(self, grace_s: float = 10.0) -> None:
-        """Stop every child: SIGINT, then SIGTERM, then SIGKILL."""
+        """Stop every child, stage by stage (lower first): SIGINT, then SIGTERM, then SIGKILL."""
         self.stopping = True
+        for stage in sorted({c.stage for c in self.children}):
+            started = time.monotonic()
+            group = [c for c in self.children if c.stage == stage]
+            self._stop_all(group, grace_s)
+            log.info("stopped %s in %.1f s", ", ".join(c.name for c in group), time.monotonic() - started)
+
+    @staticmethod
+    def _stop_all(children: list[Child], grace_s: float) -> None:
         for sig, wait_s in ((signal.SIGINT, grace_s), (signal.SIGTERM, 5.0), (signal.SIGKILL, 5.0)):
-            alive = [c for c in self.children if c.process.poll() is None]
+            alive = [c for c in children if c.process.poll() is None]
             if not alive:
                 return
             for child in alive:

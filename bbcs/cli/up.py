@@ -118,11 +118,12 @@ def up(
             endpoint = local_endpoint(hub.endpoints[0])
             client = settings.model_copy(update={"zenoh": ZenohSettings(mode="client", connect=[endpoint])})
             store = children.start("store", "store", "--data", str(settings.data_dir), "--mission",
-                                   settings.mission, "-e", endpoint)
+                                   settings.mission, "-e", endpoint, stage=STORE_STAGE)
             common = ["--mission", settings.mission, "-e", endpoint]
             roles = contributed_roles({"scenario": scenario, "speed": speed, "duration": duration,
                                        "dashboard_port": dashboard_port if dashboard else None})
-            started = [(role, name, children.start(f"{role} {name}", *argv, *common)) for role, name, argv in roles]
+            started = [(role, name, children.start(f"{role} {name}", *argv, *common, stage=stop_stage(role)))
+                       for role, name, argv in roles]
             with Blackboard(client, component="up") as board:
                 if not board.wait_for_presence("store", "store", ready_timeout):
                     raise options.fail(f"the store did not come up within {ready_timeout:.0f} s")
@@ -155,6 +156,17 @@ def up(
     except BlackboardError as exc:
         raise options.fail(str(exc)) from None
     typer.echo("stopped", err=True)
+
+
+STOP_ORDER = (("world", "agent"), ("aiip",))
+"""Who stops first: the producers, then the image services; every other role (the ground segment) after
+them, and the store last (:data:`STORE_STAGE`), so that the records put on the way reach its disk."""
+STORE_STAGE = len(STOP_ORDER) + 1
+
+
+def stop_stage(role: str) -> int:
+    """When a role's process stops (lower first)."""
+    return next((i for i, roles in enumerate(STOP_ORDER) if role in roles), len(STOP_ORDER))
 
 
 def _print_welcome(mission: str, endpoint: str, data_dir: Path, store_pid: int,

@@ -8,6 +8,8 @@ import time
 import subprocess
 import sys
 
+import pytest
+
 from bbcs import keys, messages as m, testing
 from bbcs.board import Blackboard
 from bbcs.delivery import Fifo
@@ -157,3 +159,37 @@ def test_a_wildcard_listing_passes_over_queryables_that_need_parameters_quietly(
         assert "WARNING" not in done.stderr and "failed" not in done.stderr, done.stderr
     asked = comets("bb", "get", "comets/demo/aiip/marvin/ir/geolocate", endpoint=endpoint)   # asked by name
     assert asked.returncode != 0 and "geolocate needs numeric x and y" in asked.stderr
+
+
+def test_a_sigterm_to_the_whole_group_stops_everything_in_order_and_loses_no_record(tmp_path):
+    """As `timeout`, a container's stop or systemd end it: SIGTERM to every process of comets up's group."""
+    endpoint = f"tcp/127.0.0.1:{testing.free_port()}"
+    log_path = tmp_path / "up.log"
+    proc = subprocess.Popen([*COMETS, "up", "-l", endpoint, "--data", str(tmp_path / "store"), "--no-dashboard"],
+                            stdout=subprocess.PIPE, stderr=log_path.open("w"), text=True, start_new_session=True,
+                            env={**os.environ, "COMETS_LOG": "INFO"})
+    try:
+        text = ""
+        for line in proc.stdout:
+            text += line
+            if "Ctrl-C stops everything" in line:
+                break
+        pids = [int(p) for p in re.findall(r"pid (\d+)", text)]
+        assert len(pids) == 12, log_path.read_text()[-3000:]
+        with Blackboard(testing.client_settings(endpoint), component="tester") as board:
+            fronts = board.subscribe(keys.front("demo"), m.FireFront, Fifo(4))
+            assert fronts.recv(timeout=120) is not None        # EMS has put records that must reach the disk
+            alarms = board.subscribe(keys.alarm("demo", "*"), m.Alarm, Fifo(64))
+            assert alarms.recv(timeout=60) is not None          # and DACLE one this moment, not yet on disk
+            os.killpg(proc.pid, signal.SIGTERM)
+        assert proc.wait(30) == 0, log_path.read_text()[-3000:]    # 3-4 s here (issue 21 asks 10: once over it)
+        for pid in pids:
+            with pytest.raises(ProcessLookupError):
+                os.kill(pid, 0)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait(10)
+    log = log_path.read_text()
+    assert "not confirmed on disk" not in log and "ignored SIGINT" not in log
+    assert "ems: " in log                                      # its summary: it stopped by itself, records done
