@@ -22,7 +22,7 @@ from pydantic import ValidationError
 from bbcs import keys
 from bbcs.board import Blackboard, Entry, now_ns, timestamp_ns
 from bbcs.cli import options
-from bbcs.cli.roles import wait_for_stop_signal
+from bbcs.cli.roles import wait_for_signal, wait_for_stop_signal
 from bbcs.codec import validation_summary
 from bbcs.delivery import Callback
 from bbcs.errors import BlackboardError
@@ -157,7 +157,7 @@ def sub(
             wait_for_stop_signal()
         else:
             signal.signal(signal.SIGINT, lambda *_: done.set())
-            done.wait()
+            wait_for_signal(done)
 
 
 @app.command("put")

@@ -20,12 +20,23 @@ from bbcs.store import Store
 log = logging.getLogger(__name__)
 
 
+SIGNAL_CHECK_S = 0.5
+"""How often a waiting main thread wakes: a signal delivered to another thread (Zenoh's) is handled only
+when the main thread runs, and a wait without a timeout would never see it."""
+
+
+def wait_for_signal(done: threading.Event) -> None:
+    """Block the main thread until ``done`` is set (by a signal handler, say), waking to let handlers run."""
+    while not done.wait(SIGNAL_CHECK_S):
+        pass
+
+
 def wait_for_stop_signal() -> None:
     """Block until SIGINT or SIGTERM."""
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
-    stop.wait()
+    wait_for_signal(stop)
 
 
 def run_until_stopped(settings, component: str, make, banner: str | None,
@@ -77,7 +88,8 @@ def router(
         help="Folder of certificates (comets certs) for tls/ endpoints, clients' certificates checked.",
         exists=True, file_okay=False)] = None,
 ) -> None:
-    """Run an embedded Zenoh router (default: listen on tcp/127.0.0.1:7447)."""
+    """Run an embedded Zenoh router (default: listen on tcp/127.0.0.1:7447); --connect links it to other
+    routers (a mesh across hosts)."""
     settings = options.settings(mission=mission, connect=connect, listen=listen, mode=mode or "router",
                                 config=config, access=access, tls=tls)
     try:

@@ -27,6 +27,7 @@ from bbcs.cli import options
 from bbcs.endpoints import PortInUse, check_listen
 from bbcs.errors import BlackboardError
 from bbcs.cli.launch import Supervisor
+from bbcs.cli.roles import SIGNAL_CHECK_S
 from bbcs.router import Router
 from bbcs.settings import ZenohSettings
 
@@ -138,8 +139,9 @@ def up(
                 watchers = status_watchers(board) if sys.stdout.isatty() else []
                 shown = 0                                         # lines of the status table on the screen
                 while True:
-                    if not wake.wait(STATUS_EVERY_S if watchers else None):
-                        shown = _redraw_status(watchers, shown)
+                    if not wake.wait(STATUS_EVERY_S if watchers else SIGNAL_CHECK_S):   # awake for signals
+                        if watchers:
+                            shown = _redraw_status(watchers, shown)
                         continue
                     wake.clear()
                     if interrupted.is_set():
