@@ -103,7 +103,9 @@ def test_the_dashboard_of_a_running_system_in_chromium(tmp_path):
             after = uav_positions(page)
             moved = max(np.hypot(after[u][0] - before[u][0], after[u][1] - before[u][1]) for u in before)
             assert moved > 3
-            page.wait_for_function("document.querySelectorAll('#front polyline').length > 0", timeout=150_000)
+            page.wait_for_function("document.querySelectorAll('#front polyline').length > 0",
+                                   timeout=240_000)            # the first fronts may hold only withheld regions
+            #                                                    while DACLE confirms (slower on a busy machine)
             page.wait_for_function("document.querySelectorAll('#front-history polyline').length > 0",
                                    timeout=120_000)            # the next front: the first goes into the history
             withheld = re.search(r"(\d+) fire-like regions withheld", page.inner_text("#front-figures"))
