@@ -117,11 +117,6 @@ class GeorefService(StreamService):
 
     # -- inputs -----------------------------------------------------------------
 
-    @property
-    def origin(self) -> LocalFrame | None:
-        """The mission frame (None until it is known)."""
-        return self.mission.frame if self.mission is not None else None
-
     def on_mission_frame(self, frame: LocalFrame) -> None:
         with self._lock:
             dem, self._dem = self._dem, None

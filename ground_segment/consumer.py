@@ -46,9 +46,6 @@ class Consumer(StreamService):
     role = "consumer"
     queue_size: ClassVar[int] = 4096
 
-    def __init__(self, board) -> None:
-        super().__init__(board)
-
     def setup(self) -> None:
         """Called once before the first message (subscribe to more, declare what you need)."""
 

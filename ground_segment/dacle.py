@@ -18,7 +18,6 @@ import numpy as np
 
 from bbcs import keys, messages as m
 from bbcs.board import Blackboard
-from geometry.geodesy import LocalFrame
 from ground_segment.consumer import Consumer
 from ground_segment.core.alarms import AlarmBook, AlarmTrack, DacleParams
 from ground_segment.core.second_look import CameraState, could_look
@@ -45,11 +44,6 @@ class DacleConsumer(Consumer):
         self._lock = threading.Lock()
 
     # -- inputs -----------------------------------------------------------------
-
-    @property
-    def origin(self) -> LocalFrame | None:
-        """The mission frame (None until it is known)."""
-        return self.mission.frame
 
     def fleet_known(self) -> bool:
         """Whether every UAV heard from has said which cameras it has, and each of them its info: until

@@ -18,7 +18,6 @@ import threading
 
 from bbcs import keys, messages as m
 from bbcs.board import Blackboard
-from geometry.geodesy import LocalFrame
 from ground_segment.consumer import Consumer
 from ground_segment.core.event_monitor import EventMonitor, MonitorParams
 from ground_segment.core.fire_map import GroundGrid
@@ -66,11 +65,6 @@ class EmsConsumer(Consumer):
         self.thinned = 0
         self.refused = 0
         self.published = 0
-
-    @property
-    def origin(self) -> LocalFrame | None:
-        """The mission frame (None until it is known)."""
-        return self.mission.frame
 
     def _take_alarm(self, alarm: m.Alarm) -> None:
         with self._verdicts_lock:

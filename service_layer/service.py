@@ -171,6 +171,11 @@ class StreamService:
         return self._outbox is None or self._outbox.close(timeout)
 
     @property
+    def origin(self):
+        """The mission frame (a :class:`~geometry.geodesy.LocalFrame`; None until it is known, or offline)."""
+        return self.mission.frame if self.mission is not None else None
+
+    @property
     def stopping(self) -> bool:
         return self._stop.is_set()
 

@@ -98,7 +98,7 @@ class LiveView:
             (keys.terrain_map(mission), m.TerrainMap, self._on_terrain),
             (keys.ack(mission, "*"), m.CommandAck, self._on_ack),
             (keys.errors(mission, "*"), m.ErrorReport, self._on_error),
-            (f"{keys.mission_root(mission)[:-2]}ext/**", None, self._on_extension),
+            (keys.ext(mission, "*", "**"), None, self._on_extension),
         )]
         self.mission_frame.start(follow_telemetry=False)
 
