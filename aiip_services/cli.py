@@ -542,9 +542,11 @@ def services_run(
 
 def up_roles(choices: dict) -> list[tuple[str, str, list[str]]]:
     """The AIIP services ``comets up`` starts: the stabiliser, the geo-reference, the tracker (which
-    waits for track commands) and the fire service for every camera."""
-    return [("aiip", "stabiliser", ["aiip", "stabilise-service"]), ("aiip", "georef", ["aiip", "georef-service"]),
-            ("aiip", "tracker", ["aiip", "track-service"]), ("aiip", "fire", ["aiip", "fire-service"])]
+    waits for track commands) and the fire service for every camera, ``choices["workers"]`` instances of
+    each (they share the UAVs, :mod:`service_layer.sharing`)."""
+    services = [("aiip", "stabiliser", ["aiip", "stabilise-service"]), ("aiip", "georef", ["aiip", "georef-service"]),
+                ("aiip", "tracker", ["aiip", "track-service"]), ("aiip", "fire", ["aiip", "fire-service"])]
+    return [service for service in services for _ in range(choices.get("workers", 1))]
 
 
 def register(root: typer.Typer) -> None:

@@ -83,6 +83,7 @@ class Stream:
         self.filtered_seq: int | None = None        # the frame the filter's state is of
         self.history: OrderedDict[int, Located] = OrderedDict()
         self.lock = threading.Lock()
+        self.queryable = None                       # its geolocate queryable, while this instance serves it
 
 
 class GeorefService(StreamService):
@@ -157,13 +158,22 @@ class GeorefService(StreamService):
 
     def _stream(self, uav: str, camera: str) -> Stream:
         """The camera's stream, created (with its geolocate queryable) on its first motion."""
-        stream = self.streams.get((uav, camera))
-        if stream is None:
-            stream = self.streams[(uav, camera)] = Stream(uav, camera)
-            self.board.answer(keys.geolocate(self.board.mission, uav, camera), m.GeoPoint,
-                              lambda parameters: self._geolocate(stream, parameters))
-            log.info("geo-referencing %s/%s", uav, camera)
+        with self._lock:
+            stream = self.streams.get((uav, camera))
+            if stream is None:
+                stream = self.streams[(uav, camera)] = Stream(uav, camera)
+                stream.queryable = self.board.answer(keys.geolocate(self.board.mission, uav, camera), m.GeoPoint,
+                                                     lambda parameters: self._geolocate(stream, parameters))
+                log.info("geo-referencing %s/%s", uav, camera)
         return stream
+
+    def release(self, uav: str) -> None:
+        """Another instance geo-references ``uav`` now: its filters, history and geolocate queryables go (the
+        new instance starts from the telemetry, which every instance keeps, and the landmarks)."""
+        with self._lock:
+            released = [self.streams.pop(stream) for stream in list(self.streams) if stream[0] == uav]
+        for stream in released:
+            self.board.disown(stream.queryable)
 
     # -- work -------------------------------------------------------------------
 

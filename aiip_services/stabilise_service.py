@@ -114,6 +114,7 @@ class StabiliseService(StreamService):
         super().__init__(board, uav=uav, camera=camera)
         self.scale = scale
         self.streams: dict[tuple[str, str], Stream] = {}
+        self.released: list[Stream] = []
         self._lock = threading.Lock()
 
     def on_frame(self, frame: m.Frame) -> None:
@@ -130,12 +131,20 @@ class StabiliseService(StreamService):
         if stream.waiting.dropped > dropped:
             self.skipped["dropped: the stream is faster than the stabiliser"] += 1
 
+    def release(self, uav: str) -> None:
+        """Another instance stabilises ``uav`` now (from a reference of its own): its streams end here."""
+        with self._lock:
+            released = [self.streams.pop(stream) for stream in list(self.streams) if stream[0] == uav]
+            self.released = [s for s in self.released if s.thread.is_alive()] + released
+        for stream in released:
+            stream.stop()
+
     def setup(self) -> None:
         warm_up()
 
     def teardown(self) -> None:
         with self._lock:
-            streams = list(self.streams.values())
+            streams = list(self.streams.values()) + self.released
         for stream in streams:
             stream.stop()
         for stream in streams:

@@ -85,6 +85,15 @@ class TrackService(StreamService):
             streams[command.command_id] = (track_id, tracker)
         log.info("tracking %s on %s/%s as track %d", command.command_id, command.uav, camera, track_id)
 
+    def release(self, uav: str) -> None:
+        """Another instance steps ``uav``'s tracks now: its last frames and geo-references go (its tracks'
+        templates stay: every instance hears the track commands, and one taking a camera over finds the
+        objects again by their templates)."""
+        with self._lock:
+            for kept in (self.previous, self.georefs):
+                for stream in [stream for stream in list(kept) if stream[0] == uav]:
+                    kept.pop(stream, None)
+
     def _keep_georef(self, g: m.GeoReference) -> None:
         with self._lock:
             kept = self.georefs.setdefault((g.uav, g.camera), OrderedDict())

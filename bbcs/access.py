@@ -15,7 +15,8 @@ deny). The users are roles:
 - ``world``: the simulator: ``truth/**``, the surveyed landmarks, the terrain model and the mission's origin;
 - ``admin``: everything (``comets up`` itself, ``comets bb``).
 
-Everyone may declare its own presence (``alive/<its role>/*``), watch everyone's, and report refused
+Everyone may declare its own presence (``alive/<its role>/*``, and an image service's instances
+``alive/<its role>/*/*``), watch everyone's, and report refused
 input under ``errors/**``. :func:`write_access` writes the router's files (``credentials.txt``,
 ``access.json``) and one ``<user>.env`` per user (``COMETS_ZENOH__USER``/``PASSWORD``) into a folder;
 ``comets access init`` calls it and ``comets router --access DIR`` enforces it.
@@ -118,7 +119,7 @@ def _rules_of(user: str, mission: str) -> list[dict]:
         return [_rule("admin:all", ["ingress", "egress"], ALL, everything)]
     rules = common + [
         _rule(f"{user}:presence", ["ingress"], ["liveliness_token"],
-              [f"{root}/alive/{role}/*" for role in PRESENCE_ROLE[user]]),
+              [f"{root}/alive/{role}/{instance}" for role in PRESENCE_ROLE[user] for instance in ("*", "*/*")]),
     ]
     if user == "store":                              # the store keeps every mission's samples
         everything = [f"{keys.ROOT}/**"]

@@ -46,6 +46,9 @@ class Entry(Generic[M]):
     message: M
     time_ns: int
     """Zenoh timestamp of the sample (set by its writer), UTC ns; 0 if none."""
+    writer: str = ""
+    """The id of the Zenoh session that wrote it (its timestamp's id, as ``str(session.zid())``); "" if none.
+    Who wrote it, for tracing (which instance of a service): not proof of identity."""
 
 
 def now_ns() -> int:
@@ -57,9 +60,14 @@ def timestamp_ns(sample: zenoh.Sample) -> int:
     return ts.get_time_as_ntp64().as_nanos() if ts is not None else 0
 
 
+def writer_of(sample: zenoh.Sample) -> str:
+    ts = sample.timestamp
+    return str(ts.get_id()) if ts is not None else ""
+
+
 def expected_model(key: keys.Key, what: str) -> type[Message] | None:
     """The model expected under ``key`` (None: any, under ``truth/``; a plug-in's own under ``ext/``)."""
-    if key.kind == keys.KeyKind.ALIVE:
+    if key.kind in (keys.KeyKind.ALIVE, keys.KeyKind.WORKER):
         raise InvalidKeyError(str(key), f"no messages are {what} under {key.kind.value} keys")
     return BY_SCHEMA[key.schema] if key.schema else None
 
@@ -138,6 +146,13 @@ class Blackboard:
         with self._lock:
             self._closables.append(item)
         return item
+
+    def disown(self, item) -> None:
+        """Close or undeclare ``item`` (one :meth:`own` took) now."""
+        with self._lock:
+            if item in self._closables:
+                self._closables.remove(item)
+        item.close() if hasattr(item, "close") else item.undeclare()
 
     # -- keys -----------------------------------------------------------------
 
@@ -251,7 +266,7 @@ class Blackboard:
         """Decode a sample into an Entry, or count and report it and return None."""
         key = str(sample.key_expr)
         message = self.decode_payload(key, sample.payload.to_bytes(), model)
-        return None if message is None else Entry(key, message, timestamp_ns(sample))
+        return None if message is None else Entry(key, message, timestamp_ns(sample), writer_of(sample))
 
     def get(self, selector: str, model: type[M] | None = None, *, timeout: float = 5.0,
             errors: list[str] | None = None) -> list[Entry[M]]:
@@ -338,13 +353,17 @@ class Blackboard:
         selector: str,
         model: type[M] | None = None,
         delivery: Delivery | None = None,
+        *,
+        admit: Callable[[str], bool] | None = None,
     ) -> Subscription[M]:
         """Subscribe to a key expression with an explicit delivery policy.
 
-        Default: :class:`Fifo` (nothing lost). Use :class:`Ring` for frames.
+        Default: :class:`Fifo` (nothing lost). Use :class:`Ring` for frames. ``admit(key)``: whether a
+        sample is wanted, asked before it is decoded or queued (those passed over are counted in
+        ``passed``: another instance's streams, :mod:`service_layer.sharing`).
         """
         keys.validate_selector(selector)
-        return self.own(Subscription(self, selector, model, delivery or Fifo()))
+        return self.own(Subscription(self, selector, model, delivery or Fifo(), admit))
 
     # -- rejections -------------------------------------------------------------
 
@@ -412,10 +431,7 @@ class Blackboard:
         try:
             return arrived.wait(timeout)
         finally:
-            watcher.undeclare()
-            with self._lock:
-                if watcher in self._closables:
-                    self._closables.remove(watcher)
+            self.disown(watcher)
 
 
 class Publication(Generic[M]):
@@ -457,17 +473,20 @@ class Subscription(Generic[M]):
     """Messages arriving under a key expression, delivered by a chosen policy.
 
     ``received`` counts decoded messages, ``rejected`` refused ones, ``repeated`` samples put again with
-    the same timestamp (an acknowledged write re-sent, :mod:`bbcs.durable`: delivered once) and
-    ``dropped`` what a :class:`Ring` discarded unread.
+    the same timestamp (an acknowledged write re-sent, :mod:`bbcs.durable`: delivered once),
+    ``dropped`` what a :class:`Ring` discarded unread and ``passed`` what ``admit`` did not want.
     """
 
-    def __init__(self, board: Blackboard, selector: str, model: type[M] | None, delivery: Delivery) -> None:
+    def __init__(self, board: Blackboard, selector: str, model: type[M] | None, delivery: Delivery,
+                 admit: Callable[[str], bool] | None = None) -> None:
         self.selector = selector
         self.model = model
         self.delivery = delivery
         self.received = 0
         self.rejected = 0
         self.repeated = 0
+        self.passed = 0
+        self._admit = admit
         self._recent: OrderedDict[tuple[str, int, bytes], None] = OrderedDict()
         self._recent_lock = threading.Lock()
         self._board = board
@@ -480,7 +499,8 @@ class Subscription(Generic[M]):
             # A ring is filled on Zenoh's own thread (it never blocks), so it drops the moment it is
             # full rather than after samples queued in the hand-off to a Python thread; a FIFO keeps
             # the hand-off, so that its blocking push never holds up the rest of the session.
-            handler = zenoh.handlers.Callback(self._buffer.push, indirect=not ring)
+            push = self._buffer.push if admit is None else self._push_admitted
+            handler = zenoh.handlers.Callback(push, indirect=not ring)
         self._subscriber = board.session.declare_subscriber(selector, handler)
 
     @property
@@ -512,8 +532,18 @@ class Subscription(Generic[M]):
                 self._recent.popitem(last=False)
         return False
 
+    def _admitted(self, sample: zenoh.Sample) -> bool:
+        if self._admit is None or self._admit(str(sample.key_expr)):
+            return True
+        self.passed += 1
+        return False
+
+    def _push_admitted(self, sample: zenoh.Sample) -> None:
+        if self._admitted(sample):
+            self._buffer.push(sample)
+
     def _decode(self, sample: zenoh.Sample) -> Entry[M] | None:
-        if self._seen_before(sample):
+        if not self._admitted(sample) or self._seen_before(sample):
             return None
         entry = self._board.decode_sample(sample, self.model)
         if entry is None:

@@ -59,6 +59,7 @@ class KeyKind(StrEnum):
     TRUTH = "truth"
     ERRORS = "errors"
     ALIVE = "alive"
+    WORKER = "worker"
     STORE_STATS = "store_stats"
     DURABLE = "durable"
     EXT = "ext"
@@ -103,6 +104,7 @@ PATTERNS: tuple[KeyPattern, ...] = (
     KeyPattern(KeyKind.TRUTH, ("truth",), None, open_tail=True),
     KeyPattern(KeyKind.ERRORS, ("errors", "{component}"), "ErrorReport"),
     KeyPattern(KeyKind.ALIVE, ("alive", "{role}", "{name}"), None),
+    KeyPattern(KeyKind.WORKER, ("alive", "{role}", "{name}", "{instance}"), None),   # one instance of a service
     KeyPattern(KeyKind.STORE_STATS, ("store", "{name}", "stats"), "StoreStats"),
     KeyPattern(KeyKind.DURABLE, ("store", "{name}", "durable"), "DurableReceipt"),
     KeyPattern(KeyKind.EXT, ("ext", "{plugin}"), None, open_tail=True),   # schemas the plug-in declares
@@ -298,6 +300,12 @@ def errors(mission: str, component: str) -> str:
 
 def alive(mission: str, role: str, name: str) -> str:
     return _build(KeyKind.ALIVE, mission, role=role, name=name)
+
+
+def worker(mission: str, role: str, name: str, instance: str) -> str:
+    """The liveliness token of one instance of service ``name`` (its Zenoh session's id): the instances of a
+    service share its streams (:mod:`service_layer.sharing`)."""
+    return _build(KeyKind.WORKER, mission, role=role, name=name, instance=instance)
 
 
 def store_stats(mission: str, name: str) -> str:

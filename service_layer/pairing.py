@@ -72,6 +72,13 @@ class FramePairing:
         if self.pairs.dropped > dropped:
             self.skipped["dropped: frames arrive faster than they are processed"] += 1
 
+    def release(self, uav: str) -> None:
+        """Forget what waits of ``uav``'s streams (another instance serves it now)."""
+        with self._lock:
+            for store in (self.frames, self.results):
+                for stream in [stream for stream in store if stream[0] == uav]:
+                    del store[stream]
+
     def close(self) -> None:
         self.pairs.close()
 

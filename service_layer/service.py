@@ -13,9 +13,16 @@ A service is a :class:`StreamService` subclass with
   (result, frame) on one worker thread, in order (at most ``backlog`` waiting, the oldest dropped and
   counted);
 - hooks it overrides: :meth:`process`, :meth:`on_frame` (unpaired frames), :meth:`on_message`
-  (everything else it reads), :meth:`on_telemetry`, :meth:`setup`, :meth:`teardown`. The ``on_`` hooks
+  (everything else it reads), :meth:`on_telemetry`, :meth:`release`, :meth:`setup`, :meth:`teardown`. The ``on_`` hooks
   run on each subscription's receiving thread (camera info is kept before the frames it describes
   arrive): they keep, queue or hand over, and leave the work to :meth:`process` or threads of their own.
+
+Instances share the UAVs (:mod:`service_layer.sharing`): any number of instances of a service whose
+``reads`` name ``{uav}`` (started with ``uav="*"``), on any hosts, divide the UAVs among themselves, and
+each takes only its own UAVs' frames and per-frame results (``.../frame``, ``aiip/...``, ``ext/...``, passed
+over before they are decoded). The UAVs' telemetry, camera info and commands (small) reach every
+instance, so that one taking a UAV over starts with them; when it gives one up, :meth:`release` drops
+what it kept of it.
 
 The base keeps the latest ``CameraInfo`` of each stream and ``Telemetry`` of each UAV it reads, the
 mission frame (:class:`~service_layer.mission_frame.MissionFrame`, when ``needs_mission_frame``), decodes
@@ -38,6 +45,7 @@ from service_layer.mission_frame import MissionFrame
 from service_layer.pairing import FramePairing, Result, process_each, refuse_frame
 from service_layer.errors import FrameRefused
 from service_layer.pictures import Picture, picture_of
+from service_layer.sharing import Share
 
 log = logging.getLogger(__name__)
 API_VERSION = 1
@@ -69,6 +77,9 @@ class StreamService:
         self._paired = PAIRED[self.pairs] if self.pairs else None
         self.pairing = (FramePairing(self.skipped, queued=self.backlog, admit=board and board.admit_stream)
                         if self.pairs else None)
+        self.share: Share | None = None
+        self.served: set[str] = set()
+        """The UAVs whose frames this instance takes now, when its instances share them."""
         self._stop = threading.Event()
         self._outbox: Outbox | None = None
 
@@ -78,6 +89,16 @@ class StreamService:
         """The key expressions of ``reads`` for this instance's streams."""
         root = keys.mission_root(self.board.mission)[:-2]
         return [keys.validate_selector(root + read.format(uav=self.uav, camera=self.camera)) for read in self.reads]
+
+    @property
+    def shared(self) -> bool:
+        """Whether its instances share the UAVs (its reads are per UAV, and it was not given one)."""
+        return self.uav == "*" and any("{uav}" in read for read in self.reads)
+
+    @staticmethod
+    def per_frame(read: str) -> bool:
+        """Whether a read carries a UAV's frames or per-frame results (taken by the UAV's instance only)."""
+        return "{uav}" in read and (read.endswith("/frame") or read.startswith(("aiip/", "ext/")))
 
     @property
     def reads_telemetry(self) -> bool:
@@ -103,6 +124,9 @@ class StreamService:
         if self.keep(message):
             return
         if isinstance(message, m.Frame):
+            if self.share is not None and message.uav not in self.served:
+                self.served.add(message.uav)
+                log.info("%s: serving %s", self.name, message.uav)
             if self.pairing is None:
                 self.on_frame(message)
             elif self.wants(message.uav, message.camera, message):
@@ -137,6 +161,9 @@ class StreamService:
 
     def on_message(self, key: str, message) -> None:
         """Anything else it reads, with its full key."""
+
+    def release(self, uav: str) -> None:
+        """Another instance serves ``uav`` now: drop what was kept of it (called on Zenoh's thread: quick)."""
 
     def on_mission_frame(self, frame) -> None:
         """The mission frame is known (``self.mission.frame``), or changed."""
@@ -181,11 +208,23 @@ class StreamService:
 
     # -- lifecycle --------------------------------------------------------------
 
+    def _members_changed(self, members: frozenset[str]) -> None:
+        for uav in [uav for uav in list(self.served) if not self.share.owns(uav)]:
+            self.served.discard(uav)
+            if self.pairing is not None:
+                self.pairing.release(uav)
+            self.release(uav)
+            log.info("%s: %s handed over (%d instances)", self.name, uav, len(members))
+
     def run(self) -> None:
+        if self.shared:                  # the others' UAVs are known before the first frame is taken
+            self.share = Share(self.board, self.role, self.name, self._members_changed)
+            self.share.start()
         for read, selector in zip(self.reads, self.selectors()):
             # camera info (rare) is kept on Zenoh's own thread, before the frames it describes are handed over;
             # the rest is decoded on the subscription's thread, so that Zenoh never waits for the interpreter
-            self.board.subscribe(selector, None, Callback(self._route, direct=read.endswith("/info")))
+            admit = self.share.owns_key if self.share is not None and self.per_frame(read) else None
+            self.board.subscribe(selector, None, Callback(self._route, direct=read.endswith("/info")), admit=admit)
         self.setup()
         if self.needs_mission_frame:
             self.mission.start(follow_telemetry=not self.reads_telemetry)

@@ -16,6 +16,7 @@ import logging
 import signal
 import sys
 import threading
+from collections import Counter
 from importlib.metadata import entry_points
 from pathlib import Path
 from typing import Annotated, Optional
@@ -34,6 +35,8 @@ from bbcs.settings import ZenohSettings
 
 log = logging.getLogger(__name__)
 
+MAX_WORKERS = 8
+"""The most instances of each image service ``comets up --workers`` starts on one machine."""
 STATUS_EVERY_S = 2.0
 """Seconds between redraws of the live status table (in a terminal only)."""
 
@@ -82,6 +85,8 @@ def up(
     speed: Annotated[Optional[float], typer.Option(help="Simulated seconds per wall-clock second.")] = None,
     duration: Annotated[Optional[float], typer.Option(help="Simulated seconds to run.")] = None,
     ready_timeout: Annotated[float, typer.Option(help="Seconds to wait for each role to be present.")] = 60.0,
+    workers: Annotated[int, typer.Option(help="Instances of each image service (they share the UAVs' streams).",
+                                         min=1, max=MAX_WORKERS)] = 1,
     connect: options.Connect = None,
     listen: options.Listen = None,
     mode: options.Mode = None,
@@ -121,10 +126,10 @@ def up(
             store = children.start("store", "store", "--data", str(settings.data_dir), "--mission",
                                    settings.mission, "-e", endpoint, stage=STORE_STAGE)
             common = ["--mission", settings.mission, "-e", endpoint]
-            roles = contributed_roles({"scenario": scenario, "speed": speed, "duration": duration,
+            roles = contributed_roles({"scenario": scenario, "speed": speed, "duration": duration, "workers": workers,
                                        "dashboard_port": dashboard_port if dashboard else None})
-            started = [(role, name, children.start(f"{role} {name}", *argv, *common, stage=stop_stage(role)))
-                       for role, name, argv in roles]
+            started = [(role, name, children.start(label, *argv, *common, stage=stop_stage(role)))
+                       for label, (role, name, argv) in zip(labels(roles), roles)]
             with Blackboard(client, component="up") as board:
                 if not board.wait_for_presence("store", "store", ready_timeout):
                     raise options.fail(f"the store did not come up within {ready_timeout:.0f} s")
@@ -134,7 +139,7 @@ def up(
                 url = (f"http://127.0.0.1:{dashboard_port}/"
                        if any(role == "station" and name == "dashboard" for role, name, _ in started) else None)
                 _print_welcome(settings.mission, endpoint, settings.data_dir, store.process.pid,
-                               [(f"{role} {name}", child.process.pid) for role, name, child in started], url)
+                               [(child.name, child.process.pid) for _, _, child in started], url)
                 finished: set[str] = set()
                 watchers = status_watchers(board) if sys.stdout.isatty() else []
                 shown = 0                                         # lines of the status table on the screen
@@ -158,6 +163,18 @@ def up(
     except BlackboardError as exc:
         raise options.fail(str(exc)) from None
     typer.echo("stopped", err=True)
+
+
+def labels(roles: list[tuple[str, str, list[str]]]) -> list[str]:
+    """Each role's name in the log and the welcome: "<role> <name>", numbered where a role runs several
+    instances ("aiip fire 2")."""
+    counts = Counter((role, name) for role, name, _ in roles)
+    seen: Counter = Counter()
+    names = []
+    for role, name, _ in roles:
+        seen[(role, name)] += 1
+        names.append(f"{role} {name}" + (f" {seen[(role, name)]}" if counts[(role, name)] > 1 else ""))
+    return names
 
 
 STOP_ORDER = (("world", "agent"), ("aiip",))
