@@ -8,7 +8,9 @@
 # COMETS_EPOCH_NS (simulated t = 0 shared by the world and the agents; set it as above, else each
 # starts its own clock), COMETS_ROUTER_PORT (7447 on the host), COMETS_DASHBOARD_PORT (8080 on the
 # host's loopback), COMETS_SECRETS (./secrets: what `comets secrets` wrote). The store's database is on the
-# `store-data` volume. Running roles on several hosts: docs/deploy.md.
+# `store-data` volume. Running roles on several hosts: docs/deploy.md. The image services (stabiliser,
+# georef, tracker, fire) scale: `docker compose up --scale fire=2` runs two fire services that divide the
+# UAVs between them (docs/deploy.md, "Several instances of an image service").
 
 x-comets: &comets
   image: comets-z:latest

@@ -521,6 +521,30 @@ def services_list() -> None:
     typer.echo("\n".join(listing(found, schemas)))
 
 
+@services_app.command("workers")
+def services_workers(
+    connect: options.Connect = None, listen: options.Listen = None, mode: options.Mode = None,
+    config: options.Config = None, mission: options.Mission = None,
+) -> None:
+    """List the live instances of every image service and the UAVs each serves (the table every instance
+    computes from the same tokens, service_layer.sharing)."""
+    from bbcs.board import Blackboard
+    from service_layer.sharing import instances, assign
+
+    settings = options.settings(mission=mission, connect=connect, listen=listen, mode=mode, config=config)
+    with Blackboard(settings, component="services") as board:
+        services = instances(board)
+        uavs = [name for role, name in board.presence("agent")]
+    if not services:
+        raise options.fail(f"no instances of any image service in mission {settings.mission}")
+    for (role, name), members in sorted(services.items()):
+        table = assign(members, uavs)
+        typer.echo(f"{role}/{name}: {len(members)} instance(s)")
+        for member in sorted(members):
+            served = sorted(uav for uav, owner in table.items() if owner == member)
+            typer.echo(f"  {member}  {', '.join(served) or '(no UAV present)'}")
+
+
 @services_app.command("run")
 def services_run(
     names: Annotated[list[str], typer.Argument(help="The services to run (comets services list), each isolated.")],

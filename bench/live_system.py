@@ -27,15 +27,16 @@ class LiveSystem:
 
 
 @contextmanager
-def comets_up(scenario: str = "gestosa_g520") -> Iterator[LiveSystem]:
-    """Start `comets up --scenario scenario` (its dashboard on a fresh port, log at INFO in its data folder)
-    and wait until it says everything is up; yield it; stop it."""
+def comets_up(scenario: str = "gestosa_g520", *, workers: int = 1) -> Iterator[LiveSystem]:
+    """Start `comets up --scenario scenario --workers workers` (its dashboard on a fresh port, log at INFO in
+    its data folder) and wait until it says everything is up; yield it; stop it."""
     endpoint = f"tcp/127.0.0.1:{testing.free_port()}"
     with tempfile.TemporaryDirectory() as data:
         log_path = Path(data) / "up.log"
         with open(log_path, "w") as log:
             up = subprocess.Popen([sys.executable, "-m", "bbcs", "up", "--scenario", scenario, "-l", endpoint,
-                                   "--data", str(Path(data) / "store"), "--dashboard-port", str(testing.free_port())],
+                                   "--data", str(Path(data) / "store"), "--dashboard-port", str(testing.free_port()),
+                                   "--workers", str(workers), "--ready-timeout", "180"],
                                   stdout=subprocess.PIPE, stderr=log, text=True,
                                   env={**os.environ, "COMETS_LOG": "INFO"})
             try:

@@ -70,6 +70,16 @@ def assign(members: Iterable[str], uavs: Iterable[str]) -> dict[str, str]:
     return table
 
 
+def instances(board, timeout: float = 2.0) -> dict[tuple[str, str], set[str]]:
+    """The live instances of every shared service: (role, name) -> instance ids."""
+    found: dict[tuple[str, str], set[str]] = {}
+    for reply in board.session.liveliness().get(keys.worker(board.mission, "*", "*", "*"), timeout=timeout):
+        if reply.ok is not None:
+            parsed = board.parse_key(str(reply.ok.key_expr))
+            found.setdefault((parsed.parts["role"], parsed.parts["name"]), set()).add(parsed.parts["instance"])
+    return found
+
+
 class Share:
     """This instance's part of service ``name``'s UAVs among the live instances (:meth:`owns`).
 

@@ -40,6 +40,15 @@ def test_the_services_are_the_roles_of_comets_up():
     assert services["store"]["volumes"][0] == "store-data:/data" and "store-data" in COMPOSE["volumes"]
 
 
+def test_the_image_services_scale():
+    """`docker compose up --scale fire=2`: no fixed container name or host port on an image service."""
+    from aiip_services.cli import up_roles
+    image_services = {name for _, name, _ in up_roles({})}
+    assert image_services == {"stabiliser", "georef", "tracker", "fire"}
+    for name in image_services:
+        assert not {"container_name", "ports", "hostname"} & set(COMPOSE["services"][name]), name
+
+
 def test_every_service_runs_a_command_the_image_has():
     from bbcs.cli import _load_plugins, app
     _load_plugins()

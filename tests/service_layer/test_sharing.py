@@ -226,6 +226,13 @@ def test_three_workers_on_a_mesh_serve_each_uav_once_through_a_join_and_a_kill()
         served_by_rule(motions, three, settled)
         assert {uav for uav in FLEET if assign(three, FLEET)[uav] == newcomer} == \
             {uav for uav, writers in motions.since(settled).items() if newcomer in writers}
+        listed = subprocess.run([sys.executable, "-m", "bbcs", "services", "workers", "--mission", "demo", "-e", c],
+                                capture_output=True, text=True, timeout=60)
+        assert listed.returncode == 0, listed.stderr
+        rows = dict(line.split(None, 1) for line in listed.stdout.splitlines()[1:])   # instance -> its UAVs
+        assert listed.stdout.startswith("aiip/stabiliser: 3 instance(s)")
+        assert {w: set(u.split(", ")) for w, u in rows.items()} == \
+            {w: {uav for uav, o in assign(three, FLEET).items() if o == w} for w in three}
 
         victim = max(three, key=lambda w: sum(assign(three, FLEET)[uav] == w for uav in FLEET))
         orphans = [uav for uav in FLEET if assign(three, FLEET)[uav] == victim]

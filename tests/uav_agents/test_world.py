@@ -23,6 +23,22 @@ def test_shipped_scenarios_load(gestosa):
     assert {c.channel for c in gestosa.vehicle("marvin").cameras} == {"visual", "ir"}
 
 
+def test_fleet12_is_twelve_uavs_of_the_three_kinds_with_both_cameras_over_a_larger_burn():
+    fleet = load_scenario("fleet12")
+    kinds = [v.kind for v in fleet.vehicles]
+    assert len(kinds) == 12 and {kind: kinds.count(kind) for kind in set(kinds)} == \
+        {"airship": 4, "helicopter": 4, "teleoperated": 4}
+    assert all(sorted(c.channel for c in v.cameras) == ["ir", "visual"] for v in fleet.vehicles)
+    e0, n0, e1, n1 = fleet.fire.plot_m
+    assert (e1 - e0) * (n1 - n0) == 9 * 100 * 100                   # nine times gestosa_g520's plot
+    for vehicle in fleet.vehicles:
+        assert fleet.terrain.contains(*vehicle.start_enu_m[:2]), vehicle.name
+        for camera in vehicle.cameras:                               # aimed at the ground near the burn
+            east, north, up = camera.look_at_enu_m
+            assert e0 - 50 <= east <= e1 + 50 and n0 - 50 <= north <= n1 + 50, (vehicle.name, camera.name)
+            assert abs(up - fleet.terrain.height_at(east, north)) < 1.0, (vehicle.name, camera.name)
+
+
 @pytest.mark.parametrize("body, where", [
     ("name: x\norigin: {lat_deg: 40, lon_deg: -8}\nterrain: {extent_m: [0, 0, 10, 10]}\n"
      "vehicles: [{name: a, kind: airship, start_enu_m: [0, 0, -5], cameras: [{name: v, channel: visual}]}]",
