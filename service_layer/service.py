@@ -18,11 +18,12 @@ A service is a :class:`StreamService` subclass with
   arrive): they keep, queue or hand over, and leave the work to :meth:`process` or threads of their own.
 
 Instances share the UAVs (:mod:`service_layer.sharing`): any number of instances of a service whose
-``reads`` name ``{uav}`` (started with ``uav="*"``), on any hosts, divide the UAVs among themselves, and
-each takes only its own UAVs' frames and per-frame results (``.../frame``, ``aiip/...``, ``ext/...``, passed
-over before they are decoded). The UAVs' telemetry, camera info and commands (small) reach every
-instance, so that one taking a UAV over starts with them; when it gives one up, :meth:`release` drops
-what it kept of it.
+``reads`` name ``{uav}`` (started with ``uav="*"``), on any hosts, divide the UAVs present among
+themselves, and each subscribes to its own UAVs' frames and per-frame results only (``.../frame``,
+``aiip/...``, ``ext/...``): the others' never reach it. An instance alone takes every UAV's (a UAV that
+declares no presence too). The UAVs' telemetry, camera info and commands (small) reach every instance,
+so that one taking a UAV over starts with them; when it gives one up, :meth:`release` drops what it kept
+of it.
 
 The base keeps the latest ``CameraInfo`` of each stream and ``Telemetry`` of each UAV it reads, the
 mission frame (:class:`~service_layer.mission_frame.MissionFrame`, when ``needs_mission_frame``), decodes
@@ -81,14 +82,19 @@ class StreamService:
         self.served: set[str] = set()
         """The UAVs whose frames this instance takes now, when its instances share them."""
         self._stop = threading.Event()
+        self._resubscribe = threading.Event()
         self._outbox: Outbox | None = None
 
     # -- what it reads ----------------------------------------------------------
 
+    def selector(self, read: str, uav: str | None = None) -> str:
+        """The key expression of one of ``reads`` for this instance's streams (or for ``uav``'s)."""
+        root = keys.mission_root(self.board.mission)[:-2]
+        return keys.validate_selector(root + read.format(uav=uav or self.uav, camera=self.camera))
+
     def selectors(self) -> list[str]:
         """The key expressions of ``reads`` for this instance's streams."""
-        root = keys.mission_root(self.board.mission)[:-2]
-        return [keys.validate_selector(root + read.format(uav=self.uav, camera=self.camera)) for read in self.reads]
+        return [self.selector(read) for read in self.reads]
 
     @property
     def shared(self) -> bool:
@@ -215,16 +221,41 @@ class StreamService:
                 self.pairing.release(uav)
             self.release(uav)
             log.info("%s: %s handed over (%d instances)", self.name, uav, len(members))
+        self._resubscribe.set()
+
+    def _subscribe(self, read: str, uav: str | None = None):
+        # camera info (rare) is kept on Zenoh's own thread, before the frames it describes are handed over;
+        # the rest is decoded on the subscription's thread, so that Zenoh never waits for the interpreter
+        admit = self.share.owns_key if self.share is not None and self.per_frame(read) else None
+        return self.board.subscribe(self.selector(read, uav), None,
+                                    Callback(self._route, direct=read.endswith("/info")), admit=admit)
+
+    def _follow_share(self) -> None:
+        """Keep the per-frame subscriptions to what this instance serves: every UAV's while it is alone (a UAV
+        that declares no presence too), else one per UAV present it serves, so that the others' frames never
+        reach it (each would cost this process the interpreter's lock)."""
+        subscribed: dict[str, list] = {}
+        per_frame = [read for read in self.reads if self.per_frame(read)]
+        while not self._stop.is_set():
+            share = self.share
+            wanted = {"*"} if share.members == {share.instance} else {uav for uav in share.uavs if share.owns(uav)}
+            for uav in set(subscribed) - wanted:
+                for subscription in subscribed.pop(uav):
+                    self.board.disown(subscription)
+            for uav in wanted - set(subscribed):
+                subscribed[uav] = [self._subscribe(read, uav) for read in per_frame]
+            self._resubscribe.wait()
+            self._resubscribe.clear()
 
     def run(self) -> None:
+        for read in self.reads:
+            if self.shared and self.per_frame(read):
+                continue                 # subscribed per UAV, as the instances share them (_follow_share)
+            self._subscribe(read)
         if self.shared:                  # the others' UAVs are known before the first frame is taken
             self.share = Share(self.board, self.role, self.name, self._members_changed)
             self.share.start()
-        for read, selector in zip(self.reads, self.selectors()):
-            # camera info (rare) is kept on Zenoh's own thread, before the frames it describes are handed over;
-            # the rest is decoded on the subscription's thread, so that Zenoh never waits for the interpreter
-            admit = self.share.owns_key if self.share is not None and self.per_frame(read) else None
-            self.board.subscribe(selector, None, Callback(self._route, direct=read.endswith("/info")), admit=admit)
+            threading.Thread(target=self._follow_share, name=f"{self.name}-share", daemon=True).start()
         self.setup()
         if self.needs_mission_frame:
             self.mission.start(follow_telemetry=not self.reads_telemetry)
@@ -241,5 +272,6 @@ class StreamService:
 
     def stop(self) -> None:
         self._stop.set()
+        self._resubscribe.set()
         if self.pairing is not None:
             self.pairing.close()

@@ -13,6 +13,7 @@ import pytest
 from bbcs import keys, messages as m, testing
 from bbcs.board import Blackboard
 from bbcs.delivery import Fifo
+from service_layer.sharing import assign, instances
 
 COMETS = [sys.executable, "-m", "bbcs"]
 
@@ -162,10 +163,12 @@ def test_a_wildcard_listing_passes_over_queryables_that_need_parameters_quietly(
 
 
 def test_a_sigterm_to_the_whole_group_stops_everything_in_order_and_loses_no_record(tmp_path):
-    """As `timeout`, a container's stop or systemd end it: SIGTERM to every process of comets up's group."""
+    """As `timeout`, a container's stop or systemd end it: SIGTERM to every process of comets up's group; with
+    two instances of each image service, which share the three UAVs."""
     endpoint = f"tcp/127.0.0.1:{testing.free_port()}"
     log_path = tmp_path / "up.log"
-    proc = subprocess.Popen([*COMETS, "up", "-l", endpoint, "--data", str(tmp_path / "store"), "--no-dashboard"],
+    proc = subprocess.Popen([*COMETS, "up", "-l", endpoint, "--data", str(tmp_path / "store"), "--no-dashboard",
+                             "--workers", "2"],
                             stdout=subprocess.PIPE, stderr=log_path.open("w"), text=True, start_new_session=True,
                             env={**os.environ, "COMETS_LOG": "INFO"})
     try:
@@ -175,8 +178,18 @@ def test_a_sigterm_to_the_whole_group_stops_everything_in_order_and_loses_no_rec
             if "Ctrl-C stops everything" in line:
                 break
         pids = [int(p) for p in re.findall(r"pid (\d+)", text)]
-        assert len(pids) == 12, log_path.read_text()[-3000:]
+        assert len(pids) == 16, log_path.read_text()[-3000:]                  # four more image services
+        assert "aiip fire 2" in text
         with Blackboard(testing.client_settings(endpoint), component="tester") as board:
+            shared = instances(board)
+            assert {name: len(ids) for (role, name), ids in shared.items()} == \
+                {"stabiliser": 2, "georef": 2, "tracker": 2, "fire": 2}
+            stabilised = board.subscribe(keys.motion("demo", "*", "*"), m.FrameMotion, Fifo(256))
+            writers: dict[str, set[str]] = {}
+            while len(writers) < 3 and (entry := stabilised.recv(timeout=60)) is not None:
+                writers.setdefault(entry.message.uav, set()).add(entry.writer)
+            served = assign(shared[("aiip", "stabiliser")], ["karma", "marvin", "heron"])
+            assert {uav: {served[uav]} for uav in writers} == writers         # 2 + 1: both instances at work
             fronts = board.subscribe(keys.front("demo"), m.FireFront, Fifo(4))
             assert fronts.recv(timeout=120) is not None        # EMS has put records that must reach the disk
             alarms = board.subscribe(keys.alarm("demo", "*"), m.Alarm, Fifo(64))
