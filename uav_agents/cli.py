@@ -7,6 +7,7 @@ epoch so their simulated clocks agree.
 
 from __future__ import annotations
 
+import json
 import time
 from pathlib import Path
 from typing import Annotated, Optional
@@ -14,6 +15,7 @@ from typing import Annotated, Optional
 import typer
 
 from bbcs.cli import options
+from bbcs.messages import UavKind
 from bbcs.cli.roles import run_until_stopped
 from uav_agents.agent import Agent
 from geometry.errors import RecordingError
@@ -53,11 +55,24 @@ def agent(
     rate: Annotated[float, typer.Option(help="With --replay: images per second.", min=0.01)] = 1.0,
     height_agl: Annotated[float, typer.Option(help="With --replay: height of the first image above the "
                                               "ground, metres; needed when the images record none (FLAME 3).")] = 0.0,
+    mavlink: Annotated[Optional[str], typer.Option(help="A real autopilot instead: its MAVLink link as MAVLink tools "
+                                                   "take it (udpin:0.0.0.0:14550, tcp:HOST:5760, /dev/ttyUSB0,57600).")]
+    = None,
+    camera: Annotated[Optional[Path], typer.Option(help="With --mavlink: the camera's CameraInfo as JSON (intrinsics, "
+                                                   "pan-tilt limits); its name is the file's 'camera' field, else "
+                                                   "'visual'.", exists=True, dir_okay=False)] = None,
+    kind: Annotated[Optional[UavKind], typer.Option(help="With --mavlink: the vehicle's kind (default: from its "
+                                                    "MAV_TYPE: airship, else helicopter).")] = None,
+    link_timeout: Annotated[float, typer.Option(help="With --mavlink: seconds without a heartbeat before the link "
+                                                "is lost.", min=0.5)] = 3.0,
     connect: options.Connect = None, listen: options.Listen = None, mode: options.Mode = None,
     config: options.Config = None, mission: options.Mission = None,
 ) -> None:
     """Run one simulated UAV (telemetry, frames, camera info, truth; obeys commands), or replay a recording."""
     settings = options.settings(mission=mission, connect=connect, listen=listen, mode=mode, config=config)
+    if mavlink is not None:
+        _mavlink_agent(settings, mavlink, uav, camera, kind, link_timeout)
+        return
     if replay is not None:
         name = uav or "replay"
         try:
@@ -79,6 +94,21 @@ def agent(
     run_until_stopped(settings, f"agent-{uav}",
                       lambda board: Agent(board, world, uav, speed=speed, duration_s=duration, start_ns=epoch_ns),
                       f"agent {uav} of {world.name} running at {speed}x (Ctrl-C to stop)", errors=(AgentError, RecordingError))
+
+
+def _mavlink_agent(settings, url: str, uav: str | None, camera_file: Path | None, kind, link_timeout: float) -> None:
+    from uav_agents.mavlink_agent import MavlinkAgent, camera_info_from
+
+    if uav is None:
+        raise options.fail("--uav is needed with --mavlink (the name the drone goes by on the blackboard)", 2)
+    try:
+        name = json.loads(camera_file.read_text()).get("camera", "visual") if camera_file is not None else None
+        info = camera_info_from(camera_file, uav, name) if camera_file is not None else None
+    except (AgentError, ValueError, AttributeError) as exc:
+        raise options.fail(f"--camera {camera_file}: {exc}", 2) from None
+    run_until_stopped(settings, f"agent-{uav}",
+                      lambda board: MavlinkAgent(board, url, uav, kind=kind, camera=info, link_timeout_s=link_timeout),
+                      f"agent {uav} on the MAVLink link {url} (Ctrl-C to stop)", errors=(AgentError,))
 
 
 def world(
