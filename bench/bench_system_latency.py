@@ -15,8 +15,12 @@ Run: ``.venv/bin/python bench/bench_system_latency.py [--seconds S] [--scenario 
 from __future__ import annotations
 
 import argparse
+import signal
+import subprocess
 import sys
+import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -32,6 +36,7 @@ def main() -> int:
     parser.add_argument("--warm-up", type=float, default=20.0, help="wall-clock seconds before measuring")
     parser.add_argument("--scenario", default="gestosa_g520")
     parser.add_argument("--workers", type=int, default=1, help="instances of each image service")
+    parser.add_argument("--record", action="store_true", help="with `comets record` recording the whole mission")
     args = parser.parse_args()
     latencies: dict[str, list[float]] = {"frame": [], "motion": [], "stabilised": [], "georef": [], "fire": []}
     seen: dict[str, set] = {kind: set() for kind in latencies}       # (uav, camera, seq) of each kind
@@ -50,7 +55,9 @@ def main() -> int:
         if measuring and entry.message.uav == "karma":
             telemetry.append((time.monotonic(), entry.message.stamp_ns))
 
-    with comets_up(args.scenario, workers=args.workers) as system:
+    with comets_up(args.scenario, workers=args.workers) as system, tempfile.TemporaryDirectory() as folder:
+        recorder = (subprocess.Popen([sys.executable, "-m", "bbcs", "record", "--out", f"{folder}/mission.mcap", "-e",
+                                      system.endpoint], stderr=subprocess.DEVNULL) if args.record else None)
         with Blackboard(testing.client_settings(system.endpoint), component="bench") as board:
             mission = board.mission
             board.subscribe(keys.frame(mission, "*", "*"), m.Frame, Callback(timer("frame"), direct=True))
@@ -64,12 +71,16 @@ def main() -> int:
             measuring = True
             time.sleep(args.seconds)
             measuring = False
+        if recorder is not None:
+            recorder.send_signal(signal.SIGINT)
+            recorder.wait(60)
+            print(f"recorded {Path(folder, 'mission.mcap').stat().st_size / 1e6:.0f} MB")
         if not latencies["fire"]:
             print(system.log_tail(), file=sys.stderr)
             return 1
     baseline = np.median(latencies["frame"])
-    print(f"{args.seconds:g} s of {args.scenario} live with {args.workers} instance(s) of each image service, "
-          f"after {args.warm_up:g} s warm-up")
+    print(f"{args.seconds:g} s of {args.scenario} live with {args.workers} instance(s) of each image service"
+          f"{', recorded by comets record' if args.record else ''}, after {args.warm_up:g} s warm-up")
     print("what | count | per s | median ms | p95 ms | median / the raw frame's | worst stream served")
     frames = {}
     for uav, camera, seq in seen["frame"]:

@@ -14,7 +14,7 @@ from importlib.metadata import entry_points
 
 import typer
 
-from bbcs.cli import access, bb, certs, roles, up
+from bbcs.cli import access, bb, certs, recordings, roles, up
 from bbcs.cli.launch import stop_with_parent
 
 log = logging.getLogger("comets")
@@ -27,6 +27,8 @@ app.command()(up.up)
 app.add_typer(bb.app, name="bb")
 app.add_typer(access.app, name="access")
 app.command()(certs.certs)
+app.command()(recordings.record)
+app.command()(recordings.replay)
 app.command()(access.secrets)
 
 
