@@ -65,13 +65,19 @@ def agent(
                                                     "MAV_TYPE: airship, else helicopter).")] = None,
     link_timeout: Annotated[float, typer.Option(help="With --mavlink: seconds without a heartbeat before the link "
                                                 "is lost.", min=0.5)] = 3.0,
+    video: Annotated[Optional[str], typer.Option(help="With --mavlink: the camera's live video, a URL FFmpeg opens "
+                                                 "(rtsp://..., udp://0.0.0.0:5600, a file).")] = None,
+    video_hz: Annotated[float, typer.Option(help="With --video: frames a second put on the blackboard.", min=0.1,
+                                            max=30)] = 5.0,
+    video_latency: Annotated[float, typer.Option(help="With --video: the camera's delay from exposure to the host, "
+                                                 "s (measure it once by filming a clock).", min=0.0, max=10.0)] = 0.0,
     connect: options.Connect = None, listen: options.Listen = None, mode: options.Mode = None,
     config: options.Config = None, mission: options.Mission = None,
 ) -> None:
     """Run one simulated UAV (telemetry, frames, camera info, truth; obeys commands), or replay a recording."""
     settings = options.settings(mission=mission, connect=connect, listen=listen, mode=mode, config=config)
     if mavlink is not None:
-        _mavlink_agent(settings, mavlink, uav, camera, kind, link_timeout)
+        _mavlink_agent(settings, mavlink, uav, camera, kind, link_timeout, (video, video_hz, video_latency))
         return
     if replay is not None:
         name = uav or "replay"
@@ -96,7 +102,8 @@ def agent(
                       f"agent {uav} of {world.name} running at {speed}x (Ctrl-C to stop)", errors=(AgentError, RecordingError))
 
 
-def _mavlink_agent(settings, url: str, uav: str | None, camera_file: Path | None, kind, link_timeout: float) -> None:
+def _mavlink_agent(settings, url: str, uav: str | None, camera_file: Path | None, kind, link_timeout: float,
+                   video: tuple[str | None, float, float]) -> None:
     from uav_agents.mavlink_agent import MavlinkAgent, camera_info_from
 
     if uav is None:
@@ -107,7 +114,8 @@ def _mavlink_agent(settings, url: str, uav: str | None, camera_file: Path | None
     except (AgentError, ValueError, AttributeError) as exc:
         raise options.fail(f"--camera {camera_file}: {exc}", 2) from None
     run_until_stopped(settings, f"agent-{uav}",
-                      lambda board: MavlinkAgent(board, url, uav, kind=kind, camera=info, link_timeout_s=link_timeout),
+                      lambda board: MavlinkAgent(board, url, uav, kind=kind, camera=info, link_timeout_s=link_timeout,
+                                                 video=video[0], video_hz=video[1], video_latency_s=video[2]),
                       f"agent {uav} on the MAVLink link {url} (Ctrl-C to stop)", errors=(AgentError,))
 
 

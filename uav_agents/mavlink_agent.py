@@ -7,7 +7,8 @@
   position in the mission frame, its covariance from the receiver's accuracies, :mod:`.mavlink`);
 - HEARTBEAT (mode, armed), SYS_STATUS (battery) into ``uav/<uav>/state`` once a second;
 - GIMBAL_DEVICE_ATTITUDE_STATUS (or the older MOUNT_STATUS) into the pan and tilt of
-  ``uav/<uav>/camera/<cam>/info`` (with ``--camera FILE``: the camera's intrinsics, as JSON);
+  ``uav/<uav>/camera/<cam>/info`` (with ``--camera FILE``: the camera's intrinsics, as JSON), and of each
+  frame of its live video (``--video URL``, :mod:`uav_agents.video`);
 
 and carries the blackboard's commands out: ``gimbal`` as MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW, ``look_at``
 as MAV_CMD_DO_SET_ROI_LOCATION, ``goto`` and ``hold`` as MAV_CMD_DO_REPOSITION (to the target, or where
@@ -52,6 +53,7 @@ from bbcs.delivery import Callback
 from geometry.geodesy import LocalFrame
 from uav_agents import mavlink as mav
 from uav_agents.errors import AgentError
+from uav_agents.video import VideoSource
 
 log = logging.getLogger(__name__)
 mavlink2 = mavutil.mavlink
@@ -115,7 +117,10 @@ class MavlinkAgent:
     """One autopilot behind ``url`` as UAV ``uav`` on ``board``."""
 
     def __init__(self, board: Blackboard, url: str, uav: str, *, kind: m.UavKind | None = None,
-                 camera: m.CameraInfo | None = None, link_timeout_s: float = 3.0) -> None:
+                 camera: m.CameraInfo | None = None, link_timeout_s: float = 3.0, video: str | None = None,
+                 video_hz: float = 5.0, video_latency_s: float = 0.0) -> None:
+        """``video``: the camera's live video (a URL FFmpeg opens), published as ``camera``'s frames
+        (:class:`~uav_agents.video.VideoSource`) at ``video_hz``, stamped ``video_latency_s`` before arrival."""
         self.board = board
         self.url = url
         self.uav = keys.validate_segment(uav, what="uav")
@@ -133,6 +138,9 @@ class MavlinkAgent:
         self.presence = None
         self.published = 0
         self.refused = 0
+        self.video = (VideoSource(board, video, self.uav, camera.camera if camera is not None else "visual",
+                                  rate_hz=video_hz, latency_s=video_latency_s, gimbal=lambda: self.vehicle.gimbal)
+                      if video else None)
         self._reported_no_position = False
         self._warned_geoid = False
         try:
@@ -163,6 +171,8 @@ class MavlinkAgent:
         self.ack_pub = board.publisher(keys.ack(mission, self.uav), m.CommandAck)
         board.subscribe(keys.command(mission, self.uav, "*"), m.Command, Callback(self._on_command))
         next_state = next_heartbeat = 0.0
+        if self.video is not None:
+            self.video.start()
         try:
             while not self.stop_event.is_set():
                 try:
@@ -185,6 +195,8 @@ class MavlinkAgent:
                         next_state = now + STATE_EVERY_S
         finally:
             self.link.close()
+            if self.video is not None:
+                self.video.stop()
         log.info("mavlink agent %s: %d telemetry samples, %d refused messages", self.uav, self.published,
                  self.refused)
 
