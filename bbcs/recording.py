@@ -34,7 +34,7 @@ from pathlib import Path
 from mcap.exceptions import McapError
 from mcap.records import Channel, Message as McapMessage, Schema
 from mcap.stream_reader import StreamReader
-from mcap.writer import Writer
+from mcap.writer import CompressionType, Writer
 
 from bbcs import codec, keys, messages as m
 from bbcs.delivery import Callback
@@ -45,7 +45,8 @@ MAGIC = b"\x89MCAP0\r\n"
 ENCODING = "msgpack"
 CHUNK_BYTES = 256 * 1024
 """MCAP chunk size: a recorder killed outright loses at most the chunk it was filling (a fraction of a second
-of a mission's frames)."""
+of a mission's frames). Chunks are LZ4-compressed: fast, and the images in them (JPEG, PNG) do not
+compress further anyway."""
 SOURCES = ("uav/", "mission/", "truth/")
 """What :class:`Replayer` puts back by default (relative to the mission's root): the sources' own keys."""
 
@@ -71,7 +72,8 @@ FOXGLOVE_SCHEMAS = {
 """The JSON schemas of Foxglove's message types used here (the fields this module fills)."""
 
 
-def _time(stamp_ns: int) -> dict:
+def foxglove_time(stamp_ns: int) -> dict:
+    """Foxglove's timestamp (sec, nsec) of UTC ns."""
     return {"sec": stamp_ns // 1_000_000_000, "nsec": stamp_ns % 1_000_000_000}
 
 
@@ -92,12 +94,12 @@ def foxglove_of(key: keys.Key, message) -> list[tuple[str, str, dict]]:
     if isinstance(message, (m.Frame, m.StabilisedFrame)):
         what = "frame" if isinstance(message, m.Frame) else "stabilised"
         return [(f"/{message.uav}/{message.camera}/{what}", "foxglove.CompressedImage", {
-            "timestamp": _time(message.stamp_ns), "frame_id": f"{message.uav}/{message.camera}",
+            "timestamp": foxglove_time(message.stamp_ns), "frame_id": f"{message.uav}/{message.camera}",
             "data": base64.b64encode(message.data).decode("ascii"), "format": message.encoding.value})]
     if isinstance(message, m.Telemetry):
         cov = [[float(message.pose_cov_m_deg[i][j]) for j in range(3)] for i in range(3)]
         return [(f"/{message.uav}/fix", "foxglove.LocationFix", {
-            "timestamp": _time(message.stamp_ns), "frame_id": message.uav, "latitude": message.lat_deg,
+            "timestamp": foxglove_time(message.stamp_ns), "frame_id": message.uav, "latitude": message.lat_deg,
             "longitude": message.lon_deg, "altitude": message.alt_m,
             "position_covariance": [v for row in cov for v in row], "position_covariance_type": 3})]
     if isinstance(message, m.FireFront):
@@ -152,7 +154,7 @@ class Recorder:
 
     def run(self) -> None:
         self._file = open(self.path, "wb")
-        self._writer = Writer(self._file, chunk_size=CHUNK_BYTES)
+        self._writer = Writer(self._file, chunk_size=CHUNK_BYTES, compression=CompressionType.LZ4)
         self._writer.start(profile="", library="comets-z")
         for selector in self.selectors:
             self.board.subscribe(selector, None, Callback(self._write))

@@ -387,6 +387,29 @@ def dashboard(
     run_until_stopped(settings, "dashboard", serve, "", errors=(PortInUse,))
 
 
+def foxglove(
+    host: Annotated[str, typer.Option(help="Address to listen on (the server only sends; beyond loopback anyone "
+                                      "who reaches it sees the mission).")] = "127.0.0.1",
+    port: Annotated[int, typer.Option(help="TCP port (Foxglove's default: 8765).", min=1, max=65535)] = 8765,
+    connect: options.Connect = None, listen: options.Listen = None, mode: options.Mode = None,
+    config: options.Config = None, mission: options.Mission = None,
+) -> None:
+    """Serve the mission live to Foxglove (its WebSocket protocol, its schemas): every camera, each UAV's pose,
+    trail and fix, the fire front on the map, alarms, tracks and telemetry (docs/foxglove.md)."""
+    from bbcs.cli.roles import run_until_stopped
+    from bbcs.endpoints import PortInUse, check_listen
+    from ground_segment.foxglove_bridge import FoxgloveBridge
+
+    try:
+        check_listen(host, port, flag="--port")
+    except PortInUse as exc:
+        raise options.fail(str(exc), 2) from None
+    settings = options.settings(mission=mission, connect=connect, listen=listen, mode=mode, config=config)
+    run_until_stopped(settings, "foxglove", lambda board: FoxgloveBridge(board, host=host, port=port),
+                      f"foxglove on ws://{host}:{port}: in Foxglove, Open connection > Foxglove WebSocket (Ctrl-C to "
+                      "stop)")
+
+
 def up_roles(choices: dict) -> list[tuple[str, str, list[str]]]:
     """What of the ground segment ``comets up`` starts: EMS, DACLE, TMS, and the dashboard on
     ``choices["dashboard_port"]`` unless it is None."""
@@ -407,3 +430,4 @@ def register(app: typer.Typer) -> None:
     app.command()(status)
     app.command()(plan)
     app.command()(dashboard)
+    app.command()(foxglove)
