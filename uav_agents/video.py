@@ -93,7 +93,7 @@ class VideoSource:
     def _stream(self, container) -> bool:
         """Publish the stream's frames until it ends or breaks; whether any frame came."""
         stream = container.streams.video[0]
-        stream.thread_type = "AUTO"
+        stream.thread_type = "SLICE"          # frame threads would hold a frame back per thread
         max_pixels = self.board.settings.max_image_pixels
         period = 1.0 / self.rate_hz
         next_due = 0.0
