@@ -8,8 +8,10 @@ own schemas (JSON): each camera's frames and stabilised frames as ``foxglove.Com
 (``/<uav>/<camera>/frame``, ``.../stabilised``), each UAV's position as ``foxglove.LocationFix``
 (``/<uav>/fix``) and the fire front and burnt area as ``foxglove.GeoJSON`` (``/ems/front``).
 
-A message's log time is its arrival at the recorder (UTC ns), its publish time the writer's Zenoh
-timestamp. The replay puts each COMETS channel's messages back under their keys (in the mission it
+A recording starts with the mission's state: the stores' latest value of every key it records (the
+mission's origin, terrain and landmarks, each camera's info, put once before the recorder started),
+then everything live. A message's log time is its arrival at the recorder (UTC ns), its publish time the
+writer's Zenoh timestamp. The replay puts each COMETS channel's messages back under their keys (in the mission it
 replays into) in the file's order, at their original spacing (divided by ``speed``): by default only what
 a mission's sources wrote (``uav/``, ``mission/``, ``truth/``), so that the AIIP and the ground segment
 compute the rest again.
@@ -47,6 +49,8 @@ CHUNK_BYTES = 256 * 1024
 """MCAP chunk size: a recorder killed outright loses at most the chunk it was filling (a fraction of a second
 of a mission's frames). Chunks are LZ4-compressed: fast, and the images in them (JPEG, PNG) do not
 compress further anyway."""
+STATE_TIMEOUT_S = 10.0
+"""How long the recorder waits for the stores' latest values when it starts."""
 SOURCES = ("uav/", "mission/", "truth/")
 """What :class:`Replayer` puts back by default (relative to the mission's root): the sources' own keys."""
 
@@ -158,6 +162,9 @@ class Recorder:
         self._writer.start(profile="", library="comets-z")
         for selector in self.selectors:
             self.board.subscribe(selector, None, Callback(self._write))
+        for selector in self.selectors:          # what was put before it started: the stores' latest
+            for entry in self.board.get(selector, timeout=STATE_TIMEOUT_S):
+                self._write(entry)
         self._stop.wait(self.duration_s)
         with self._lock:
             self._writer.finish()
