@@ -20,11 +20,11 @@ import sys
 import threading
 import time
 
-import numpy as np
 
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
 
+from latency_table import print_against  # noqa: E402
 from bbcs import keys, messages as m, testing  # noqa: E402
 from bbcs.board import Blackboard  # noqa: E402
 from bbcs.delivery import Callback  # noqa: E402
@@ -94,12 +94,8 @@ def main() -> int:
             for agent in agents:
                 agent.wait(20)
     print(f"{args.seconds:g} s, positions at {args.rate:g} Hz over UDP loopback; the simulator's karma beside it")
-    print("agent | samples | median ms | p95 ms | median / the simulator's")
-    base = np.median(simulator_ms)
-    for name, values in (("mavlink (autopilot message -> client)", mavlink_ms),
-                         ("simulator (stamp -> client)", simulator_ms)):
-        v = np.asarray(values)
-        print(f"{name} | {len(v)} | {np.median(v):.2f} | {np.percentile(v, 95):.2f} | {np.median(v) / base:.2f}")
+    print_against("agent", [("mavlink (autopilot message -> client)", mavlink_ms),
+                            ("simulator (stamp -> client)", simulator_ms)])
     return 0
 
 

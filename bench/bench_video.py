@@ -24,6 +24,7 @@ import av
 import cv2
 import numpy as np
 
+from latency_table import print_against  # noqa: E402
 from bbcs import keys, messages as m, testing
 from bbcs.board import Blackboard
 from bbcs.delivery import Callback
@@ -104,12 +105,8 @@ def main() -> int:
                 simulator.wait(20)
     print(f"{args.seconds:g} s; a 640x480 H.264 camera at 25 frames/s over UDP MPEG-TS, 5 a second put on the "
           "blackboard; the simulator's karma (2 frames/s) beside it")
-    print("path | frames | median ms | p95 ms | median / the simulator's")
-    base = np.median(simulator_ms)
-    for name, values in (("video: packet sent -> Frame at a client", video_ms),
-                         ("simulator: stamp -> Frame at a client", simulator_ms)):
-        v = np.asarray(values)
-        print(f"{name} | {len(v)} | {np.median(v):.1f} | {np.percentile(v, 95):.1f} | {np.median(v) / base:.2f}")
+    print_against("path", [("video: packet sent -> Frame at a client", video_ms),
+                           ("simulator: stamp -> Frame at a client", simulator_ms)])
     return 0
 
 
