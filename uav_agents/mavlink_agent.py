@@ -118,7 +118,7 @@ class MavlinkAgent:
 
     def __init__(self, board: Blackboard, url: str, uav: str, *, kind: m.UavKind | None = None,
                  camera: m.CameraInfo | None = None, link_timeout_s: float = 3.0, video: str | None = None,
-                 video_hz: float = 5.0, video_latency_s: float = 0.0) -> None:
+                 video_hz: float = 5.0, video_latency_s: float = 0.0, no_position_s: float = NO_POSITION_S) -> None:
         """``video``: the camera's live video (a URL FFmpeg opens), published as ``camera``'s frames
         (:class:`~uav_agents.video.VideoSource`) at ``video_hz``, stamped ``video_latency_s`` before arrival."""
         self.board = board
@@ -127,6 +127,7 @@ class MavlinkAgent:
         self.kind = kind
         self.camera = camera
         self.link_timeout_s = link_timeout_s
+        self.no_position_s = no_position_s
         self.vehicle = Vehicle()
         self.clock = mav.ClockOffset()
         self.origin: LocalFrame | None = None
@@ -282,9 +283,9 @@ class MavlinkAgent:
             self.presence = None
             log.warning("%s: link lost (no heartbeat for %.1f s)", self.uav, self.link_timeout_s)
         if (vehicle.system is not None and vehicle.position is None and not self._reported_no_position
-                and now - vehicle.first_heartbeat > NO_POSITION_S):
+                and now - vehicle.first_heartbeat > self.no_position_s):
             self._reported_no_position = True
-            self._refuse("position", f"heartbeats for {NO_POSITION_S:g} s but no GLOBAL_POSITION_INT: no telemetry "
+            self._refuse("position", f"heartbeats for {self.no_position_s:g} s but no GLOBAL_POSITION_INT: no telemetry "
                                      "until the autopilot sends its position")
 
     def _geoid_m(self) -> float:

@@ -24,6 +24,7 @@ from bbcs import keys, messages as m, testing  # noqa: E402
 from bbcs.board import Blackboard  # noqa: E402
 from bbcs.delivery import Fifo  # noqa: E402
 from uav_agents import mavlink as mav  # noqa: E402
+from uav_agents.mavlink_agent import MavlinkAgent  # noqa: E402
 
 M = mavutil.mavlink
 LAT, LON = 40.1160, -8.2470
@@ -35,7 +36,8 @@ class Autopilot:
     """A PX4-like autopilot flying east at 5 m/s: heartbeat, position, attitude, GPS, battery and gimbal at
     20 Hz; it accepts every command but return to launch, which it denies."""
 
-    def __init__(self, port: int) -> None:
+    def __init__(self, port: int, *, position: bool = True) -> None:
+        self.position = position
         self.link = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=1, source_component=1)
         self.commands: list = []
         self.sending = threading.Event()
@@ -66,6 +68,8 @@ class Autopilot:
         mav_link.heartbeat_send(M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_PX4,
                                 M.MAV_MODE_FLAG_SAFETY_ARMED | M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, PX4_AUTO_MISSION,
                                 M.MAV_STATE_ACTIVE)
+        if not self.position:
+            return                                      # a vehicle that never sends where it is
         mav_link.attitude_send(boot_ms, 0.1, -0.05, math.radians(90.0), 0, 0, 0)
         mav_link.gps_raw_int_send(boot_ms * 1000, 3, int(lat * 1e7), int(lon * 1e7), int(ALT_MSL * 1000), 80, 120,
                                   500, 9000, 14, int((ALT_MSL + GEOID) * 1000), 1500, 3000, 200, 0)
@@ -179,3 +183,30 @@ def test_a_scripted_autopilot_flies_on_the_blackboard_and_takes_its_commands(tmp
                 autopilot.close()
             agent.send_signal(2)
             assert agent.wait(20) == 0, agent.stderr.read()[-2000:]
+
+
+def test_a_vehicle_that_never_sends_its_position_is_reported_and_its_commands_refused():
+    port = testing.free_port()
+    with testing.local_router() as endpoint, \
+            Blackboard(testing.client_settings(endpoint), component="agent-mute") as agent_board, \
+            Blackboard(testing.client_settings(endpoint), component="gcs") as board:
+        errors = board.subscribe(keys.errors("demo", "agent-mute"), m.ErrorReport, Fifo(16))
+        acks = board.subscribe(keys.ack("demo", "mute"), m.CommandAck, Fifo(16))
+        agent = MavlinkAgent(agent_board, f"udpin:127.0.0.1:{port}", "mute", no_position_s=1.0)
+        worker = threading.Thread(target=agent.run, daemon=True)
+        worker.start()
+        autopilot = Autopilot(port, position=False)
+        try:
+            report = errors.recv(timeout=20).message
+            assert report.kind == "bad_mavlink" and "no GLOBAL_POSITION_INT" in report.reason
+            assert board.wait_for_subscribers(keys.command("demo", "mute", "goto"))
+            board.put(keys.command("demo", "mute", "goto"), m.Command(
+                stamp_ns=time.time_ns(), uav="mute", verb="goto", command_id="go-1", issuer="gcs",
+                target_enu_m=(10.0, 0.0, 30.0)))
+            ack = acks.recv(timeout=10).message
+            assert ack.status == "rejected" and "no position yet" in ack.reason
+            assert agent.published == 0
+        finally:
+            autopilot.close()
+            agent.stop()
+            worker.join(10)
