@@ -24,6 +24,7 @@ decode is refused, counted and reported as any other.
 from __future__ import annotations
 
 import base64
+import functools
 import json
 import logging
 import threading
@@ -93,7 +94,13 @@ def front_geojson(front: m.FireFront) -> dict:
     return {"type": "FeatureCollection", "features": features}
 
 
-def foxglove_of(key: keys.Key, message) -> list[tuple[str, str, dict]]:
+@functools.cache
+def json_schema(model: type) -> dict:
+    """A message model's JSON schema (pydantic builds it anew on each call: once per model here)."""
+    return model.model_json_schema()
+
+
+def foxglove_of(message) -> list[tuple[str, str, dict]]:
     """The Foxglove messages of a blackboard message: (topic, schema name, JSON body) each."""
     if isinstance(message, (m.Frame, m.StabilisedFrame)):
         what = "frame" if isinstance(message, m.Frame) else "stabilised"
@@ -148,11 +155,11 @@ class Recorder:
         with self._lock:
             if self._writer is None:
                 return
-            channel = self._channel(entry.key, ENCODING, message.schema_name, type(message).model_json_schema())
+            channel = self._channel(entry.key, ENCODING, message.schema_name, json_schema(type(message)))
             self._writer.add_message(channel, arrival, codec.encode(message), entry.time_ns or arrival)
             self.written[message.schema_name] += 1
             if self.foxglove:
-                for topic, schema_name, body in foxglove_of(self.board.parse_key(entry.key), message):
+                for topic, schema_name, body in foxglove_of(message):
                     fox = self._channel(topic, "json", schema_name, FOXGLOVE_SCHEMAS[schema_name])
                     self._writer.add_message(fox, arrival, json.dumps(body).encode(), entry.time_ns or arrival)
 

@@ -26,7 +26,7 @@ import foxglove
 
 from bbcs import keys, messages as m
 from bbcs.delivery import Callback, Ring
-from bbcs.recording import FOXGLOVE_SCHEMAS, foxglove_of, foxglove_time
+from bbcs.recording import FOXGLOVE_SCHEMAS, foxglove_of, foxglove_time, json_schema
 
 log = logging.getLogger(__name__)
 TRAIL = 300
@@ -95,7 +95,7 @@ class FoxgloveBridge:
         message = entry.message
         stamp = getattr(message, "stamp_ns", 0) or entry.time_ns
         try:
-            for topic, schema_name, body in foxglove_of(self.board.parse_key(entry.key), message):
+            for topic, schema_name, body in foxglove_of(message):
                 self._send(topic, schema_name, LIVE_SCHEMAS[schema_name], body, stamp)
             if isinstance(message, m.Telemetry):
                 self._telemetry(message)
@@ -107,7 +107,7 @@ class FoxgloveBridge:
             log.exception("foxglove: %s could not be sent", entry.key)
 
     def _raw(self, topic: str, message) -> None:
-        self._send(topic, message.schema_name, type(message).model_json_schema(), message.model_dump(mode="json"),
+        self._send(topic, message.schema_name, json_schema(type(message)), message.model_dump(mode="json"),
                    message.stamp_ns)
 
     def _telemetry(self, telemetry: m.Telemetry) -> None:
