@@ -543,7 +543,7 @@ class Subscription(Generic[M]):
             self._buffer.push(sample)
 
     def _decode(self, sample: zenoh.Sample) -> Entry[M] | None:
-        if not self._admitted(sample) or self._seen_before(sample):
+        if self._seen_before(sample):
             return None
         entry = self._board.decode_sample(sample, self.model)
         if entry is None:
@@ -553,7 +553,7 @@ class Subscription(Generic[M]):
         return entry
 
     def _on_sample_callback(self, sample: zenoh.Sample) -> None:
-        entry = self._decode(sample)
+        entry = self._decode(sample) if self._admitted(sample) else None
         if entry is not None:
             try:
                 self.delivery.fn(entry)

@@ -33,8 +33,8 @@ from bbcs.errors import InvalidKeyError
 log = logging.getLogger(__name__)
 MEMBERS_TIMEOUT_S = 2.0
 """How long an instance waits, when it starts, for the others' tokens (a liveliness query)."""
-OWNED_KEPT = 1024
-"""UAVs whose owner is remembered (the names come from keys anyone may write: bounded)."""
+UAVS_KEPT = 1024
+"""UAVs present an instance follows at most (their names come from tokens any UAV may declare: bounded)."""
 
 
 def weight(instance: str, uav: str) -> int:
@@ -95,7 +95,6 @@ class Share:
         """The UAVs present (``alive/agent/<uav>``)."""
         self._table: dict[str, str] = {}
         self._on_change = on_change
-        self._owned: dict[str, bool] = {}
         self._lock = threading.Lock()
 
     def start(self) -> None:
@@ -122,12 +121,12 @@ class Share:
             members, uavs = self.members, self.uavs
             if kind == "members" and name != self.instance:
                 members = members | {name} if came else members - {name}
-            elif kind == "uavs" and (len(uavs) < OWNED_KEPT or not came):
+            elif kind == "uavs" and (len(uavs) < UAVS_KEPT or not came):
                 uavs = uavs | {name} if came else uavs - {name}
             if (members, uavs) == (self.members, self.uavs):
                 return
             self.members, self.uavs = members, uavs
-            self._table, self._owned = assign(members, uavs), {}
+            self._table = assign(members, uavs)
         log.info("%s: %s %s %s; %d instances, %d UAVs", self.name, "instance" if kind == "members" else "UAV", name,
                  "came" if came else "went", len(members), len(self.uavs))
         if self._on_change is not None:
@@ -135,16 +134,8 @@ class Share:
 
     def owns(self, uav: str) -> bool:
         """Whether this instance serves ``uav`` among the members it knows now."""
-        owned = self._owned.get(uav)
-        if owned is None:
-            members, table = self.members, self._table
-            owned = (table[uav] if uav in table else owner(members, uav)) == self.instance
-            with self._lock:
-                if table is self._table:             # not changed meanwhile
-                    if len(self._owned) > OWNED_KEPT:
-                        self._owned.clear()
-                    self._owned[uav] = owned
-        return owned
+        table = self._table
+        return (table[uav] if uav in table else owner(self.members, uav)) == self.instance
 
     def owns_key(self, key: str) -> bool:
         """Whether the sample under ``key`` is of a UAV this instance serves (keys of no UAV, and keys that
