@@ -7,7 +7,6 @@ epoch so their simulated clocks agree.
 
 from __future__ import annotations
 
-import json
 import time
 from pathlib import Path
 from typing import Annotated, Optional
@@ -109,10 +108,9 @@ def _mavlink_agent(settings, url: str, uav: str | None, camera_file: Path | None
     if uav is None:
         raise options.fail("--uav is needed with --mavlink (the name the drone goes by on the blackboard)", 2)
     try:
-        name = json.loads(camera_file.read_text()).get("camera", "visual") if camera_file is not None else None
-        info = camera_info_from(camera_file, uav, name) if camera_file is not None else None
-    except (AgentError, ValueError, AttributeError) as exc:
-        raise options.fail(f"--camera {camera_file}: {exc}", 2) from None
+        info = camera_info_from(camera_file, uav) if camera_file is not None else None
+    except AgentError as exc:
+        raise options.fail(f"--camera {exc}", 2) from None
     run_until_stopped(settings, f"agent-{uav}",
                       lambda board: MavlinkAgent(board, url, uav, kind=kind, camera=info, link_timeout_s=link_timeout,
                                                  video=video[0], video_hz=video[1], video_latency_s=video[2]),

@@ -41,7 +41,7 @@ import os
 import threading
 import time
 from collections import deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 os.environ.setdefault("MAVLINK20", "1")          # MAVLink 2 (it reads 1 too): GPS_RAW_INT's accuracies are v2 fields
@@ -70,15 +70,16 @@ NO_POSITION_S = 10.0
 """A vehicle whose heartbeats come without a position for this long is reported (once)."""
 
 
-def camera_info_from(path: Path, uav: str, camera: str) -> m.CameraInfo:
-    """A camera's CameraInfo from a JSON file (as ``comets bb get --json`` prints one; ``uav`` and ``camera``
-    are set); AgentError naming the file and the field when it is not one."""
+def camera_info_from(path: Path, uav: str) -> m.CameraInfo:
+    """A camera's CameraInfo from a JSON file (as ``comets bb get --json`` prints one; ``uav`` is set, the
+    camera's name is the file's ``camera``, else ``visual``); AgentError naming the file and the field when it
+    is not one."""
     try:
         data = json.loads(Path(path).read_text())
         if not isinstance(data, dict):
             raise ValueError("not a JSON object")
         data = {k: v for k, v in data.items() if k not in ("schema", "schema_version")}
-        return m.CameraInfo(**{"stamp_ns": 0, "channel": "visual", **data, "uav": uav, "camera": camera})
+        return m.CameraInfo(**{"stamp_ns": 0, "channel": "visual", "camera": "visual", **data, "uav": uav})
     except (OSError, ValueError) as exc:
         raise AgentError(f"{path}: not a camera description (CameraInfo as JSON): {exc}") from None
 
@@ -110,7 +111,6 @@ class Vehicle:
     geoid_height_m: float | None = None
     position: mav.Position | None = None
     gimbal: tuple[float, float] | None = None
-    counts: dict = field(default_factory=dict)
 
 
 class MavlinkAgent:
