@@ -1,7 +1,7 @@
 """The AIIP on real imagery: every real data set of ../shared/data, each function that applies, with the
 baselines in the same run, on one core (``cv2.setNumThreads(1)``).
 
-    .venv/bin/python bench/bench_real.py [--quick] [--section matching|pairs|unrelated|clips|tracking|georef]
+    .venv/bin/python bench/bench_real.py [--quick] [--section matching|pairs|unrelated|clips|tracking|georef|video]
 
 1. **matching**: known motions applied to real photographs (``evaluation.known_motions``): 640×480 pairs
    cut from DJI nadir photos, UAV123 frames, fire photos, graf, FLAME 3 (visual, the thermal JPEG, the
@@ -21,6 +21,11 @@ baselines in the same run, on one core (``cv2.setNumThreads(1)``).
    tracker, as ``comets aiip track``), against the same pipeline with NCC and against NCC alone over
    the whole frame (OpenCV's matchTemplate, the first template, 0.5 threshold).
 6. **georef**: geo-location of dji_brighton's overlapping photos (see :mod:`bench_georef_real`).
+7. **video**: each UAV123 clip as a drone's live video: encoded as H.264 in MPEG-TS (libx264 ``ultrafast``,
+   ``zerolatency``, its default quality), read back by ``uav_agents.video.VideoSource`` onto a real
+   blackboard (decoded, re-encoded as the blackboard's JPEG): the frames' PSNR against the clip's own, and
+   the stabiliser on them against SIFT's homographies of the clip's own frames, beside the stabiliser on
+   the clip's own frames in the same run (the baseline).
 
 A data set that is absent is skipped with the reason.
 """
@@ -252,12 +257,18 @@ def section_unrelated() -> None:
           + ", ".join(f"{name} {claimed[name]}, {statistics.median(times[name]):.0f} ms" for name, _ in methods))
 
 
-def section_clips() -> None:
+def present_clips():
+    """(name, folder) of each UAV123 clip that is present; an absent one is said and passed over."""
     for clip in ("person12", "building4"):
         folder = DATA / "uav123" / clip
-        if not folder.exists():
+        if folder.exists():
+            yield clip, folder
+        else:
             print(f"  skipped {clip}: {folder} is absent")
-            continue
+
+
+def section_clips() -> None:
+    for clip, folder in present_clips():
         raw = [p.read_bytes() for p in sorted(folder.glob("*.jpg"))]
         decode = lambda data: cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_GRAYSCALE)
         grey = [decode(r) for r in raw]
@@ -283,6 +294,69 @@ def section_clips() -> None:
               f"+ LK) {statistics.median(ours_ms) / statistics.median(lk_ms):.2f}", flush=True)
 
 
+def stabilised_errors(frames: list[np.ndarray], references: list[np.ndarray | None]) -> np.ndarray:
+    """The stabiliser's corner error (px) on each consecutive pair of grey ``frames`` against ``references``
+    (SIFT's H_prev_from_cur of pair k - 1, k; None: none), inf where it failed."""
+    stabiliser = Stabiliser()
+    stabiliser.step(frames[0])
+    errors = []
+    for k in range(1, len(frames)):
+        step = stabiliser.step(frames[k])
+        if references[k - 1] is not None:
+            h, w = frames[k].shape
+            errors.append(corner_error_px(step.H_prev_from_cur, references[k - 1], w, h) if step.status == "ok"
+                          else np.inf)
+    return np.array(errors)
+
+
+def through_video(raw: list[bytes], folder: Path) -> list[np.ndarray]:
+    """The clip's JPEGs as a drone's H.264 video read back by VideoSource onto a blackboard: grey frames."""
+    import av
+    from bbcs import keys, messages as m, testing
+    from bbcs.board import Blackboard
+    from bbcs.delivery import Fifo
+    from uav_agents.video import VideoSource
+
+    path = folder / "clip.ts"
+    first = cv2.imdecode(np.frombuffer(raw[0], np.uint8), cv2.IMREAD_COLOR)
+    with av.open(str(path), "w", format="mpegts") as container:
+        video = container.add_stream("libx264", rate=30, options={"preset": "ultrafast", "tune": "zerolatency"})
+        video.width, video.height, video.pix_fmt = first.shape[1], first.shape[0], "yuv420p"
+        for data in raw:
+            frame = av.VideoFrame.from_ndarray(cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR), "bgr24")
+            for packet in video.encode(frame):
+                container.mux(packet)
+        for packet in video.encode(None):
+            container.mux(packet)
+    with testing.local_router() as endpoint, Blackboard(testing.client_settings(endpoint), component="bench") as board:
+        frames = board.subscribe(keys.frame("demo", "clip", "visual"), m.Frame, Fifo(len(raw) + 8))
+        source = VideoSource(board, str(path), "clip", "visual", rate_hz=1000.0).start()
+        try:
+            got = [frames.recv(timeout=30) for _ in raw]
+        finally:
+            source.stop()
+    return [cv2.imdecode(np.frombuffer(e.message.data, np.uint8), cv2.IMREAD_GRAYSCALE) for e in got if e is not None]
+
+
+def section_video() -> None:
+    import tempfile
+    for clip, folder in present_clips():
+        raw = [p.read_bytes() for p in sorted(folder.glob("*.jpg"))]
+        own = [cv2.imdecode(np.frombuffer(r, np.uint8), cv2.IMREAD_GRAYSCALE) for r in raw]
+        with tempfile.TemporaryDirectory() as tmp:
+            video = through_video(raw, Path(tmp))
+        if len(video) != len(own):
+            print(f"  {clip}: {len(video)} of {len(own)} frames came through the video path")
+            continue
+        psnr = [cv2.PSNR(a, b) for a, b in zip(own, video)]
+        references = [estimate_sift(own[k], own[k - 1]) for k in range(1, len(own))]
+        on_own, on_video = stabilised_errors(own, references), stabilised_errors(video, references)
+        print(f"video {clip:9s} | {len(video)} frames {own[0].shape[1]}x{own[0].shape[0]} through H.264 and back: "
+              f"PSNR median {statistics.median(psnr):.1f} dB (min {min(psnr):.1f}) | stabiliser within 2 px of SIFT: "
+              f"{100 * np.mean(on_video < 2):.0f} % (median {np.median(on_video):.2f} px) on the video's frames, "
+              f"{100 * np.mean(on_own < 2):.0f} % (median {np.median(on_own):.2f} px) on the clip's own", flush=True)
+
+
 def estimate_sift(a: np.ndarray, b: np.ndarray) -> np.ndarray | None:
     """SIFT's homography with 4000 features: the reference of a consecutive pair."""
     detector = cv2.SIFT_create(4000)
@@ -294,11 +368,7 @@ def estimate_sift(a: np.ndarray, b: np.ndarray) -> np.ndarray | None:
 
 
 def section_tracking() -> None:
-    for clip in ("person12", "building4"):
-        folder = DATA / "uav123" / clip
-        if not folder.exists():
-            print(f"  skipped {clip}: {folder} is absent")
-            continue
+    for clip, folder in present_clips():
         lines = (folder / "groundtruth_rect_frames1-50.txt").read_text().split()
         boxes = [None if "NaN" in line else tuple(float(v) for v in line.split(",")) for line in lines]
         frames = [cv2.imread(str(p), cv2.IMREAD_GRAYSCALE) for p in sorted(folder.glob("*.jpg"))][:len(boxes)]
@@ -335,7 +405,7 @@ class _Fix:
 
 
 SECTIONS = {"matching": None, "pairs": section_pairs, "unrelated": section_unrelated, "clips": section_clips,
-            "tracking": section_tracking}
+            "tracking": section_tracking, "video": section_video}
 
 
 def main() -> None:
