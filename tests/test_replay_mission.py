@@ -1,5 +1,5 @@
 """A mission recorded and run again: `comets record` beside `comets up` (gestosa_g520) until EMS has
-published a front with lines, then `comets replay` of the recording (the sources' keys only) into another
+published its second front with lines, then `comets replay` of the recording (the sources' keys only) into another
 mission where the image services, DACLE and EMS run again: the replayed mission's front covers the
 recorded one's burnt area within tolerance."""
 
@@ -37,6 +37,7 @@ def stop(process: subprocess.Popen) -> None:
             process.kill()
 
 
+@pytest.mark.timeout(600)                  # a mission recorded for a minute, then replayed for as long
 def test_a_recorded_mission_replayed_through_the_services_gives_the_same_front(tmp_path):
     out = tmp_path / "mission.mcap"
     endpoint = f"tcp/127.0.0.1:{testing.free_port()}"
@@ -51,11 +52,12 @@ def test_a_recorded_mission_replayed_through_the_services_gives_the_same_front(t
         assert "recording" in recorder.stderr.readline()
         with Blackboard(testing.client_settings(endpoint), component="tester") as board:
             fronts = board.subscribe(keys.front("demo"), m.FireFront, Fifo(8))
-            recorded_front = None
-            while recorded_front is None and (entry := fronts.recv(timeout=180)) is not None:
+            with_lines = []                 # the second front with lines: the first is a strip a few metres wide,
+            while len(with_lines) < 2 and (entry := fronts.recv(timeout=180)) is not None:   # all edge
                 if entry.message.front_lonlat_deg and len(entry.message.burnt_lonlat_deg) >= 3:
-                    recorded_front = entry.message
-        assert recorded_front is not None
+                    with_lines.append(entry.message)
+        assert len(with_lines) == 2
+        recorded_front = with_lines[-1]
         stop(recorder)
     finally:
         stop(up)
