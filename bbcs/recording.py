@@ -50,8 +50,9 @@ CHUNK_BYTES = 256 * 1024
 """MCAP chunk size: a recorder killed outright loses at most the chunk it was filling (a fraction of a second
 of a mission's frames). Chunks are LZ4-compressed: fast, and the images in them (JPEG, PNG) do not
 compress further anyway."""
-STATE_TIMEOUT_S = 10.0
-"""How long the recorder waits for the stores' latest values when it starts."""
+STATE_TIMEOUT_S = 30.0
+"""How long the recorder waits for the stores' latest values when it starts (a store busy taking every camera's
+frames answers late: 10 s was once too short in a full test run)."""
 SOURCES = ("uav/", "mission/", "truth/")
 """What :class:`Replayer` puts back by default (relative to the mission's root): the sources' own keys."""
 
