@@ -36,6 +36,9 @@ from bbcs.streams import StreamBudget
 
 log = logging.getLogger(__name__)
 M = TypeVar("M", bound=Message)
+QUERY_PRIORITY = zenoh.Priority.REAL_TIME
+"""Queries (a get, an ask) travel ahead of every stream: a flood of telemetry (which has precedence over
+frames and results) must not hold an operator's question back until it ends."""
 
 
 @dataclass(frozen=True)
@@ -283,7 +286,7 @@ class Blackboard:
         consolidation = zenoh.ConsolidationMode.NONE if history else zenoh.ConsolidationMode.LATEST
         seen: dict[tuple[str, int], Entry[M]] = {}
         replies = self.session.get(selector, target=zenoh.QueryTarget.ALL, consolidation=consolidation,
-                                   timeout=timeout)
+                                   timeout=timeout, priority=QUERY_PRIORITY)
         for reply in replies:
             if reply.ok is None:
                 log.warning("get %s: a replier failed: %s", selector, reply.err.payload.to_string())
@@ -334,7 +337,8 @@ class Blackboard:
         BlackboardError with the answerer's reason when it refused, or when nobody answered."""
         keys.validate_selector(selector)
         errors = []
-        for reply in self.session.get(selector, target=zenoh.QueryTarget.ALL, timeout=timeout):
+        for reply in self.session.get(selector, target=zenoh.QueryTarget.ALL, timeout=timeout,
+                                      priority=QUERY_PRIORITY):
             if reply.ok is None:
                 errors.append(reply.err.payload.to_string())
                 continue
@@ -374,8 +378,12 @@ class Blackboard:
     def report_problem(self, source: str, kind: str, reason: str) -> None:
         """Count, log and report any refused input (a payload, a file) under ``errors/<component>``."""
         verdict = self.rejections.record(kind)
-        log.warning("%s refused input %s: %s", self.component, source, reason)
-        if not verdict.report or self._session is None:
+        if not verdict.report:               # a flood is summarised: one line and one report per kind and interval
+            log.debug("%s refused input %s: %s", self.component, source, reason)
+            return
+        log.warning("%s refused input %s: %s%s", self.component, source, reason,
+                    f" ({verdict.suppressed} more of this kind since the last report)" if verdict.suppressed else "")
+        if self._session is None:
             return
         report = ErrorReport(
             stamp_ns=now_ns(), component=self.component, key=source[:512], kind=kind,

@@ -18,7 +18,7 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
-from bbcs.errors import StoreError
+from bbcs.errors import StoreError, StoreFull
 
 log = logging.getLogger(__name__)
 
@@ -36,6 +36,10 @@ class StoredSample:
     deleted: bool = False
     history: int | None = None
     """This key's own bound on its history (not stored; e.g. error reports'), else the database's."""
+
+    def __len__(self) -> int:
+        """Roughly the bytes it holds in memory (what the store's write queue is bounded by)."""
+        return len(self.payload) + len(self.key) + 100
 
 
 _COLUMNS = "key, time_ns, ts_id, encoding, payload, bulky, deleted"
@@ -107,39 +111,53 @@ class Database:
         return self._conn
 
     def append(self, samples: Iterable[StoredSample]) -> int:
-        """Write samples in one transaction, then trim histories; return how many."""
+        """Write samples in one transaction, then trim histories; return how many. A failed write leaves the
+        database as it was and raises StoreError (StoreFull when the disk has no room): never SQLite's own."""
         samples = list(samples)
         rows = [(s.key, s.time_ns, s.ts_id, s.encoding, s.payload, int(s.bulky), int(s.deleted)) for s in samples]
         if not rows:
             return 0
         with self._lock:
             conn = self.conn
+            counts = dict(self._counts)
             try:
                 conn.execute("BEGIN")
                 conn.executemany(f"INSERT OR IGNORE INTO samples ({_COLUMNS}) VALUES (?, ?, ?, ?, ?, ?, ?)", rows)
                 touched: dict[str, int] = {}
                 for sample in samples:
-                    self._counts[sample.key] = self._counts.get(sample.key, 0) + 1
+                    counts[sample.key] = counts.get(sample.key, 0) + 1
                     touched[sample.key] = sample.history or (self.bulky_history if sample.bulky else self.history)
                 for key, bound in touched.items():
-                    self._trim(conn, key, bound)
+                    self._trim(conn, counts, key, bound)
                 conn.execute("COMMIT")
             except sqlite3.Error as exc:
-                conn.execute("ROLLBACK")
-                self._counts = dict(conn.execute("SELECT key, count(*) FROM samples GROUP BY key"))
-                raise StoreError(f"cannot write to {self.path}: {exc}") from exc
+                self._roll_back(conn)
+                error = StoreFull if getattr(exc, "sqlite_errorcode", None) == sqlite3.SQLITE_FULL else StoreError
+                raise error(f"cannot write to {self.path}: {exc}") from exc
+            self._counts = counts
         return len(rows)
 
-    def _trim(self, conn: sqlite3.Connection, key: str, bound: int) -> None:
-        """Delete the oldest samples of a key once it is 10 % over its bound."""
-        count = self._counts[key]
+    def _roll_back(self, conn: sqlite3.Connection) -> None:
+        """Undo a failed transaction. SQLite may have rolled it back itself (a full disk does): a second
+        ROLLBACK would raise "no transaction is active", so only an open one is rolled back."""
+        if not conn.in_transaction:
+            return
+        try:
+            conn.execute("ROLLBACK")
+        except sqlite3.Error:
+            log.exception("rolling back a failed write to %s failed", self.path)
+
+    def _trim(self, conn: sqlite3.Connection, counts: dict[str, int], key: str, bound: int) -> None:
+        """Delete the oldest samples of a key once it is 10 % over its bound (``counts``: samples per key,
+        updated)."""
+        count = counts[key]
         if count <= bound + max(1, bound // 10):
             return
         excess = count - bound
         conn.execute(
             "DELETE FROM samples WHERE seq IN"
             " (SELECT seq FROM samples WHERE key = ? ORDER BY time_ns, seq LIMIT ?)", (key, excess))
-        self._counts[key] = bound
+        counts[key] = bound
 
     def latest(self) -> dict[str, StoredSample]:
         """The newest sample of every key that is not deleted."""

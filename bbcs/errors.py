@@ -13,7 +13,8 @@ The hierarchy::
     │   └── PayloadTooLarge        over the configured size limit
     ├── AccessDenied               a put the router would drop: outside the user's rights
     ├── SessionError               Zenoh could not open or use the session
-    └── StoreError                 the on-disk store could not be opened or read
+    └── StoreError                 the on-disk store could not be opened, read or written
+        └── StoreFull              its disk (or its database's bound) is full
 
 Every error carries the context needed to act on it (the key, the schema, the
 field); third-party errors are translated at the boundary with ``raise ... from``.
@@ -85,3 +86,8 @@ class SessionError(BlackboardError, RuntimeError):
 
 class StoreError(BlackboardError, RuntimeError):
     """The store's on-disk database could not be opened, read or written."""
+
+
+class StoreFull(StoreError):
+    """A write the store's disk had no room for (SQLite's "database or disk is full"); it succeeds again
+    once space returns."""

@@ -710,7 +710,12 @@ class ErrorReport(Message):
 
 
 class StoreStats(Message):
-    """What a store holds and has made durable."""
+    """What a store holds and has made durable: samples ``accepted`` (in its memory), ``durable`` (on its
+    disk), ``unwritten`` (accepted but never written: its disk failed or was too far behind), ``waiting``
+    for the disk now, and ``disk_error`` while its disk fails ("" when it works)."""
+
+    schema_version: ClassVar[int] = 2
+    migrations: ClassVar[dict] = {1: lambda body: body}     # 2 added unwritten, waiting, disk_error
 
     name: Segment
     keys: Annotated[int, Field(ge=0)]
@@ -718,6 +723,9 @@ class StoreStats(Message):
     durable: Annotated[int, Field(ge=0)]
     rejected: Annotated[int, Field(ge=0)]
     samples_on_disk: Annotated[int, Field(ge=0)]
+    unwritten: Annotated[int, Field(ge=0)] = 0
+    waiting: Annotated[int, Field(ge=0)] = 0
+    disk_error: Annotated[str, Field(max_length=500)] = ""
 
 
 class DurableReceipt(Message):

@@ -10,16 +10,22 @@ in ``docs/durability.md``.
 
 It takes samples only from puts, which the router has checked against their writer's rights: a
 durability query that carries a record is answered, never stored from (it is reported, kind
-``refused_write``). It bounds what a writer can make it keep: at most ``max_error_keys`` keys under
-``errors/`` (each with ``error_history`` samples) and ``max_cameras_per_uav`` camera streams per UAV
-(:mod:`bbcs.streams`).
+``refused_write``). It bounds what a writer can make it keep: at most ``max_keys`` keys per mission and
+``max_missions`` missions, at most ``max_error_keys`` keys under ``errors/`` (each with ``error_history``
+samples) and ``max_cameras_per_uav`` camera streams per UAV (:mod:`bbcs.streams`).
+
+Its disk may fail (full, read-only): the writer then keeps the batch in hand and tries it again every few
+seconds until it goes in, reports the failure under ``errors/<name>`` (kind ``disk_full`` or
+``write_failed``) and in its stats, and acknowledges nothing as durable that is not on disk. Samples
+accepted meanwhile wait in a queue bounded by count and bytes (:mod:`bbcs.write_queue`); once it is full
+they are kept in memory only (the latest value of their key), counted as ``unwritten`` and reported
+(kind ``not_stored``): the store never stalls the blackboard's writers behind its disk.
 """
 
 from __future__ import annotations
 
 import logging
 import math
-import queue
 import threading
 import time
 from collections import OrderedDict
@@ -31,15 +37,24 @@ import zenoh
 from bbcs import codec, keys, qos
 from bbcs.board import Blackboard, now_ns
 from bbcs.database import Database, StoredSample
-from bbcs.errors import InvalidKeyError, StoreError
+from bbcs.errors import InvalidKeyError, StoreError, StoreFull
 from bbcs.messages import DurableReceipt, StoreStats
 from bbcs.timerange import TimeRangeError, parse_time_range, time_parameter
+from bbcs.write_queue import WriteQueue
 
 log = logging.getLogger(__name__)
 
 QUEUE_CAPACITY = 10_000
-"""Accepted samples waiting for the disk; when full, the store's subscriber
-waits (back-pressure) rather than dropping."""
+"""Accepted samples that may wait for the disk."""
+QUEUE_BYTES = 256 * 1024 * 1024
+"""Bytes of accepted samples that may wait for the disk (its memory bound while the disk fails)."""
+ACCEPT_WAIT_S = 1.0
+"""How long a sample waits for room in a full queue while the disk works (back-pressure for a moment);
+while the disk fails, none."""
+RETRY_S = (0.5, 5.0)
+"""A failed write is tried again after the first delay, doubling up to the second."""
+BATCH = 1000
+"""Samples written in one transaction at most."""
 
 
 RECENT_COMMITTED = 100_000
@@ -80,20 +95,32 @@ class Store:
         fsync: bool = False,
         max_error_keys: int = 256,
         error_history: int = 100,
+        max_keys: int = 20_000,
+        max_missions: int = 64,
+        queue_bytes: int = QUEUE_BYTES,
     ) -> None:
         self.board = board
         self.name = keys.validate_segment(name, what="store name")
         self.db = Database(Path(data_dir) / "store.sqlite3", history=history,
                            bulky_history=bulky_history, fsync=fsync)
         self.max_error_keys, self.error_history = max_error_keys, error_history
+        self.max_keys, self.max_missions = max_keys, max_missions
         self._error_keys: set[str] = set()
+        self._keys_of: dict[str, set[str]] = {}
+        """Every key kept, by mission (what ``max_keys`` and ``max_missions`` bound)."""
         self.accepted = 0
         self.durable = 0
+        self.unwritten = 0
+        """Samples accepted into memory that never reached the disk (no room in the queue, or the store
+        stopped while its disk failed)."""
+        self.disk_error = ""
+        """Why the last write failed, while the disk fails ("" when it works)."""
         self._latest: dict[str, StoredSample] = {}
         self._latest_lock = threading.Lock()
-        self._pending: queue.Queue[StoredSample | None] = queue.Queue(QUEUE_CAPACITY)
+        self._pending: WriteQueue[StoredSample] = WriteQueue(QUEUE_CAPACITY, queue_bytes)
         self._durable_cond = threading.Condition()
         self._writer: threading.Thread | None = None
+        self._stopping = threading.Event()
         self._committed: OrderedDict[Identity, None] = OrderedDict()
         self._queued: set[Identity] = set()
         self._awaiting: list[_Awaiting] = []
@@ -133,7 +160,8 @@ class Store:
                 log.debug("undeclare failed", exc_info=True)
         self._declared = []
         if self._writer is not None:
-            self._pending.put(None)
+            self._stopping.set()
+            self._pending.close()
             self._writer.join()
             self._writer = None
         self._answer_awaiting(everyone=True)
@@ -182,66 +210,106 @@ class Store:
                 else:
                     self._latest[key] = stored
             self.accepted += 1
-        self._pending.put(stored)
+        if not self._pending.offer(stored, 0.0 if self.disk_error else ACCEPT_WAIT_S):
+            self._not_written([stored], "no room in its queue for the disk "
+                              + (f"(the disk fails: {self.disk_error})" if self.disk_error else
+                                 f"({len(self._pending)} samples, {self._pending.bytes / 2**20:.0f} MiB wait)"))
         return True
 
+    def _not_written(self, samples: list[StoredSample], why: str) -> None:
+        """Samples accepted into memory that will not reach the disk: counted and reported."""
+        with self._identity_lock:
+            for s in samples:
+                self._queued.discard((s.key, s.time_ns, s.ts_id))
+        with self._durable_cond:
+            self.unwritten += len(samples)
+            self._durable_cond.notify_all()
+        self.board.report_problem(samples[0].key, "not_stored", f"store {self.name} kept {len(samples)} sample(s) "
+                                  f"in memory only (not on disk; {self.unwritten} so far): {why}")
+
     def _within_bounds(self, key: str) -> bool:
-        """Whether a sample under ``key`` (a valid key) may be kept: a new ``errors/`` key while
+        """Whether a sample under ``key`` (a valid key) may be kept: a new key of a mission holding
+        ``max_keys`` (or of a new mission while ``max_missions`` are kept), a new ``errors/`` key while
         ``max_error_keys`` exist, or a camera stream over its UAV's budget, may not (reported)."""
         try:
             parsed = self.board.parse_key(key)
         except InvalidKeyError:
             return False
-        if parsed.uav is not None and parsed.camera is not None:
-            return self.board.admit_stream(parsed.uav, parsed.camera)
-        if parsed.kind is keys.KeyKind.ERRORS and key not in self._error_keys \
-                and parsed.parts["component"] != self.board.component:          # its own reports always go in
+        if parsed.uav is not None and parsed.camera is not None and not self.board.admit_stream(parsed.uav, parsed.camera):
+            return False
+        own_report = parsed.kind is keys.KeyKind.ERRORS and parsed.parts["component"] == self.board.component
+        if parsed.kind is keys.KeyKind.ERRORS and key not in self._error_keys and not own_report:
             if len(self._error_keys) >= self.max_error_keys:
                 self.board.report_problem(key, "too_many_keys", f"store {self.name} keeps error reports of at "
                                           f"most {self.max_error_keys} components (max_error_keys)")
                 return False
             self._error_keys.add(key)
-        return True
+        return own_report or self._key_admitted(parsed.mission, key)
+
+    def _key_admitted(self, mission: str, key: str) -> bool:
+        """Whether ``key`` is kept already, or may be: its mission holds fewer than ``max_keys`` keys (and is
+        one of ``max_missions``); a refusal is reported."""
+        with self._identity_lock:
+            kept = self._keys_of.get(mission)
+            if kept is not None and key in kept:
+                return True
+            if kept is None and len(self._keys_of) < self.max_missions:
+                kept = self._keys_of[mission] = set()
+            if kept is not None and len(kept) < self.max_keys:
+                kept.add(key)
+                return True
+        why = (f"mission {mission} has {self.max_keys} keys (max_keys)" if kept is not None
+               else f"it keeps {self.max_missions} missions (max_missions)")
+        self.board.report_problem(key, "too_many_keys", f"store {self.name} refuses a new key: {why}")
+        return False
 
     def _write_loop(self) -> None:
-        stopping = False
-        while not stopping:
-            try:
-                batch = [self._pending.get(timeout=0.25)]
-            except queue.Empty:
-                self._answer_awaiting()           # the waits that ran out
-                continue
-            while len(batch) < 1000:
-                try:
-                    batch.append(self._pending.get_nowait())
-                except queue.Empty:
-                    break
-            stopping = None in batch
-            batch = [s for s in batch if s is not None]
+        while (batch := self._pending.take(BATCH, 0.25)) is not None:
+            if batch:
+                self._write(batch)
+            self._answer_awaiting()               # the committed ones, and the waits that ran out
+
+    def _write(self, batch: list[StoredSample]) -> None:
+        """Write ``batch`` to disk, trying again while the disk fails (reported) until it goes in or the
+        store stops."""
+        delay = RETRY_S[0]
+        while True:
             try:
                 written = self.db.append(batch)
-            except StoreError:
-                log.exception("store %s could not write %d samples; retrying them", self.name, len(batch))
-                for s in batch:
-                    self._pending.put(s)
-                continue
-            with self._identity_lock:
-                for s in batch:
-                    identity = (s.key, s.time_ns, s.ts_id)
-                    self._queued.discard(identity)
-                    self._committed[identity] = None
-                while len(self._committed) > RECENT_COMMITTED:
-                    self._committed.popitem(last=False)
-            with self._durable_cond:
-                self.durable += written
-                self._durable_cond.notify_all()
+                break
+            except StoreError as exc:
+                self._disk_failed(exc, len(batch))
+            if self._stopping.wait(delay):
+                self._not_written(batch, f"the store stopped while its disk failed: {self.disk_error}")
+                return
             self._answer_awaiting()
+            delay = min(2 * delay, RETRY_S[1])
+        if self.disk_error:
+            log.warning("store %s writes to %s again", self.name, self.db.path)
+            self.disk_error = ""
+        with self._identity_lock:
+            for s in batch:
+                identity = (s.key, s.time_ns, s.ts_id)
+                self._queued.discard(identity)
+                self._committed[identity] = None
+            while len(self._committed) > RECENT_COMMITTED:
+                self._committed.popitem(last=False)
+        with self._durable_cond:
+            self.durable += written
+            self._durable_cond.notify_all()
+
+    def _disk_failed(self, error: StoreError, samples: int) -> None:
+        """A write failed: said in the stats, the log and under ``errors/<name>`` (rate-limited)."""
+        self.disk_error = str(error)
+        kind = "disk_full" if isinstance(error, StoreFull) else "write_failed"
+        self.board.report_problem(str(self.db.path), kind, f"store {self.name} cannot write {samples} samples: {error}; "
+                                  f"nothing more is durable until it can (it tries again)")
 
     def flush(self, timeout: float = 10.0) -> bool:
-        """Wait until every sample accepted so far is committed to disk."""
+        """Wait until every sample accepted so far is committed to disk (or known never to be)."""
         target = self.accepted
         with self._durable_cond:
-            return self._durable_cond.wait_for(lambda: self.durable >= target, timeout)
+            return self._durable_cond.wait_for(lambda: self.durable + self.unwritten >= target, timeout)
 
     # -- answering ------------------------------------------------------------
 
@@ -262,7 +330,8 @@ class Store:
             time_param = time_parameter(str(query.parameters))
             if time_param:
                 window = parse_time_range(time_param)
-                self.flush()
+                if not self.disk_error:           # what is on its way to the disk is in the answer
+                    self.flush()
                 names = self._matching(query.key_expr, list(self.db.known_keys()))
                 samples = self.db.history_of(names, *window.bounds_ns())
             else:
@@ -348,7 +417,8 @@ class Store:
     def stats(self) -> StoreStats:
         return StoreStats(stamp_ns=now_ns(), name=self.name, keys=len(self._latest), accepted=self.accepted,
                           durable=self.durable, rejected=self.board.rejections.total,
-                          samples_on_disk=self.db.count())
+                          samples_on_disk=self.db.count(), unwritten=self.unwritten, waiting=len(self._pending),
+                          disk_error=self.disk_error[:500])
 
     def _on_stats_query(self, query: zenoh.Query) -> None:
         try:

@@ -109,6 +109,11 @@ def store(
     max_error_keys: Annotated[int, typer.Option(help="Components whose error reports it keeps (errors/<component>); "
                                                 "reports of more are refused.", min=1)] = 256,
     error_history: Annotated[int, typer.Option(help="Samples kept per errors/ key.", min=1)] = 100,
+    max_keys: Annotated[int, typer.Option(help="Keys kept per mission; samples of more keys are refused.",
+                                          min=1)] = 20_000,
+    max_missions: Annotated[int, typer.Option(help="Missions kept; samples of more are refused.", min=1)] = 64,
+    queue_mb: Annotated[int, typer.Option(help="MiB of accepted samples that may wait for the disk (while it fails: "
+                                          "beyond, samples are kept in memory only and counted).", min=1)] = 256,
     connect: options.Connect = None,
     listen: options.Listen = None,
     mode: options.Mode = None,
@@ -122,7 +127,8 @@ def store(
     try:
         with Blackboard(settings, component=name) as board, \
                 Store(board, settings.data_dir, name=name, history=history, bulky_history=frame_history,
-                      fsync=fsync, max_error_keys=max_error_keys, error_history=error_history) as memory:
+                      fsync=fsync, max_error_keys=max_error_keys, error_history=error_history, max_keys=max_keys,
+                      max_missions=max_missions, queue_bytes=queue_mb * 2**20) as memory:
             typer.echo(f"store {name}: {len(memory.db.known_keys())} keys in {memory.db.path} (Ctrl-C to stop)",
                        err=True)
             wait_for_stop_signal()

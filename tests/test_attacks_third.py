@@ -1,0 +1,155 @@
+"""The third attack on the running system (docs/RELIABILITY.md, "Attacks tried (third round)"): each finding
+replayed against real processes, and what each now gets."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from bbcs import keys, messages as m, testing
+from bbcs.delivery import Fifo
+from bbcs.durable import NotDurable, put_durable
+
+
+def comets_process(*argv: str, log: Path, env: dict | None = None) -> subprocess.Popen:
+    """``comets <argv>`` as its own process, its log in the file ``log``."""
+    with open(log, "ab") as out:
+        return subprocess.Popen([sys.executable, "-m", "bbcs", *argv], env={**os.environ, **(env or {})},
+                                stdout=subprocess.DEVNULL, stderr=out)
+
+
+def rss_mb(pid: int) -> float:
+    """A process's resident memory (MiB), from /proc."""
+    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+        if line.startswith("VmRSS:"):
+            return int(line.split()[1]) / 1024
+    raise RuntimeError(f"no VmRSS for {pid}")
+
+
+def noisy_jpeg(width: int, height: int, seed: int = 0) -> bytes:
+    """A JPEG of noise (it does not compress: about 1 MB at 1024 × 768)."""
+    pixels = np.random.default_rng(seed).integers(0, 256, (height, width, 3), dtype=np.uint8)
+    return cv2.imencode(".jpg", pixels, [cv2.IMWRITE_JPEG_QUALITY, 95])[1].tobytes()
+
+
+def store_stats(board, name: str = "store") -> m.StoreStats:
+    entry = board.latest(keys.store_stats(board.mission, name), m.StoreStats, timeout=10)
+    assert entry is not None, f"store {name} did not answer its stats"
+    return entry.message
+
+
+# -- 3. a full disk ----------------------------------------------------------------------------------
+
+@pytest.fixture
+def small_disk(tmp_path):
+    """A 24 MiB file system of its own (tmpfs), to fill up; skipped where mounting is not allowed."""
+    mount = tmp_path / "disk"
+    mount.mkdir()
+    done = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=24m", "tmpfs", str(mount)], capture_output=True,
+                          text=True)
+    if done.returncode != 0:
+        pytest.skip(f"a small file system is needed to fill (mount -t tmpfs as root): {done.stderr.strip()}")
+    try:
+        yield mount
+    finally:
+        subprocess.run(["umount", "-l", str(mount)], check=False)
+
+
+def fill(disk: Path) -> Path:
+    """Fill ``disk`` to the last byte with one file; the file."""
+    filler = disk / "filler"
+    fd = os.open(filler, os.O_WRONLY | os.O_CREAT)
+    try:
+        for size in (1 << 16, 1):
+            try:
+                while True:
+                    os.write(fd, b"\0" * size)
+            except OSError:
+                pass
+    finally:
+        os.close(fd)
+    return filler
+
+
+def test_a_full_disk_is_reported_nothing_unwritten_is_durable_memory_stays_bounded_and_writing_resumes(
+        board_factory, endpoint, small_disk, tmp_path):
+    board = board_factory("writer")
+    reports = board.subscribe(keys.errors("demo", "store"), m.ErrorReport, Fifo(256))
+    log = tmp_path / "store.log"
+    store = comets_process("store", "--data", str(small_disk / "store"), "--queue-mb", "16", "-e", endpoint, log=log)
+    try:
+        assert board.wait_for_presence("store", "store", 60), log.read_text()[-2000:]
+        assert put_durable(board, keys.status("demo"), m.MissionStatus(stamp_ns=time.time_ns(), mission="demo",
+                                                                       state="running")) == ("store",)
+        filler = fill(small_disk)
+        rss_before = rss_mb(store.pid)
+        full_ns = time.time_ns()
+        with pytest.raises(NotDurable):                   # not on disk: never acknowledged as if it were
+            put_durable(board, keys.alarm("demo", "a1"), m.Alarm(
+                stamp_ns=time.time_ns(), alarm_id="a1", state="detected", position_enu_m=(1, 2, 0), lat_deg=40.1,
+                lon_deg=-8.2, cov_m2=np.eye(2), first_detected_ns=1), timeout=4)
+        reported = None
+        while reported is None and (entry := reports.recv(timeout=30)) is not None:
+            if entry.message.kind == "disk_full":
+                reported = (entry.message.stamp_ns - full_ns) / 1e9
+        assert reported is not None, "the full disk was never reported under errors/store"
+
+        jpeg = noisy_jpeg(1024, 768)                      # 300 frames of about 1 MB each: 300 MB, 16 MiB of queue
+        for seq in range(300):
+            board.put(keys.frame("demo", "karma", "visual"), testing.frame(data=jpeg, seq=seq))
+            board.put(keys.telemetry("demo", "karma"), testing.telemetry())
+        stats = store_stats(board)
+        grown = rss_mb(store.pid) - rss_before
+        print(f"full disk: reported after {reported:.2f} s; RSS +{grown:.0f} MiB for {300 * len(jpeg) / 2**20:.0f} MiB "
+              f"of frames; {stats.unwritten} unwritten, error {stats.disk_error!r}")
+        assert "full" in stats.disk_error and stats.unwritten > 0
+        assert grown < 100, f"the store grew by {grown:.0f} MiB while its disk was full"
+        assert board.latest(keys.telemetry("demo", "karma"), m.Telemetry) is not None   # it still answers
+
+        filler.unlink()                                   # space returns: durable again
+        assert put_durable(board, keys.status("demo"), m.MissionStatus(stamp_ns=time.time_ns(), mission="demo",
+                                                                       state="running"), timeout=60) == ("store",)
+        assert store_stats(board).disk_error == ""
+    finally:
+        store.terminate()
+        store.wait(30)
+
+
+# -- 7. a flood of keys ----------------------------------------------------------------------------
+
+def test_a_flood_of_new_keys_is_bounded_counted_and_gets_are_still_answered(board_factory, store_factory):
+    board = board_factory("flooder")
+    asker = board_factory("asker")
+    store_factory(board, "store", None, "--max-keys", "3000")
+    key = keys.status("demo")
+    put_durable(board, key, m.MissionStatus(stamp_ns=time.time_ns(), mission="demo", state="running"))
+    before = store_stats(asker)
+    sent, done = 12_000, threading.Event()
+
+    def flood() -> None:
+        for i in range(sent):
+            board.put(keys.telemetry("demo", f"u{i}"), testing.telemetry(f"u{i}"))
+        done.set()
+    threading.Thread(target=flood, daemon=True).start()
+    waits = []
+    while not done.is_set():                          # the mission's status, asked for all through the flood
+        started = time.monotonic()
+        answer = asker.latest(key, m.MissionStatus, timeout=5)
+        waits.append(time.monotonic() - started)
+        assert answer is not None and answer.message.state == m.MissionState.RUNNING
+    deadline = time.monotonic() + 60
+    while (stats := store_stats(asker)).accepted + stats.rejected - before.accepted - before.rejected < sent:
+        assert time.monotonic() < deadline, f"{sent} sent, the store accounts for {stats.accepted + stats.rejected}"
+    refused = stats.rejected - before.rejected
+    print(f"key flood: {sent} new keys, {stats.accepted - before.accepted} kept, {refused} refused; {len(waits)} gets "
+          f"answered, the slowest in {max(waits):.2f} s (median {sorted(waits)[len(waits) // 2]:.3f} s)")
+    assert stats.keys <= 3000 + 5 and refused >= sent - 3000
+    assert stats.accepted - before.accepted + refused >= sent      # every put accounted for (and the store's reports)
