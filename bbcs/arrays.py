@@ -22,6 +22,9 @@ import numpy as np
 from pydantic import AfterValidator, BeforeValidator, Field, PlainSerializer, WithJsonSchema
 
 _Finite = Annotated[float, Field(allow_inf_nan=False)]
+NDARRAY_MARK = "x-ndarray"
+"""The JSON-schema keyword that marks a variable array (its dtype and shape): in JSON a nested list, in a
+payload the codec's ndarray extension (:func:`bbcs.codec.payload_schema` says so)."""
 
 
 def _as_finite(value: Any, dtype: type) -> np.ndarray:
@@ -71,7 +74,7 @@ def _points_type(k: int, dtype: type = np.float64) -> Any:
         np.ndarray,
         BeforeValidator(_points(k, dtype)),
         PlainSerializer(_nested_list, when_used="json"),
-        WithJsonSchema({"type": "array", "description": f"array of shape (N, {k})"}),
+        WithJsonSchema({"type": "array", "description": f"array of shape (N, {k})", NDARRAY_MARK: f"{dtype().dtype.str} (N, {k})"}),
     ]
 
 
@@ -99,7 +102,7 @@ Covariances2 = Annotated[
     np.ndarray,
     BeforeValidator(lambda v: _check_cov_stack(_as_finite(v, np.float64))),
     PlainSerializer(_nested_list, when_used="json"),
-    WithJsonSchema({"type": "array", "description": "array of shape (N, 2, 2)"}),
+    WithJsonSchema({"type": "array", "description": "array of shape (N, 2, 2)", NDARRAY_MARK: "<f8 (N, 2, 2)"}),
 ]
 """float64 array of shape (N, 2, 2): one 2×2 covariance per point."""
 
@@ -133,7 +136,8 @@ HeightGrid = Annotated[
     np.ndarray,
     BeforeValidator(_heights),
     PlainSerializer(_nested_list, when_used="json"),
-    WithJsonSchema({"type": "array", "description": "float32 array of shape (H, W), NaN where there is no data"}),
+    WithJsonSchema({"type": "array", "description": "float32 array of shape (H, W), NaN where there is no data",
+                    NDARRAY_MARK: "<f4 (H, W)"}),
 ]
 """float32 array of shape (H, W): heights on a grid, NaN where there is no data."""
 

@@ -16,8 +16,9 @@ full format is in ``docs/payload.md``.
 
 from __future__ import annotations
 
+import functools
 import struct
-from typing import TypeVar, overload
+from typing import Any, TypeVar, overload
 
 import msgpack
 import numpy as np
@@ -31,6 +32,7 @@ from bbcs.errors import (
     UnknownSchema,
     UnsupportedVersion,
 )
+from bbcs.arrays import NDARRAY_MARK
 from bbcs.images import DEFAULT_MAX_IMAGE_PIXELS
 from bbcs.messages import BY_SCHEMA, Message
 
@@ -181,3 +183,31 @@ def schema_from_encoding(encoding: str) -> tuple[str, int] | None:
         return None
     name, _, version = schema.rpartition("@")
     return (name, int(version)) if version.isdigit() else None
+
+
+@functools.cache
+def payload_schema(model: type[Message]) -> dict:
+    """The JSON schema of ``model``'s payloads as a plain msgpack library unpacks them: the model's fields
+    (pydantic's schema) with ``_schema`` and ``_v``, encoded images as msgpack ``bin`` and variable arrays
+    as the ndarray extension (neither a JSON type: their schema says what they are and does not
+    constrain the type). A standard JSON-schema validator accepts every payload of the model."""
+    schema = _as_packed(model.model_json_schema(mode="serialization"))
+    schema["properties"] = {"_schema": {"const": model.schema_name}, "_v": {"const": model.schema_version},
+                            **schema.get("properties", {})}
+    schema["required"] = ["_schema", "_v", *schema.get("required", [])]
+    return schema
+
+
+def _as_packed(node: Any) -> Any:
+    """A JSON-schema node with bytes and variable arrays as the payload carries them."""
+    if isinstance(node, list):
+        return [_as_packed(item) for item in node]
+    if not isinstance(node, dict):
+        return node
+    if NDARRAY_MARK in node:
+        return {"description": f"msgpack extension type {NDARRAY_EXT} (ndarray, docs/payload.md): "
+                               f"{node[NDARRAY_MARK]}", NDARRAY_MARK: node[NDARRAY_MARK]}
+    if node.get("type") == "string" and node.get("format") in ("base64", "base64url"):
+        return {"description": "msgpack bin: the bytes as they are (an encoded image)",
+                **{k: v for k, v in node.items() if k not in ("type", "format")}}
+    return {key: _as_packed(value) for key, value in node.items()}

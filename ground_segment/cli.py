@@ -391,11 +391,18 @@ def foxglove(
     host: Annotated[str, typer.Option(help="Address to listen on (the server only sends; beyond loopback anyone "
                                       "who reaches it sees the mission).")] = "127.0.0.1",
     port: Annotated[int, typer.Option(help="TCP port (Foxglove's default: 8765).", min=1, max=65535)] = 8765,
+    max_clients: Annotated[int, typer.Option(help="Clients served at once (more are refused).", min=1,
+                                             max=256)] = 16,
+    client_mb: Annotated[float, typer.Option(help="MiB of messages that may wait for one client (beyond, its oldest "
+                                             "images are dropped).", min=0.5, max=256)] = 8.0,
+    allow_origin: Annotated[Optional[list[str]], typer.Option(
+        help="A web page (origin) allowed to connect beside Foxglove's own app.")] = None,
     connect: options.Connect = None, listen: options.Listen = None, mode: options.Mode = None,
     config: options.Config = None, mission: options.Mission = None,
 ) -> None:
     """Serve the mission live to Foxglove (its WebSocket protocol, its schemas): every camera, each UAV's pose,
-    trail and fix, the fire front on the map, alarms, tracks and telemetry (docs/foxglove.md)."""
+    trail and fix, the fire front on the map, alarms, tracks and telemetry (docs/foxglove.md). Each client's
+    waiting messages are bounded, and one that stops reading is closed."""
     from bbcs.cli.roles import run_until_stopped
     from bbcs.endpoints import PortInUse, check_listen
     from ground_segment.foxglove_bridge import FoxgloveBridge
@@ -405,7 +412,12 @@ def foxglove(
     except PortInUse as exc:
         raise options.fail(str(exc), 2) from None
     settings = options.settings(mission=mission, connect=connect, listen=listen, mode=mode, config=config)
-    run_until_stopped(settings, "foxglove", lambda board: FoxgloveBridge(board, host=host, port=port),
+    from ground_segment.foxglove_server import FOXGLOVE_ORIGINS
+
+    def make(board):
+        return FoxgloveBridge(board, host=host, port=port, max_clients=max_clients,
+                              client_bytes=int(client_mb * 2**20), origins=[*FOXGLOVE_ORIGINS, *(allow_origin or [])])
+    run_until_stopped(settings, "foxglove", make,
                       f"foxglove on ws://{host}:{port}: in Foxglove, Open connection > Foxglove WebSocket (Ctrl-C to "
                       "stop)")
 

@@ -1,5 +1,6 @@
 """The mission live in Foxglove: `comets foxglove` serves the blackboard over Foxglove's WebSocket protocol
-(the foxglove-sdk server), in Foxglove's own schemas, JSON-encoded:
+(:mod:`.foxglove_server`, bounded per client), in Foxglove's own schemas, protobuf-encoded
+(:mod:`bbcs.foxglove_schemas`):
 
 | topic | schema | from |
 |---|---|---|
@@ -8,97 +9,73 @@
 | ``/tf`` | ``foxglove.FrameTransform`` | telemetry: each UAV's pose in the mission frame (ENU; the UAV's frame x forward, y left, z up) |
 | ``/<uav>/trail`` | ``foxglove.PosesInFrame`` | the last ``TRAIL`` positions, once a second (the 3-D panel) |
 | ``/ems/front`` | ``foxglove.GeoJSON`` | the fire front, burnt area and spot fires (the Map panel) |
-| ``/<uav>/telemetry``, ``/dacle/alarms``, ``/aiip/<uav>/<camera>/tracks`` | the blackboard's own (``Telemetry``, ``Alarm``, ``TrackSet``) | for plots and the raw messages panel |
+| ``/<uav>/telemetry``, ``/dacle/alarms``, ``/aiip/<uav>/<camera>/tracks`` | the blackboard's own (``Telemetry``, ``Alarm``, ``TrackSet``), JSON | for plots and the raw messages panel |
 
 The server only sends: it offers no client publishing, services or parameters, and listens on
-127.0.0.1 unless told otherwise. ``docs/foxglove-layout.json`` opens it all at once.
+127.0.0.1 unless told otherwise. ``docs/foxglove-layout.json`` opens it all at once. A message is made
+only for a channel some client takes.
 """
 
 from __future__ import annotations
 
+import functools
 import json
 import logging
-import math
 import threading
 from collections import deque
 
-import foxglove
+import foxglove.messages as fox
 
 from bbcs import keys, messages as m
 from bbcs.delivery import Callback, Ring
-from bbcs.recording import FOXGLOVE_SCHEMAS, foxglove_of, foxglove_time, json_schema
+from bbcs.foxglove_schemas import MISSION_FRAME, foxglove_of, pose_of, schema_of, stamp
+from ground_segment.foxglove_server import FoxgloveServer
 
 log = logging.getLogger(__name__)
 TRAIL = 300
 """Positions kept in each UAV's trail."""
 
-_VECTOR = {"type": "object", "properties": {k: {"type": "number"} for k in "xyz"}}
-_QUATERNION = {"type": "object", "properties": {k: {"type": "number"} for k in "xyzw"}}
-_POSE = {"type": "object", "properties": {"position": _VECTOR, "orientation": _QUATERNION}}
-LIVE_SCHEMAS = {
-    **FOXGLOVE_SCHEMAS,
-    "foxglove.FrameTransform": {"type": "object", "properties": {
-        "timestamp": FOXGLOVE_SCHEMAS["foxglove.LocationFix"]["properties"]["timestamp"],
-        "parent_frame_id": {"type": "string"}, "child_frame_id": {"type": "string"},
-        "translation": _VECTOR, "rotation": _QUATERNION}},
-    "foxglove.PosesInFrame": {"type": "object", "properties": {
-        "timestamp": FOXGLOVE_SCHEMAS["foxglove.LocationFix"]["properties"]["timestamp"],
-        "frame_id": {"type": "string"}, "poses": {"type": "array", "items": _POSE}}},
-}
-MISSION_FRAME = "mission"
-
-
-def quaternion(telemetry: m.Telemetry) -> dict:
-    """The UAV's attitude as a rotation of its x-forward, y-left, z-up frame in ENU (x, y, z, w): heading
-    (clockwise from north) about up, then pitch (nose up) and roll (right wing down)."""
-    yaw = math.radians(90.0 - telemetry.yaw_deg)
-    pitch, roll = -math.radians(telemetry.pitch_deg), math.radians(telemetry.roll_deg)
-    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
-    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
-    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
-    return {"w": cr * cp * cy + sr * sp * sy, "x": sr * cp * cy - cr * sp * sy,
-            "y": cr * sp * cy + sr * cp * sy, "z": cr * cp * sy - sr * sp * cy}
-
-
-def pose_of(telemetry: m.Telemetry) -> dict:
-    e, n, u = telemetry.position_enu_m
-    return {"position": {"x": e, "y": n, "z": u}, "orientation": quaternion(telemetry)}
-
 
 class FoxgloveBridge:
-    """Serves the blackboard's mission (``board``) to Foxglove on ``host``:``port`` until :meth:`stop`."""
+    """Serves the blackboard's mission (``board``) to Foxglove on ``host``:``port`` until :meth:`stop`
+    (``server_options``: :class:`~.foxglove_server.FoxgloveServer`'s bounds)."""
 
-    def __init__(self, board, *, host: str = "127.0.0.1", port: int = 8765) -> None:
+    def __init__(self, board, *, host: str = "127.0.0.1", port: int = 8765, **server_options) -> None:
         self.board = board
-        self.host, self.port = host, port
-        self.server = None
+        self.server = FoxgloveServer(name=f"COMETS-Z {board.mission}", host=host, port=port, **server_options)
         self.sent = 0
-        self._channels: dict[str, foxglove.Channel] = {}
+        self._channels: dict[str, int | None] = {}
         self._trails: dict[str, deque] = {}
         self._lock = threading.Lock()
         self._stop = threading.Event()
 
-    def _channel(self, topic: str, schema_name: str, schema: dict) -> foxglove.Channel:
-        with self._lock:
-            channel = self._channels.get(topic)
-            if channel is None:
-                channel = self._channels[topic] = foxglove.Channel(
-                    topic, schema=foxglove.Schema(name=schema_name, encoding="jsonschema",
-                                                  data=json.dumps(schema).encode()), message_encoding="json")
-            return channel
+    @property
+    def port(self) -> int:
+        return self.server.port
 
-    def _send(self, topic: str, schema_name: str, schema: dict, body: dict, stamp_ns: int) -> None:
-        self._channel(topic, schema_name, schema).log(body, log_time=stamp_ns)
-        self.sent += 1
+    def _channel(self, topic: str, encoding: str, schema: tuple[str, str, bytes]) -> int | None:
+        with self._lock:
+            if topic not in self._channels:
+                name, schema_encoding, data = schema
+                self._channels[topic] = self.server.add_channel(topic, encoding, name, data, schema_encoding)
+            return self._channels[topic]
+
+    def _send(self, topic: str, encoding: str, schema: tuple[str, str, bytes], make, stamp_ns: int) -> None:
+        """Send ``make()`` (the message's bytes) on ``topic``, if a client takes it."""
+        channel = self._channel(topic, encoding, schema)
+        if channel is not None and self.server.subscribed(channel):
+            self.server.publish(channel, stamp_ns, make())
+            self.sent += 1
 
     def _on_entry(self, entry) -> None:
         message = entry.message
-        stamp = getattr(message, "stamp_ns", 0) or entry.time_ns
+        stamp_ns = getattr(message, "stamp_ns", 0) or entry.time_ns
         try:
-            for topic, schema_name, body in foxglove_of(message):
-                self._send(topic, schema_name, LIVE_SCHEMAS[schema_name], body, stamp)
+            for topic, made in foxglove_of(message):
+                self._send(topic, "protobuf", schema_of(type(made)), made.encode, stamp_ns)
             if isinstance(message, m.Telemetry):
-                self._telemetry(message)
+                self._raw(f"/{message.uav}/telemetry", message)
+                self._trail(message)
             elif isinstance(message, m.Alarm):
                 self._raw("/dacle/alarms", message)
             elif isinstance(message, m.TrackSet):
@@ -107,30 +84,23 @@ class FoxgloveBridge:
             log.exception("foxglove: %s could not be sent", entry.key)
 
     def _raw(self, topic: str, message) -> None:
-        self._send(topic, message.schema_name, json_schema(type(message)), message.model_dump(mode="json"),
-                   message.stamp_ns)
+        schema = (message.schema_name, "jsonschema", _json_schema(type(message)))
+        self._send(topic, "json", schema, lambda: message.model_dump_json().encode(), message.stamp_ns)
 
-    def _telemetry(self, telemetry: m.Telemetry) -> None:
-        self._raw(f"/{telemetry.uav}/telemetry", telemetry)
-        pose = pose_of(telemetry)
-        self._send("/tf", "foxglove.FrameTransform", LIVE_SCHEMAS["foxglove.FrameTransform"], {
-            "timestamp": foxglove_time(telemetry.stamp_ns), "parent_frame_id": MISSION_FRAME,
-            "child_frame_id": telemetry.uav, "translation": pose["position"], "rotation": pose["orientation"]},
-            telemetry.stamp_ns)
+    def _trail(self, telemetry: m.Telemetry) -> None:
         with self._lock:
             trail = self._trails.setdefault(telemetry.uav, deque(maxlen=TRAIL))
             due = not trail or telemetry.stamp_ns - trail[-1][0] >= 1e9
             if due:
-                trail.append((telemetry.stamp_ns, pose))
+                trail.append((telemetry.stamp_ns, pose_of(telemetry)))
                 poses = [p for _, p in trail]
         if due:
-            self._send(f"/{telemetry.uav}/trail", "foxglove.PosesInFrame", LIVE_SCHEMAS["foxglove.PosesInFrame"], {
-                "timestamp": foxglove_time(telemetry.stamp_ns), "frame_id": MISSION_FRAME, "poses": poses},
-                telemetry.stamp_ns)
+            self._send(f"/{telemetry.uav}/trail", "protobuf", schema_of(fox.PosesInFrame),
+                       lambda: fox.PosesInFrame(timestamp=stamp(telemetry.stamp_ns), frame_id=MISSION_FRAME,
+                                                poses=poses).encode(), telemetry.stamp_ns)
 
     def run(self) -> None:
-        self.server = foxglove.start_server(name=f"COMETS-Z {self.board.mission}", host=self.host, port=self.port)
-        self.port = self.server.port
+        self.server.start()
         mission = self.board.mission
         rings = [self.board.subscribe(s, None, Ring(8)) for s in (keys.frame(mission, "*", "*"),
                                                                    keys.stabilised(mission, "*", "*"))]
@@ -141,14 +111,15 @@ class FoxgloveBridge:
                    for ring in rings]
         for thread in threads:
             thread.start()
-        log.info("foxglove: serving mission %s on ws://%s:%d", mission, self.host, self.port)
+        log.info("foxglove: serving mission %s on ws://%s:%d", mission, self.server.host, self.server.port)
         self._stop.wait()
         for ring in rings:
             ring.close()
         for thread in threads:
             thread.join(5)
         self.server.stop()
-        log.info("foxglove: %d messages sent", self.sent)
+        log.info("foxglove: %d messages sent, %d clients refused, %d closed for not reading", self.sent,
+                 self.server.refused, self.server.closed_slow)
 
     def _drain(self, ring) -> None:
         """Images from a ring (the newest kept when Foxglove's client is slower than the cameras)."""
@@ -157,3 +128,9 @@ class FoxgloveBridge:
 
     def stop(self) -> None:
         self._stop.set()
+
+
+@functools.cache
+def _json_schema(model: type) -> bytes:
+    """A model's JSON schema (its JSON form), built once per model."""
+    return json.dumps(model.model_json_schema(mode="serialization")).encode()

@@ -4,6 +4,8 @@ replayed against real processes, and what each now gets."""
 from __future__ import annotations
 
 import os
+import socket
+import struct
 import subprocess
 import sys
 import threading
@@ -13,10 +15,12 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
+from websockets.exceptions import InvalidStatus
 
 from bbcs import keys, messages as m, testing
 from bbcs.delivery import Fifo
 from bbcs.durable import NotDurable, put_durable
+from tests.foxglove_client import connected, first_messages
 
 
 def comets_process(*argv: str, log: Path, env: dict | None = None) -> subprocess.Popen:
@@ -153,3 +157,76 @@ def test_a_flood_of_new_keys_is_bounded_counted_and_gets_are_still_answered(boar
           f"answered, the slowest in {max(waits):.2f} s (median {sorted(waits)[len(waits) // 2]:.3f} s)")
     assert stats.keys <= 3000 + 5 and refused >= sent - 3000
     assert stats.accepted - before.accepted + refused >= sent      # every put accounted for (and the store's reports)
+
+
+# -- 2. Foxglove clients that never read ---------------------------------------------------------------
+
+def open_fds(pid: int) -> int:
+    return len(os.listdir(f"/proc/{pid}/fd"))
+
+
+def abort(ws) -> None:
+    """Close a client's connection with a reset, as a process killed outright does."""
+    ws.socket.setsockopt(socket.SOL_SOCKET, socket.SO_LINGER, struct.pack("ii", 1, 0))
+    ws.socket.close()
+
+
+def test_foxglove_clients_that_never_read_cost_a_bounded_memory_and_new_clients_are_served(endpoint, board_factory,
+                                                                                            tmp_path):
+    board = board_factory("uav")
+    port = testing.free_port()
+    bridge = comets_process("foxglove", "--port", str(port), "-e", endpoint, log=tmp_path / "bridge.log")
+    images = {f"/karma/{camera}/frame" for camera in ("visual", "wide")}
+    jpeg = noisy_jpeg(1024, 768)
+    stop = threading.Event()
+
+    def cameras() -> None:                                 # two 1 MB cameras at 10 Hz
+        seq = 0
+        while not stop.is_set():
+            for camera in ("visual", "wide"):
+                board.put(keys.frame("demo", "karma", camera), testing.frame("karma", camera, data=jpeg, seq=seq))
+            seq += 1
+            stop.wait(0.1)                                 # the cameras' pace
+    threading.Thread(target=cameras, daemon=True).start()
+    try:
+        with connected(port) as ws:                        # served as a reader is
+            assert set(first_messages(ws, images)) == images
+            baseline = rss_mb(bridge.pid)
+        sleepers = []
+        for _ in range(5):                                 # subscribe, take one image each, then read no more
+            ws = connected(port)
+            assert set(first_messages(ws, images)) == images
+            sleepers.append(ws)
+        peak = 0.0
+        deadline = time.monotonic() + 20
+        while time.monotonic() < deadline:                 # 20 s of 20 MB/s offered to each
+            peak = max(peak, rss_mb(bridge.pid))
+            stop.wait(0.5)                                 # sampling the memory, not synchronising
+        crowd, refused = [], 0
+        for _ in range(200):
+            try:
+                ws = connected(port, timeout=5)
+                first_messages(ws, images, timeout=5)
+                crowd.append(ws)
+            except InvalidStatus as exc:
+                refused += exc.response.status_code == 503
+        peak = max(peak, rss_mb(bridge.pid))
+        fds_full = open_fds(bridge.pid)
+        for ws in sleepers + crowd:
+            abort(ws)
+        deadline = time.monotonic() + 60                   # every descriptor let go, once the server notices
+        while open_fds(bridge.pid) > fds_full - len(crowd) and time.monotonic() < deadline:
+            stop.wait(0.5)
+        fds_after = open_fds(bridge.pid)
+        with connected(port) as ws:                        # a newcomer is served
+            assert set(first_messages(ws, images)) == images
+        after = rss_mb(bridge.pid)
+        print(f"foxglove: RSS {baseline:.0f} MiB with one reader, {peak:.0f} at most with 5 clients that never read "
+              f"(closed after 10 s) and {len(crowd)} more ({refused} of 200 refused), {after:.0f} after; descriptors "
+              f"{fds_full} -> {fds_after}")
+        assert peak <= 500 and len(crowd) <= 16 and refused == 200 - len(crowd)
+        assert fds_after <= fds_full - len(crowd)           # the sleepers' went when they were closed
+    finally:
+        stop.set()
+        bridge.terminate()
+        bridge.wait(20)

@@ -11,7 +11,7 @@ from bbcs import keys
 from bbcs.cli import options
 from bbcs.cli.roles import run_until_stopped
 from bbcs.files import FileRefused, output_file
-from bbcs.recording import SOURCES, Recorder, RecordingFileError, Replayer
+from bbcs.recording import SOURCES, Reading, Recorder, RecordingFileError, Replayer
 
 
 def record(
@@ -47,15 +47,20 @@ def replay(
     file: Annotated[Path, typer.Argument(help="An MCAP file `comets record` wrote.", exists=True, dir_okay=False)],
     speed: Annotated[float, typer.Option(help="How much faster than it was recorded.", min=0.01, max=100)] = 1.0,
     everything: Annotated[bool, typer.Option("--all", help="Put back every key, the results too (default: the "
-                                             f"sources' only: {', '.join(SOURCES)}).")] = False,
+                                             f"sources' only: {', '.join(sorted(k.value for k in SOURCES))}; "
+                                             "never commands, acknowledgements, plans or status).")] = False,
     connect: options.Connect = None, listen: options.Listen = None, mode: options.Mode = None,
     config: options.Config = None, mission: options.Mission = None,
 ) -> None:
     """Put a recorded mission back on the blackboard with its original timing, for the AIIP and the ground
     segment to run on it again."""
+    try:
+        reading = Reading(file)                 # the file first: a file that is not a recording says so at once
+    except (OSError, RecordingFileError) as exc:
+        raise options.fail(str(exc), 2) from None
     settings = options.settings(mission=mission, connect=connect, listen=listen, mode=mode, config=config)
 
     def make(board):
-        return Replayer(board, file, speed=speed, prefixes=None if everything else SOURCES)
+        return Replayer(board, reading, speed=speed, kinds=None if everything else SOURCES)
     run_until_stopped(settings, "replayer", make, f"replaying {file} at {speed:g}x (Ctrl-C to stop)",
                       errors=(RecordingFileError,))

@@ -1,11 +1,12 @@
 """`comets record` and `comets replay` (bbcs.recording): a mission to MCAP and back, through a real router.
 The file is read back with the `mcap` library's own reader (schemas, counts, time order, Foxglove's
-channels); the replay puts the sources' messages back in order with their spacing; a file cut short, a
-file that is not MCAP and one of another tool are each dealt with clearly."""
+channels decoded by the protobuf library from the schemas the file carries, every payload accepted by a
+standard JSON-schema validator); the replay puts the sources' messages back in order with their spacing,
+never the commands, acknowledgements, plans or status; a file cut short, a file that is not MCAP, one of
+another tool and files made to exhaust the reader are each dealt with clearly."""
 
 from __future__ import annotations
 
-import base64
 import json
 import signal
 import subprocess
@@ -13,14 +14,20 @@ import sys
 import time
 
 import cv2
+import jsonschema
+import lz4.frame
+import msgpack
 import numpy as np
 import pytest
+from mcap.data_stream import RecordBuilder
 from mcap.reader import make_reader
+from mcap.records import Chunk, DataEnd, Footer, Header
 from mcap.writer import Writer
 
 from bbcs import codec, keys, messages as m, testing
 from bbcs.board import Blackboard
 from bbcs.delivery import Fifo
+from tests.foxglove_client import protobuf_class
 
 COMETS = [sys.executable, "-m", "bbcs"]
 SPACING_S = 0.1
@@ -52,6 +59,9 @@ def recorded(tmp_path):
             sent.append((telemetry, frame))
             time.sleep(SPACING_S)                       # the mission's own pace, which the replay must keep
         board.put(keys.front("demo"), a_front())
+        for key, message in testing.one_of_each("demo"):             # every schema, commands and plans among them
+            if not isinstance(message, (m.Telemetry, m.Frame, m.FireFront)):
+                board.put(key, message)
         deadline = time.monotonic() + 10
         while out.stat().st_size == 0 and time.monotonic() < deadline:
             time.sleep(0.1)                             # the recorder writes its first chunk at the end
@@ -73,20 +83,33 @@ def test_the_mcap_reader_finds_every_schema_message_and_foxglove_channel_in_time
     assert topics["comets/demo/uav/karma/telemetry"] == ("msgpack", "Telemetry")
     assert topics["comets/demo/uav/karma/camera/visual/frame"] == ("msgpack", "Frame")
     assert topics["comets/demo/ems/front"] == ("msgpack", "FireFront")
-    assert topics["/karma/visual/frame"] == ("json", "foxglove.CompressedImage")
-    assert topics["/karma/fix"] == ("json", "foxglove.LocationFix")
-    assert topics["/ems/front"] == ("json", "foxglove.GeoJSON")
+    assert topics["/karma/visual/frame"] == ("protobuf", "foxglove.CompressedImage")
+    assert topics["/karma/fix"] == ("protobuf", "foxglove.LocationFix")
+    assert topics["/tf"] == ("protobuf", "foxglove.FrameTransform")
+    assert topics["/ems/front"] == ("protobuf", "foxglove.GeoJSON")
     assert counts["comets/demo/uav/karma/telemetry"] == N and counts["comets/demo/uav/karma/camera/visual/frame"] == N
     log_times = [message.log_time for _, _, message in messages]
     assert log_times == sorted(log_times)
-    image = next(json.loads(msg.data) for _, ch, msg in messages if ch.topic == "/karma/visual/frame")
-    assert base64.b64decode(image["data"]) == jpeg and image["format"] == "jpeg"
-    fix = next(json.loads(msg.data) for _, ch, msg in messages if ch.topic == "/karma/fix")
-    assert fix["latitude"] == pytest.approx(sent[0][0].lat_deg) and fix["position_covariance"][0] == pytest.approx(4.0)
-    front = json.loads(next(json.loads(msg.data) for _, ch, msg in messages if ch.topic == "/ems/front")["geojson"])
+
+    def foxglove(topic: str):
+        schema, _, message = next(item for item in messages if item[1].topic == topic)
+        return protobuf_class(schema.name, schema.data).FromString(message.data)
+    image = foxglove("/karma/visual/frame")
+    assert image.data == jpeg and image.format == "jpeg"          # the image as it is: no base64
+    fix = foxglove("/karma/fix")
+    assert fix.latitude == pytest.approx(sent[0][0].lat_deg) and fix.position_covariance[0] == pytest.approx(4.0)
+    pose = foxglove("/tf")
+    assert (pose.child_frame_id, pose.translation.x) == ("karma", pytest.approx(sent[0][0].position_enu_m[0]))
+    front = json.loads(foxglove("/ems/front").geojson)
     assert [f["properties"]["what"] for f in front["features"]] == ["front", "burnt"]
     payload = next(msg.data for _, ch, msg in messages if ch.topic == "comets/demo/uav/karma/telemetry")
     assert codec.decode(payload, m.Telemetry) == sent[0][0]            # the blackboard's own payload
+    validated = set()
+    for schema, channel, message in messages:                          # as any tool would check them
+        if channel.message_encoding == "msgpack":
+            jsonschema.validate(msgpack.unpackb(message.data), json.loads(schema.data))
+            validated.add(schema.name)
+    assert len(validated) >= 15, validated
 
 
 def replay(out, endpoint, *more, mission="again"):
@@ -101,6 +124,8 @@ def test_a_replay_puts_the_sources_back_in_order_with_their_spacing_into_another
         telemetry = board.subscribe(keys.telemetry("again", "*"), m.Telemetry, Fifo(64))
         frames = board.subscribe(keys.frame("again", "*", "*"), m.Frame, Fifo(64))
         fronts = board.subscribe(keys.front("again"), m.FireFront, Fifo(4))
+        acting = [board.subscribe(selector, None, Fifo(16)) for selector in (
+            keys.command("again", "*", "*"), keys.ack("again", "*"), keys.plan("again"), keys.status("again"))]
         done = replay(out, endpoint, "--speed", "2")
         assert done.returncode == 0, done.stderr
         got = [telemetry.recv(timeout=5) for _ in range(N)]
@@ -110,6 +135,8 @@ def test_a_replay_puts_the_sources_back_in_order_with_their_spacing_into_another
         assert span == pytest.approx((N - 1) * SPACING_S / 2, rel=0.3)                 # twice as fast
         assert [frames.recv(timeout=5).message.data for _ in range(N)] == [jpeg] * N
         assert fronts.recv(timeout=1) is None                                        # a result: computed again
+        assert [sub.recv(timeout=0.5) for sub in acting] == [None] * 4               # nothing that acts on UAVs
+        assert "command" in done.stderr and "plan" in done.stderr                    # said: not put back
         done = replay(out, endpoint, "--speed", "10", "--all")
         assert done.returncode == 0, done.stderr
         assert fronts.recv(timeout=5).message.uavs == ["karma"]
@@ -145,3 +172,35 @@ def test_a_file_cut_short_replays_up_to_its_end_and_others_are_refused_or_passed
         done = replay(ros, endpoint)
         assert done.returncode == 0 and "'ros1': 5" in done.stderr
         assert telemetry.recv(timeout=1) is None
+
+
+def mcap_with_chunk(path, records: bytes, *, declared: int | None = None) -> None:
+    """An MCAP file of one LZ4 chunk holding ``records`` (declaring ``declared`` bytes uncompressed)."""
+    builder = RecordBuilder()
+    Header(profile="", library="an attacker").write(builder)
+    Chunk(compression="lz4", data=lz4.frame.compress(records), message_start_time=0, message_end_time=0,
+          uncompressed_crc=0, uncompressed_size=len(records) if declared is None else declared).write(builder)
+    DataEnd(data_section_crc=0).write(builder)
+    Footer(summary_start=0, summary_offset_start=0, summary_crc=0).write(builder)
+    path.write_bytes(b"\x89MCAP0\r\n" + builder.end() + b"\x89MCAP0\r\n")
+
+
+def test_files_made_to_exhaust_the_reader_are_refused_at_once(tmp_path):
+    bomb = tmp_path / "bomb.mcap"                       # 96 MiB of zeros in a chunk of about 400 kB
+    mcap_with_chunk(bomb, bytes(96 * 2**20))
+    liar = tmp_path / "liar.mcap"                       # declares 1 kB and holds 40 MiB
+    mcap_with_chunk(liar, bytes(40 * 2**20), declared=1024)
+    swarm = tmp_path / "swarm.mcap"                     # 3 million empty records of an unknown kind
+    mcap_with_chunk(swarm, (b"\x7f" + bytes(8)) * 3_000_000)
+    binary = tmp_path / "binary.mcap"
+    binary.write_bytes(bytes(range(256)) * 4)
+    with testing.local_router() as endpoint:
+        for path, said in ((bomb, "once decompressed, over"), (liar, "declares 1024 bytes and holds more"),
+                           (swarm, "records of kinds"), (binary, "not an MCAP file")):
+            started = time.monotonic()
+            done = replay(path, endpoint, "--speed", "10")
+            print(f"{path.name}: exit {done.returncode} in {time.monotonic() - started:.1f} s: "
+                  f"{done.stderr.strip().splitlines()[-1][:160]}")
+            assert done.returncode != 0 and said in done.stderr, done.stderr
+    done = replay(binary, f"tcp/127.0.0.1:{testing.free_port()}")      # no router: the file is judged first
+    assert done.returncode == 2 and "not an MCAP file" in done.stderr and "router" not in done.stderr

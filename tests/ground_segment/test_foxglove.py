@@ -3,9 +3,7 @@ a camera, the UAVs' poses and the fire front, and decodes an image, a pose and t
 
 from __future__ import annotations
 
-import base64
 import json
-import struct
 import subprocess
 import sys
 import threading
@@ -14,11 +12,11 @@ import time
 import cv2
 import numpy as np
 import pytest
-from websockets.sync.client import connect
 
 from bbcs import keys, messages as m, testing
 from bbcs.board import Blackboard
-from ground_segment.foxglove_bridge import quaternion
+from bbcs.foxglove_schemas import quaternion
+from tests.foxglove_client import connected, first_messages
 
 WANTED = {"/karma/visual/frame", "/tf", "/ems/front"}
 
@@ -57,38 +55,17 @@ def test_a_foxglove_client_gets_an_image_a_pose_and_the_front():
                     seq += 1
                     stop.wait(0.2)                                # pacing the publisher, not synchronising
             threading.Thread(target=publish, daemon=True).start()
-            deadline = time.monotonic() + 30
-            ws = None
-            while ws is None:
-                try:
-                    ws = connect(f"ws://127.0.0.1:{port}", subprotocols=["foxglove.sdk.v1"], open_timeout=5)
-                except OSError:
-                    assert time.monotonic() < deadline, "the server never listened"
-                    time.sleep(0.2)                               # polling a server that is starting
-            with ws:
-                channels, got = {}, {}
-                while time.monotonic() < deadline and len(got) < len(WANTED):
-                    frame = ws.recv(timeout=10)
-                    if isinstance(frame, str):
-                        message = json.loads(frame)
-                        if message["op"] == "advertise":
-                            for channel in message["channels"]:
-                                if channel["topic"] in WANTED and channel["topic"] not in channels.values():
-                                    channels[len(channels) + 1] = channel["topic"]
-                                    ws.send(json.dumps({"op": "subscribe", "subscriptions": [
-                                        {"id": len(channels), "channelId": channel["id"]}]}))
-                                    assert channel["encoding"] == "json"
-                    elif frame[0] == 1:                           # message data: op, subscription, log time, payload
-                        subscription, _ = struct.unpack_from("<IQ", frame, 1)
-                        got.setdefault(channels[subscription], json.loads(frame[13:]))
-            assert set(got) == WANTED, got.keys()
+            with connected(port) as ws:
+                got = first_messages(ws, WANTED | {"/karma/telemetry"})
+            assert set(got) == WANTED | {"/karma/telemetry"}, got.keys()
             image = got["/karma/visual/frame"]
-            assert base64.b64decode(image["data"]) == jpeg and image["format"] == "jpeg"
+            assert image.data == jpeg and image.format == "jpeg"     # protobuf bytes: the JPEG as it is
             pose = got["/tf"]
-            assert (pose["child_frame_id"], pose["parent_frame_id"]) == ("karma", "mission")
-            assert pose["translation"]["x"] == pytest.approx(telemetry.position_enu_m[0])
-            front = json.loads(got["/ems/front"]["geojson"])
+            assert (pose.child_frame_id, pose.parent_frame_id) == ("karma", "mission")
+            assert pose.translation.x == pytest.approx(telemetry.position_enu_m[0])
+            front = json.loads(got["/ems/front"].geojson)
             assert front["features"][0]["geometry"]["type"] == "MultiLineString"
+            assert got["/karma/telemetry"]["position_enu_m"][0] == pytest.approx(12.5)   # the raw message, JSON
         finally:
             stop.set()
             bridge.send_signal(2)
