@@ -36,19 +36,22 @@ class VehicleKind:
     flight: frozenset[str]
     tasks: frozenset[str]
     planned_altitude_m: tuple[float, float]
+    ceiling_m: float = 3000.0
+    """The most it can be above (or below) where it took off, m: a real vehicle's reported height beyond is
+    not believed."""
 
 
 KINDS: dict[UavKind, VehicleKind] = {k.kind: k for k in (
     VehicleKind(UavKind.AIRSHIP,
                 MotionSpec(max_speed_mps=3.0, response_s=20.0, gust_sigma_mps=0.4, gust_tau_s=30.0,
                            attitude_wobble_deg=1.0, height_m=(30.0, 1000.0)),
-                frozenset({"survey"}), frozenset({"survey"}), (80.0, 400.0)),
+                frozenset({"survey"}), frozenset({"survey"}), (80.0, 400.0), ceiling_m=3000.0),
     VehicleKind(UavKind.HELICOPTER,
                 MotionSpec(max_speed_mps=6.0, response_s=2.0, gust_sigma_mps=0.15, gust_tau_s=3.0,
                            attitude_wobble_deg=0.5, height_m=(5.0, 500.0)),
-                frozenset({"hover"}), frozenset({"survey", "close_view"}), (10.0, 150.0)),
+                frozenset({"hover"}), frozenset({"survey", "close_view"}), (10.0, 150.0), ceiling_m=3000.0),
     VehicleKind(UavKind.TELEOPERATED,
                 MotionSpec(max_speed_mps=5.0, response_s=1.0, gust_sigma_mps=0.8, gust_tau_s=1.5,
                            attitude_wobble_deg=2.5, height_m=(3.0, 300.0)),
-                frozenset({"hover"}), frozenset({"close_view", "operator"}), (10.0, 120.0)),
+                frozenset({"hover"}), frozenset({"close_view", "operator"}), (10.0, 120.0), ceiling_m=1500.0),
 )}

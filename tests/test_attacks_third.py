@@ -230,3 +230,72 @@ def test_foxglove_clients_that_never_read_cost_a_bounded_memory_and_new_clients_
         stop.set()
         bridge.terminate()
         bridge.wait(20)
+
+
+# -- 6. MAVLink: implausible positions, a flood, a second sender ---------------------------------------
+
+def test_mavlink_positions_off_the_mission_a_flood_and_a_second_sender_are_refused(endpoint, board_factory, tmp_path):
+    from tests.uav_agents.test_mavlink_agent import ABOVE_HOME, ALT_MSL, LAT, LON, Autopilot   # MAVLink 2 first
+    from pymavlink import mavutil
+
+    board = board_factory("gcs")
+    telemetry = board.subscribe(keys.telemetry("demo", "drone"), m.Telemetry, Fifo(100_000))
+    reports = board.subscribe(keys.errors("demo", "agent-drone"), m.ErrorReport, Fifo(1024))
+    port = testing.free_port()
+    agent = comets_process("agent", "--mavlink", f"udpin:127.0.0.1:{port}", "--uav", "drone", "-e", endpoint,
+                           log=tmp_path / "agent.log")
+    autopilot = Autopilot(port)
+    rogue = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=1, source_component=2)
+    try:
+        first = telemetry.recv(timeout=60)
+        assert first is not None, (tmp_path / "agent.log").read_text()[-2000:]
+        link = autopilot.link.mav
+        boot_ms = int((time.monotonic() - autopilot.start_s) * 1000) + 60_000
+        for lat, lon, alt_m in ((LAT, LON, 2_147_000.0), (LAT, LON, -2_147_000.0), (0.0, 0.0, ALT_MSL),
+                                (-LAT, LON + 180.0, ALT_MSL), (LAT + 0.5, LON, ALT_MSL)):   # 0.5°: 55 km, plausible
+            link.global_position_int_send(boot_ms, int(lat * 1e7), int(lon * 1e7), int(alt_m * 1000),
+                                          int(ABOVE_HOME * 1000), 0, 0, 0, 9000)
+        flood_start = time.monotonic()
+        for burst in range(100):                                   # the vehicle's own link: 10,000 positions in 2 s
+            for i in range(100):
+                link.global_position_int_send(boot_ms + 100 * burst + i, int(LAT * 1e7), int(LON * 1e7),
+                                              int(ALT_MSL * 1000), int(ABOVE_HOME * 1000), 0, 0, 0, 9000)
+            time.sleep(0.02)                                       # pacing the flood (the kernel drops a burst)
+        flood_s = time.monotonic() - flood_start
+        for _ in range(50):                                        # another sender as the same vehicle
+            rogue.mav.heartbeat_send(mavutil.mavlink.MAV_TYPE_QUADROTOR, mavutil.mavlink.MAV_AUTOPILOT_PX4, 128, 0, 4)
+            rogue.mav.global_position_int_send(boot_ms, int((LAT + 0.01) * 1e7), int(LON * 1e7),
+                                               int(ALT_MSL * 1000), int(ABOVE_HOME * 1000), 0, 0, 0, 9000)
+        wanted = {"implausible_position", "too_fast", "foreign_sender"}
+        got = reports_until(reports, wanted, timeout=30)
+        samples, window_end = [first.message], time.monotonic() + 3     # what reached the blackboard until then
+        while (left := window_end - time.monotonic()) > 0 and (entry := telemetry.recv(timeout=left)) is not None:
+            samples.append(entry.message)
+        window_s = time.monotonic() - flood_start
+        heard = 0                                                  # the agent's heartbeats come every second
+        while (msg := rogue.recv_match(blocking=True, timeout=3)) is not None:
+            heard += 1
+        latitudes = np.array([s.lat_deg for s in samples])
+        per_second = np.bincount(((np.array([s.stamp_ns for s in samples]) - samples[0].stamp_ns) // 10**9).astype(int))
+        print(f"mavlink: 5 implausible positions, a flood of 10,000 in {flood_s:.1f} s and 100 messages of a second "
+              f"sender: {len(samples)} telemetry samples, at most {per_second.max()} in a second; reports {dict(got)}; "
+              f"the second sender heard {heard} messages from the agent")
+        assert np.all(np.abs(latitudes - LAT) < 0.6) and np.all(np.array([s.alt_m for s in samples]) < 2000)
+        assert not np.any(np.isclose(latitudes, LAT + 0.01)) and heard == 0      # nothing of the second sender
+        assert per_second.max() <= 51                                             # the rate bound
+        assert wanted <= set(got)
+    finally:
+        autopilot.close()
+        rogue.close()
+        agent.terminate()
+        agent.wait(20)
+
+
+def reports_until(subscription, wanted: set[str], timeout: float) -> dict[str, int]:
+    """The kinds of refusal reported and the highest count of each, read until every wanted kind came or
+    ``timeout``."""
+    got: dict[str, int] = {}
+    deadline = time.monotonic() + timeout
+    while not wanted <= set(got) and (entry := subscription.recv(timeout=max(0.1, deadline - time.monotonic()))):
+        got[entry.message.kind] = max(got.get(entry.message.kind, 0), entry.message.count)
+    return got

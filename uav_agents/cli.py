@@ -70,13 +70,18 @@ def agent(
                                             max=30)] = 5.0,
     video_latency: Annotated[float, typer.Option(help="With --video: the camera's delay from exposure to the host, "
                                                  "s (measure it once by filming a clock).", min=0.0, max=10.0)] = 0.0,
+    max_range_km: Annotated[float, typer.Option(help="With --mavlink: positions farther than this from the mission's "
+                                                "origin are refused.", min=0.1)] = 100.0,
+    max_rate_hz: Annotated[float, typer.Option(help="With --mavlink: telemetry samples published a second at most.",
+                                               min=0.1, max=1000)] = 50.0,
     connect: options.Connect = None, listen: options.Listen = None, mode: options.Mode = None,
     config: options.Config = None, mission: options.Mission = None,
 ) -> None:
     """Run one simulated UAV (telemetry, frames, camera info, truth; obeys commands), or replay a recording."""
     settings = options.settings(mission=mission, connect=connect, listen=listen, mode=mode, config=config)
     if mavlink is not None:
-        _mavlink_agent(settings, mavlink, uav, camera, kind, link_timeout, (video, video_hz, video_latency))
+        _mavlink_agent(settings, mavlink, uav, camera, kind, link_timeout, (video, video_hz, video_latency),
+                       max_range_m=max_range_km * 1000, max_rate_hz=max_rate_hz)
         return
     if replay is not None:
         name = uav or "replay"
@@ -102,7 +107,7 @@ def agent(
 
 
 def _mavlink_agent(settings, url: str, uav: str | None, camera_file: Path | None, kind, link_timeout: float,
-                   video: tuple[str | None, float, float]) -> None:
+                   video: tuple[str | None, float, float], **bounds: float) -> None:
     from uav_agents.mavlink_agent import MavlinkAgent, camera_info_from
 
     if uav is None:
@@ -113,7 +118,8 @@ def _mavlink_agent(settings, url: str, uav: str | None, camera_file: Path | None
         raise options.fail(f"--camera {exc}", 2) from None
     run_until_stopped(settings, f"agent-{uav}",
                       lambda board: MavlinkAgent(board, url, uav, kind=kind, camera=info, link_timeout_s=link_timeout,
-                                                 video=video[0], video_hz=video[1], video_latency_s=video[2]),
+                                                 video=video[0], video_hz=video[1], video_latency_s=video[2],
+                                                 **bounds),
                       f"agent {uav} on the MAVLink link {url} (Ctrl-C to stop)", errors=(AgentError,))
 
 

@@ -114,6 +114,28 @@ def position_of(msg) -> Position:
                     (msg.vy / 100.0, msg.vx / 100.0, -msg.vz / 100.0), heading, msg.time_boot_ms)
 
 
+SEA_LEVEL_M = (-500.0, 12_000.0)
+"""Heights above mean sea level a position may have (the Dead Sea's shore to above any UAV's ceiling)."""
+
+
+def implausible(position: Position, *, origin=None, max_range_m: float, ceiling_m: float) -> str | None:
+    """Why a position cannot be the vehicle's, or None: (0, 0) (an autopilot without a fix), a height above
+    sea level off :data:`SEA_LEVEL_M`, a height above home beyond the kind's ``ceiling_m``, or more than
+    ``max_range_m`` from the mission's ``origin`` (a :class:`~geometry.geodesy.LocalFrame`, when known)."""
+    if position.lat_deg == 0 and position.lon_deg == 0:
+        return "at lat 0, lon 0 (an autopilot without a fix sends that)"
+    if not SEA_LEVEL_M[0] <= position.alt_m <= SEA_LEVEL_M[1]:
+        return f"{position.alt_m:.0f} m above sea level, off {SEA_LEVEL_M[0]:.0f}..{SEA_LEVEL_M[1]:.0f} m"
+    if abs(position.relative_alt_m) > ceiling_m:
+        return f"{position.relative_alt_m:.0f} m above home, beyond this kind's ceiling of {ceiling_m:.0f} m"
+    if origin is not None:
+        east, north, _ = origin.enu_m([[position.lat_deg, position.lon_deg, origin.alt_m]])[0]
+        away = math.hypot(east, north)
+        if not away <= max_range_m:
+            return f"{away / 1000:.0f} km from the mission's origin, beyond {max_range_m / 1000:g} km"
+    return None
+
+
 def attitude_deg(msg) -> tuple[float, float, float]:
     """ATTITUDE -> roll, pitch, yaw (deg; yaw clockwise from north in [0, 360)); ValueError if not finite."""
     values = (math.degrees(msg.roll), math.degrees(msg.pitch), math.degrees(msg.yaw) % 360.0)

@@ -29,15 +29,26 @@ both, else from ``mission/origin`` (its ``geoid_height_m``), else it is taken as
 The mission frame is ``mission/origin`` when published, else the ground under the first position (its
 height less the height above home).
 
+One vehicle per link: the agent takes the autopilot whose heartbeat comes first, and from then on its
+system and component ids only (its gimbal's and camera's components for their attitude); on ``udpin``
+also that sender's address only (pymavlink's own udpin answers every address that ever sent it a
+datagram: a second sender would get the agent's heartbeats and commands). Another sender is reported and
+ignored. While the link is lost the address may change (a companion computer restarted), not the ids.
+
 Bad input (garbage bytes, a message with impossible values, a vehicle that never sends its position) is
-counted and reported under ``errors/agent-<uav>``; the agent goes on.
+counted and reported under ``errors/agent-<uav>``; the agent goes on. So is a position that cannot be the
+vehicle's (:func:`~.mavlink.implausible`: (0, 0), a height off the Earth or beyond the kind's ceiling, or
+more than ``max_range_m`` from the mission's origin), and the telemetry is published at most
+``max_rate_hz`` times a second whatever the autopilot sends.
 """
 
 from __future__ import annotations
 
+import errno
 import json
 import logging
 import os
+import socket
 import threading
 import time
 from collections import deque
@@ -50,6 +61,7 @@ from pymavlink import mavutil  # noqa: E402
 from bbcs import keys, messages as m
 from bbcs.board import Blackboard
 from bbcs.delivery import Callback
+from bbcs.vehicle_kinds import KINDS
 from geometry.geodesy import LocalFrame
 from uav_agents import mavlink as mav
 from uav_agents.errors import AgentError
@@ -68,6 +80,54 @@ STREAMS_HZ = {mavlink2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 10, mavlink2.MAVLINK_
 """The messages asked of the autopilot (MAV_CMD_SET_MESSAGE_INTERVAL) and how often."""
 NO_POSITION_S = 10.0
 """A vehicle whose heartbeats come without a position for this long is reported (once)."""
+FROM_ANY_COMPONENT = frozenset({"GIMBAL_DEVICE_ATTITUDE_STATUS", "MOUNT_STATUS"})
+"""What the vehicle's other components (its gimbal, its camera) may send; the rest comes from its autopilot."""
+FOREIGN_PER_READ = 64
+"""Datagrams of other senders passed over in one read at most (a flood must not keep the agent reading)."""
+
+
+class LockedUdpIn(mavutil.mavudp):
+    """A ``udpin`` link that, once :meth:`lock` ed on the vehicle's address, reads and answers that address
+    only (``foreign`` counts the datagrams of others, passed over)."""
+
+    def __init__(self, device: str, **options) -> None:
+        super().__init__(device, input=True, **options)
+        self.peer: tuple | None = None
+        self.last_from: tuple | None = None
+        self.foreign = 0
+
+    def recv(self, n=None):
+        for _ in range(FOREIGN_PER_READ):
+            try:
+                data, sender = self.port.recvfrom(mavutil.UDP_MAX_PACKET_LEN)
+            except OSError as exc:
+                if exc.errno in (errno.EAGAIN, errno.EWOULDBLOCK, errno.ECONNREFUSED):
+                    return ""
+                raise
+            if self.peer is not None and sender != self.peer:
+                self.foreign += 1
+                continue
+            self.last_from = sender
+            self.clients.add(sender)
+            self.clients_last_alive[sender] = time.time()
+            return data
+        return ""
+
+    def lock(self, address: tuple) -> None:
+        self.peer = address
+        self.clients, self.clients_last_alive = {address}, {address: time.time()}
+
+    def unlock(self) -> None:
+        self.peer = None
+
+
+def open_link(url: str):
+    """The MAVLink link of ``url`` (:class:`LockedUdpIn` for ``udpin:``/``udp:``, pymavlink's otherwise)."""
+    ids = {"source_system": GCS_SYSTEM, "source_component": GCS_COMPONENT}
+    for prefix in ("udpin:", "udp:"):
+        if url.startswith(prefix):
+            return LockedUdpIn(url[len(prefix):], **ids)
+    return mavutil.mavlink_connection(url, autoreconnect=True, **ids)
 
 
 def camera_info_from(path: Path, uav: str) -> m.CameraInfo:
@@ -118,7 +178,8 @@ class MavlinkAgent:
 
     def __init__(self, board: Blackboard, url: str, uav: str, *, kind: m.UavKind | None = None,
                  camera: m.CameraInfo | None = None, link_timeout_s: float = 3.0, video: str | None = None,
-                 video_hz: float = 5.0, video_latency_s: float = 0.0, no_position_s: float = NO_POSITION_S) -> None:
+                 video_hz: float = 5.0, video_latency_s: float = 0.0, no_position_s: float = NO_POSITION_S,
+                 max_range_m: float = 100_000.0, max_rate_hz: float = 50.0) -> None:
         """``video``: the camera's live video (a URL FFmpeg opens), published as ``camera``'s frames
         (:class:`~uav_agents.video.VideoSource`) at ``video_hz``, stamped ``video_latency_s`` before arrival."""
         self.board = board
@@ -128,6 +189,14 @@ class MavlinkAgent:
         self.camera = camera
         self.link_timeout_s = link_timeout_s
         self.no_position_s = no_position_s
+        self.max_range_m = max_range_m
+        self.min_interval_s = 1.0 / max_rate_hz
+        self.too_fast = 0
+        """Positions that came faster than ``max_rate_hz`` (not published)."""
+        self.foreign = 0
+        """Messages of another sender than the vehicle (passed over)."""
+        self._published_at = -1e9
+        self._foreign_datagrams = 0
         self.vehicle = Vehicle()
         self.clock = mav.ClockOffset()
         self.origin: LocalFrame | None = None
@@ -145,8 +214,7 @@ class MavlinkAgent:
         self._reported_no_position = False
         self._warned_geoid = False
         try:
-            self.link = mavutil.mavlink_connection(url, source_system=GCS_SYSTEM, source_component=GCS_COMPONENT,
-                                                   autoreconnect=True)
+            self.link = open_link(url)
         except Exception as exc:                          # a bad URL, a port in use, a missing device
             raise AgentError(f"cannot open the MAVLink link {url!r}: {exc}") from None
 
@@ -198,8 +266,8 @@ class MavlinkAgent:
             self.link.close()
             if self.video is not None:
                 self.video.stop()
-        log.info("mavlink agent %s: %d telemetry samples, %d refused messages", self.uav, self.published,
-                 self.refused)
+        log.info("mavlink agent %s: %d telemetry samples, %d refused messages (%d of other senders, %d too fast)",
+                 self.uav, self.published, self.refused, self.foreign, self.too_fast)
 
     def stop(self) -> None:
         self.stop_event.set()
@@ -210,9 +278,10 @@ class MavlinkAgent:
         except Exception as exc:                         # a serial port unplugged, a host unreachable
             log.warning("%s: sending on %s failed: %s", self.uav, self.url, exc)
 
-    def _refuse(self, what: str, reason: str) -> None:
+    def _refuse(self, what: str, reason: str, kind: str = "bad_mavlink") -> None:
+        """Count and report refused input (each ``kind`` reported at once, then at most once a second)."""
         self.refused += 1
-        self.board.report_problem(f"mavlink:{self.url}:{what}", "bad_mavlink", f"{self.uav}: {reason}")
+        self.board.report_problem(f"mavlink:{self.url}:{what}", kind, f"{self.uav}: {reason}")
 
     # -- the autopilot's messages ----------------------------------------------------
 
@@ -221,8 +290,8 @@ class MavlinkAgent:
         if kind == "BAD_DATA":
             self._refuse("bytes", f"{len(msg.get_msgbuf() or b'')} bytes that are not MAVLink: {msg.reason}"[:300])
             return
-        if self.vehicle.system is not None and msg.get_srcSystem() != self.vehicle.system:
-            return                                        # another vehicle on the same link
+        if self.vehicle.system is not None and not self._from_vehicle(msg, kind):
+            return
         arrival = time.time_ns()
         try:
             if kind == "HEARTBEAT":
@@ -251,10 +320,26 @@ class MavlinkAgent:
         except (ValueError, TypeError) as exc:
             self._refuse(kind.lower(), str(exc))
 
+    def _from_vehicle(self, msg, kind: str) -> bool:
+        """Whether a message comes from the vehicle taken (its autopilot; its other components for their
+        attitude); another sender's is counted and reported."""
+        vehicle = self.vehicle
+        system, component = msg.get_srcSystem(), msg.get_srcComponent()
+        if system == vehicle.system and (component == vehicle.component or kind in FROM_ANY_COMPONENT):
+            return True
+        if kind == "HEARTBEAT" and msg.autopilot == mavlink2.MAV_AUTOPILOT_INVALID:
+            return False                                  # a gimbal's, a camera's or a ground station's
+        self.foreign += 1
+        self._refuse("sender", f"{kind} from {system}/{component}: this link's vehicle is {vehicle.system}/"
+                               f"{vehicle.component} (one vehicle per link; {self.foreign} passed over)", "foreign_sender")
+        return False
+
     def _heartbeat(self, msg) -> None:
         vehicle = self.vehicle
         if msg.autopilot == mavlink2.MAV_AUTOPILOT_INVALID:
             return                                        # a gimbal's, a camera's or a ground station's
+        if isinstance(self.link, LockedUdpIn) and self.link.peer is None:
+            self.link.lock(self.link.last_from)          # this sender only, from now on
         if vehicle.system is None:
             vehicle.system, vehicle.component = msg.get_srcSystem(), msg.get_srcComponent()
             vehicle.first_heartbeat = time.monotonic()
@@ -281,7 +366,13 @@ class MavlinkAgent:
         if self.presence is not None and now - vehicle.last_heartbeat > self.link_timeout_s:
             self.board.disown(self.presence)
             self.presence = None
+            if isinstance(self.link, LockedUdpIn):
+                self.link.unlock()                       # the vehicle may come back from another address
             log.warning("%s: link lost (no heartbeat for %.1f s)", self.uav, self.link_timeout_s)
+        if isinstance(self.link, LockedUdpIn) and self.link.foreign > self._foreign_datagrams:
+            self._foreign_datagrams = self.link.foreign
+            self._refuse("sender", f"{self.link.foreign} datagrams from other addresses than the vehicle's "
+                                   f"{self.link.peer} passed over (one vehicle per link)", "foreign_sender")
         if (vehicle.system is not None and vehicle.position is None and not self._reported_no_position
                 and now - vehicle.first_heartbeat > self.no_position_s):
             self._reported_no_position = True
@@ -301,10 +392,23 @@ class MavlinkAgent:
 
     def _position(self, msg, arrival_ns: int) -> None:
         position = mav.position_of(msg)
+        kind = self.kind or self.vehicle.kind
+        why = mav.implausible(position, origin=self.origin, max_range_m=self.max_range_m,
+                              ceiling_m=KINDS[kind].ceiling_m)
+        if why is not None:
+            self._refuse("position", f"GLOBAL_POSITION_INT {why}: not the vehicle's position, not published",
+                         "implausible_position")
+            return
         self.vehicle.position = position
         stamp = self.clock.stamp_ns(position.time_boot_ms, arrival_ns)
         if self.vehicle.attitude is None:
             return                                        # a pose needs its attitude
+        now = time.monotonic()
+        if now - self._published_at < self.min_interval_s:
+            self.too_fast += 1
+            self._refuse("rate", f"positions faster than {1 / self.min_interval_s:g} a second: "
+                                 f"{self.too_fast} not published", "too_fast")
+            return
         alt = position.alt_m + self._geoid_m()
         if self.origin is None:                           # the ground under the first position
             self.origin = LocalFrame(position.lat_deg, position.lon_deg, alt - position.relative_alt_m)
@@ -320,6 +424,7 @@ class MavlinkAgent:
             velocity_cov_mps=velocity_cov, gps_fix=fix.fix if fix else m.GpsFix.FIX_3D,
             gps_satellites=fix.satellites if fix else 0, gps_hdop=(fix.hdop or 0.0) if fix else 0.0)
         self.telemetry_pub.put(telemetry)
+        self._published_at = now
         self.published += 1
 
     def _publish_state(self) -> None:

@@ -8,7 +8,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import socket
 import subprocess
 import sys
 import threading
@@ -165,9 +164,8 @@ def test_a_scripted_autopilot_flies_on_the_blackboard_and_takes_its_commands(tmp
             ack = acks.recv(timeout=10).message
             assert (ack.command_id, ack.status) == ("rtl-1", "rejected") and "denied" in ack.reason
 
-            with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as garbage:   # not MAVLink, and a cut packet
-                garbage.sendto(b"\xfd\x09not mavlink at all" * 4, ("127.0.0.1", port))
-                garbage.sendto(bytes([0xFD, 30, 0, 0, 7, 1, 1, 33, 0, 0]), ("127.0.0.1", port))
+            autopilot.link.write(b"\xfd\x09not mavlink at all" * 4)     # on the vehicle's own link: not MAVLink,
+            autopilot.link.write(bytes([0xFD, 30, 0, 0, 7, 1, 1, 33, 0, 0]))    # and a cut packet
             report = errors.recv(timeout=10).message
             assert report.kind == "bad_mavlink"
             count = len([telemetry.recv(timeout=5) for _ in range(5)])     # it goes on
