@@ -526,23 +526,27 @@ def services_workers(
     connect: options.Connect = None, listen: options.Listen = None, mode: options.Mode = None,
     config: options.Config = None, mission: options.Mission = None,
 ) -> None:
-    """List the live instances of every image service and the UAVs each serves (the table every instance
-    computes from the same tokens, service_layer.sharing)."""
+    """List the live instances of every image service and the UAVs each says it serves (its beat,
+    service_layer.sharing); a token without beats is no instance at work, and said so."""
     from bbcs.board import Blackboard
-    from service_layer.sharing import instances, assign
+    from bbcs.errors import BlackboardError
+    from service_layer.sharing import instances
 
     settings = options.settings(mission=mission, connect=connect, listen=listen, mode=mode, config=config)
-    with Blackboard(settings, component="services") as board:
-        services = instances(board)
-        uavs = [name for role, name in board.presence("agent")]
+    try:
+        with Blackboard(settings, component="services") as board:
+            services = instances(board)
+    except BlackboardError as exc:
+        raise options.fail(str(exc)) from None
     if not services:
         raise options.fail(f"no instances of any image service in mission {settings.mission}")
     for (role, name), members in sorted(services.items()):
-        table = assign(members, uavs)
-        typer.echo(f"{role}/{name}: {len(members)} instance(s)")
-        for member in sorted(members):
-            served = sorted(uav for uav, owner in table.items() if owner == member)
-            typer.echo(f"  {member}  {', '.join(served) or '(no UAV present)'}")
+        working = {member: uavs for member, uavs in members.items() if uavs is not None}
+        typer.echo(f"{role}/{name}: {len(working)} instance(s)")
+        for member, uavs in sorted(members.items()):
+            served = "(a token without beats: not at work, not counted)" if uavs is None else \
+                ", ".join(uavs) or "(no UAV present)"
+            typer.echo(f"  {member}  {served}")
 
 
 @services_app.command("run")

@@ -7,8 +7,12 @@ deny). The users are roles:
 - ``uav-<name>``, one per UAV: writes only under its own ``uav/<name>/`` (telemetry, state, camera
   info, frames, acknowledgements; in simulation its ``truth/uav/<name>/``), receives only the commands
   addressed to it (``uav/<name>/cmd/*``) and the mission plan;
-- ``aiip``: the image-processing services and their plug-ins: read everything, write ``aiip/**``,
-  ``ext/**``, gimbal commands and the tracker's acknowledgements;
+- ``aiip``: the project's image-processing services (stabiliser, georef, fire, tracker): read everything,
+  write ``aiip/**``, ``ext/**``, gimbal commands and the tracker's acknowledgements; declare those services'
+  presence and instances and their beats (``workers/aiip/<service>/*``), no other service's;
+- ``plugin-<name>``, one per plug-in image service (``--plugin NAME``): read everything, write only under
+  its own ``ext/<name>/``, declare only its own presence, instances and beats (a plug-in cannot pose as
+  another service's instance and take its UAVs, nor write the AIIP's results);
 - ``ground``: the station, its consumers, the dashboard and the operators' commands: read and query
   everything, write ``dacle/**``, ``ems/**``, ``tms/**``, ``mission/**``, ``ext/**`` and commands;
 - ``store``: read everything, answer every query;
@@ -16,7 +20,7 @@ deny). The users are roles:
 - ``admin``: everything (``comets up`` itself, ``comets bb``).
 
 Everyone may declare its own presence (``alive/<its role>/*``, and an image service's instances
-``alive/<its role>/*/*``), watch everyone's, and report refused
+``alive/<its role>/<service>/*``), watch everyone's, and report refused
 input under ``errors/**``. :func:`write_access` writes the router's files (``credentials.txt``,
 ``access.json``) and one ``<user>.env`` per user (``COMETS_ZENOH__USER``/``PASSWORD``) into a folder;
 ``comets access init`` calls it and ``comets router --access DIR`` enforces it.
@@ -27,6 +31,7 @@ from __future__ import annotations
 import json
 import os
 import secrets
+from importlib.metadata import entry_points
 from pathlib import Path
 
 import zenoh
@@ -53,11 +58,27 @@ def _writes(rule_id: str, key_exprs: list[str]) -> list[dict]:
     return [_rule(rule_id, ["ingress"], PUT, key_exprs)]
 
 
-def users(uavs: list[str]) -> list[str]:
-    return [f"uav-{uav}" for uav in uavs] + list(ROLES)
+def users(uavs: list[str], plugins: list[str] = ()) -> list[str]:
+    return [f"uav-{uav}" for uav in uavs] + list(ROLES) + [f"plugin-{plugin}" for plugin in plugins]
 
 
 ROLES = ("aiip", "ground", "store", "world", "admin")
+DISTRIBUTION = "comets-z"
+HOST_PRESENCE = "services"
+"""The presence name of ``comets services run``'s host (``alive/aiip/services``)."""
+
+
+def project_services() -> list[str]:
+    """The image services this project ships (its own ``comets.services`` entry points): the ``aiip`` user's."""
+    return sorted(ep.name for ep in entry_points(group="comets.services")
+                  if ep.dist is not None and ep.dist.name == DISTRIBUTION)
+
+
+def _services_of(user: str) -> list[str]:
+    """The image services whose presence, instances and beats ``user`` may declare."""
+    if user == "aiip":
+        return project_services()
+    return [user[len("plugin-"):]] if user.startswith("plugin-") else []
 
 
 def writable(user: str, mission: str) -> list[str] | None:
@@ -70,9 +91,13 @@ def writable(user: str, mission: str) -> list[str] | None:
         uav = user[len("uav-"):]
         own = [f"{root}/uav/{uav}/telemetry", f"{root}/uav/{uav}/state", f"{root}/uav/{uav}/camera/**",
                f"{root}/uav/{uav}/ack", f"{root}/truth/uav/{uav}/**"]
+    elif user.startswith("plugin-"):
+        plugin = user[len("plugin-"):]
+        own = [f"{root}/ext/{plugin}/**", f"{root}/workers/aiip/{plugin}/*"]
     elif user in ROLES:
         own = {
-            "aiip": [f"{root}/aiip/**", f"{root}/ext/**", f"{root}/uav/*/cmd/gimbal", f"{root}/uav/*/ack"],
+            "aiip": [f"{root}/aiip/**", f"{root}/ext/**", f"{root}/uav/*/cmd/gimbal", f"{root}/uav/*/ack",
+                     *(f"{root}/workers/aiip/{service}/*" for service in project_services())],
             "ground": [f"{root}/dacle/**", f"{root}/ems/**", f"{root}/tms/**", f"{root}/mission/**",
                        f"{root}/ext/**", f"{root}/uav/*/cmd/**"],
             "world": [f"{root}/truth/**", f"{root}/mission/landmarks", f"{root}/mission/terrain",
@@ -117,16 +142,19 @@ def _rules_of(user: str, mission: str) -> list[dict]:
         ]
     if user == "admin":
         return [_rule("admin:all", ["ingress", "egress"], ALL, everything)]
-    rules = common + [
-        _rule(f"{user}:presence", ["ingress"], ["liveliness_token"],
-              [f"{root}/alive/{role}/{instance}" for role in PRESENCE_ROLE[user] for instance in ("*", "*/*")]),
-    ]
+    if user == "aiip" or user.startswith("plugin-"):        # its services' presence and instances only
+        tokens = [f"{root}/alive/aiip/{HOST_PRESENCE}"] + [f"{root}/alive/aiip/{service}{instance}"
+                                                           for service in _services_of(user) for instance in ("", "/*")]
+    else:
+        tokens = [f"{root}/alive/{role}/{instance}" for role in PRESENCE_ROLE[user] for instance in ("*", "*/*")]
+    rules = common + [_rule(f"{user}:presence", ["ingress"], ["liveliness_token"], tokens)]
     if user == "store":                              # the store keeps every mission's samples
         everything = [f"{keys.ROOT}/**"]
-    if user in ("aiip", "ground", "store"):
+    reads_all = user in ("aiip", "ground", "store") or user.startswith("plugin-")
+    if reads_all:
         rules.append(_rule(f"{user}:read", ["ingress"], READ, everything))
         rules.append(_rule(f"{user}:read-in", ["egress"], PUT, everything))
-    if user in ("aiip", "ground"):
+    if reads_all and user != "store":
         rules.append(_rule(f"{user}:ask", ["ingress"], ["query"], everything))
         rules.append(_rule(f"{user}:answers-in", ["egress"], ["reply", "declare_queryable"], everything))
     if own:
@@ -137,10 +165,10 @@ def _rules_of(user: str, mission: str) -> list[dict]:
     return rules
 
 
-def policy(mission: str, uavs: list[str]) -> dict:
-    """The router's ``access_control`` section for these UAVs: default deny, one subject per user."""
+def policy(mission: str, uavs: list[str], plugins: list[str] = ()) -> dict:
+    """The router's ``access_control`` section for these UAVs and plug-ins: default deny, one subject per user."""
     rules, subjects, policies = [], [], []
-    for user in users(uavs):
+    for user in users(uavs, plugins):
         own = _rules_of(user, mission)
         rules.extend(own)
         subjects.append({"id": user, "usernames": [user]})
@@ -157,14 +185,14 @@ def write_private(path: Path, data: str | bytes) -> None:
     os.chmod(path, 0o600)
 
 
-def write_access(folder: Path, mission: str, uavs: list[str]) -> dict[str, str]:
+def write_access(folder: Path, mission: str, uavs: list[str], plugins: list[str] = ()) -> dict[str, str]:
     """Write ``credentials.txt`` and ``access.json`` for the router and ``<user>.env`` per user into
     ``folder`` (readable by its owner only), with a new random password per user; the passwords."""
     folder.mkdir(parents=True, exist_ok=True)
     os.chmod(folder, 0o700)
-    passwords = {user: secrets.token_urlsafe(18) for user in users(uavs)}
+    passwords = {user: secrets.token_urlsafe(18) for user in users(uavs, plugins)}
     write_private(folder / "credentials.txt", "".join(f"{user}:{password}\n" for user, password in passwords.items()))
-    write_private(folder / "access.json", json.dumps(policy(mission, uavs), indent=2) + "\n")
+    write_private(folder / "access.json", json.dumps(policy(mission, uavs, plugins), indent=2) + "\n")
     for user, password in passwords.items():
         write_private(folder / f"{user}.env", f"COMETS_ZENOH__USER={user}\nCOMETS_ZENOH__PASSWORD={password}\n")
     return passwords
@@ -179,7 +207,8 @@ def read_access(folder: Path) -> tuple[Path, dict]:
     return credentials, json.loads(rules.read_text())
 
 
-def router_config(*, access: str, certs: str, listen: str, mission: str, uavs: list[str]) -> str:
+def router_config(*, access: str, certs: str, listen: str, mission: str, uavs: list[str],
+                  plugins: list[str] = ()) -> str:
     """A Zenoh router's whole configuration (JSON, which JSON5 readers take) enforcing users, rules and
     mutual TLS, its files named as the router will see them (``access``, ``certs``: folders)."""
     config = {
@@ -192,6 +221,6 @@ def router_config(*, access: str, certs: str, listen: str, mission: str, uavs: l
                              "listen_private_key": f"{certs}/router-key.pem",
                              "listen_certificate": f"{certs}/router.pem"}},
         },
-        "access_control": policy(mission, uavs),
+        "access_control": policy(mission, uavs, plugins),
     }
     return json.dumps(config, indent=2) + "\n"

@@ -60,6 +60,7 @@ class KeyKind(StrEnum):
     ERRORS = "errors"
     ALIVE = "alive"
     WORKER = "worker"
+    BEAT = "beat"
     STORE_STATS = "store_stats"
     DURABLE = "durable"
     EXT = "ext"
@@ -105,6 +106,7 @@ PATTERNS: tuple[KeyPattern, ...] = (
     KeyPattern(KeyKind.ERRORS, ("errors", "{component}"), "ErrorReport"),
     KeyPattern(KeyKind.ALIVE, ("alive", "{role}", "{name}"), None),
     KeyPattern(KeyKind.WORKER, ("alive", "{role}", "{name}", "{instance}"), None),   # one instance of a service
+    KeyPattern(KeyKind.BEAT, ("workers", "{role}", "{name}", "{instance}"), "WorkerBeat"),   # that it is at work
     KeyPattern(KeyKind.STORE_STATS, ("store", "{name}", "stats"), "StoreStats"),
     KeyPattern(KeyKind.DURABLE, ("store", "{name}", "durable"), "DurableReceipt"),
     KeyPattern(KeyKind.EXT, ("ext", "{plugin}"), None, open_tail=True),   # schemas the plug-in declares
@@ -306,6 +308,12 @@ def worker(mission: str, role: str, name: str, instance: str) -> str:
     """The liveliness token of one instance of service ``name`` (its Zenoh session's id): the instances of a
     service share its streams (:mod:`service_layer.sharing`)."""
     return _build(KeyKind.WORKER, mission, role=role, name=name, instance=instance)
+
+
+def beat(mission: str, role: str, name: str, instance: str) -> str:
+    """Where one instance of service ``name`` says, once a second, that it is at work and which UAVs it
+    serves: only an instance heard there counts as one (:mod:`service_layer.sharing`)."""
+    return _build(KeyKind.BEAT, mission, role=role, name=name, instance=instance)
 
 
 def store_stats(mission: str, name: str) -> str:

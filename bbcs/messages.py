@@ -709,6 +709,17 @@ class ErrorReport(Message):
     suppressed: Annotated[int, Field(ge=0)] = 0
 
 
+class WorkerBeat(Message):
+    """One instance of a shared service at work (``workers/<role>/<name>/<instance>``, once every
+    ``period_s``): its instance id (its Zenoh session's) and the UAVs it serves now."""
+
+    role: Segment
+    name: Segment
+    instance: Segment
+    uavs: Annotated[list[Segment], Field(max_length=4096)] = Field(default_factory=list)
+    period_s: PositiveFloat = 1.0
+
+
 class StoreStats(Message):
     """What a store holds and has made durable: samples ``accepted`` (in its memory), ``durable`` (on its
     disk), ``unwritten`` (accepted but never written: its disk failed or was too far behind), ``waiting``
@@ -787,6 +798,7 @@ class TruthFire(Message):
 ALL_MESSAGES: tuple[type[Message], ...] = (
     Telemetry, UavState, CameraInfo, Frame, Command, CommandAck, FrameMotion, StabilisedFrame,
     TrackSet, GeoReference, GeoPoint, Landmarks, TerrainModel, MissionOrigin, FireObservation, Alarm, FireFront, TerrainMap,
-    MissionPlan, MissionStatus, ErrorReport, StoreStats, DurableReceipt, TruthPose, TruthFrame, TruthFire,
+    MissionPlan, MissionStatus, ErrorReport, WorkerBeat, StoreStats, DurableReceipt, TruthPose, TruthFrame,
+    TruthFire,
 )
 BY_SCHEMA: dict[str, type[Message]] = {m.schema_name: m for m in ALL_MESSAGES}

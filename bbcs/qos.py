@@ -33,6 +33,7 @@ BY_SCHEMA: dict[str, Qos] = {
     "CommandAck": COMMAND,
     "Telemetry": TELEMETRY,
     "UavState": TELEMETRY,
+    "WorkerBeat": TELEMETRY,
     "Frame": IMAGE_STREAM,
     "StabilisedFrame": IMAGE_STREAM,
     "TerrainMap": IMAGE_RESULT,

@@ -194,6 +194,8 @@ def one_of_each(mission: str = "demo") -> list[tuple[str, m.Message]]:
                      burnt_enu_m=np.array([[0.0, 5.0], [10.0, 5.0], [10.5, 95.0], [0.0, 95.0]]),
                      rate_of_spread_mps=0.2, intensity_kw_m=6000, flame_length_m=4.2, flame_height_m=3.7,
                      flame_tilt_deg=28)),
+        (keys.beat(mission, "aiip", "stabiliser", "a1b2c3"),
+         m.WorkerBeat(stamp_ns=t, role="aiip", name="stabiliser", instance="a1b2c3", uavs=["karma", "marvin"])),
         (keys.store_stats(mission, "store"), m.StoreStats(stamp_ns=t, name="store", keys=1, accepted=1,
                                                           durable=1, rejected=0, samples_on_disk=1)),
         (keys.durable(mission, "store"), m.DurableReceipt(stamp_ns=t, name="store", key=keys.alarm(mission, "a1"),
