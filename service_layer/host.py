@@ -1,5 +1,5 @@
 """The plug-in host: the chosen services or consumers on one blackboard, each on its own thread and
-isolated. One that cannot be found, built or run, or that raises, is reported under
+isolated; a third party's writes only under its own ``ext/<name>/`` (:class:`~.confined.ConfinedBoard`). One that cannot be found, built or run, or that raises, is reported under
 ``errors/<component>`` (kind ``<what>_failed``: ``service_failed``, ``consumer_failed``) and marked
 failed; the others go on. ``comets station`` hosts consumers, ``comets services run`` services.
 """
@@ -13,6 +13,7 @@ import traceback
 from dataclasses import dataclass, field
 
 from bbcs import keys, messages as m
+from service_layer.confined import ConfinedBoard
 from service_layer.plugins import Discovered
 
 log = logging.getLogger(__name__)
@@ -82,7 +83,8 @@ class Host:
                 self._fail(hosted, found.problem or "cannot be used")
                 continue
             try:
-                hosted.plugin = found.plugin(self.board)
+                board = self.board if found.own else ConfinedBoard(self.board, name)
+                hosted.plugin = found.plugin(board)
             except Exception as exc:
                 self._fail(hosted, f"could not be built: {type(exc).__name__}: {exc}")
                 continue

@@ -18,14 +18,34 @@ SERVICES = "comets.services"
 CONSUMERS = "comets.consumers"
 
 
+PROJECT = "comets-z"
+"""The distribution whose services and consumers are the project's own; every other one's is a plug-in,
+confined to its own ``ext/<name>/`` keys (:mod:`service_layer.confined`)."""
+
+
 @dataclass(frozen=True)
 class Discovered:
-    """An entry point: its name, where it points, the class when it can be used, else why not."""
+    """An entry point: its name, where it points, the class when it can be used, else why not, and whether
+    it is the project's own (else a third party's plug-in)."""
 
     name: str
     target: str
     plugin: type | None
     problem: str | None = None
+    own: bool = False
+
+
+def confinement_problem(candidate) -> str | None:
+    """Why a third party's service may not run as it is declared, or None: it writes, or declares schemas,
+    outside its own ``ext/<name>/`` (a plug-in publishes its own results only)."""
+    name = candidate.name
+    foreign = [write for write in candidate.writes if not write.startswith(f"ext/{name}/")]
+    if foreign:
+        return f"a plug-in writes under ext/{name}/ only; it declares {', '.join(foreign)}"
+    others = [schema.schema_name for schema in getattr(candidate, "schemas", ()) if getattr(schema, "plugin", None) != name]
+    if others:
+        return f"a plug-in declares schemas of its own ({name}.*) only; it declares {', '.join(others)}"
+    return None
 
 
 def check(candidate, what: str = "service", api_version: int = API_VERSION) -> str | None:
@@ -73,6 +93,9 @@ def discover(group: str = SERVICES, what: str = "service", api_version: int = AP
         except Exception as exc:                      # a third party's import error must not stop the listing
             found.append(Discovered(ep.name, ep.value, None, f"does not load: {type(exc).__name__}: {exc}"))
             continue
+        own = ep.dist is not None and ep.dist.name == PROJECT
         problem = check(candidate, what, api_version)
-        found.append(Discovered(ep.name, ep.value, None if problem else candidate, problem))
+        if problem is None and what == "service" and not own:
+            problem = confinement_problem(candidate)
+        found.append(Discovered(ep.name, ep.value, None if problem else candidate, problem, own))
     return found

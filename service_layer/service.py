@@ -273,5 +273,7 @@ class StreamService:
     def stop(self) -> None:
         self._stop.set()
         self._resubscribe.set()
+        if self.share is not None:
+            self.share.stop()
         if self.pairing is not None:
             self.pairing.close()

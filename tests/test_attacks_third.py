@@ -4,6 +4,7 @@ replayed against real processes, and what each now gets."""
 from __future__ import annotations
 
 import os
+import signal
 import socket
 import struct
 import subprocess
@@ -18,9 +19,13 @@ import pytest
 from websockets.exceptions import InvalidStatus
 
 from bbcs import keys, messages as m, testing
-from bbcs.delivery import Fifo
+from bbcs.board import Blackboard
+from bbcs.delivery import Callback, Fifo
+from bbcs.errors import AccessDenied
+from bbcs.settings import Settings, ZenohSettings
 from bbcs.durable import NotDurable, put_durable
 from tests.foxglove_client import connected, first_messages
+from tests.test_faults import wait_listening
 
 
 def comets_process(*argv: str, log: Path, env: dict | None = None) -> subprocess.Popen:
@@ -299,3 +304,107 @@ def reports_until(subscription, wanted: set[str], timeout: float) -> dict[str, i
     while not wanted <= set(got) and (entry := subscription.recv(timeout=max(0.1, deadline - time.monotonic()))):
         got[entry.message.kind] = max(got.get(entry.message.kind, 0), entry.message.count)
     return got
+
+
+# -- 1, 9. fake instances, a stopped instance ------------------------------------------------------------
+
+def test_fake_instance_tokens_take_no_uav_and_a_stopped_instance_s_uavs_move_within_seconds(endpoint, board_factory,
+                                                                                           tmp_path):
+    from tests.service_layer.test_sharing import FLEET, Motions, publish_frames
+
+    uavs = board_factory("fleet")
+    for uav in FLEET:
+        uavs.declare_presence("agent", uav)
+    ground = board_factory("ground")
+    motions = Motions()
+    ground.subscribe(keys.motion("demo", "*", "visual"), m.FrameMotion, Callback(motions, direct=True))
+    stop = threading.Event()
+    threading.Thread(target=publish_frames, args=(uavs, stop), daemon=True).start()
+    workers = [comets_process("aiip", "stabilise-service", "-e", endpoint, log=tmp_path / f"stabiliser{i}.log")
+               for i in range(2)]
+    try:
+        deadline = time.monotonic() + 90
+        while len(motions.since(0)) < len(FLEET):
+            assert time.monotonic() < deadline, f"motions of {sorted(motions.since(0))} only"
+            stop.wait(0.5)                                 # polling what arrived
+        rogue = board_factory("rogue")
+        fakes = [rogue.own(rogue.session.liveliness().declare_token(keys.worker("demo", "aiip", "stabiliser",
+                                                                                f"f{i}00d")))
+                 for i in range(4)]
+        faked_at = time.monotonic()
+        stop.wait(15)                                      # the fakes stand 15 s: a window to watch
+        gaps = {uav: max_gap(motions, uav, faked_at, time.monotonic()) for uav in FLEET}
+        for fake in fakes:
+            rogue.disown(fake)
+
+        writers = {w for seen in motions.since(time.monotonic() - 3).values() for w in seen}
+        victim = workers[0]
+        victim_id = next(w for w in writers if any(w in seen and len(seen) == 1
+                                                   for seen in motions.since(time.monotonic() - 3).values()))
+        os.kill(victim.pid, signal.SIGSTOP)                # stopped, not dead: its token stands for the lease
+        stopped_at = time.monotonic()
+        orphans = [uav for uav, seen in motions.since(stopped_at - 2).items() if seen == {victim_id}]
+        deadline = stopped_at + 30
+        resumed = {}
+        while len(resumed) < len(orphans) and time.monotonic() < deadline:
+            with motions.lock:
+                for uav in orphans:
+                    later = [t for t, w in motions.arrivals[uav] if t > stopped_at and w != victim_id]
+                    if later:
+                        resumed[uav] = later[0] - stopped_at
+            stop.wait(0.2)                                 # polling what arrived
+        os.kill(victim.pid, signal.SIGCONT)
+        print(f"4 fake tokens for 15 s: the longest gap between a UAV's motions {max(gaps.values()):.2f} s "
+              f"({len(FLEET)} UAVs, {len(writers)} writers); SIGSTOP: {len(orphans)} UAVs resumed after "
+              f"{', '.join(f'{t:.1f}' for t in sorted(resumed.values()))} s")
+        assert max(gaps.values()) < 5.0 and len(writers) == 2   # every UAV served, by the real instances only
+        assert orphans and set(resumed) == set(orphans) and max(resumed.values()) < 10.0   # within the lease
+    finally:
+        stop.set()
+        for worker in workers:
+            worker.terminate()
+            worker.wait(30)
+
+
+def max_gap(motions, uav: str, start: float, end: float) -> float:
+    """The longest time between a UAV's motions (and the window's ends) from ``start`` to ``end``."""
+    with motions.lock:
+        times = [start] + [t for t, _ in motions.arrivals[uav] if start <= t <= end] + [end]
+    return max(b - a for a, b in zip(times, times[1:]))
+
+
+def test_under_access_control_a_plugin_cannot_pose_as_another_service_nor_write_outside_its_own(tmp_path):
+    folder = tmp_path / "access"
+    done = subprocess.run([sys.executable, "-m", "bbcs", "access", "init", "--out", str(folder), "--uav", "karma",
+                           "--plugin", "smoke"], capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0, done.stderr
+    port = testing.free_port()
+    endpoint = f"tcp/127.0.0.1:{port}"
+    router = comets_process("router", "-l", endpoint, "--access", str(folder), log=tmp_path / "router.log")
+    try:
+        assert wait_listening(port)
+        boards = {}
+        for user in ("plugin-smoke", "aiip", "ground"):
+            password = dict(line.split("=", 1) for line in (folder / f"{user}.env").read_text().split())
+            boards[user] = Blackboard(Settings(zenoh=ZenohSettings(mode="client", connect=[endpoint], user=user,
+                                                                    password=password["COMETS_ZENOH__PASSWORD"])),
+                                      component=user).open()
+        plugin, aiip, ground = boards["plugin-smoke"], boards["aiip"], boards["ground"]
+        for board, name in ((plugin, "stabiliser"), (plugin, "smoke"), (aiip, "stabiliser"), (aiip, "smoke")):
+            board.own(board.session.liveliness().declare_token(keys.worker("demo", "aiip", name,
+                                                                           f"{board.component[:2]}1")))
+        deadline = time.monotonic() + 20
+        seen: set[str] = set()
+        while not {"smoke/pl1", "stabiliser/ai1"} <= seen and time.monotonic() < deadline:   # until the allowed came
+            seen = {str(r.ok.key_expr).split("/alive/aiip/")[1] for r in
+                    ground.session.liveliness().get(keys.worker("demo", "aiip", "*", "*"), timeout=3) if r.ok}
+        print(f"instance tokens the router let through: {sorted(seen)}")
+        assert seen == {"smoke/pl1", "stabiliser/ai1"}      # each only its own service's
+        with pytest.raises(AccessDenied):
+            plugin.put(keys.motion("demo", "karma", "visual"), m.FrameMotion(
+                stamp_ns=1, uav="karma", camera="visual", seq=1, ref_seq=0, status="forged"))
+        for board in boards.values():
+            board.close()
+    finally:
+        router.terminate()
+        router.wait(20)

@@ -135,3 +135,53 @@ def test_an_undeclared_payload_nested_too_deeply_is_refused_and_counted(board_fa
         entry = got.recv(timeout=10)
     assert entry.message.stamp_ns == 2 and entry.message.fields == {"value": [[1]]}
     assert got.rejected == 1 and reader.rejections.total == 1
+
+
+# -- a plug-in writes under its own ext/<name>/ only --------------------------------------------------
+
+class Smoke2(ExtensionMessage):
+    plugin = "smoke2"
+    density: float
+
+
+class Greedy:
+    """A third party's service that writes its own result, then the AIIP's."""
+
+    name, reads, schemas = "greedy", (), ()
+    writes = ("ext/greedy/{uav}/x",)
+
+    def __init__(self, board) -> None:
+        self.board = board
+
+    def run(self) -> None:
+        self.board.put(keys.errors(self.board.mission, "greedy"), m.ErrorReport(
+            stamp_ns=1, component="greedy", key="x", kind="example", reason="a report is anyone's to make"))
+        self.board.put(keys.motion(self.board.mission, "karma", "visual"), m.FrameMotion(
+            stamp_ns=1, uav="karma", camera="visual", seq=1, ref_seq=0, status="forged"))
+
+    def stop(self) -> None:
+        pass
+
+
+def test_a_plugin_that_declares_or_writes_outside_its_own_keys_is_refused_and_reported(board_factory):
+    from service_layer.host import Host
+    from service_layer.plugins import Discovered, confinement_problem
+
+    class Aiming:
+        name, reads, schemas = "aiming", (), ()
+        writes = ("aiip/{uav}/{camera}/motion",)
+
+    class Borrowing:
+        name, reads, writes, schemas = "borrowing", (), ("ext/borrowing/{uav}/x",), (Smoke2,)
+    assert "ext/aiming/ only" in confinement_problem(Aiming)
+    assert "smoke2.Smoke2" in confinement_problem(Borrowing)
+    board = board_factory("services")
+    reports = board.subscribe(keys.errors("demo", "services"), m.ErrorReport, Fifo(8))
+    motions = board.subscribe(keys.motion("demo", "*", "*"), m.FrameMotion, Fifo(8))
+    host = Host(board, [Discovered("greedy", "tests:Greedy", Greedy, own=False)], ["greedy"])
+    hosted = host.start()["greedy"]
+    assert hosted.done.wait(30)
+    assert hosted.state == "failed" and "may write under ext/greedy/ only" in hosted.problem
+    report = reports.recv(timeout=10).message
+    assert report.kind == "service_failed" and "greedy" in report.reason
+    assert motions.recv(timeout=1) is None                  # the forged motion never went out

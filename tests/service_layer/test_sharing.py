@@ -20,7 +20,7 @@ import zenoh
 from bbcs import keys, messages as m, testing
 from bbcs.board import Blackboard
 from bbcs.delivery import Callback
-from service_layer.sharing import Share, assign, owner
+from service_layer.sharing import Share, assign, kept_uavs, owner, uav_rank
 
 UAVS = [f"uav{i}" for i in range(40)]
 MEMBERS = {"a1", "b2", "c3", "d4"}
@@ -249,3 +249,33 @@ def test_three_workers_on_a_mesh_serve_each_uav_once_through_a_join_and_a_kill()
         with motions.lock:
             twice = [key for key, writers in motions.writers.items() if len(writers) > 1]
         assert len(twice) <= 3 * len(FLEET), twice            # only while a change travels: a few frames
+
+
+def test_more_uavs_than_kept_leave_every_instance_with_the_same_set_whatever_their_order():
+    fleet = [f"x{i}" for i in range(30)]
+    with testing.local_router() as endpoint, ExitStack() as stack:
+        boards = [stack.enter_context(Blackboard(testing.client_settings(endpoint), component=f"w{i}"))
+                  for i in range(4)]
+        changed = threading.Event()
+        shares = [Share(board, "aiip", "kept", lambda members: changed.set(), uavs_kept=20) for board in boards[:2]]
+        for share in shares:
+            share.start()
+        rng = np.random.default_rng(5)
+        tokens = {uav: boards[3].declare_presence("agent", uav) for uav in rng.permutation(fleet)}
+        late = Share(boards[2], "aiip", "kept", lambda members: changed.set(), uavs_kept=20)
+        late.start()                                          # joins with every token already there
+        shares.append(late)
+        expected = kept_uavs(fleet, 20)
+
+        def settle(want: frozenset) -> None:
+            deadline = time.monotonic() + 15
+            while any(s.uavs != want for s in shares) and time.monotonic() < deadline:
+                changed.wait(0.5)
+                changed.clear()
+        settle(expected)
+        assert all(s.uavs == expected for s in shares), [len(s.uavs ^ expected) for s in shares]
+        leaver = sorted(expected, key=uav_rank)[3]            # a kept UAV leaves: the next one comes in
+        boards[3].disown(tokens.pop(leaver))
+        settle(kept_uavs(set(fleet) - {leaver}, 20))
+        assert all(s.uavs == kept_uavs(set(fleet) - {leaver}, 20) for s in shares)
+        assert all(sum(s.owns(uav) for s in shares) == 1 for uav in fleet)
