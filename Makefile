@@ -15,10 +15,13 @@ $(BIN)/python:
 
 $(STAMP): pyproject.toml | $(BIN)/python
 	$(BIN)/pip install --quiet -e .
+	@echo "compiling the image kernels once (numba; about a minute on a slow machine)"
+	$(BIN)/comets aiip warm-up
 	touch $@
 
 $(TEST_STAMP): pyproject.toml | $(BIN)/python
 	$(BIN)/pip install --quiet -e '.[test]'
+	$(BIN)/comets aiip warm-up
 	touch $@
 
 # The dashboard's browser test drives Debian's Chromium (Playwright does not download a browser here).

@@ -56,6 +56,26 @@ def _grey(path: Path):
     return _image_or_exit(path, cv2.IMREAD_GRAYSCALE)
 
 
+@app.command("warm-up")
+def warm_up_kernels() -> None:
+    """Compile the image kernels (numba) into their on-disk cache: once per install (`make run` does it after
+    installing, `comets up` before it starts the image services), so that no service's first frames wait
+    for a compiler."""
+    from aiip_services.core.tracker import warm_up as warm_up_tracker
+
+    started = time.monotonic()
+    warm_up()
+    warm_up_tracker()
+    typer.echo(f"image kernels ready ({time.monotonic() - started:.1f} s)", err=True)
+
+
+def prepare(choices: dict) -> list[tuple[str, list[str]]]:
+    """What ``comets up`` runs before starting the roles (the ``comets.prepare`` entry point): the kernels'
+    compilation, which on a first start takes longer than a role's readiness wait."""
+    return [("compiling the image kernels (numba: seconds once cached, up to a minute on a first start)",
+             ["aiip", "warm-up"])]
+
+
 @app.command()
 def homography(
     image_a: Annotated[Path, typer.Argument(help="First image (A).", exists=True, dir_okay=False)],

@@ -408,3 +408,33 @@ def test_under_access_control_a_plugin_cannot_pose_as_another_service_nor_write_
     finally:
         router.terminate()
         router.wait(20)
+
+
+# -- 10. the CLI's wrong inputs: one line each, the right exit code ------------------------------------
+
+def test_wrong_command_lines_get_one_line_and_exit_2_before_anything_else_goes_wrong(tmp_path):
+    a_file = tmp_path / "a-file"
+    a_file.write_text("not a folder")
+    binary = tmp_path / "binary.json5"
+    binary.write_bytes(bytes(range(256)))
+    nobody = f"tcp/127.0.0.1:{testing.free_port()}"
+    busy = socket.socket()                                  # the dashboard's port taken: the config is said first
+    busy.bind(("127.0.0.1", 0))
+    busy.listen()
+    port = str(busy.getsockname()[1])
+    cases = [
+        (["certs", "--out", str(a_file)], 2, "a file, not a folder"),
+        (["access", "init", "--out", str(a_file), "--uav", "karma"], 2, "a file, not a folder"),
+        (["secrets", "--out", str(a_file), "--uav", "karma"], 2, "a file, not a folder"),
+        (["up", "--config", str(binary), "--dashboard-port", port], 2, "cannot read Zenoh config"),
+        (["replay", str(binary), "-e", nobody], 2, "not an MCAP file"),
+        (["services", "workers", "-e", nobody], 1, "no router answers"),
+    ]
+    try:
+        for argv, code, said in cases:
+            done = subprocess.run([sys.executable, "-m", "bbcs", *argv], capture_output=True, text=True, timeout=60)
+            lines = done.stderr.strip().splitlines()
+            assert (done.returncode, len(lines)) == (code, 1) and said in lines[0], (argv, done.returncode, done.stderr)
+            assert "Traceback" not in done.stderr and "router" not in lines[0] or argv[0] == "services"
+    finally:
+        busy.close()

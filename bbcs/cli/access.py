@@ -10,12 +10,21 @@ import typer
 from bbcs import keys
 from bbcs.access import write_access
 from bbcs.cli import options
+from bbcs.files import FileRefused, output_folder
 
 app = typer.Typer(help="Users, passwords and access rules for the router.", no_args_is_help=True)
 
 
 PluginOpt = Annotated[Optional[list[str]], typer.Option(
     "--plugin", help="A plug-in image service (repeatable): a user of its own, plugin-<name>, confined to ext/<name>/.")]
+
+
+def writable_folder(out: Path) -> Path:
+    """``--out`` as a folder to write into (created when its parent exists); else exit 2."""
+    try:
+        return output_folder(out)
+    except FileRefused as exc:
+        raise options.fail(f"--out {exc}", 2) from None
 
 
 def checked_names(mission: str | None, uavs: list[str], plugins: list[str] = ()) -> str:
@@ -40,6 +49,7 @@ def init(
 ) -> None:
     """Create a user and password per UAV and per role (aiip, ground, store, world, admin), and the rules:
     each UAV writes only under its own uav/<uav>/ keys and receives only its own commands."""
+    out = writable_folder(out)
     if (out / "credentials.txt").exists() and not force:
         raise options.fail(f"{out} already holds users (--force replaces them and their passwords)", 2)
     mission = checked_names(mission, uav, plugin or [])
@@ -71,6 +81,7 @@ def secrets(
     from bbcs.access import router_config, users, write_private
     from bbcs.cli.certificates import make_certificates
 
+    out = writable_folder(out)
     if (out / "access" / "credentials.txt").exists() and not force:
         raise options.fail(f"{out} already holds secrets (--force replaces them)", 2)
     plugins = plugin or []

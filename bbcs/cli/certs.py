@@ -8,7 +8,9 @@ from typing import Annotated
 import typer
 
 from bbcs.access import users
+from bbcs.cli import options
 from bbcs.cli.certificates import make_certificates
+from bbcs.files import FileRefused, output_folder
 
 
 def certs(
@@ -22,6 +24,10 @@ def certs(
 ) -> None:
     """Create a development certificate authority (ca.pem) and, signed by it, the router's certificate for
     --host and a client certificate per user: links between hosts then use tls/ endpoints, both sides checked."""
+    try:
+        out = output_folder(out)
+    except FileRefused as exc:
+        raise options.fail(f"--out {exc}", 2) from None
     names = [*users(uav), *client]
     written = make_certificates(out, routers={"router": host}, clients=names, days=days)
     typer.echo(f"wrote {len(written)} files in {out}: the router's certificate for {', '.join(host)}, "

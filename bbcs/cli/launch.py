@@ -6,6 +6,9 @@ alone, which then stops its children in order: the producers first (world and ag
 services, then the ground segment, the store last, so that every record put on the way is confirmed on
 its disk. Each stage gets SIGINT, then SIGTERM, then SIGKILL. A child whose parent dies (``comets up``
 killed outright) gets SIGTERM from the kernel (:func:`stop_with_parent`), so no process outlives it.
+A child that fails is started again (:meth:`Supervisor.restart`), ``RESTARTS`` times within
+``RESTART_WINDOW_S`` at most: an image service's other instances take its UAVs meanwhile, the store comes
+back from its disk.
 """
 
 from __future__ import annotations
@@ -23,6 +26,9 @@ from dataclasses import dataclass, field
 log = logging.getLogger(__name__)
 PARENT_ENV = "COMETS_STOP_WITH_PARENT"
 PR_SET_PDEATHSIG = 1
+RESTARTS = 3
+RESTART_WINDOW_S = 600.0
+"""A child is started again at most RESTARTS times within this many seconds; then it stays down."""
 
 
 def stop_with_parent() -> None:
@@ -46,6 +52,16 @@ class Child:
     process: subprocess.Popen
     watcher: threading.Thread = field(repr=False, default=None)
     stage: int = 0
+    restarts: list[float] = field(default_factory=list)
+    """When it was started again (monotonic)."""
+
+    def cpu_s(self) -> float:
+        """The CPU time it has used (s; from /proc, 0 where there is none)."""
+        try:
+            fields = open(f"/proc/{self.process.pid}/stat").read().rsplit(")", 1)[1].split()
+            return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+        except (OSError, IndexError, ValueError):
+            return 0.0
 
 
 class Supervisor:
@@ -60,17 +76,45 @@ class Supervisor:
         self.exited = exited or threading.Event()
         self.stopping = False
 
+    @staticmethod
+    def _spawn(argv: list[str]) -> subprocess.Popen:
+        return subprocess.Popen(argv, stdin=subprocess.DEVNULL, start_new_session=True,
+                                env={**os.environ, PARENT_ENV: str(os.getpid())})
+
     def start(self, name: str, *args: str, stage: int = 0) -> Child:
         """Start ``comets <args>``; ``stage``: when it stops (lower first)."""
         argv = [sys.executable, "-m", "bbcs", *args]
-        process = subprocess.Popen(argv, stdin=subprocess.DEVNULL, start_new_session=True,
-                                   env={**os.environ, PARENT_ENV: str(os.getpid())})
-        child = Child(name, argv, process, stage=stage)
-        child.watcher = threading.Thread(target=self._watch, args=(child,), daemon=True, name=f"watch-{name}")
-        child.watcher.start()
+        child = Child(name, argv, self._spawn(argv), stage=stage)
+        self._follow(child)
         self.children.append(child)
-        log.info("started %s (pid %d)", name, process.pid)
+        log.info("started %s (pid %d)", name, child.process.pid)
         return child
+
+    def _follow(self, child: Child) -> None:
+        child.watcher = threading.Thread(target=self._watch, args=(child,), daemon=True, name=f"watch-{child.name}")
+        child.watcher.start()
+
+    def may_restart(self, child: Child) -> bool:
+        """Whether a failed child may be started again (fewer than RESTARTS restarts in RESTART_WINDOW_S)."""
+        now = time.monotonic()
+        return not self.stopping and sum(now - t < RESTART_WINDOW_S for t in child.restarts) < RESTARTS
+
+    def restart(self, child: Child) -> None:
+        """Start a child that ended again, as it was started."""
+        child.restarts.append(time.monotonic())
+        child.process = self._spawn(child.argv)
+        self._follow(child)
+        log.warning("started %s again (pid %d; restart %d)", child.name, child.process.pid, len(child.restarts))
+
+    def run_once(self, *args: str, interrupted: threading.Event) -> int | None:
+        """Run ``comets <args>`` to its end; its exit code (None if ``interrupted`` first: it is stopped)."""
+        process = self._spawn([sys.executable, "-m", "bbcs", *args])
+        while process.poll() is None:
+            if interrupted.wait(0.25):                  # awake for Ctrl-C
+                process.terminate()
+                process.wait(10)
+                return None
+        return process.returncode
 
     def _watch(self, child: Child) -> None:
         code = child.process.wait()

@@ -1,11 +1,18 @@
 """`comets up`: the whole system on one machine, behind one command.
 
-It starts the embedded router (in this process) and a store, then the roles
-that other packages contribute through the ``comets.up`` entry points (each a
-function of the command's choices returning ``(role, name, argv)`` triples:
-the UAV agents of ``--scenario``, ...), waits until each is present on the
-blackboard, prints where to look (the dashboard's URL among it), and stops
-everything on Ctrl-C, SIGINT or SIGTERM. In a terminal it then redraws the live
+It starts the embedded router (in this process) and a store, runs what the
+``comets.prepare`` entry points ask for first (``(label, argv)`` pairs: the image
+kernels' compilation, which on a first start takes longer than a role's
+readiness wait), then starts the roles that other packages contribute through
+the ``comets.up`` entry points (each a function of the command's choices
+returning ``(role, name, argv)`` triples: the UAV agents of ``--scenario``, ...),
+waits until each is present on the blackboard (a role still working, its CPU
+time growing, is given up to three times the wait; one that exits is reported
+at once), prints where to look (the dashboard's URL among it), and stops
+everything on Ctrl-C, SIGINT or SIGTERM. A role that fails later is started
+again (``bbcs.cli.launch.RESTARTS`` times in ten minutes; meanwhile an image
+service's other instances take its UAVs); the mission ends only when one fails
+more often than that. In a terminal it then redraws the live
 status tables of the ``comets.status`` entry points (the fleet) every
 STATUS_EVERY_S.
 """
@@ -16,6 +23,7 @@ import logging
 import signal
 import sys
 import threading
+import time
 from collections import Counter
 from importlib.metadata import entry_points
 from pathlib import Path
@@ -53,6 +61,39 @@ def contributed_roles(choices: dict) -> list[tuple[str, str, list[str]]]:
     return roles
 
 
+def preparations(choices: dict) -> list[tuple[str, list[str]]]:
+    """What the ``comets.prepare`` entry points ask to run before the roles: (label, argv) each."""
+    steps = []
+    for ep in entry_points(group="comets.prepare"):
+        try:
+            steps.extend(ep.load()(choices))
+        except Exception as exc:
+            log.error("comets.prepare plug-in %s failed: %s", ep.name, exc)
+    return steps
+
+
+def wait_ready(board: Blackboard, role: str, name: str, child, timeout: float) -> str | None:
+    """Wait until ``alive/<role>/<name>`` is present; why not when it does not come: the child exited, or it
+    was idle past ``timeout`` (a child still working, its CPU time growing, gets up to three times that)."""
+    arrived = threading.Event()
+    watcher = board.watch_presence(lambda r, n, alive: alive and (r, n) == (role, name) and arrived.set(), role)
+    started = time.monotonic()
+    deadline, cpu = started + timeout, child.cpu_s()
+    try:
+        while not arrived.wait(1.0):
+            if child.process.poll() is not None:
+                return f"{role} {name} exited with code {child.process.returncode} before it came up"
+            now, used = time.monotonic(), child.cpu_s()
+            if used - cpu > 0.2:                         # busy (loading, compiling): more time, within bounds
+                deadline = min(max(deadline, now + timeout / 4), started + 3 * timeout)
+            cpu = used
+            if now > deadline:
+                return f"{role} {name} did not come up within {now - started:.0f} s"
+        return None
+    finally:
+        board.disown(watcher)
+
+
 def status_watchers(board: Blackboard) -> list:
     """Live status tables from the ``comets.status`` entry points (each built on ``board``, with ``table()``
     and ``close()``); one that fails is logged and skipped. Closed with the board."""
@@ -84,7 +125,8 @@ def up(
     scenario: Annotated[str, typer.Option(help="Scenario whose UAVs to run.")] = "gestosa_g520",
     speed: Annotated[Optional[float], typer.Option(help="Simulated seconds per wall-clock second.")] = None,
     duration: Annotated[Optional[float], typer.Option(help="Simulated seconds to run.")] = None,
-    ready_timeout: Annotated[float, typer.Option(help="Seconds to wait for each role to be present.")] = 60.0,
+    ready_timeout: Annotated[float, typer.Option(help="Seconds to wait for each role to be present (one still busy "
+                                                      "starting gets up to three times this).")] = 60.0,
     workers: Annotated[int, typer.Option(help="Instances of each image service (they share the UAVs' streams).",
                                          min=1, max=MAX_WORKERS)] = 1,
     connect: options.Connect = None,
@@ -106,6 +148,10 @@ def up(
         raise options.fail("comets up embeds the router: its mode is router", 2)
     settings = options.settings(mission=mission, connect=connect, listen=listen, mode="router", config=config,
                                 data_dir=data)
+    try:
+        settings.zenoh.to_config(default_mode="router")     # a bad -c file is said first, whatever else is wrong
+    except BlackboardError as exc:
+        raise options.fail(str(exc), 2) from None
     if dashboard:
         try:
             check_listen("127.0.0.1", dashboard_port, flag="--dashboard-port (or run headless with --no-dashboard)")
@@ -126,16 +172,20 @@ def up(
             store = children.start("store", "store", "--data", str(settings.data_dir), "--mission",
                                    settings.mission, "-e", endpoint, stage=STORE_STAGE)
             common = ["--mission", settings.mission, "-e", endpoint]
-            roles = contributed_roles({"scenario": scenario, "speed": speed, "duration": duration, "workers": workers,
-                                       "dashboard_port": dashboard_port if dashboard else None})
+            choices = {"scenario": scenario, "speed": speed, "duration": duration, "workers": workers,
+                       "dashboard_port": dashboard_port if dashboard else None}
+            for label, argv in preparations(choices):
+                typer.echo(f"{label} ...", err=True)
+                if children.run_once(*argv, interrupted=interrupted) is None:
+                    raise options.fail("interrupted", 130)
+            roles = contributed_roles(choices)
             started = [(role, name, children.start(label, *argv, *common, stage=stop_stage(role)))
                        for label, (role, name, argv) in zip(labels(roles), roles)]
             with Blackboard(client, component="up") as board:
-                if not board.wait_for_presence("store", "store", ready_timeout):
-                    raise options.fail(f"the store did not come up within {ready_timeout:.0f} s")
-                for role, name, child in started:
-                    if not board.wait_for_presence(role, name, ready_timeout):
-                        raise options.fail(f"{role} {name} did not come up within {ready_timeout:.0f} s")
+                for role, name, child in [("store", "store", store), *started]:
+                    problem = wait_ready(board, role, name, child, ready_timeout)
+                    if problem is not None:
+                        raise options.fail(problem)
                 url = (f"http://127.0.0.1:{dashboard_port}/"
                        if any(role == "station" and name == "dashboard" for role, name, _ in started) else None)
                 _print_welcome(settings.mission, endpoint, settings.data_dir, store.process.pid,
@@ -151,10 +201,16 @@ def up(
                     wake.clear()
                     if interrupted.is_set():
                         break
-                    crashed = [c for c in children.failed() if c.process.returncode != 0]
-                    if crashed or store.process.poll() is not None:
-                        raise options.fail(f"{', '.join(c.name for c in crashed) or 'store'} stopped; "
-                                           "shutting down")
+                    for child in [c for c in children.failed() if c.process.returncode != 0]:
+                        code = child.process.returncode
+                        if not children.may_restart(child):
+                            raise options.fail(f"{child.name} stopped (code {code}) {len(child.restarts) + 1} times; "
+                                               "shutting down")
+                        children.restart(child)
+                        typer.echo(f"{child.name} stopped (code {code}); started again", err=True)
+                        shown = 0
+                    if store.process.poll() == 0:
+                        raise options.fail("the store stopped; shutting down")
                     for child in children.failed():          # ended by themselves, successfully
                         if child.name not in finished:
                             finished.add(child.name)

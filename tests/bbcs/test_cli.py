@@ -190,6 +190,20 @@ def test_a_sigterm_to_the_whole_group_stops_everything_in_order_and_loses_no_rec
                 writers.setdefault(entry.message.uav, set()).add(entry.writer)
             served = assign(shared[("aiip", "stabiliser")], ["karma", "marvin", "heron"])
             assert {uav: {served[uav]} for uav in writers} == writers         # 2 + 1: both instances at work
+
+            victim = int(re.search(r"aiip stabiliser 1\s+pid (\d+)", text).group(1))
+            os.kill(victim, signal.SIGKILL)                  # an instance dies: the mission goes on
+            deadline = time.monotonic() + 90
+            while len(again := instances(board).get(("aiip", "stabiliser"), {})) < 2 or \
+                    set(again) == set(shared[("aiip", "stabiliser")]):
+                assert proc.poll() is None and time.monotonic() < deadline, log_path.read_text()[-3000:]
+            assert "aiip stabiliser 1 stopped (code -9); started again" in log_path.read_text()
+            writers = {}                                     # the restarted instance and the survivor
+            while len(writers) < 3 and (entry := stabilised.recv(timeout=60)) is not None:
+                if entry.writer in again:
+                    writers.setdefault(entry.message.uav, set()).add(entry.writer)
+            assert set(writers) == {"karma", "marvin", "heron"}                # every UAV still served
+            pids.append(int(re.findall(r"started aiip stabiliser 1 again \(pid (\d+)", log_path.read_text())[0]))
             fronts = board.subscribe(keys.front("demo"), m.FireFront, Fifo(4))
             assert fronts.recv(timeout=120) is not None        # EMS has put records that must reach the disk
             alarms = board.subscribe(keys.alarm("demo", "*"), m.Alarm, Fifo(64))
