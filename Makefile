@@ -5,6 +5,7 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 TEST_STAMP := $(VENV)/.installed-test
 CHROMIUM := /usr/bin/chromium
+COMPOSE  := /usr/bin/docker-compose
 SUDO     := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 
 .PHONY: run test bench clean
@@ -24,15 +25,16 @@ $(TEST_STAMP): pyproject.toml | $(BIN)/python
 	$(BIN)/comets aiip warm-up
 	touch $@
 
-# The dashboard's browser test drives Debian's Chromium (Playwright does not download a browser here).
-$(CHROMIUM):
+# The dashboard's browser test drives Debian's Chromium (Playwright does not download a browser here);
+# the deployment test validates docker-compose.yml with Debian's docker-compose (no Docker engine needed).
+$(CHROMIUM) $(COMPOSE):
 	$(SUDO) apt-get update -qq
-	$(SUDO) env DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends chromium chromium-driver
+	$(SUDO) env DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends chromium chromium-driver docker-compose
 
 run: $(STAMP)
 	$(BIN)/comets up
 
-test: $(TEST_STAMP) | $(CHROMIUM)
+test: $(TEST_STAMP) | $(CHROMIUM) $(COMPOSE)
 	$(BIN)/python -m pytest
 
 bench: $(STAMP)

@@ -1,5 +1,6 @@
 """docker-compose.yml and the Dockerfile: the same roles as `comets up`, each a command the image runs,
-the router image pinned to the Python package's Zenoh; `docker compose config` where docker compose is."""
+the router image pinned to the Python package's Zenoh; `docker compose config` (or Debian's `docker-compose
+config`) accepts the file."""
 
 import os
 import re
@@ -70,15 +71,24 @@ def test_the_router_image_is_the_python_package_s_zenoh_and_every_package_is_in_
         assert f"COPY {package} {package}" in dockerfile
 
 
-def test_docker_compose_accepts_the_file(tmp_path):
+def compose_command() -> list[str] | None:
+    """Docker's compose plugin, else Debian's docker-compose (which validates the same file), else None."""
     docker = shutil.which("docker")
-    if docker is None or subprocess.run([docker, "compose", "version"], capture_output=True).returncode != 0:
-        pytest.skip("docker compose is not installed here (the docker CLI without its compose plugin)")
+    if docker is not None and subprocess.run([docker, "compose", "version"], capture_output=True).returncode == 0:
+        return [docker, "compose"]
+    legacy = shutil.which("docker-compose")
+    return [legacy] if legacy is not None else None
+
+
+def test_docker_compose_accepts_the_file(tmp_path):
+    compose = compose_command()
+    if compose is None:
+        pytest.skip("neither docker compose nor docker-compose is installed (make test installs Debian's)")
     secrets = tmp_path / "secrets"                   # the env files the services name must exist
     made = subprocess.run([sys.executable, "-m", "bbcs", "secrets", "--out", str(secrets), "--uav", "karma",
                            "--uav", "marvin", "--uav", "heron"], capture_output=True, text=True, timeout=60)
     assert made.returncode == 0, made.stderr
-    done = subprocess.run([docker, "compose", "-f", str(ROOT / "docker-compose.yml"), "config", "--quiet"],
+    done = subprocess.run([*compose, "-f", str(ROOT / "docker-compose.yml"), "config", "--quiet"],
                           capture_output=True, text=True, timeout=60,
                           env={**os.environ, "COMETS_EPOCH_NS": "1", "COMETS_SECRETS": str(secrets)})
     assert done.returncode == 0, done.stderr
