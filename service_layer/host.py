@@ -83,7 +83,8 @@ class Host:
                 self._fail(hosted, found.problem or "cannot be used")
                 continue
             try:
-                board = self.board if found.own else ConfinedBoard(self.board, name)
+                confined = self.what == "service" and not found.own    # a third party's image service
+                board = ConfinedBoard(self.board, name) if confined else self.board
                 hosted.plugin = found.plugin(board)
             except Exception as exc:
                 self._fail(hosted, f"could not be built: {type(exc).__name__}: {exc}")

@@ -4,6 +4,7 @@ replayed against real processes, and what each now gets."""
 from __future__ import annotations
 
 import os
+import re
 import signal
 import socket
 import struct
@@ -320,8 +321,8 @@ def test_fake_instance_tokens_take_no_uav_and_a_stopped_instance_s_uavs_move_wit
     ground.subscribe(keys.motion("demo", "*", "visual"), m.FrameMotion, Callback(motions, direct=True))
     stop = threading.Event()
     threading.Thread(target=publish_frames, args=(uavs, stop), daemon=True).start()
-    workers = [comets_process("aiip", "stabilise-service", "-e", endpoint, log=tmp_path / f"stabiliser{i}.log")
-               for i in range(2)]
+    workers = [comets_process("aiip", "stabilise-service", "-e", endpoint, log=tmp_path / f"stabiliser{i}.log",
+                              env={"COMETS_LOG": "INFO"}) for i in range(2)]
     try:
         deadline = time.monotonic() + 90
         while len(motions.since(0)) < len(FLEET):
@@ -339,8 +340,7 @@ def test_fake_instance_tokens_take_no_uav_and_a_stopped_instance_s_uavs_move_wit
 
         writers = {w for seen in motions.since(time.monotonic() - 3).values() for w in seen}
         victim = workers[0]
-        victim_id = next(w for w in writers if any(w in seen and len(seen) == 1
-                                                   for seen in motions.since(time.monotonic() - 3).values()))
+        victim_id = re.search(r"stabiliser instance (\S+), one of", (tmp_path / "stabiliser0.log").read_text()).group(1)
         os.kill(victim.pid, signal.SIGSTOP)                # stopped, not dead: its token stands for the lease
         stopped_at = time.monotonic()
         orphans = [uav for uav, seen in motions.since(stopped_at - 2).items() if seen == {victim_id}]
