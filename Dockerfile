@@ -8,6 +8,7 @@ WORKDIR /opt/comets-z
 COPY pyproject.toml README.md ./
 COPY bbcs bbcs
 COPY geometry geometry
+COPY aiip_core aiip_core
 COPY service_layer service_layer
 COPY uav_agents uav_agents
 COPY aiip_services aiip_services

@@ -16,7 +16,7 @@ import cv2
 import numpy as np
 import typer
 
-from aiip_services.core.homography import estimate, warm_up
+from aiip_core.homography import estimate, warm_up
 from bbcs import keys
 from bbcs.cli import options
 from bbcs.cli.roles import run_until_stopped
@@ -61,7 +61,7 @@ def warm_up_kernels() -> None:
     """Compile the image kernels (numba) into their on-disk cache: once per install (`make run` does it after
     installing, `comets up` before it starts the image services), so that no service's first frames wait
     for a compiler."""
-    from aiip_services.core.tracker import warm_up as warm_up_tracker
+    from aiip_core.tracker import warm_up as warm_up_tracker
 
     started = time.monotonic()
     warm_up()
@@ -154,7 +154,7 @@ def stabilise(
     out: Annotated[Path, typer.Option("--out", help="Folder for the stabilised frames and homographies.json.")],
 ) -> None:
     """Refer every frame to the first one; write the warped frames and homographies.json."""
-    from aiip_services.core.stabilisation import Stabiliser
+    from aiip_core.stabilisation import Stabiliser
 
     total = _count(source)
     out = _output(output_folder, out)
@@ -196,8 +196,8 @@ def track(
                                             min=0.01)] = 5.0,
 ) -> None:
     """Follow a template through frames: write detections.json (one object a frame) and annotated frames."""
-    from aiip_services.core.stabilisation import Stabiliser
-    from aiip_services.core.tracker import Tracker
+    from aiip_core.stabilisation import Stabiliser
+    from aiip_core.tracker import Tracker
 
     patch = _image_or_exit(template, cv2.IMREAD_GRAYSCALE, "the template")
     try:
@@ -250,7 +250,7 @@ FlameModelOpt = Annotated[Optional[Path], typer.Option(
 
 
 def _flame_model(path: Path | None):
-    from aiip_services.core.flame_classifier import FlameModel
+    from aiip_core.flame_classifier import FlameModel
 
     if path is None:
         return None
@@ -300,7 +300,7 @@ def fire_mask(
     as_json: Annotated[bool, typer.Option("--json", help="Print the threshold used and the fire area as JSON.")] = False,
 ) -> None:
     """Segment the fire of one image into a mask."""
-    from aiip_services.core.fire_segmentation import Unit, infrared_mask, visual_mask
+    from aiip_core.fire_segmentation import Unit, infrared_mask, visual_mask
 
     out = _output(output_file, out)
     pixels = _image_or_exit(image, cv2.IMREAD_UNCHANGED)
@@ -348,7 +348,7 @@ def train_flames(
                                        "report its IoU against the colour rules.")] = False,
 ) -> None:
     """Train the flame classifier for visual images from photos with fire masks."""
-    from aiip_services.core.fire_segmentation import visual_mask
+    from aiip_core.fire_segmentation import visual_mask
     from aiip_services.flame_training import chen_mask, iou, leave_one_image_out, read_samples, train
 
     out = _output(output_file, out)

@@ -22,12 +22,12 @@ from bbcs import keys, messages as m
 from bbcs.board import Blackboard
 from service_layer.pictures import Picture
 from service_layer.service import StreamService
-from aiip_services.core.fire_regions import fire_regions
-from aiip_services.core.flame_classifier import FlameModel
-from aiip_services.core.fire_front import FrontParams, front_geometry, standing_edge, vertical_at
-from aiip_services.core.fire_segmentation import (InfraredParams, VisualParams, confirmed_by_infrared,
+from aiip_core.fire_regions import fire_regions
+from aiip_core.flame_classifier import FlameModel
+from aiip_core.fire_front import FrontParams, front_geometry, standing_edge, vertical_at
+from aiip_core.fire_segmentation import (InfraredParams, VisualParams, confirmed_by_infrared,
                                                   Unit, flame_masks, infrared_mask, visual_mask)
-from aiip_services.core.georef import locate_by_homography
+from aiip_core.georef import locate_by_homography
 from geometry.ground import Plane
 
 log = logging.getLogger(__name__)

@@ -16,7 +16,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from aiip_services.core.flame_classifier import FlameModel, features, working_size
+from aiip_core.flame_classifier import FlameModel, features, working_size
 
 
 @dataclass(frozen=True)

@@ -3,7 +3,7 @@
 For every ``aiip/<uav>/<cam>/motion`` the stabiliser publishes, it takes the
 UAV's telemetry interpolated to the frame's exposure, the camera's intrinsics
 (``uav/<uav>/camera/<cam>/info``) and gimbal angles (from the frame), runs the
-camera's :class:`~aiip_services.core.geofilter.GeoFilter` (predict with the
+camera's :class:`~aiip_core.geofilter.GeoFilter` (predict with the
 motion, update with telemetry, and with the mission's landmarks found in the
 frame), and publishes ``aiip/<uav>/<cam>/georef``. It answers
 ``aiip/<uav>/<cam>/geolocate?x=..;y=..[;seq=..|;stamp=..]`` with a GeoPoint (ENU,
@@ -34,9 +34,9 @@ from bbcs.board import Blackboard
 from geometry.geodesy import LocalFrame
 from geometry.ground import DEFAULT_RANGE_M, HIT, Elevation, Ground, Plane, fitted_plane, from_message, refusal
 from service_layer.service import StreamService
-from aiip_services.core import landmarks as markers
-from aiip_services.core.geofilter import GeoFilter, GeoFilterParams
-from aiip_services.core.georef import PoseSample, homography_covariance, interpolate, locate, locate_on_ground
+from aiip_core import landmarks as markers
+from aiip_core.geofilter import GeoFilter, GeoFilterParams
+from aiip_core.georef import PoseSample, homography_covariance, interpolate, locate, locate_on_ground
 from geometry.camera import CameraModel
 
 log = logging.getLogger(__name__)

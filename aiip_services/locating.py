@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 from pydantic import ValidationError
 
-from aiip_services.core.georef import locate_on_ground
+from aiip_core.georef import locate_on_ground
 from geometry.camera import CameraModel
 from aiip_services.georef_service import ellipse
 from bbcs import codec, messages as m

@@ -3,7 +3,7 @@
 It reads ``uav/*/camera/*/frame`` keeping only the newest frame of each stream
 (a ring of one: a frame that arrives while the previous one is being processed
 replaces any waiting one, and the drop is counted), runs one
-:class:`~aiip_services.core.stabilisation.Stabiliser` per stream on its own
+:class:`~aiip_core.stabilisation.Stabiliser` per stream on its own
 thread, and publishes for every processed frame:
 
 - ``aiip/<uav>/<cam>/motion``: FrameMotion (homographies to the previous and
@@ -30,8 +30,8 @@ from bbcs import keys, messages as m
 from bbcs.arrays import no_points
 from bbcs.board import Blackboard
 from bbcs.delivery import Buffer
-from aiip_services.core.homography import warm_up
-from aiip_services.core.stabilisation import Stabiliser
+from aiip_core.homography import warm_up
+from aiip_core.stabilisation import Stabiliser
 from service_layer.service import StreamService
 
 log = logging.getLogger(__name__)

@@ -25,10 +25,10 @@ import numpy as np
 from bbcs import keys, messages as m
 from geometry.ground import Plane
 from bbcs.board import Blackboard
-from aiip_services.core.georef import locate_by_homography
-from aiip_services.core.gimbal_control import steer
+from aiip_core.georef import locate_by_homography
+from aiip_core.gimbal_control import steer
 from geometry.camera import CameraModel
-from aiip_services.core.tracker import Tracker, warm_up
+from aiip_core.tracker import Tracker, warm_up
 from service_layer.service import StreamService
 
 log = logging.getLogger(__name__)

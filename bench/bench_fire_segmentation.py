@@ -24,7 +24,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from aiip_services.core.fire_segmentation import InfraredParams, Unit, infrared_mask
+from aiip_core.fire_segmentation import InfraredParams, Unit, infrared_mask
 from aiip_services.flame_training import iou
 from evaluation.thermal_scenes import (ThermalFrame, fire_free_crops, flame3_frames, palette_of,
                                           render_palette, with_sky, with_spot_fire)

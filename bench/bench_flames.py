@@ -22,8 +22,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from aiip_services.core import flame_classifier
-from aiip_services.core.fire_segmentation import visual_mask
+from aiip_core import flame_classifier
+from aiip_core.fire_segmentation import visual_mask
 from aiip_services.flame_training import chen_mask, iou, leave_one_image_out, read_samples, train
 from bench_fire_segmentation import timed_ms
 

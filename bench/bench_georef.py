@@ -21,11 +21,11 @@ import time
 import cv2
 import numpy as np
 
-from aiip_services.core import landmarks as markers
-from aiip_services.core.geofilter import GeoFilter, telemetry_only
-from aiip_services.core.georef import PoseSample, locate
+from aiip_core import landmarks as markers
+from aiip_core.geofilter import GeoFilter, telemetry_only
+from aiip_core.georef import PoseSample, locate
 from geometry.camera import CameraModel
-from aiip_services.core.stabilisation import Stabiliser
+from aiip_core.stabilisation import Stabiliser
 from uav_agents.scenario import load_scenario
 from uav_agents.world import World
 

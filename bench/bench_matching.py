@@ -2,7 +2,7 @@
 
 (a) ``goodFeaturesToTrack`` + pyramidal ``calcOpticalFlowPyrLK`` + the same robust estimator;
 (b) ORB + brute-force Hamming matching with cross-check + the same estimator.
-The estimator is :func:`aiip_services.core.homography.fit` (OpenCV USAC MAGSAC++).
+The estimator is :func:`aiip_core.homography.fit` (OpenCV USAC MAGSAC++).
 
 Frames: pairs rendered by the simulator (the procedural terrain of ``tracking`` at
 640×480 from 100 m, nadir) with the second camera moved so that the image shifts by
@@ -23,7 +23,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from aiip_services.core.homography import corner_error_px, estimate, fit
+from aiip_core.homography import corner_error_px, estimate, fit
 from geometry.camera import CameraPose, homography_image_from_ground, intrinsics
 from uav_agents.render import render_ground
 from uav_agents.scenario import load_scenario

@@ -42,11 +42,11 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from aiip_services.core.homography import corner_error_px, estimate, fit
-from aiip_services.core.intensity import matchable
-from aiip_services.core.matching import MatchParams
-from aiip_services.core.stabilisation import Stabiliser
-from aiip_services.core.tracker import Tracker, TrackerParams, score
+from aiip_core.homography import corner_error_px, estimate, fit
+from aiip_core.intensity import matchable
+from aiip_core.matching import MatchParams
+from aiip_core.stabilisation import Stabiliser
+from aiip_core.tracker import Tracker, TrackerParams, score
 from evaluation.known_motions import Motion, scene_correspondences, warped_pair
 from bench_matching import lk, orb
 

@@ -31,7 +31,7 @@ import yaml
 from bbcs import keys, messages as m, testing
 from bbcs.board import Blackboard
 from bbcs.delivery import Callback
-from aiip_services.core.tracker import TrackFix, score
+from aiip_core.tracker import TrackFix, score
 from uav_agents.scenario import load_scenario, scenario_path
 from uav_agents.world import World
 

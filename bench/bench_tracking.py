@@ -18,8 +18,8 @@ import time
 import cv2
 import numpy as np
 
-from aiip_services.core.stabilisation import Stabiliser
-from aiip_services.core.tracker import Tracker, TrackerParams, score
+from aiip_core.stabilisation import Stabiliser
+from aiip_core.tracker import Tracker, TrackerParams, score
 from uav_agents.scenario import load_scenario
 from uav_agents.world import World
 

@@ -15,8 +15,8 @@ import numpy as np
 
 from bbcs import messages as m
 from geometry.ground import Plane
-from aiip_services.core.geofilter import GeoFilter
-from aiip_services.core.georef import PoseSample, homography_covariance
+from aiip_core.geofilter import GeoFilter
+from aiip_core.georef import PoseSample, homography_covariance
 from geometry.camera import CameraModel
 from aiip_services.fire_service import FireService
 from service_layer.pictures import decode

@@ -17,7 +17,7 @@ import numpy as np
 
 from aiip_services import locating
 from evaluation.known_motions import scene_correspondences
-from aiip_services.core.georef import locate_on_ground
+from aiip_core.georef import locate_on_ground
 from geometry.ground import HIT, Ground
 
 CHI2_2DOF_99 = 9.21

@@ -18,7 +18,7 @@ import numpy as np
 
 from bbcs import keys, messages as m
 from bbcs.board import Blackboard
-from aiip_services.core.georef import locate_by_homography
+from aiip_core.georef import locate_by_homography
 from service_layer.service import StreamService
 from ground_segment.core.mosaic import Mosaic, MosaicParams
 

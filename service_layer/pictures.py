@@ -14,7 +14,7 @@ import cv2
 import numpy as np
 
 from bbcs import messages as m
-from aiip_services.core.intensity import equalised
+from aiip_core.intensity import equalised
 from service_layer.errors import FrameRefused
 
 KEPT = 8
@@ -37,7 +37,7 @@ class Picture:
     @cached_property
     def grey(self) -> np.ndarray:
         """(H, W) uint8 for matching: visual as luminance, 16-bit infrared equalised per frame
-        (:func:`aiip_services.core.intensity.equalised`: normalised correlation needs only the order)."""
+        (:func:`aiip_core.intensity.equalised`: normalised correlation needs only the order)."""
         image = self.pixels
         if image.ndim == 3:
             return cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)

@@ -31,6 +31,18 @@ def fire_cache(tmp_path_factory):
         os.environ["COMETS_CACHE"] = previous
 
 
+@pytest.fixture(scope="module")
+def burning_world():
+    """gestosa_g520 at 200 s: the front half-way across the plot, in every camera's view."""
+    from uav_agents.scenario import load_scenario
+    from uav_agents.world import World
+
+    world = World(load_scenario("gestosa_g520"))
+    while world.t_s < 200:
+        world.step(0.5)
+    return world
+
+
 @pytest.fixture
 def endpoint():
     with local_router() as ep:

@@ -9,7 +9,7 @@ ROOT = Path(__file__).resolve().parents[1]
 LAYERS: tuple[tuple[str, ...], ...] = (
     ("bbcs",),                                        # the blackboard: key space, models, codec, client, store
     ("geometry",),                                    # cameras, geodesy, ground, landmarks, outlines
-    ("aiip_services.core",),                          # pure image processing
+    ("aiip_core",),                                   # pure image processing
     ("service_layer",),                               # what every service does
     ("aiip_services", "uav_agents"),                  # image services; the simulator (never each other)
     ("ground_segment",),                              # station, consumers, dashboard, reports
@@ -63,7 +63,7 @@ def violations(graph: dict[str, set[str]]) -> list[str]:
             continue
         for target in sorted(imported):
             theirs = owner(target)
-            if mine == "aiip_services.core" and any(target == x or target.startswith(x + ".") for x in NOT_IN_CORE):
+            if mine == "aiip_core" and any(target == x or target.startswith(x + ".") for x in NOT_IN_CORE):
                 found.append(f"{module} imports {target}: the image-processing core does no I/O")
             if theirs is None:
                 continue
@@ -85,15 +85,15 @@ def test_an_upward_import_is_caught(tmp_path):
     for package, source in (("bbcs", "from geometry.geodesy import LocalFrame\n"),
                             ("geometry", ""),
                             ("aiip_services", "def f():\n    from uav_agents import world\n"),
-                            ("aiip_services/core", "import zenoh\nfrom ..cli import app\n"),
+                            ("aiip_core", "import zenoh\nfrom aiip_services.cli import app\n"),
                             ("uav_agents", ""), ("ground_segment", ""), ("service_layer", ""), ("evaluation", "")):
         folder = tmp_path / package
         folder.mkdir(parents=True, exist_ok=True)
         (folder / "__init__.py").write_text("")
         (folder / "sneaky.py").write_text(source)
     assert violations(import_graph(tmp_path)) == [
-        "aiip_services.core.sneaky imports aiip_services.cli.app: aiip_services is above aiip_services.core",
-        "aiip_services.core.sneaky imports zenoh: the image-processing core does no I/O",
+        "aiip_core.sneaky imports aiip_services.cli.app: aiip_services is above aiip_core",
+        "aiip_core.sneaky imports zenoh: the image-processing core does no I/O",
         "aiip_services.sneaky imports uav_agents.world: aiip_services and uav_agents meet only on the blackboard",
         "bbcs.sneaky imports geometry.geodesy.LocalFrame: geometry is above bbcs",
     ]

@@ -20,7 +20,7 @@ import cv2
 import numpy as np
 from pydantic import BaseModel, Field
 
-from aiip_services.core.fire_segmentation import visual_mask
+from aiip_core.fire_segmentation import visual_mask
 from bbcs import keys, messages as m
 from bbcs.extensions import ExtensionMessage
 from service_layer.service import StreamService

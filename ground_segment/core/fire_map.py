@@ -24,7 +24,7 @@ from typing import NamedTuple
 import cv2
 import numpy as np
 
-from aiip_services.core.georef import ground_per_pixel
+from aiip_core.georef import ground_per_pixel
 from geometry.outline import outline_runs, smooth_polyline
 
 

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from aiip_services.core.georef import ground_per_pixel, to_ground
+from aiip_core.georef import ground_per_pixel, to_ground
 
 
 @dataclass(frozen=True)

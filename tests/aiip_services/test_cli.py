@@ -8,8 +8,8 @@ import cv2
 import numpy as np
 import pytest
 
-from aiip_services.core.homography import corner_error_px
-from tests.aiip_services.test_homography import textured
+from aiip_core.homography import corner_error_px
+from tests.aiip_core.test_homography import textured
 from tests.conftest import SHARED_DATA
 
 GRAF = SHARED_DATA / "graf"

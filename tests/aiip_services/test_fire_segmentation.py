@@ -8,7 +8,7 @@ import cv2
 import numpy as np
 import pytest
 
-from aiip_services.core.fire_segmentation import Unit, infrared_mask, infrared_threshold, visual_mask
+from aiip_core.fire_segmentation import Unit, infrared_mask, infrared_threshold, visual_mask
 from service_layer.pictures import Picture
 from aiip_services.flame_training import iou
 from evaluation.thermal_scenes import fire_free_crops, flame3_frames, palette_of, render_palette, with_sky, with_spot_fire

@@ -9,9 +9,9 @@ import cv2
 import numpy as np
 import pytest
 
-from aiip_services.core.fire_segmentation import visual_mask
-from aiip_services.core import flame_classifier
-from aiip_services.core.flame_classifier import FEATURES, FlameModel, feature_planes, features, working_size
+from aiip_core.fire_segmentation import visual_mask
+from aiip_core import flame_classifier
+from aiip_core.flame_classifier import FEATURES, FlameModel, feature_planes, features, working_size
 from aiip_services.flame_training import chen_mask, iou, read_samples, train
 from tests.conftest import SHARED_DATA
 

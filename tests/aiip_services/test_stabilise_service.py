@@ -5,7 +5,7 @@ import threading
 import cv2
 import numpy as np
 
-from aiip_services.core.homography import corner_error_px
+from aiip_core.homography import corner_error_px
 from aiip_services.stabilise_service import StabiliseService
 from bbcs import keys, messages as m
 from bbcs.delivery import Fifo

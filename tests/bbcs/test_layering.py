@@ -11,7 +11,7 @@ def test_models_and_codec_do_not_load_zenoh():
 
 
 def test_the_aiip_does_not_depend_on_the_simulator():
-    code = ("import sys, aiip_services.core.homography, aiip_services.core.georef, aiip_services.stabilise_service; "
+    code = ("import sys, aiip_core.homography, aiip_core.georef, aiip_services.stabilise_service; "
             "print(sorted(m for m in sys.modules if m.startswith('uav_agents')))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "[]"

@@ -5,7 +5,7 @@ import cv2
 import numpy as np
 import pytest
 
-from aiip_services.core.fire_segmentation import Unit, infrared_mask
+from aiip_core.fire_segmentation import Unit, infrared_mask
 from service_layer.pictures import Picture
 from uav_agents.errors import ScenarioError
 from uav_agents.scenario import load_scenario

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from aiip_services.core.refinement import parabola_offset
+from aiip_core.refinement import parabola_offset
 
 SIDELOBE_EXCLUSION_PX = 5            # half-size of the square around the peak left out of the sidelobes
 

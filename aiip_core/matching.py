@@ -3,7 +3,7 @@
 Stages (``docs/matching.md`` describes them and their parameters):
 
 1. **Candidates**: stable blocks are selected in both images
-   (:mod:`aiip_services.core.features`), more in the second; for the direct
+   (:mod:`aiip_core.features`), more in the second; for the direct
    matching each is sampled turned to its own orientation (the angle of its
    intensity centroid), so that a turn of the camera does not change it.
 2. **Direct matching of a few**: the strongest, well-spread blocks of the first
@@ -20,7 +20,7 @@ Stages (``docs/matching.md`` describes them and their parameters):
 4. **Guided matching**: every block of the first image is sampled through the
    hypothesis (so that the turn, the zoom and the tilt it holds do not spoil
    the correlation) and searched only near its predicted position
-   (:func:`~aiip_services.core.refinement.refine`), so most of the costly
+   (:func:`~aiip_core.refinement.refine`), so most of the costly
    search is avoided; each round's pairs refit the prediction of the next.
 5. **Validation**: pairs whose correlation is too low are dropped, and so are
    pairs that break the shape of their cluster (the distances to their nearest
@@ -43,9 +43,9 @@ import cv2
 import numba
 import numpy as np
 
-from aiip_services.core.features import (FeatureParams, Features, describe, describe_oriented, features,
+from aiip_core.features import (FeatureParams, Features, describe, describe_oriented, features,
                                          rank_in_cell, select)
-from aiip_services.core.refinement import Matches, refine
+from aiip_core.refinement import Matches, refine
 
 
 @dataclass(frozen=True)

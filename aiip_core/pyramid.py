@@ -12,7 +12,7 @@ import math
 import cv2
 import numpy as np
 
-from aiip_services.core.features import FeatureParams, select
+from aiip_core.features import FeatureParams, select
 
 
 def coarse_levels(shape: tuple[int, ...], coarse_min_side_px: int) -> int:
@@ -55,7 +55,7 @@ class Pyramid:
         return len(self.levels)
 
     def selected(self, level: int, params: FeatureParams) -> np.ndarray:
-        """The stable blocks (N, 2) of a level, as :func:`~aiip_services.core.features.select` finds them."""
+        """The stable blocks (N, 2) of a level, as :func:`~aiip_core.features.select` finds them."""
         key = (level, params)
         if key not in self._selected:
             self._selected[key] = select(self.levels[level], params)

@@ -8,7 +8,7 @@ import cv2
 import numpy as np
 
 from geometry.outline import convex_outline
-from aiip_services.core.georef import ground_per_pixel, locate_by_homography, to_ground
+from aiip_core.georef import ground_per_pixel, locate_by_homography, to_ground
 
 CENTROID_SIGMA_PX = 1.0
 """1-σ of a region's centroid in the image (its edge pixels come and go with the threshold)."""

@@ -1,6 +1,6 @@
 """Flames in visual images by a pixel classifier: colour, brightness and their context, learnt from data.
 
-Fixed colour rules (:func:`~aiip_services.core.fire_segmentation.visual_mask`, Chen's) fail on what real
+Fixed colour rules (:func:`~aiip_core.fire_segmentation.visual_mask`, Chen's) fail on what real
 fire photos hold: bright sky and flame cores are both near white, smoke and trunks are lit orange, the
 crews' suits are fire-coloured. The classifier weighs each pixel's colour (BGR, HSV, YCrCb, Lab) with its
 context at the working scale (``WORK_PX`` on the longer side): how much brighter and redder it is than

@@ -13,9 +13,9 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from aiip_services.core.matching import MatchFailure, MatchParams, match
-from aiip_services.core.pyramid import Pyramid, coarse_levels, rescale
-from aiip_services.core.refinement import Matches, refine
+from aiip_core.matching import MatchFailure, MatchParams, match
+from aiip_core.pyramid import Pyramid, coarse_levels, rescale
+from aiip_core.refinement import Matches, refine
 
 
 @dataclass(frozen=True)

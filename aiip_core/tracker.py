@@ -36,8 +36,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from aiip_services.core.identification import ncc, pomf
-from aiip_services.core.independent_motion import MotionParams, candidates
+from aiip_core.identification import ncc, pomf
+from aiip_core.independent_motion import MotionParams, candidates
 
 
 IDENTIFY = {"pomf": pomf, "ncc": ncc}

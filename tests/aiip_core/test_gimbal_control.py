@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from aiip_services.core.gimbal_control import angles_towards, project, ray_in_base, steer
+from aiip_core.gimbal_control import angles_towards, project, ray_in_base, steer
 from geometry.camera import GimbalLimits
 from geometry.camera import intrinsics, r_body_from_camera
 from uav_agents.vehicles import Gimbal

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from aiip_services.core.georef import to_ground
+from aiip_core.georef import to_ground
 from geometry.ground import Plane
 
 

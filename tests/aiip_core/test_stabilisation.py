@@ -4,8 +4,8 @@ import cv2
 import numpy as np
 import pytest
 
-from aiip_services.core.homography import corner_error_px
-from aiip_services.core.stabilisation import Stabiliser, overlap
+from aiip_core.homography import corner_error_px
+from aiip_core.stabilisation import Stabiliser, overlap
 from uav_agents.scenario import load_scenario
 from uav_agents.world import World
 

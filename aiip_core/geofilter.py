@@ -34,7 +34,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from aiip_services.core.georef import (FLAT, GeorefFailure, PoseSample, choose_control, control_from_pose,
+from aiip_core.georef import (FLAT, GeorefFailure, PoseSample, choose_control, control_from_pose,
                                        ground_per_pixel, homography_from_control, jacobian, pose_jacobian,
                                        position_effect, to_ground)
 from geometry.camera import CameraModel

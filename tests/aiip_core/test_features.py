@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from aiip_services.core.features import describe
+from aiip_core.features import describe
 
 
 def test_points_that_all_fall_off_the_image_give_no_blocks():

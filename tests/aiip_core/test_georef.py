@@ -4,12 +4,12 @@ import cv2
 import numpy as np
 import pytest
 
-from aiip_services.core import landmarks as markers
-from aiip_services.core.geofilter import GeoFilter, GeoFilterParams, telemetry_only
-from aiip_services.core.georef import (GeorefFailure, PoseSample, choose_control, control_from_pose,
+from aiip_core import landmarks as markers
+from aiip_core.geofilter import GeoFilter, GeoFilterParams, telemetry_only
+from aiip_core.georef import (GeorefFailure, PoseSample, choose_control, control_from_pose,
                                        homography_from_control, interpolate, locate, locate_on_ground)
 from geometry.camera import CameraModel
-from aiip_services.core.stabilisation import Stabiliser
+from aiip_core.stabilisation import Stabiliser
 from geometry.camera import CameraPose, intrinsics
 from geometry.ground import BEYOND, HIT, NO_DATA, SKY, Elevation, Plane
 from uav_agents.scenario import load_scenario

@@ -4,8 +4,8 @@ import cv2
 import numpy as np
 import pytest
 
-from aiip_services.core.identification import ncc, pomf
-from tests.aiip_services.test_homography import textured
+from aiip_core.identification import ncc, pomf
+from tests.aiip_core.test_homography import textured
 
 
 def helicopter(size=33):

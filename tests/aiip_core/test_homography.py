@@ -4,7 +4,7 @@ import cv2
 import numpy as np
 import pytest
 
-from aiip_services.core.homography import HomographyFailure, corner_error_px, estimate, fit
+from aiip_core.homography import HomographyFailure, corner_error_px, estimate, fit
 from evaluation.known_motions import scene_correspondences
 from tests.conftest import SHARED_DATA
 
@@ -142,7 +142,7 @@ def test_real_photographs_warped_by_known_homographies_are_recovered_whatever_th
     """Real texture (a DJI nadir photo, a UAV123 frame, a fire photo, FLAME 3's radiometric frame) cut
     and warped: shifts up to a quarter of the width, turns up to 10 deg, zooms 0.8-1.25, perspective,
     with non-linear tone changes and motion blur on the second view."""
-    from aiip_services.core.intensity import matchable
+    from aiip_core.intensity import matchable
     from evaluation.known_motions import Motion, warped_pair
 
     def source(path, factor):

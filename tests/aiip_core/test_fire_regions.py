@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from aiip_services.core.fire_regions import CENTROID_SIGMA_PX, fire_regions
+from aiip_core.fire_regions import CENTROID_SIGMA_PX, fire_regions
 
 H_NADIR = np.array([[0.1, 0, 0], [0, -0.1, 40.0], [0, 0, 1]])     # 0.1 m a pixel, north up, row 0 at 40 m north
 

@@ -5,9 +5,9 @@ import cv2
 import numpy as np
 import pytest
 
-from aiip_services.core.fire_front import (front_geometry, lean_and_heights, projection_from_homography,
+from aiip_core.fire_front import (front_geometry, lean_and_heights, projection_from_homography,
                                            standing_edge)
-from aiip_services.core.fire_segmentation import flame_masks, visual_mask
+from aiip_core.fire_segmentation import flame_masks, visual_mask
 from geometry.camera import project
 
 

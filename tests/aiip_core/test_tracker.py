@@ -4,10 +4,10 @@ import cv2
 import numpy as np
 import pytest
 
-from aiip_services.core import gimbal_control
+from aiip_core import gimbal_control
 from geometry.camera import GimbalLimits
-from aiip_services.core.stabilisation import Stabiliser
-from aiip_services.core.tracker import Tracker, TrackerParams, score
+from aiip_core.stabilisation import Stabiliser
+from aiip_core.tracker import Tracker, TrackerParams, score
 from uav_agents.scenario import load_scenario
 from uav_agents.world import World
 

@@ -4,8 +4,8 @@ import cv2
 import numpy as np
 import pytest
 
-from aiip_services.core.independent_motion import candidates, outlier_clusters
-from aiip_services.core.stabilisation import Stabiliser
+from aiip_core.independent_motion import candidates, outlier_clusters
+from aiip_core.stabilisation import Stabiliser
 from uav_agents.scenario import load_scenario
 from uav_agents.world import World
 

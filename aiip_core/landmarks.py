@@ -15,10 +15,10 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from aiip_services.core.geofilter import GeoFilter
-from aiip_services.core.georef import ground_per_pixel, locate
-from aiip_services.core.matching import similarity
-from aiip_services.core.refinement import parabola_offset
+from aiip_core.geofilter import GeoFilter
+from aiip_core.georef import ground_per_pixel, locate
+from aiip_core.matching import similarity
+from aiip_core.refinement import parabola_offset
 
 
 @dataclass(frozen=True)

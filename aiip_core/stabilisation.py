@@ -4,7 +4,7 @@ Each frame is matched against the current reference (the motion predicted from
 the previous frames is the guess, so matching is guided from the start); when
 the support or the overlap with the reference falls too low, the previous frame
 becomes the reference. The reference's pyramid and its selected blocks are made
-once (:func:`~aiip_services.core.homography.prepare`), and the reference's blocks
+once (:func:`~aiip_core.homography.prepare`), and the reference's blocks
 are searched in each new frame. The chain of homographies is kept, so every frame still
 relates to the first frame of the sequence: ``H_first_from_cur =
 H_first_from_ref @ H_ref_from_cur``.
@@ -22,10 +22,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from aiip_services.core.features import FeatureParams, select
-from aiip_services.core.homography import HomographyFailure, HomographyFit, estimate, prepare, reversed_fit
-from aiip_services.core.matching import MatchParams
-from aiip_services.core.pyramid import Pyramid
+from aiip_core.features import FeatureParams, select
+from aiip_core.homography import HomographyFailure, HomographyFit, estimate, prepare, reversed_fit
+from aiip_core.matching import MatchParams
+from aiip_core.pyramid import Pyramid
 
 
 @dataclass(frozen=True)
