@@ -60,40 +60,15 @@ services:
     env_file: ${COMETS_SECRETS:-./secrets}/access/uav-heron.env
     command: ["agent", "--uav", "heron", "--scenario", "${COMETS_SCENARIO:-gestosa_g520}"]
 
-  stabiliser:
+  aiip:                     # the image services in one process: each frame decoded once (--scale aiip=2 shares the UAVs)
     <<: *comets
     env_file: ${COMETS_SECRETS:-./secrets}/access/aiip.env
-    command: ["aiip", "stabilise-service"]
+    command: ["services", "run", "stabiliser", "georef", "tracker", "fire"]
 
-  georef:
-    <<: *comets
-    env_file: ${COMETS_SECRETS:-./secrets}/access/aiip.env
-    command: ["aiip", "georef-service"]
-
-  tracker:
-    <<: *comets
-    env_file: ${COMETS_SECRETS:-./secrets}/access/aiip.env
-    command: ["aiip", "track-service"]
-
-  fire:
-    <<: *comets
-    env_file: ${COMETS_SECRETS:-./secrets}/access/aiip.env
-    command: ["aiip", "fire-service"]
-
-  ems:
+  station:                  # the ground consumers: EMS, DACLE, TMS
     <<: *comets
     env_file: ${COMETS_SECRETS:-./secrets}/access/ground.env
-    command: ["ems"]
-
-  dacle:
-    <<: *comets
-    env_file: ${COMETS_SECRETS:-./secrets}/access/ground.env
-    command: ["dacle", "run"]
-
-  tms:
-    <<: *comets
-    env_file: ${COMETS_SECRETS:-./secrets}/access/ground.env
-    command: ["tms", "run"]
+    command: ["station", "--consumer", "ems", "--consumer", "dacle", "--consumer", "tms"]
 
   dashboard:
     <<: *comets

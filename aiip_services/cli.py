@@ -373,96 +373,6 @@ def train_flames(
     typer.echo(f"flame model of {len(samples)} images -> {out}")
 
 
-@app.command("stabilise-service")
-def stabilise_service(
-    uav: Annotated[str, typer.Option(help="UAV whose cameras to stabilise ('*': all).")] = "*",
-    camera: Annotated[str, typer.Option(help="Camera to stabilise ('*': all).")] = "*",
-    scale: Annotated[float, typer.Option(help="Downscaling of the published stabilised frames.", min=0.05,
-                                         max=1.0)] = 0.5,
-    connect: options.Connect = None, listen: options.Listen = None, mode: options.Mode = None,
-    config: options.Config = None, mission: options.Mission = None,
-) -> None:
-    """Stabilise every camera stream on the blackboard: publish aiip/<uav>/<cam>/motion and .../stabilised."""
-    from aiip_services.stabilise_service import StabiliseService
-
-    settings = options.settings(mission=mission, connect=connect, listen=listen, mode=mode, config=config)
-    run_until_stopped(settings, "stabiliser",
-                      lambda board: StabiliseService(board, uav=uav, camera=camera, scale=scale),
-                      f"stabilising {keys.frame(settings.mission, uav, camera)} (Ctrl-C to stop)")
-
-
-@app.command("georef-service")
-def georef_service(
-    uav: Annotated[str, typer.Option(help="UAV whose cameras to geo-reference ('*': all).")] = "*",
-    camera: Annotated[str, typer.Option(help="Camera to geo-reference ('*': all).")] = "*",
-    landmarks: Annotated[Path | None, typer.Option(help="Landmarks file (YAML or JSON, a list under "
-                                                    "'landmarks'); default: mission/landmarks on the blackboard.",
-                                                    exists=True, dir_okay=False)] = None,
-    ground_alt: Annotated[Optional[float], typer.Option(help="Height of the ground plane in the mission frame, m "
-                                                        "(default: mission/terrain, else 0).")] = None,
-    dem: Annotated[Optional[Path], typer.Option(help="The terrain: a GeoTIFF elevation model or a LAS/LAZ point "
-                                                "cloud (default: mission/terrain on the blackboard).", exists=True,
-                                                dir_okay=False)] = None,
-    vertical_offset: Annotated[float, typer.Option(help="With --dem: the geoid's height above the ellipsoid, m, "
-                                                   "added to the file's heights.")] = 0.0,
-    max_range: Annotated[float, typer.Option(help="Farthest ground point, m from the camera.", min=1.0)] = 5000.0,
-    connect: options.Connect = None, listen: options.Listen = None, mode: options.Mode = None,
-    config: options.Config = None, mission: options.Mission = None,
-) -> None:
-    """Geo-reference every stabilised frame: publish aiip/<uav>/<cam>/georef, answer .../geolocate?x=..;y=.."""
-    from aiip_services.georef_service import GeorefService
-    from geometry.dem import read_elevation
-    from geometry.ground import Plane
-    from geometry.landmarks import load_landmarks
-
-    try:
-        given = load_landmarks(landmarks) if landmarks is not None else None
-    except ValueError as exc:
-        raise options.fail(str(exc)) from None
-    reader = None if dem is None else (lambda frame: read_elevation(dem, frame, vertical_offset_m=vertical_offset))
-    ground = None if ground_alt is None else Plane(ground_alt)
-    settings = options.settings(mission=mission, connect=connect, listen=listen, mode=mode, config=config)
-    run_until_stopped(settings, "georef", lambda board: GeorefService(board, uav=uav, camera=camera, landmarks=given,
-                                                                      ground=ground, dem=reader, max_range_m=max_range),
-                      f"geo-referencing {keys.motion(settings.mission, uav, camera)} (Ctrl-C to stop)")
-
-
-@app.command("track-service")
-def track_service(
-    uav: Annotated[str, typer.Option(help="UAV whose cameras to track in ('*': all).")] = "*",
-    camera: Annotated[str, typer.Option(help="Camera to track in ('*': all).")] = "*",
-    steer: Annotated[bool, typer.Option(help="Steer pan-tilt cameras to keep the first found (else coasting) "
-                                             "track centred.")] = True,
-    connect: options.Connect = None, listen: options.Listen = None, mode: options.Mode = None,
-    config: options.Config = None, mission: options.Mission = None,
-) -> None:
-    """Follow objects requested by track commands: publish aiip/<uav>/<cam>/tracks, steer the gimbal."""
-    from aiip_services.track_service import TrackService
-
-    settings = options.settings(mission=mission, connect=connect, listen=listen, mode=mode, config=config)
-    run_until_stopped(settings, "tracker", lambda board: TrackService(board, uav=uav, camera=camera, steer=steer),
-                      f"waiting for track commands under {keys.command(settings.mission, uav, 'track')} "
-                      "(Ctrl-C to stop)")
-
-
-@app.command("fire-service")
-def fire_service(
-    uav: Annotated[str, typer.Option(help="UAV whose cameras to watch for fire ('*': all).")] = "*",
-    camera: Annotated[str, typer.Option(help="Camera to watch for fire ('*': all).")] = "*",
-    flame_model: FlameModelOpt = None,
-    connect: options.Connect = None, listen: options.Listen = None, mode: options.Mode = None,
-    config: options.Config = None, mission: options.Mission = None,
-) -> None:
-    """Segment the fire in every geo-referenced frame: publish aiip/<uav>/<cam>/fire (mask, flame bases and
-    tips, bases on the ground with their covariance, flame height and length)."""
-    from aiip_services.fire_service import FireService
-
-    flames = _flame_model(flame_model)
-    settings = options.settings(mission=mission, connect=connect, listen=listen, mode=mode, config=config)
-    run_until_stopped(settings, "fire", lambda board: FireService(board, uav=uav, camera=camera, flames=flames),
-                      f"watching {keys.georef(settings.mission, uav, camera)} for fire (Ctrl-C to stop)")
-
-
 def _vector(text: str, n: int, what: str) -> list[float]:
     try:
         values = [float(v) for v in text.split(",")]
@@ -569,32 +479,71 @@ def services_workers(
             typer.echo(f"  {member}  {served}")
 
 
+SetOpt = Annotated[Optional[list[str]], typer.Option(
+    "--set", help="A declared parameter, NAME.FIELD=VALUE (repeatable; `comets services params` lists them).")]
+
+
+@services_app.command("params")
+def services_params(
+    names: Annotated[Optional[list[str]], typer.Argument(help="The services (default: every one installed).")] = None,
+) -> None:
+    """List the parameters each service (and consumer) declares: name, type, default, what it is."""
+    from service_layer.plugins import CONSUMERS, discover, parameter_lines
+
+    installed = discover() + discover(CONSUMERS, "consumer")
+    found = [d for d in installed if d.plugin is not None and (not names or d.name in names)]
+    missing = sorted(set(names or []) - {d.name for d in found})
+    if missing:
+        raise options.fail(f"no such service or consumer: {', '.join(missing)} (`comets services list`)", 2)
+    typer.echo("\n".join(parameter_lines(found)))
+
+
 @services_app.command("run")
 def services_run(
-    names: Annotated[list[str], typer.Argument(help="The services to run (comets services list), each isolated.")],
+    names: Annotated[list[str], typer.Argument(help="The services to run (comets services list), in one process.")],
+    set_: SetOpt = None,
+    uav: Annotated[str, typer.Option(help="The UAV whose streams they serve ('*': all, shared with the other "
+                                          "instances).")] = "*",
+    camera: Annotated[str, typer.Option(help="The camera whose streams they serve ('*': all).")] = "*",
+    workers: Annotated[Optional[int], typer.Option(help="Executor workers (default: the host's core budget, "
+                                                        "COMETS_CORES).", min=1, max=64)] = None,
     connect: options.Connect = None, listen: options.Listen = None, mode: options.Mode = None,
     config: options.Config = None, mission: options.Mission = None,
 ) -> None:
-    """Run installed image services in one process, each isolated: one that fails to load or raises is reported
-    under errors/services and the others go on."""
+    """Run installed image services in one process: one subscription per key and one decode per frame for all
+    of them, their work on one pool of workers picked fairly across the streams; each isolated (one that
+    fails is reported under errors/<component> and the others go on)."""
     from bbcs.extensions import load_installed
     from service_layer.host import Host
-    from service_layer.plugins import discover
+    from service_layer.plugins import discover, parameters_of
 
     load_installed()
     found = discover()
+    try:
+        params = parameters_of(set_ or [], found, names)
+    except ValueError as exc:
+        raise options.fail(str(exc), 2) from None
     settings = options.settings(mission=mission, connect=connect, listen=listen, mode=mode, config=config)
-    run_until_stopped(settings, "services", lambda board: Host(board, found, names),
+    try:
+        streams = {k: keys.validate_segment(v, what=k) for k, v in (("uav", uav), ("camera", camera)) if v != "*"}
+    except ValueError as exc:
+        raise options.fail(str(exc).splitlines()[0], 2) from None
+    component = names[0] if len(names) == 1 else "services"
+    run_until_stopped(settings, component, lambda board: Host(board, found, names, params=params, workers=workers,
+                                                              streams=streams),
                       f"services running {', '.join(names)} (Ctrl-C to stop)")
 
 
 def up_roles(choices: dict) -> list[tuple[str, str, list[str]]]:
-    """The AIIP services ``comets up`` starts: the stabiliser, the geo-reference, the tracker (which
-    waits for track commands) and the fire service for every camera, ``choices["workers"]`` instances of
-    each (they share the UAVs, :mod:`service_layer.sharing`)."""
-    services = [("aiip", "stabiliser", ["aiip", "stabilise-service"]), ("aiip", "georef", ["aiip", "georef-service"]),
-                ("aiip", "tracker", ["aiip", "track-service"]), ("aiip", "fire", ["aiip", "fire-service"])]
-    return [service for service in services for _ in range(choices.get("workers", 1))]
+    """The AIIP services ``comets up`` starts: the stabiliser, the geo-reference, the tracker (which waits for
+    track commands) and the fire service for every camera, in one process (``choices["isolate"]``: one each),
+    ``choices["workers"]`` instances of it (they share the UAVs, :mod:`service_layer.sharing`)."""
+    names = ["stabiliser", "georef", "tracker", "fire"]
+    if choices.get("isolate"):
+        hosts = [("aiip", name, ["services", "run", name]) for name in names]
+    else:
+        hosts = [("aiip", "services", ["services", "run", *names])]
+    return [host for host in hosts for _ in range(choices.get("workers", 1))]
 
 
 def register(root: typer.Typer) -> None:

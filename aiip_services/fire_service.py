@@ -17,6 +17,7 @@ import threading
 
 import cv2
 import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, FilePath
 
 from bbcs import keys, messages as m
 from bbcs.board import Blackboard
@@ -35,6 +36,12 @@ INFRARED_KEPT_S = 0.5
 """A visual frame is confirmed by its UAV's infrared mask exposed at most this long before or after."""
 
 
+class Params(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    flame_model: FilePath | None = Field(None, description="a visual flame classifier (comets aiip train-flames); "
+                                                       "default: the colour rule")
+
+
 class FireService(StreamService):
     """Fire observations of the streams of ``uav``/``camera`` (wildcards allowed).
 
@@ -47,6 +54,13 @@ class FireService(StreamService):
     writes = ("aiip/{uav}/{camera}/fire",)
     pairs = "georef"
     backlog = 5
+
+    Params = Params
+
+    @classmethod
+    def from_params(cls, board, params: Params, **streams: str) -> FireService:
+        """The service of its declared parameters (the flame model read now: ValueError naming the file)."""
+        return cls(board, **streams, flames=FlameModel.load(params.flame_model) if params.flame_model is not None else None)
 
     def __init__(self, board: Blackboard, *, uav: str = "*", camera: str = "*",
                  infrared: InfraredParams = InfraredParams(), visual: VisualParams = VisualParams(),

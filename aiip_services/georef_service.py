@@ -15,9 +15,8 @@ Landmarks come from ``mission/landmarks`` (or a file given to the service); the 
 or a height given to the service, else the plane up = 0. Every pixel whose ray meets the ground within
 ``max_range_m`` gets its ground point, whatever else the frame shows (the sky of an oblique view).
 Frames and motions wait for each other (a few per camera,
-:class:`~service_layer.pairing.FramePairing`); pairs are processed in order on one
-worker thread, and when they arrive faster than that, the oldest waiting are dropped
-and counted.
+:class:`~service_layer.pairing.FramePairing`); each camera's pairs are processed in order by the layer's
+executor, and when they arrive faster than that, or too late to matter, they are dropped and counted.
 """
 
 from __future__ import annotations
@@ -28,10 +27,13 @@ from collections import OrderedDict, deque
 from dataclasses import dataclass
 
 import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, FilePath
 
 from bbcs import keys, messages as m
 from bbcs.board import Blackboard
+from geometry.dem import read_elevation
 from geometry.geodesy import LocalFrame
+from geometry.landmarks import load_landmarks
 from geometry.ground import DEFAULT_RANGE_M, HIT, Elevation, Ground, Plane, fitted_plane, from_message, refusal
 from service_layer.service import StreamService
 from aiip_core import landmarks as markers
@@ -75,7 +77,8 @@ def ellipse(cov: np.ndarray) -> tuple[float, float, float]:
 
 
 class Stream:
-    """One camera: its filter and its recent geo-references."""
+    """One camera: its filter, its recent geo-references, and its geolocate queryable while this instance
+    serves it."""
 
     def __init__(self, uav: str, camera: str) -> None:
         self.uav, self.camera = uav, camera
@@ -83,7 +86,26 @@ class Stream:
         self.filtered_seq: int | None = None        # the frame the filter's state is of
         self.history: OrderedDict[int, Located] = OrderedDict()
         self.lock = threading.Lock()
-        self.queryable = None                       # its geolocate queryable, while this instance serves it
+        self.board = self.queryable = None
+
+    def close(self) -> None:
+        """Another instance geo-references the camera now (from the telemetry, which every instance keeps,
+        and the landmarks): its queryable goes."""
+        if self.queryable is not None:
+            self.board.disown(self.queryable)
+
+
+class Params(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    landmarks: FilePath | None = Field(None, description="a landmarks file (YAML or JSON, a list under "
+                                                         "'landmarks'); default: mission/landmarks on the blackboard")
+    ground_alt_m: float | None = Field(None, description="the ground plane's height in the mission frame, m "
+                                                         "(default: mission/terrain, else 0)")
+    dem: FilePath | None = Field(None, description="the terrain: a GeoTIFF elevation model or a LAS/LAZ point "
+                                                   "cloud (default: mission/terrain on the blackboard)")
+    vertical_offset_m: float = Field(0.0, description="with dem: the geoid's height above the ellipsoid, m, "
+                                                      "added to the file's heights")
+    max_range_m: float = Field(DEFAULT_RANGE_M, ge=1.0, description="the farthest ground point, m from the camera")
 
 
 class GeorefService(StreamService):
@@ -95,6 +117,18 @@ class GeorefService(StreamService):
     writes = ("aiip/{uav}/{camera}/georef",)
     pairs = "motion"
     needs_mission_frame = True
+
+    Params = Params
+
+    @classmethod
+    def from_params(cls, board, params: Params, **streams: str) -> GeorefService:
+        """The service of its declared parameters: the landmarks file read now (ValueError naming it), the DEM
+        once the mission frame is known."""
+        given = load_landmarks(params.landmarks) if params.landmarks is not None else None
+        reader = None if params.dem is None else (
+            lambda frame: read_elevation(params.dem, frame, vertical_offset_m=params.vertical_offset_m))
+        ground = None if params.ground_alt_m is None else Plane(params.ground_alt_m)
+        return cls(board, **streams, landmarks=given, ground=ground, dem=reader, max_range_m=params.max_range_m)
 
     def __init__(self, board: Blackboard, *, uav: str = "*", camera: str = "*",
                  landmarks: list[m.Landmark] | None = None, params: GeoFilterParams = GeoFilterParams(),
@@ -112,7 +146,7 @@ class GeorefService(StreamService):
         self.given_landmarks = landmarks
         self.landmarks: list[m.Landmark] = list(landmarks or [])
         self.poses: dict[str, deque[PoseSample]] = {}
-        self.streams: dict[tuple[str, str], Stream] = {}
+        self.streams.make = self._new_stream
         self.sightings = 0
         self._lock = threading.Lock()
 
@@ -156,24 +190,14 @@ class GeorefService(StreamService):
             return
         log.info("georef: the ground is %s", describe_ground(self.ground))
 
-    def _stream(self, uav: str, camera: str) -> Stream:
-        """The camera's stream, created (with its geolocate queryable) on its first motion."""
-        with self._lock:
-            stream = self.streams.get((uav, camera))
-            if stream is None:
-                stream = self.streams[(uav, camera)] = Stream(uav, camera)
-                stream.queryable = self.board.answer(keys.geolocate(self.board.mission, uav, camera), m.GeoPoint,
-                                                     lambda parameters: self._geolocate(stream, parameters))
-                log.info("geo-referencing %s/%s", uav, camera)
+    def _new_stream(self, uav: str, camera: str) -> Stream:
+        """The camera's stream, with its geolocate queryable, on its first motion."""
+        stream = Stream(uav, camera)
+        stream.board = self.board
+        stream.queryable = self.board.answer(keys.geolocate(self.board.mission, uav, camera), m.GeoPoint,
+                                             lambda parameters: self._geolocate(stream, parameters))
+        log.info("geo-referencing %s/%s", uav, camera)
         return stream
-
-    def release(self, uav: str) -> None:
-        """Another instance geo-references ``uav`` now: its filters, history and geolocate queryables go (the
-        new instance starts from the telemetry, which every instance keeps, and the landmarks)."""
-        with self._lock:
-            released = [self.streams.pop(stream) for stream in list(self.streams) if stream[0] == uav]
-        for stream in released:
-            self.board.disown(stream.queryable)
 
     # -- work -------------------------------------------------------------------
 
@@ -193,7 +217,7 @@ class GeorefService(StreamService):
 
     def process(self, motion: m.FrameMotion, frame: m.Frame | None) -> m.GeoReference | None:
         """Geo-reference the frame of one motion, publish it, and return it (None when skipped)."""
-        stream = self._stream(motion.uav, motion.camera)
+        stream = self.streams.of(motion.uav, motion.camera)
         info = self.camera_info.get((motion.uav, motion.camera))
         if info is None:
             self.skipped["no camera info yet"] += 1

@@ -2,11 +2,12 @@
 
 Templates arrive as ``track`` commands (``uav/<uav>/cmd/track`` with the camera,
 a PNG patch and a command id): each starts a track on that camera (the same
-command id again replaces its template). For every frame the stabiliser has a
-motion for, each track of the camera is stepped (:class:`.core.tracker.Tracker`)
-and ``aiip/<uav>/<cam>/tracks`` is published: per object its id, box, centre,
-score, state, and its ground position and covariance when the geo-reference of
-that frame (``aiip/<uav>/<cam>/georef``) is known. When the camera has a pan-tilt
+command id again replaces its template). For every frame of a tracked camera with
+its motion (``aiip/<uav>/<cam>/motion``), and its geo-reference (``.../georef``) when
+one comes before the next frame's motion, each track of the camera is stepped
+(:class:`aiip_core.tracker.Tracker`) and ``aiip/<uav>/<cam>/tracks`` is published: per
+object its id, box, centre, score, state, and its ground position and covariance when
+the frame was geo-referenced. When the camera has a pan-tilt
 unit (its CameraInfo says so) and ``steer`` is on, the first found track (else
 the first coasting on its prediction) steers it: a ``gimbal`` command a frame along a path, within the unit's limits and rate,
 that brings it to the image centre and keeps it in view
@@ -22,6 +23,8 @@ from collections import OrderedDict
 import cv2
 import numpy as np
 
+from pydantic import BaseModel, ConfigDict, Field
+
 from bbcs import keys, messages as m
 from geometry.ground import Plane
 from bbcs.board import Blackboard
@@ -32,7 +35,12 @@ from aiip_core.tracker import Tracker, warm_up
 from service_layer.service import StreamService
 
 log = logging.getLogger(__name__)
-GEOREFS_KEPT = 16
+
+
+class Params(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    steer: bool = Field(True, description="steer pan-tilt cameras to keep the first found (else coasting) track "
+                                          "centred")
 
 
 class TrackService(StreamService):
@@ -42,15 +50,16 @@ class TrackService(StreamService):
     reads = ("uav/{uav}/cmd/track", "uav/{uav}/camera/{camera}/info", "uav/{uav}/camera/{camera}/frame",
              "aiip/{uav}/{camera}/georef", "aiip/{uav}/{camera}/motion")
     writes = ("aiip/{uav}/{camera}/tracks", "uav/{uav}/cmd/gimbal")
-    pairs = "motion"
+    pairs = ("motion", "georef")
+    optional = ("georef",)
     backlog = 64
+    Params = Params
 
     def __init__(self, board: Blackboard, *, uav: str = "*", camera: str = "*", steer: bool = True) -> None:
         super().__init__(board, uav=uav, camera=camera)
         self.steer = steer
         self.tracks: dict[tuple[str, str], OrderedDict[str, tuple[int, Tracker]]] = {}
         self.previous: dict[tuple[str, str], tuple[int, int, np.ndarray]] = {}   # seq, stamp, grey
-        self.georefs: dict[tuple[str, str], OrderedDict[int, m.GeoReference]] = {}
         self.gimbal_commands = 0
         self.last_box: dict[int, tuple[float, float, float, float]] = {}
         self._next_id = 0
@@ -61,8 +70,6 @@ class TrackService(StreamService):
     def on_message(self, key: str, message) -> None:
         if isinstance(message, m.Command):
             self._start_track(key, message)
-        elif isinstance(message, m.GeoReference):
-            self._keep_georef(message)
 
     def wants(self, uav: str, camera: str, frame: m.Frame | None) -> bool:
         return (uav, camera) in self.tracks          # frames and motions matter only where something is tracked
@@ -86,25 +93,19 @@ class TrackService(StreamService):
         log.info("tracking %s on %s/%s as track %d", command.command_id, command.uav, camera, track_id)
 
     def release(self, uav: str) -> None:
-        """Another instance steps ``uav``'s tracks now: its last frames and geo-references go (its tracks'
-        templates stay: every instance hears the track commands, and one taking a camera over finds the
-        objects again by their templates)."""
+        """Another instance steps ``uav``'s tracks now: its last frames go (its tracks' templates stay: every
+        instance hears the track commands, and one taking a camera over finds the objects again by their
+        templates)."""
         with self._lock:
-            for kept in (self.previous, self.georefs):
-                for stream in [stream for stream in list(kept) if stream[0] == uav]:
-                    kept.pop(stream, None)
-
-    def _keep_georef(self, g: m.GeoReference) -> None:
-        with self._lock:
-            kept = self.georefs.setdefault((g.uav, g.camera), OrderedDict())
-            kept[g.seq] = g
-            while len(kept) > GEOREFS_KEPT:
-                kept.popitem(last=False)
+            for stream in [stream for stream in list(self.previous) if stream[0] == uav]:
+                self.previous.pop(stream, None)
 
     # -- work -------------------------------------------------------------------
 
-    def process(self, motion: m.FrameMotion, frame: m.Frame | None) -> m.TrackSet | None:
-        """Step every track of the motion's camera on its frame; publish and return the TrackSet."""
+    def process(self, results: tuple[m.FrameMotion, m.GeoReference | None], frame: m.Frame | None) -> m.TrackSet | None:
+        """Step every track of a camera on its frame (with its motion and, when one came, its geo-reference);
+        publish and return the TrackSet."""
+        motion, georef = results
         stream = (motion.uav, motion.camera)
         with self._lock:
             tracks = list(self.tracks.get(stream, {}).values())
@@ -121,7 +122,6 @@ class TrackService(StreamService):
         usable = (previous is not None and motion.status == "ok" and motion.H_prev_from_cur is not None
                   and motion.prev_seq == previous[0])      # the homography is to the frame tracked last
         H_cur_from_prev = np.linalg.inv(np.asarray(motion.H_prev_from_cur)) if usable else None
-        georef = self._georef(stream, motion.seq)
         results = []
         for track_id, tracker in tracks:
             fix = tracker.step(previous[2] if usable else None, gray, H_cur_from_prev, motion.stamp_ns,
@@ -150,13 +150,6 @@ class TrackService(StreamService):
         self.board.put(keys.tracks(self.board.mission, motion.uav, motion.camera), track_set)
         self.processed += 1
         return track_set
-
-    def _georef(self, stream: tuple[str, str], seq: int) -> m.GeoReference | None:
-        with self._lock:
-            kept = self.georefs.get(stream)
-            if not kept:
-                return None
-            return kept.get(seq) or next(reversed(kept.values()))
 
     def _steer(self, frame: m.Frame, centre: tuple[float, float], interval_s: float) -> None:
         """Command the gimbal along a path that brings ``centre`` to the image centre and keeps it in view,

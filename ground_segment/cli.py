@@ -51,54 +51,8 @@ def report(
         typer.echo(f"  {path}")
 
 
-def ems(
-    period: Annotated[float, typer.Option(help="Seconds of mission time between fronts.", min=1.0)] = 20.0,
-    extent: Annotated[str, typer.Option(help="The ground the fire may cover: EAST_MIN,NORTH_MIN,EAST_MAX,NORTH_MAX "
-                                             "in metres of the mission frame.")] = "-150,-150,250,250",
-    resolution: Annotated[float, typer.Option(help="Cell size of the fire's ground raster, m.", min=0.05)] = 0.25,
-    min_interval: Annotated[float, typer.Option(help="Seconds between a camera's observations put on the map "
-                                                     "(those in between are skipped).", min=0.0)] = 0.5,
-    connect: options.Connect = None, listen: options.Listen = None, mode: options.Mode = None,
-    config: options.Config = None, mission: options.Mission = None,
-) -> None:
-    """Fuse every UAV's fire observations into ems/front: front and burnt area (WGS84), rate of spread, flame
-    height and length, fire base width, each with its 1-sigma, every period."""
-    from bbcs.cli.roles import run_until_stopped
-    from ground_segment.core.event_monitor import MonitorParams
-    from ground_segment.ems import EmsConsumer
-
-    bounds = parse_extent(extent)
-    settings = options.settings(mission=mission, connect=connect, listen=listen, mode=mode, config=config)
-    run_until_stopped(settings, "ems", lambda board: EmsConsumer(board, extent_m=bounds, resolution_m=resolution,
-                                                               params=MonitorParams(period_s=period),
-                                                               min_interval_s=min_interval), f"fusing {keys.fire(settings.mission, '*', '*')} into "
-                                             f"{keys.front(settings.mission)} every {period:g} s (Ctrl-C to stop)")
-
-
 dacle_app = typer.Typer(help="DACLE: fire alarms confirmed or rejected by a second UAV's look, and located.",
                         no_args_is_help=True)
-
-
-@dacle_app.command("run")
-def dacle_run(
-    give_up: Annotated[float, typer.Option(help="Seconds after detection an unconfirmed alarm is rejected.",
-                                           min=1.0)] = 60.0,
-    fire_min: Annotated[float, typer.Option(help="Kelvin: infrared that sees nothing this hot at an alarm rejects "
-                                                 "it.", min=300.0)] = 500.0,
-    connect: options.Connect = None, listen: options.Listen = None, mode: options.Mode = None,
-    config: options.Config = None, mission: options.Mission = None,
-) -> None:
-    """Turn every UAV's fire observations into alarms under dacle/alarm/<id>, ask the best-placed camera for a
-    second look, confirm or reject each alarm and fuse its location."""
-    from bbcs.cli.roles import run_until_stopped
-    from ground_segment.core.alarms import DacleParams
-    from ground_segment.dacle import DacleConsumer
-
-    settings = options.settings(mission=mission, connect=connect, listen=listen, mode=mode, config=config)
-    params = DacleParams(give_up_s=give_up, fire_min_k=fire_min)
-    run_until_stopped(settings, "dacle", lambda board: DacleConsumer(board, params),
-                      f"weighing {keys.fire(settings.mission, '*', '*')} into {keys.alarm(settings.mission, '*')} "
-                      "(Ctrl-C to stop)")
 
 
 @dacle_app.command("alarms")
@@ -125,26 +79,6 @@ def dacle_alarms(
 
 tms_app = typer.Typer(help="TMS: the terrain map (a mosaic of the UAVs' geo-referenced frames) and its GeoTIFF.",
                       no_args_is_help=True)
-
-
-@tms_app.command("run")
-def tms_run(
-    extent: Annotated[str, typer.Option(help="The ground to map: EAST_MIN,NORTH_MIN,EAST_MAX,NORTH_MAX in metres of "
-                                             "the mission frame.")] = "-150,-150,250,250",
-    resolution: Annotated[float, typer.Option(help="Cell size of the map, m.", min=0.05)] = 0.25,
-    period: Annotated[float, typer.Option(help="Seconds of mission time between published maps.", min=0.5)] = 5.0,
-    connect: options.Connect = None, listen: options.Listen = None, mode: options.Mode = None,
-    config: options.Config = None, mission: options.Mission = None,
-) -> None:
-    """Mosaic every visual camera's geo-referenced frames into the terrain map, published as tms/map."""
-    from bbcs.cli.roles import run_until_stopped
-    from ground_segment.tms import TmsConsumer
-
-    bounds = parse_extent(extent)
-    settings = options.settings(mission=mission, connect=connect, listen=listen, mode=mode, config=config)
-    run_until_stopped(settings, "tms", lambda board: TmsConsumer(board, extent_m=bounds, resolution_m=resolution,
-                                                               period_s=period),
-                      f"mapping into {keys.terrain_map(settings.mission)} every {period:g} s (Ctrl-C to stop)")
 
 
 @tms_app.command("export")
@@ -182,18 +116,6 @@ def tms_export(
                f"{seen:.0%} seen, {terrain.frames} frames (affine fit within {geo.fit_error_m * 1000:.1f} mm)")
 
 
-def parse_extent(extent: str) -> tuple[float, float, float, float]:
-    """EAST_MIN,NORTH_MIN,EAST_MAX,NORTH_MAX as floats, each maximum above its minimum."""
-    try:
-        bounds = tuple(float(v) for v in extent.split(","))
-    except ValueError:
-        bounds = ()
-    if len(bounds) != 4 or not (bounds[2] > bounds[0] and bounds[3] > bounds[1]):
-        raise typer.BadParameter("the extent is four comma-separated numbers EAST_MIN,NORTH_MIN,EAST_MAX,NORTH_MAX "
-                                 "with each maximum above its minimum, e.g. -150,-150,250,250", param_hint="--extent")
-    return bounds
-
-
 consumers_app = typer.Typer(help="The blackboard consumers installed (entry-point group comets.consumers).",
                             no_args_is_help=True)
 
@@ -214,20 +136,29 @@ def consumers_list() -> None:
 def station(
     consumer: Annotated[list[str] | None, typer.Option("--consumer", help="A consumer to run (repeatable); all the "
                                                                         "usable ones when not given.")] = None,
+    set_: Annotated[Optional[list[str]], typer.Option(
+        "--set", help="A declared parameter, NAME.FIELD=VALUE, e.g. ems.period_s=10 (repeatable; "
+                      "`comets services params NAME` lists them).")] = None,
     connect: options.Connect = None, listen: options.Listen = None, mode: options.Mode = None,
     config: options.Config = None, mission: options.Mission = None,
 ) -> None:
-    """Run blackboard consumers in one process, each isolated: one that fails to load or raises is reported
-    under errors/station and the others go on."""
+    """Run blackboard consumers in one process (EMS, DACLE, TMS, yours), each isolated: one that fails to load or
+    raises is reported under errors/station and the others go on."""
     from bbcs.cli.roles import run_until_stopped
     from ground_segment.consumer import discover
     from service_layer.host import Host
+    from service_layer.plugins import parameters_of
 
     found = discover()
     names = consumer or [d.name for d in found if d.plugin is not None]
+    try:
+        params = parameters_of(set_ or [], found, names)
+    except ValueError as exc:
+        raise options.fail(str(exc), 2) from None
     settings = options.settings(mission=mission, connect=connect, listen=listen, mode=mode, config=config)
-    run_until_stopped(settings, "station", lambda board: Host(board, found, names, what="consumer",
-                                                              presence=("station", "station")),
+    component = names[0] if len(names) == 1 else "station"
+    run_until_stopped(settings, component, lambda board: Host(board, found, names, what="consumer",
+                                                              presence=("station", "station"), params=params),
                       f"station running {', '.join(names) or 'no consumer'} (Ctrl-C to stop)")
 
 
@@ -423,9 +354,13 @@ def foxglove(
 
 
 def up_roles(choices: dict) -> list[tuple[str, str, list[str]]]:
-    """What of the ground segment ``comets up`` starts: EMS, DACLE, TMS, and the dashboard on
-    ``choices["dashboard_port"]`` unless it is None."""
-    roles = [("ground", "ems", ["ems"]), ("ground", "dacle", ["dacle", "run"]), ("ground", "tms", ["tms", "run"])]
+    """What of the ground segment ``comets up`` starts: EMS, DACLE and TMS in the station's process
+    (``choices["isolate"]``: one each), and the dashboard on ``choices["dashboard_port"]`` unless it is None."""
+    names = ["ems", "dacle", "tms"]
+    if choices.get("isolate"):
+        roles = [("ground", name, ["station", "--consumer", name]) for name in names]
+    else:
+        roles = [("station", "station", ["station", *(arg for name in names for arg in ("--consumer", name))])]
     if choices.get("dashboard_port") is not None:
         roles.append(("station", "dashboard", ["dashboard", "--port", str(choices["dashboard_port"])]))
     return roles
@@ -433,7 +368,6 @@ def up_roles(choices: dict) -> list[tuple[str, str, list[str]]]:
 
 def register(app: typer.Typer) -> None:
     app.command()(report)
-    app.command()(ems)
     app.add_typer(dacle_app, name="dacle")
     app.add_typer(tms_app, name="tms")
     app.add_typer(consumers_app, name="consumers")

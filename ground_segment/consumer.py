@@ -8,12 +8,12 @@ A consumer is a class with
 - a constructor taking the :class:`~bbcs.board.Blackboard` (other arguments with defaults);
 - ``run()``, which blocks until ``stop()`` is called (from another thread).
 
-Subclassing :class:`Consumer` gives all of that: override :meth:`Consumer.handle` and the base class
-subscribes to every ``reads`` (FIFO: nothing dropped) and hands each message over in arrival order;
-:meth:`Consumer.setup` and :meth:`Consumer.teardown` run before and after. :meth:`Consumer.put_record`
-writes a record that must not be lost (acknowledged by a store's disk, :mod:`bbcs.durable`). A consumer
-is a :class:`~service_layer.service.StreamService` whose messages all go to ``handle`` in one queue; a
-consumer may also subclass ``StreamService`` itself (TMS does, to pair frames with geo-references).
+Subclassing :class:`Consumer` gives all of that: override :meth:`Consumer.handle` and the layer hands it
+every message of ``reads`` in arrival order, none dropped; :meth:`Consumer.setup` and
+:meth:`Consumer.teardown` run before and after. :meth:`Consumer.put_record` writes a record that must not
+be lost (acknowledged by a store's disk, :mod:`bbcs.durable`). A consumer is a
+:class:`~service_layer.service.StreamService` whose messages all go to ``handle`` in order (``ordered``);
+one may also be any other kind of StreamService (TMS pairs frames with geo-references).
 DACLE, EMS and TMS are consumers.
 
 A package offers its consumers through the entry-point group ``comets.consumers``
@@ -25,57 +25,39 @@ them, each isolated (:mod:`service_layer.host`).
 
 from __future__ import annotations
 
-import queue
 import logging
-from typing import ClassVar
+from typing import Annotated, ClassVar
 
-from bbcs.delivery import Callback
+from pydantic import AfterValidator
+
 from service_layer import plugins
 from service_layer.plugins import Discovered
-from service_layer.service import StreamService
+from service_layer.service import API_VERSION, StreamService
 
 log = logging.getLogger(__name__)
-API_VERSION = 1
 ENTRY_POINT_GROUP = plugins.CONSUMERS
 
 
+def _ordered(extent: tuple[float, float, float, float]) -> tuple[float, float, float, float]:
+    if not (extent[2] > extent[0] and extent[3] > extent[1]):
+        raise ValueError("an extent is east min, north min, east max, north max, each maximum above its minimum")
+    return extent
+
+
+Extent = Annotated[tuple[float, float, float, float], AfterValidator(_ordered)]
+"""The ground a consumer covers: (east min, north min, east max, north max), m in the mission frame."""
+
+
 class Consumer(StreamService):
-    """Base of a consumer: subscribe to ``reads``, hand each message to :meth:`handle`, in arrival order
-    (camera info and telemetry are kept as their streams' latest as they arrive, and handed on too)."""
+    """Base of a consumer: every message of ``reads`` to :meth:`handle`, in arrival order, none dropped (camera
+    info and telemetry are kept as their streams' latest as they arrive, and handed on too). A configuration
+    of the one execution model (:mod:`service_layer.service`: ``ordered``), not a second loop."""
 
     role = "consumer"
-    queue_size: ClassVar[int] = 4096
-
-    def setup(self) -> None:
-        """Called once before the first message (subscribe to more, declare what you need)."""
-
-    def handle(self, key: str, message) -> None:
-        """One message of ``reads``, with its full key; raise to report it as failed (the station goes on)."""
-        raise NotImplementedError(f"{type(self).__name__} reads {self.reads} but does not handle them")
-
-    def _intake(self, inbox: queue.Queue, entry) -> None:
-        self.keep(entry.message)
-        inbox.put(entry)
-
-    def run(self) -> None:
-        inbox: queue.Queue = queue.Queue(self.queue_size)       # bounded: a slow consumer holds its writers back
-        for selector in self.selectors():
-            self.board.subscribe(selector, None, Callback(lambda entry: self._intake(inbox, entry)))
-        self.setup()
-        if self.needs_mission_frame:
-            self.mission.start(follow_telemetry=not self.reads_telemetry)
-        self.board.declare_presence(self.role, self.name)
-        try:
-            while not self.stopping:
-                try:
-                    entry = inbox.get(timeout=0.5)
-                except queue.Empty:
-                    continue
-                self.handle(entry.key, entry.message)
-        finally:
-            self.teardown()
-            self.finish_records()
-        log.info("%s: %s", self.name, self.summary())
+    ordered: ClassVar[bool] = True
+    backlog: ClassVar[int] = 4096
+    """Messages that may wait for :meth:`handle`; when full, the readers wait (a slow consumer holds its
+    writers back rather than lose a record)."""
 
 
 def check(candidate) -> str | None:

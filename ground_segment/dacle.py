@@ -18,11 +18,20 @@ import numpy as np
 
 from bbcs import keys, messages as m
 from bbcs.board import Blackboard
+from pydantic import BaseModel, ConfigDict, Field
+
 from ground_segment.consumer import Consumer
 from ground_segment.core.alarms import AlarmBook, AlarmTrack, DacleParams
 from ground_segment.core.second_look import CameraState, could_look
 
 log = logging.getLogger(__name__)
+
+
+class Params(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    give_up_s: float = Field(60.0, ge=1.0, description="seconds after detection an unconfirmed alarm is rejected")
+    fire_min_k: float = Field(500.0, ge=300.0, description="kelvin: infrared that sees nothing this hot at an "
+                                                           "alarm rejects it")
 
 
 class DacleConsumer(Consumer):
@@ -34,6 +43,12 @@ class DacleConsumer(Consumer):
     writes = ("dacle/alarm/*", "uav/*/cmd/look_at")
 
     needs_mission_frame = True
+
+    Params = Params
+
+    @classmethod
+    def from_params(cls, board, params: Params, **streams: str) -> DacleConsumer:
+        return cls(board, DacleParams(give_up_s=params.give_up_s, fire_min_k=params.fire_min_k))
 
     def __init__(self, board: Blackboard, params: DacleParams = DacleParams()) -> None:
         super().__init__(board)

@@ -18,7 +18,10 @@ import threading
 
 from bbcs import keys, messages as m
 from bbcs.board import Blackboard
-from ground_segment.consumer import Consumer
+from pydantic import BaseModel, ConfigDict, Field
+
+from ground_segment.consumer import Consumer, Extent
+from service_layer.pace import Periods, Thinning
 from ground_segment.core.event_monitor import EventMonitor, MonitorParams
 from ground_segment.core.fire_map import GroundGrid
 
@@ -31,11 +34,20 @@ MAX_PENDING_VERDICTS = 1024
 """Alarms kept between two observations (more are counted in ``verdicts_dropped``)."""
 
 
+class Params(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    period_s: float = Field(20.0, ge=1.0, description="seconds of mission time between fronts")
+    extent_m: Extent = Field(DEFAULT_EXTENT_M, description="the ground the fire may cover: east min, north min, "
+                                                           "east max, north max (m, mission frame)")
+    resolution_m: float = Field(0.25, ge=0.05, description="the cell size of the fire's ground raster, m")
+    min_interval_s: float = Field(0.5, ge=0.0, description="seconds between a camera's observations put on the map")
+
+
 class EmsConsumer(Consumer):
     """Fuses fire observations into ``ems/front`` every ``params.period_s`` seconds of mission time.
 
     Of each camera's observations, one every ``min_interval_s`` (of exposure time) goes on the map; those
-    in between are counted in ``thinned``: the fire moves centimetres in that time, and every observation
+    in between are counted in ``thinning.thinned``: the fire moves centimetres in that time, and every observation
     costs a warp of the camera's whole footprint."""
 
     name = "ems"
@@ -43,6 +55,13 @@ class EmsConsumer(Consumer):
     reads = ("aiip/*/*/fire", "dacle/alarm/*")
     writes = ("ems/front",)
     needs_mission_frame = True
+
+    Params = Params
+
+    @classmethod
+    def from_params(cls, board, params: Params, **streams: str) -> EmsConsumer:
+        return cls(board, extent_m=params.extent_m, resolution_m=params.resolution_m,
+                   params=MonitorParams(period_s=params.period_s), min_interval_s=params.min_interval_s)
 
     def __init__(self, board: Blackboard, *, extent_m: tuple[float, float, float, float] = DEFAULT_EXTENT_M,
                  resolution_m: float = 0.25, params: MonitorParams = MonitorParams(),
@@ -54,15 +73,13 @@ class EmsConsumer(Consumer):
         super().__init__(board)
         self.params = params
         self.monitor = EventMonitor(GroundGrid(east_min, north_min, east_max, north_max, resolution_m), params)
-        self.next_report_ns: int | None = None
-        self.min_interval_ns = int(min_interval_s * 1e9)
-        self.last_ns: dict[tuple[str, str], int] = {}      # (uav, camera): exposure of the last one mapped
+        self.periods = Periods(params.period_s)
+        self.thinning = Thinning(min_interval_s)
         self.verdicts: dict[str, m.Alarm] = {}      # DACLE's latest alarms not yet taken onto the map
         self._verdicts_lock = threading.Lock()
         self.verdicts_dropped = 0
         self.rulings = 0                            # DACLE's verdicts taken onto the map
         self.observations = 0
-        self.thinned = 0
         self.refused = 0
         self.published = 0
 
@@ -96,26 +113,20 @@ class EmsConsumer(Consumer):
         """Take DACLE's latest verdicts, report the fronts due before this observation (those of every
         period ended before it was exposed), then put it on the map."""
         self.take_verdicts()
-        period_ns = int(self.params.period_s * 1e9)
-        if self.next_report_ns is None:
-            self.next_report_ns = (observation.stamp_ns // period_ns + 1) * period_ns
-        while observation.stamp_ns > self.next_report_ns:
-            self.report(self.next_report_ns)
-            self.next_report_ns += period_ns
+        for end in self.periods.ended(observation.stamp_ns):
+            self.report(end)
         stream = (observation.uav, observation.camera)
         try:
             self.monitor.check(observation)
-            last = self.last_ns.get(stream)
-            if last is not None and 0 <= observation.stamp_ns - last < self.min_interval_ns:
-                self.thinned += 1                 # the same view again, too soon to add anything
-                return
+            if not self.thinning.due(stream, observation.stamp_ns):
+                return                             # the same view again, too soon to add anything
             self.monitor.add(observation)
         except ValueError as exc:
             self.refused += 1
             self.board.report_problem(key, "invalid_observation", f"{observation.uav}/{observation.camera} frame "
                                       f"{observation.seq}: {exc}")
             return
-        self.last_ns[stream] = observation.stamp_ns
+        self.thinning.took(stream, observation.stamp_ns)
         self.observations += 1
 
     def report(self, stamp_ns: int) -> m.FireFront | None:
@@ -135,5 +146,5 @@ class EmsConsumer(Consumer):
             self._take_alarm(entry.message)
 
     def summary(self) -> str:
-        return (f"{self.observations} observations, {self.thinned} thinned, {self.refused} refused, {self.published} "
-                f"fronts, {self.rulings} DACLE verdicts taken ({self.verdicts_dropped} dropped)")
+        return (f"{self.observations} observations, {self.thinning.thinned} thinned, {self.refused} refused, "
+                f"{self.published} fronts, {self.rulings} DACLE verdicts taken ({self.verdicts_dropped} dropped)")

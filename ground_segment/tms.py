@@ -19,6 +19,10 @@ import numpy as np
 from bbcs import keys, messages as m
 from bbcs.board import Blackboard
 from aiip_core.georef import locate_by_homography
+from pydantic import BaseModel, ConfigDict, Field
+
+from ground_segment.consumer import Extent
+from service_layer.pace import Periods, Thinning
 from service_layer.service import StreamService
 from ground_segment.core.mosaic import Mosaic, MosaicParams
 
@@ -37,6 +41,14 @@ def placement_sigma_m(georef: m.GeoReference, width_px: int, height_px: int) -> 
     return float(np.sqrt(max(np.linalg.eigvalsh(cov[0]).max(), 0.0)))
 
 
+class Params(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    extent_m: Extent = Field(DEFAULT_EXTENT_M, description="the ground to map: east min, north min, east max, "
+                                                           "north max (m, mission frame)")
+    resolution_m: float = Field(0.25, ge=0.05, description="the map's cell size, m")
+    period_s: float = Field(5.0, ge=0.5, description="seconds of mission time between published maps")
+
+
 class TmsConsumer(StreamService):
     """Keeps the mosaic of every visual camera's geo-referenced frames; publishes ``tms/map``."""
 
@@ -47,15 +59,15 @@ class TmsConsumer(StreamService):
     pairs = "georef"
     needs_mission_frame = True
 
+    Params = Params
+
     def __init__(self, board: Blackboard, *, extent_m: tuple[float, float, float, float] = DEFAULT_EXTENT_M,
                  resolution_m: float = 0.25, period_s: float = 5.0, min_interval_s: float = 1.0,
                  params: MosaicParams = MosaicParams()) -> None:
         super().__init__(board)
         self.mosaic = Mosaic(extent_m, resolution_m, params)
-        self.period_ns = int(period_s * 1e9)
-        self.min_interval_ns = int(min_interval_s * 1e9)
-        self.last_added_ns: dict[tuple[str, str], int] = {}
-        self.next_publish_ns: int | None = None
+        self.periods = Periods(period_s, aligned=False)
+        self.thinning = Thinning(min_interval_s)
         self.published = 0
         self._lock = threading.Lock()
 
@@ -68,7 +80,7 @@ class TmsConsumer(StreamService):
         if frame is None:
             return False                 # an infrared stream's geo-reference, or a frame that did not arrive
         stream = (frame.uav, frame.camera)
-        if frame.stamp_ns - self.last_added_ns.get(stream, -self.min_interval_ns) < self.min_interval_ns:
+        if not self.thinning.due(stream, frame.stamp_ns):
             return False
         picture = self.picture(frame)
         if picture is None:
@@ -79,13 +91,13 @@ class TmsConsumer(StreamService):
             return False
         with self._lock:
             self.mosaic.add(picture.pixels, np.asarray(georef.H_ground_from_image), sigma)
-        self.last_added_ns[stream] = frame.stamp_ns
-        if self.next_publish_ns is None:
-            self.next_publish_ns = frame.stamp_ns + self.period_ns
-        elif frame.stamp_ns >= self.next_publish_ns:
+        self.thinning.took(stream, frame.stamp_ns)
+        if self.periods.ended(frame.stamp_ns):      # a map at the frame that ends a period, the missed ones skipped
             self.publish(frame.stamp_ns)
-            self.next_publish_ns += self.period_ns * max(1, -(-(frame.stamp_ns - self.next_publish_ns) // self.period_ns))
         return True
+
+    def release(self, uav: str) -> None:
+        self.thinning.release(uav)
 
     def terrain_map(self, stamp_ns: int) -> m.TerrainMap:
         origin = self.mission.frame

@@ -1,9 +1,13 @@
-"""Frames paired with a result of the same (uav, camera, seq) (the stabiliser's motion, the
-geo-reference), whichever arrives first, and the worker loop that takes the pairs one at a time, in order.
+"""Frames paired with the results of the same (uav, camera, seq) they wait for (the stabiliser's motion, the
+geo-reference, or both), whichever arrives first.
 
-A frame and its result come from different publishers (the agent, a service) and can arrive in
-either order; each waits for the other (a few per camera). A frame whose result never comes is
-dropped when newer ones push it out; a result whose frame never comes is handed on alone.
+A frame and its results come from different publishers (the agent, services) and can arrive in any
+order; each waits for the others (a few frames per camera). When a frame's parts are all there, the pair
+is handed on (``on_pair(results, frame)``: the result, or a tuple of them in the order of ``kinds``). An
+``optional`` result (the tracker's geo-reference: a ground position when there is one) is waited for only
+until the next frame of the stream has what it needs: then the frame goes on without it (None in its
+place). What newer frames push out of the waiting room goes on with what it has when every result it
+needs came (its frame never did: ``frame`` None), else it is dropped and counted.
 """
 
 from __future__ import annotations
@@ -14,73 +18,71 @@ from collections import Counter, OrderedDict
 from collections.abc import Callable
 
 from bbcs import keys, messages as m
-from bbcs.delivery import Buffer
 
 log = logging.getLogger(__name__)
+RESULTS = {"motion": m.FrameMotion, "georef": m.GeoReference}
+"""The results a frame may wait for, by name."""
 Result = m.FrameMotion | m.GeoReference
-Pair = tuple[Result, m.Frame | None]
 
 
 class FramePairing:
-    """Pairs each result (a motion, a geo-reference) with its frame by (uav, camera, seq); complete pairs
-    go to ``pairs``. Only streams that ``admit(uav, camera)`` lets in are kept (``Blackboard.admit_stream``:
+    """Pairs each frame with its results of ``kinds`` by (uav, camera, seq); complete pairs go to
+    ``on_pair``. Only streams that ``admit(uav, camera)`` lets in are kept (``Blackboard.admit_stream``:
     a UAV inventing camera names must not grow the waiting rooms without end)."""
 
-    def __init__(self, skipped: Counter[str], kept: int = 16, queued: int = 64,
+    def __init__(self, skipped: Counter[str], kinds: tuple[str, ...] = ("motion",), *,
+                 on_pair: Callable[[object, m.Frame | None], None], optional: tuple[str, ...] = (), kept: int = 16,
                  admit: Callable[[str, str], bool] | None = None) -> None:
-        self.kept = kept
-        self.skipped = skipped
+        unknown = [kind for kind in kinds if kind not in RESULTS] + [kind for kind in optional if kind not in kinds]
+        if not kinds or unknown or set(optional) == set(kinds):
+            raise ValueError(f"a frame pairs with {', '.join(RESULTS)} (one at least not optional), not "
+                             f"{unknown or 'nothing'}")
+        self.kinds, self.kept, self.skipped, self.on_pair = kinds, kept, skipped, on_pair
+        self.required = ("frame", *(kind for kind in kinds if kind not in optional))
         self.admit = admit or (lambda uav, camera: True)
-        self.pairs: Buffer[Pair] = Buffer(queued, drop_oldest=True)
-        self.frames: dict[tuple[str, str], OrderedDict[int, m.Frame]] = {}
-        self.results: dict[tuple[str, str], OrderedDict[int, Result]] = {}
+        self.waiting: dict[tuple[str, str], OrderedDict[int, dict[str, object]]] = {}
         self._lock = threading.Lock()
 
+    def kind_of(self, message) -> str | None:
+        """Which of its kinds a message is (None: not one it waits for)."""
+        return next((kind for kind in self.kinds if isinstance(message, RESULTS[kind])), None)
+
     def frame(self, frame: m.Frame) -> None:
-        if not self.admit(frame.uav, frame.camera):
-            self.skipped["refused: too many camera streams for its UAV"] += 1
-            return
-        with self._lock:
-            result = self.results.get((frame.uav, frame.camera), {}).pop(frame.seq, None)
-            if result is None:
-                self._wait(self.frames, (frame.uav, frame.camera), frame.seq, frame)
-                return
-        self._push((result, frame))
+        self._add(frame.uav, frame.camera, frame.seq, "frame", frame)
 
     def result(self, result: Result) -> None:
-        if not self.admit(result.uav, result.camera):
+        self._add(result.uav, result.camera, result.seq, self.kind_of(result), result)
+
+    def _add(self, uav: str, camera: str, seq: int, part: str, item) -> None:
+        if not self.admit(uav, camera):
             self.skipped["refused: too many camera streams for its UAV"] += 1
             return
+        handed = []
         with self._lock:
-            frame = self.frames.get((result.uav, result.camera), {}).pop(result.seq, None)
-            if frame is None:
-                late = self._wait(self.results, (result.uav, result.camera), result.seq, result)
-                if late is not None:
-                    self._push((late, None))        # its frame never came; it goes on alone
-                return
-        self._push((result, frame))
-
-    def _wait(self, store: dict, stream: tuple[str, str], seq: int, item):
-        """Keep ``item`` until its partner comes; return what it pushes out (oldest), if anything."""
-        waiting = store.setdefault(stream, OrderedDict())
-        waiting[seq] = item
-        return waiting.popitem(last=False)[1] if len(waiting) > self.kept else None
-
-    def _push(self, pair: Pair) -> None:
-        dropped = self.pairs.dropped
-        self.pairs.push(pair)
-        if self.pairs.dropped > dropped:
-            self.skipped["dropped: frames arrive faster than they are processed"] += 1
+            stream = self.waiting.setdefault((uav, camera), OrderedDict())
+            parts = stream.setdefault(seq, {})
+            parts[part] = item
+            if all(p in parts for p in self.required):
+                for earlier in [s for s in stream if s < seq and all(p in stream[s] for p in self.required)]:
+                    handed.append(stream.pop(earlier))      # waited for an optional result long enough
+                if len(parts) == len(self.kinds) + 1:
+                    handed.append(stream.pop(seq))
+            while len(stream) > self.kept:            # the oldest waiting: its frame or a result never came
+                _, old = stream.popitem(last=False)
+                if all(p in old for p in self.required[1:]):
+                    handed.append(old)
+                else:
+                    missing = [p for p in self.required if p not in old]
+                    self.skipped[f"dropped: its {' or '.join(missing)} never came"] += 1
+        for parts in handed:
+            results = tuple(parts.get(kind) for kind in self.kinds)
+            self.on_pair(results[0] if len(results) == 1 else results, parts.get("frame"))
 
     def release(self, uav: str) -> None:
         """Forget what waits of ``uav``'s streams (another instance serves it now)."""
         with self._lock:
-            for store in (self.frames, self.results):
-                for stream in [stream for stream in store if stream[0] == uav]:
-                    del store[stream]
-
-    def close(self) -> None:
-        self.pairs.close()
+            for stream in [stream for stream in self.waiting if stream[0] == uav]:
+                del self.waiting[stream]
 
 
 def refuse_frame(board, skipped: Counter, frame: m.Frame, reason: str) -> None:
@@ -90,16 +92,3 @@ def refuse_frame(board, skipped: Counter, frame: m.Frame, reason: str) -> None:
     if board is not None:
         board.report_problem(keys.frame(board.mission, frame.uav, frame.camera), "corrupt_image",
                              f"{frame.uav}/{frame.camera} frame {frame.seq}: {reason}")
-
-
-def process_each(pairs: Buffer[Pair], process: Callable[[Result, m.Frame | None], object],
-                 skipped: Counter, what: str) -> None:
-    """Call ``process`` on every (result, frame) until the buffer closes; an exception on one frame is
-    logged and counted in ``skipped``, never fatal."""
-    while (pair := pairs.pop()) is not None:
-        result = pair[0]
-        try:
-            process(*pair)
-        except Exception:
-            log.exception("%s of %s/%s frame %d failed", what, result.uav, result.camera, result.seq)
-            skipped["internal error (see the log)"] += 1

@@ -8,8 +8,13 @@ the class is a :class:`~service_layer.service.StreamService` (or anything with `
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass
 from importlib.metadata import entry_points
+from types import UnionType
+from typing import Annotated, Union, get_args, get_origin
+
+from pydantic import ValidationError
 
 from bbcs import keys
 from service_layer.service import API_VERSION
@@ -99,3 +104,68 @@ def discover(group: str = SERVICES, what: str = "service", api_version: int = AP
             problem = confinement_problem(candidate)
         found.append(Discovered(ep.name, ep.value, None if problem else candidate, problem, own))
     return found
+
+
+def _value(text: str):
+    """A parameter's value as given on a command line: JSON when it reads as JSON (numbers, true, lists), a
+    list of its parts when it has commas (an extent), else the text."""
+    try:
+        return json.loads(text)
+    except ValueError:
+        return text.split(",") if "," in text else text
+
+
+def parameters_of(settings: list[str], found: list[Discovered], names: list[str]) -> dict[str, dict]:
+    """The declared parameters of each of ``names`` from ``NAME.FIELD=VALUE`` settings, each checked against
+    its service's ``Params``; ValueError saying which setting is wrong and why."""
+    by_name = {d.name: d for d in found}
+    chosen: dict[str, dict] = {name: {} for name in names}
+    for setting in settings:
+        target, equals, text = setting.partition("=")
+        name, dot, field = target.partition(".")
+        if not equals or not dot or not field:
+            raise ValueError(f"--set {setting!r}: give NAME.FIELD=VALUE, e.g. fire.flame_model=flames.npz")
+        if name not in chosen:
+            raise ValueError(f"--set {setting!r}: {name} is not one of the services run ({', '.join(names)})")
+        chosen[name][field] = _value(text)
+    for name, values in chosen.items():
+        plugin = by_name.get(name).plugin if name in by_name else None
+        params = getattr(plugin, "Params", None)
+        if params is None:
+            if values:
+                raise ValueError(f"--set {name}.*: {name} declares no parameters")
+            continue
+        try:
+            chosen[name] = params(**values).model_dump()
+        except ValidationError as exc:
+            error = exc.errors()[0]
+            field = ".".join(str(p) for p in error["loc"])
+            raise ValueError(f"--set {name}.{field}: {error['msg']} (`comets services params {name}`)") from None
+    return chosen
+
+
+def _type_name(kind) -> str:
+    """A parameter's type as a user reads it: ``float``, ``Path or none``, ``tuple of float``."""
+    origin, args = get_origin(kind), get_args(kind)
+    if origin in (Union, UnionType):
+        names = [_type_name(a) for a in args if a is not type(None)]
+        return " or ".join(names) + (" or none" if type(None) in args else "")
+    if origin is Annotated:
+        return _type_name(args[0])
+    if origin in (tuple, list):
+        return f"{origin.__name__} of {_type_name(args[0])}" if args else origin.__name__
+    return getattr(kind, "__name__", str(kind))
+
+
+def parameter_lines(found: list[Discovered]) -> list[str]:
+    """Each plug-in's declared parameters, a line each: NAME.FIELD type = default: what it is."""
+    lines = []
+    for d in found:
+        params = getattr(d.plugin, "Params", None)
+        fields = params.model_fields if params is not None else {}
+        if not fields:
+            lines.append(f"{d.name}: no parameters")
+        for field, info in fields.items():
+            kind = _type_name(info.annotation)
+            lines.append(f"{d.name}.{field}  {kind} = {info.default!r}: {info.description or ''}".rstrip(": "))
+    return lines

@@ -1,56 +1,107 @@
-"""The service layer, API version 1: what every image service and ground consumer does, in one place.
+"""The service layer, API version 1: what every image service and ground consumer declares, and what the layer
+does for it. One execution model for all of them: a process's services are run by a
+:class:`~service_layer.host.Host` (one subscription per key expression, one decode per frame, one pool of
+workers picking work fairly across the streams with a deadline, :mod:`service_layer.executor`).
 
 A service is a :class:`StreamService` subclass with
 
-- ``name`` (a key segment), ``role`` (its presence role: ``aiip`` for image services), ``reads`` and
-  ``writes``: key expressions under ``comets/<mission>/``, where ``{uav}`` and ``{camera}`` stand for
-  the streams it was asked to serve (``uav/{uav}/camera/{camera}/frame``). ``reads`` is what it
-  subscribes to: nothing else arrives;
+- ``name`` (a key segment), ``role`` (its presence role: ``aiip`` for image services, ``ground`` or
+  ``consumer`` for the ground segment's), ``reads`` and ``writes``: key expressions under
+  ``comets/<mission>/``, where ``{uav}`` and ``{camera}`` stand for the streams it was asked to serve
+  (``uav/{uav}/camera/{camera}/frame``). ``reads`` is what it subscribes to: nothing else arrives;
 - ``schemas``: for a plug-in, the :class:`~bbcs.extensions.ExtensionMessage` classes it publishes under
   ``ext/<name>/...`` (offer them under ``comets.schemas`` too, so that stores and tools decode them);
-- ``pairs``: ``"motion"`` or ``"georef"`` when each frame must wait for that result of the same
-  (uav, camera, seq) (:class:`~service_layer.pairing.FramePairing`); :meth:`process` then gets every
-  (result, frame) on one worker thread, in order (at most ``backlog`` waiting, the oldest dropped and
-  counted);
-- hooks it overrides: :meth:`process`, :meth:`on_frame` (unpaired frames), :meth:`on_message`
-  (everything else it reads), :meth:`on_telemetry`, :meth:`release`, :meth:`setup`, :meth:`teardown`. The ``on_`` hooks
-  run on each subscription's receiving thread (camera info is kept before the frames it describes
-  arrive): they keep, queue or hand over, and leave the work to :meth:`process` or threads of their own.
+- ``Params``: its declared parameters (a pydantic model; ``comets services params NAME`` lists them,
+  ``comets services run NAME --set NAME.FIELD=VALUE`` sets them, :meth:`from_params` builds the service);
+- what its work is, one of:
+
+  - :meth:`process_frame` (a frame-driven service, the stabiliser): the newest frame of each stream, in
+    order, one at a time per stream (a frame that arrives while another waits replaces it, counted);
+  - ``pairs``: ``"motion"``, ``"georef"`` or a tuple of them, the results of the same (uav, camera, seq)
+    each frame waits for (:class:`~service_layer.pairing.FramePairing`); :meth:`process` then gets every
+    (result, frame) of a stream in order (the results a tuple when several; at most ``backlog`` waiting,
+    the oldest dropped and counted);
+  - ``ordered`` (a consumer, :class:`ground_segment.consumer.Consumer`): every message of ``reads`` to
+    :meth:`handle`, in arrival order, none dropped (the readers wait for room);
+
+- hooks it may override: :meth:`on_frame` (a frame as it arrives, before any work), :meth:`on_message`
+  (everything else it reads, as it arrives), :meth:`on_telemetry`, :meth:`release`, :meth:`setup`,
+  :meth:`teardown`. The ``on_`` hooks run on the subscription's thread: they keep or hand over, quickly.
+
+Frame-driven and paired work has a **deadline**: the frame's exposure plus ``deadline_s`` (default: two
+of the stream's frame intervals, at least half a second; ``COMETS_DEADLINE_S`` sets it for a process). Work
+whose deadline has passed when its turn comes is dropped before it starts, and counted (``skipped``).
 
 Instances share the UAVs (:mod:`service_layer.sharing`): any number of instances of a service whose
 ``reads`` name ``{uav}`` (started with ``uav="*"``), on any hosts, divide the UAVs present among
-themselves, and each subscribes to its own UAVs' frames and per-frame results only (``.../frame``,
-``aiip/...``, ``ext/...``): the others' never reach it. An instance alone takes every UAV's (a UAV that
-declares no presence too). The UAVs' telemetry, camera info and commands (small) reach every instance,
-so that one taking a UAV over starts with them; when it gives one up, :meth:`release` drops what it kept
-of it.
+themselves, and each takes only its own UAVs' frames and per-frame results. The UAVs' telemetry, camera
+info and commands reach every instance, so that one taking a UAV over starts with them; when it gives one
+up, the layer drops what it kept of it (its pairings, its work waiting, its :attr:`streams` state) and
+:meth:`release` is called for the rest.
 
-The base keeps the latest ``CameraInfo`` of each stream and ``Telemetry`` of each UAV it reads, the
-mission frame (:class:`~service_layer.mission_frame.MissionFrame`, when ``needs_mission_frame``), decodes
-a frame once (:meth:`picture`), counts skipped input by reason (``skipped``, reported at the end and,
-for corrupt frames, under ``errors/<component>``), declares its presence, runs until :meth:`stop`.
+The base keeps the latest ``CameraInfo`` of each stream and ``Telemetry`` of each UAV it reads, per-stream
+state in :attr:`streams`, the mission frame (:class:`~service_layer.mission_frame.MissionFrame`, when
+``needs_mission_frame``), decodes a frame once (:meth:`picture`), counts skipped input by reason
+(``skipped``, reported at the end and, for corrupt frames, under ``errors/<component>``), declares its
+presence, runs until :meth:`stop`.
 """
 
 from __future__ import annotations
 
 import logging
+import os
 import threading
 from collections import Counter
+from collections.abc import Callable
 from typing import ClassVar
+
+from pydantic import BaseModel, ConfigDict
 
 from bbcs import keys, messages as m
 from bbcs.board import Entry
-from bbcs.delivery import Callback
 from bbcs.durable import Outbox
-from service_layer.mission_frame import MissionFrame
-from service_layer.pairing import FramePairing, Result, process_each, refuse_frame
 from service_layer.errors import FrameRefused
+from service_layer.executor import NEVER, Executor, Work
+from service_layer.mission_frame import MissionFrame
+from service_layer.pairing import FramePairing, refuse_frame
 from service_layer.pictures import Picture, picture_of
 from service_layer.sharing import Share
 
 log = logging.getLogger(__name__)
 API_VERSION = 1
-PAIRED = {"motion": m.FrameMotion, "georef": m.GeoReference}
+DEADLINE_ENV = "COMETS_DEADLINE_S"
+MIN_DEADLINE_S = 0.5
+"""The least time a frame's work may take from its exposure (two frame intervals when they are longer)."""
+
+
+class NoParams(BaseModel):
+    """A service that declares no parameters."""
+
+    model_config = ConfigDict(extra="forbid")
+
+
+class StreamStates(dict):
+    """Per-stream state of a service, by (uav, camera): made on first use by ``make(uav, camera)``, dropped by
+    the layer when another instance takes the UAV over (an entry's ``close()`` is called if it has one)."""
+
+    def __init__(self, make: Callable[[str, str], object] | None = None) -> None:
+        super().__init__()
+        self.make = make
+        self._lock = threading.Lock()
+
+    def of(self, uav: str, camera: str):
+        with self._lock:
+            state = self.get((uav, camera))
+            if state is None:
+                state = self[(uav, camera)] = self.make(uav, camera)
+            return state
+
+    def release(self, uav: str) -> None:
+        with self._lock:
+            gone = [self.pop(stream) for stream in [s for s in self if s[0] == uav]]
+        for state in gone:
+            if hasattr(state, "close"):
+                state.close()
 
 
 class StreamService:
@@ -61,11 +112,17 @@ class StreamService:
     role: ClassVar[str] = "aiip"
     reads: ClassVar[tuple[str, ...]] = ()
     writes: ClassVar[tuple[str, ...]] = ()
-    pairs: ClassVar[str | None] = None
+    pairs: ClassVar[str | tuple[str, ...] | None] = None
+    optional: ClassVar[tuple[str, ...]] = ()
+    """Of ``pairs``, those a frame waits for only until its stream's next frame has the others."""
+    ordered: ClassVar[bool] = False
     backlog: ClassVar[int] = 64
+    deadline_s: ClassVar[float | None] = None
+    """How long after a frame's exposure its work may still start (None: two frame intervals, at least 0.5 s)."""
     needs_mission_frame: ClassVar[bool] = False
     schemas: ClassVar[tuple[type, ...]] = ()
     """The :class:`~bbcs.extensions.ExtensionMessage` schemas it publishes under ``ext/<name>/``."""
+    Params: ClassVar[type[BaseModel]] = NoParams
 
     def __init__(self, board, *, uav: str = "*", camera: str = "*") -> None:
         self.board = board
@@ -73,17 +130,31 @@ class StreamService:
         self.skipped: Counter[str] = Counter()
         self.camera_info: dict[tuple[str, str], m.CameraInfo] = {}
         self.telemetry: dict[str, m.Telemetry] = {}
+        self.streams = StreamStates()
+        """Per-stream state (set ``self.streams.make``), released by the layer with its UAV."""
         self.processed = 0
         self.mission = MissionFrame(board, self.on_mission_frame) if board is not None else None
-        self._paired = PAIRED[self.pairs] if self.pairs else None
-        self.pairing = (FramePairing(self.skipped, queued=self.backlog, admit=board and board.admit_stream)
-                        if self.pairs else None)
+        kinds = (self.pairs,) if isinstance(self.pairs, str) else tuple(self.pairs or ())
+        self.pairing = (FramePairing(self.skipped, kinds, on_pair=self._paired, optional=self.optional,
+                                     admit=board and board.admit_stream) if kinds else None)
         self.share: Share | None = None
         self.served: set[str] = set()
         """The UAVs whose frames this instance takes now, when its instances share them."""
+        self.executor: Executor | None = None
+        """Where its work runs (the host's, attached before :meth:`setup`)."""
+        self.failed: Callable[[BaseException], None] | None = None
+        """Told when an ordered service's work raises (the host marks it failed)."""
+        self._frame_seen: dict[tuple[str, str], int] = {}
+        self._interval_ns: dict[tuple[str, str], int] = {}
+        self._deadline_ns = int(float(os.environ[DEADLINE_ENV]) * 1e9) if os.environ.get(DEADLINE_ENV) else None
         self._stop = threading.Event()
-        self._resubscribe = threading.Event()
         self._outbox: Outbox | None = None
+
+    @classmethod
+    def from_params(cls, board, params: BaseModel, **streams: str) -> StreamService:
+        """The service built from its declared parameters (the default: each field a keyword of the
+        constructor) and, when given, the streams it serves (``uav``, ``camera``)."""
+        return cls(board, **streams, **params.model_dump())
 
     # -- what it reads ----------------------------------------------------------
 
@@ -111,6 +182,10 @@ class StreamService:
         """Whether it reads the UAVs' telemetry itself (then the mission frame needs no subscription of its own)."""
         return any(read.startswith("uav/") and read.endswith("/telemetry") for read in self.reads)
 
+    @property
+    def frame_driven(self) -> bool:
+        return type(self).process_frame is not StreamService.process_frame
+
     def keep(self, message) -> bool:
         """Keep a CameraInfo or Telemetry as its stream's latest (and hand the telemetry on to
         :meth:`on_telemetry`); whether it was one."""
@@ -125,25 +200,92 @@ class StreamService:
             return True
         return False
 
-    def _route(self, entry: Entry) -> None:
+    def route(self, entry: Entry) -> None:
+        """One message of ``reads``, as it arrives (the host calls it on the subscription's thread)."""
         message = entry.message
+        if self.ordered:
+            self.keep(message)
+            self._submit(("_", "_"), Work(lambda: self._handle(entry), droppable=False), "ordered", self.backlog)
+            return
         if self.keep(message):
             return
         if isinstance(message, m.Frame):
-            if self.share is not None and message.uav not in self.served:
-                self.served.add(message.uav)
-                log.info("%s: serving %s", self.name, message.uav)
-            if self.pairing is None:
-                self.on_frame(message)
-            elif self.wants(message.uav, message.camera, message):
-                self.pairing.frame(message)
-        elif self._paired is not None and isinstance(message, self._paired):
-            if self.wants(message.uav, message.camera, None):
-                self.pairing.result(message)
-                return
-            self.on_message(entry.key, message)
+            self._frame(message)
+        elif self.pairing is not None and self.pairing.kind_of(message) is not None \
+                and self.wants(message.uav, message.camera, None):
+            self.pairing.result(message)
         else:
             self.on_message(entry.key, message)
+
+    def _frame(self, frame: m.Frame) -> None:
+        stream = (frame.uav, frame.camera)
+        if self.share is not None and frame.uav not in self.served:
+            self.served.add(frame.uav)
+            log.info("%s: serving %s", self.name, frame.uav)
+        last = self._frame_seen.get(stream)
+        self._frame_seen[stream] = frame.stamp_ns
+        if last is not None and 0 < frame.stamp_ns - last < 60 * 10**9:   # the stream's interval, smoothed
+            previous = self._interval_ns.get(stream, frame.stamp_ns - last)
+            self._interval_ns[stream] = (3 * previous + frame.stamp_ns - last) // 4
+        if self.pairing is not None:
+            if self.wants(frame.uav, frame.camera, frame):
+                self.pairing.frame(frame)
+        elif self.frame_driven:
+            if not self.board.admit_stream(frame.uav, frame.camera):
+                self.skipped["refused: too many camera streams for its UAV"] += 1
+            elif self.wants(frame.uav, frame.camera, frame):
+                self._submit(stream, Work(lambda: self._run(self.process_frame, frame), self.deadline(frame)))
+        else:
+            self.on_frame(frame)
+
+    def deadline(self, frame: m.Frame) -> int:
+        """When the work of a frame is too late to start (UTC ns): its exposure plus ``deadline_s``, else two
+        of its stream's frame intervals, at least :data:`MIN_DEADLINE_S`."""
+        if self._deadline_ns is not None:
+            return frame.stamp_ns + self._deadline_ns
+        if self.deadline_s is not None:
+            return frame.stamp_ns + int(self.deadline_s * 1e9)
+        interval = self._interval_ns.get((frame.uav, frame.camera), 0)
+        return frame.stamp_ns + max(2 * interval, int(MIN_DEADLINE_S * 1e9))
+
+    def _paired(self, results, frame: m.Frame | None) -> None:
+        first = next(r for r in results if r is not None) if isinstance(results, tuple) else results
+        deadline = self.deadline(frame) if frame is not None else first.stamp_ns + int(MIN_DEADLINE_S * 1e9)
+        self._submit((first.uav, first.camera), Work(lambda: self._run(self.process, results, frame), deadline),
+                     "fifo", self.backlog)
+
+    def _submit(self, stream: tuple[str, str], work: Work, mode: str = "latest", capacity: int = 1) -> None:
+        if self.executor is None:                       # offline (tests, evaluation): at once
+            work.run()
+            return
+        work.on_drop = self._dropped
+        self.executor.submit((self.name, *stream), work, mode=mode, capacity=capacity)
+
+    def _dropped(self, reason: str) -> None:
+        self.skipped[{"stale": "dropped: too late to start (its deadline passed)",
+                      "superseded": "dropped: a newer frame of its stream came first",
+                      "overflow": "dropped: frames arrive faster than they are processed",
+                      "released": "dropped: another instance serves its UAV now",
+                      "stopped": "dropped: the service stopped"}.get(reason, reason)] += 1
+
+    def _run(self, work: Callable, *args) -> None:
+        """One piece of work; an exception on one frame is logged and counted, never fatal."""
+        try:
+            work(*args)
+        except Exception:
+            log.exception("%s: %s failed", self.name, work.__name__)
+            self.skipped["internal error (see the log)"] += 1
+
+    def _handle(self, entry: Entry) -> None:
+        """One message of an ordered service; an exception is the service's failure (the host is told)."""
+        if self.stopping:
+            return
+        try:
+            self.handle(entry.key, entry.message)
+        except Exception as exc:
+            if self.failed is None:
+                raise
+            self.failed(exc)
 
     # -- hooks ------------------------------------------------------------------
 
@@ -152,15 +294,23 @@ class StreamService:
         presence declared (read what is stored, warm up)."""
 
     def wants(self, uav: str, camera: str, frame: m.Frame | None) -> bool:
-        """Whether a stream's frame (``frame``) or result (``frame`` None) goes to the pairing (default: all)."""
+        """Whether a stream's frame (``frame``) or result (``frame`` None) is taken (default: all)."""
         return True
 
-    def process(self, result: Result, frame: m.Frame | None) -> object:
-        """One (result, frame) of a paired service (``frame`` None: it never came)."""
+    def process_frame(self, frame: m.Frame) -> object:
+        """The newest frame of a stream, for a frame-driven service (override to be one)."""
+
+    def process(self, result, frame: m.Frame | None) -> object:
+        """One (result, frame) of a paired service (``result`` a tuple when it pairs several; ``frame`` None:
+        it never came)."""
         raise NotImplementedError(f"{type(self).__name__} pairs frames with {self.pairs} but does not process them")
 
+    def handle(self, key: str, message) -> None:
+        """One message of an ordered service (a consumer), with its full key."""
+        raise NotImplementedError(f"{type(self).__name__} reads {self.reads} but does not handle them")
+
     def on_frame(self, frame: m.Frame) -> None:
-        """A frame, for a service that does not pair them."""
+        """A frame, as it arrives, for a service that neither pairs frames nor is frame-driven."""
 
     def on_telemetry(self, telemetry: m.Telemetry) -> None:
         """A telemetry sample (already kept as the UAV's latest in ``telemetry``)."""
@@ -169,7 +319,7 @@ class StreamService:
         """Anything else it reads, with its full key."""
 
     def release(self, uav: str) -> None:
-        """Another instance serves ``uav`` now: drop what was kept of it (called on Zenoh's thread: quick)."""
+        """Another instance serves ``uav`` now: drop what else was kept of it (called on Zenoh's thread: quick)."""
 
     def on_mission_frame(self, frame) -> None:
         """The mission frame is known (``self.mission.frame``), or changed."""
@@ -214,66 +364,27 @@ class StreamService:
 
     # -- lifecycle --------------------------------------------------------------
 
-    def _members_changed(self, members: frozenset[str]) -> None:
-        for uav in [uav for uav in list(self.served) if not self.share.owns(uav)]:
-            self.served.discard(uav)
-            if self.pairing is not None:
-                self.pairing.release(uav)
-            self.release(uav)
-            log.info("%s: %s handed over (%d instances)", self.name, uav, len(members))
-        self._resubscribe.set()
-
-    def _subscribe(self, read: str, uav: str | None = None):
-        # camera info (rare) is kept on Zenoh's own thread, before the frames it describes are handed over;
-        # the rest is decoded on the subscription's thread, so that Zenoh never waits for the interpreter
-        admit = self.share.owns_key if self.share is not None and self.per_frame(read) else None
-        return self.board.subscribe(self.selector(read, uav), None,
-                                    Callback(self._route, direct=read.endswith("/info")), admit=admit)
-
-    def _follow_share(self) -> None:
-        """Keep the per-frame subscriptions to what this instance serves: every UAV's while it is alone (a UAV
-        that declares no presence too), else one per UAV present it serves, so that the others' frames never
-        reach it (each would cost this process the interpreter's lock)."""
-        subscribed: dict[str, list] = {}
-        per_frame = [read for read in self.reads if self.per_frame(read)]
-        while not self._stop.is_set():
-            share = self.share
-            wanted = {"*"} if share.members == {share.instance} else {uav for uav in share.uavs if share.owns(uav)}
-            for uav in set(subscribed) - wanted:
-                for subscription in subscribed.pop(uav):
-                    self.board.disown(subscription)
-            for uav in wanted - set(subscribed):
-                subscribed[uav] = [self._subscribe(read, uav) for read in per_frame]
-            self._resubscribe.wait()
-            self._resubscribe.clear()
+    def hand_over(self, uav: str) -> None:
+        """``uav`` is another instance's now: what the layer kept of it goes, then :meth:`release`."""
+        self.served.discard(uav)
+        if self.pairing is not None:
+            self.pairing.release(uav)
+        if self.executor is not None:
+            self.executor.drop(lambda key: key[0] == self.name and key[1] == uav)
+        self.streams.release(uav)
+        self.release(uav)
 
     def run(self) -> None:
-        for read in self.reads:
-            if self.shared and self.per_frame(read):
-                continue                 # subscribed per UAV, as the instances share them (_follow_share)
-            self._subscribe(read)
-        if self.shared:                  # the others' UAVs are known before the first frame is taken
-            self.share = Share(self.board, self.role, self.name, self._members_changed)
-            self.share.start()
-            threading.Thread(target=self._follow_share, name=f"{self.name}-share", daemon=True).start()
-        self.setup()
-        if self.needs_mission_frame:
-            self.mission.start(follow_telemetry=not self.reads_telemetry)
-        self.board.declare_presence(self.role, self.name)
-        try:
-            if self.pairing is not None:
-                process_each(self.pairing.pairs, self.process, self.skipped, self.name)
-            else:
-                self._stop.wait()
-        finally:
-            self.teardown()
-            self.finish_records()
-        log.info("%s: %s, skipped: %s", self.name, self.summary(), dict(self.skipped))
+        """Run this service alone in a host of its own until :meth:`stop`."""
+        from service_layer.host import Host
+
+        Host.alone(self).run()
 
     def stop(self) -> None:
         self._stop.set()
-        self._resubscribe.set()
-        if self.share is not None:
-            self.share.stop()
-        if self.pairing is not None:
-            self.pairing.close()
+        host = getattr(self, "_host", None)
+        if host is not None:
+            host.stop()
+
+
+NEVER_LATE = NEVER

@@ -198,7 +198,7 @@ def rss_mb(pid: int) -> float:
 def test_bomb_frames_are_refused_before_decoding_and_cameras_are_bounded(board_factory, endpoint):
     attacker, watcher = board_factory("attacker"), board_factory("watcher")
     reports = watcher.subscribe(keys.errors("demo", "stabiliser"), m.ErrorReport, Fifo(256))
-    stabiliser = comets_process("aiip", "stabilise-service", "-e", endpoint)
+    stabiliser = comets_process("services", "run", "stabiliser", "-e", endpoint)
     try:
         assert watcher.wait_for_presence("aiip", "stabiliser", 60)
         before = rss_mb(stabiliser.pid)

@@ -321,7 +321,7 @@ def test_fake_instance_tokens_take_no_uav_and_a_stopped_instance_s_uavs_move_wit
     ground.subscribe(keys.motion("demo", "*", "visual"), m.FrameMotion, Callback(motions, direct=True))
     stop = threading.Event()
     threading.Thread(target=publish_frames, args=(uavs, stop), daemon=True).start()
-    workers = [comets_process("aiip", "stabilise-service", "-e", endpoint, log=tmp_path / f"stabiliser{i}.log",
+    workers = [comets_process("services", "run", "stabiliser", "-e", endpoint, log=tmp_path / f"stabiliser{i}.log",
                               env={"COMETS_LOG": "INFO"}) for i in range(2)]
     try:
         deadline = time.monotonic() + 90

@@ -20,9 +20,8 @@ from bbcs.errors import InvalidKeyError
 from aiip_services.fire_service import FireService
 from service_layer.pictures import FrameRefused, decode
 
-SERVICES = {"stabiliser": ["aiip", "stabilise-service"], "fire": ["aiip", "fire-service"],
-            "georef": ["aiip", "georef-service"], "tracker": ["aiip", "track-service"], "ems": ["ems"],
-            "dacle": ["dacle", "run"], "tms": ["tms", "run"],
+SERVICES = {**{name: ["services", "run", name] for name in ("stabiliser", "fire", "georef", "tracker")},
+            **{name: ["station", "--consumer", name] for name in ("ems", "dacle", "tms")},
             "agent": ["agent", "--uav", "karma", "--scenario", "gestosa_g520", "--duration", "300"]}
 PRESENCE = {"stabiliser": ("aiip", "stabiliser"), "fire": ("aiip", "fire"), "georef": ("aiip", "georef"),
             "tracker": ("aiip", "tracker"), "ems": ("ground", "ems"), "dacle": ("ground", "dacle"),

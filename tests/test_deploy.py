@@ -42,12 +42,12 @@ def test_the_services_are_the_roles_of_comets_up():
 
 
 def test_the_image_services_scale():
-    """`docker compose up --scale fire=2`: no fixed container name or host port on an image service."""
+    """`docker compose up --scale aiip=2`: no fixed container name or host port on the image services."""
     from aiip_services.cli import up_roles
-    image_services = {name for _, name, _ in up_roles({})}
-    assert image_services == {"stabiliser", "georef", "tracker", "fire"}
-    for name in image_services:
-        assert not {"container_name", "ports", "hostname"} & set(COMPOSE["services"][name]), name
+    (_, _, argv), = up_roles({})
+    assert argv == COMPOSE["services"]["aiip"]["command"] == ["services", "run", "stabiliser", "georef", "tracker",
+                                                              "fire"]
+    assert not {"container_name", "ports", "hostname"} & set(COMPOSE["services"]["aiip"])
 
 
 def test_every_service_runs_a_command_the_image_has():

@@ -91,7 +91,7 @@ def test_everyone_reconnects_after_the_router_is_killed_and_restarted(tmp_path):
             processes.start("store", "store", "--data", str(tmp_path / "store"), *client)
             processes.start("agent", "agent", "--uav", "marvin", "--scenario", "gestosa_g520", "--duration", "300",
                             *client)
-            processes.start("stabiliser", "aiip", "stabilise-service", "--uav", "marvin", *client)
+            processes.start("stabiliser", "services", "run", "stabiliser", "--uav", "marvin", *client)
             processes.start("station", "station", "--consumer", "ems", *client)
             for role, name in (("store", "store"), ("agent", "marvin"), ("aiip", "stabiliser"), ("ground", "ems")):
                 assert board.wait_for_presence(role, name, 60), (tmp_path / f"{role}.log")

@@ -72,8 +72,8 @@ def test_a_recorded_mission_replayed_through_the_services_gives_the_same_front(t
     try:
         assert "listening on" in router.stderr.readline()
         common = ["--mission", "again", "-e", replay_endpoint]
-        for argv in (["aiip", "stabilise-service"], ["aiip", "georef-service"], ["aiip", "fire-service"],
-                     ["dacle", "run"], ["ems"]):
+        for argv in (["services", "run", "stabiliser", "georef", "fire"], ["station", "--consumer", "dacle",
+                                                                            "--consumer", "ems"]):
             services.append(subprocess.Popen([*COMETS, *argv, *common], stderr=subprocess.DEVNULL))
         with Blackboard(testing.client_settings(replay_endpoint, mission="again"), component="tester") as board:
             for role, name in (("aiip", "stabiliser"), ("aiip", "georef"), ("aiip", "fire"), ("ground", "dacle"),

@@ -26,6 +26,12 @@ from dataclasses import dataclass, field
 log = logging.getLogger(__name__)
 PARENT_ENV = "COMETS_STOP_WITH_PARENT"
 PR_SET_PDEATHSIG = 1
+CORES_ENV = "COMETS_CORES"
+"""The cores the host gives the mission (``comets up --cores``; :mod:`service_layer.budget` reads it)."""
+NATIVE_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
+              "NUMBA_NUM_THREADS": "1", "OPENCV_FOR_THREADS_NUM": "1"}
+"""Every child's native pools at one thread from its first import (its workers are the parallelism,
+:mod:`service_layer.budget`)."""
 RESTARTS = 3
 RESTART_WINDOW_S = 600.0
 """A child is started again at most RESTARTS times within this many seconds; then it stays down."""
@@ -79,7 +85,7 @@ class Supervisor:
     @staticmethod
     def _spawn(argv: list[str]) -> subprocess.Popen:
         return subprocess.Popen(argv, stdin=subprocess.DEVNULL, start_new_session=True,
-                                env={**os.environ, PARENT_ENV: str(os.getpid())})
+                                env={**os.environ, **NATIVE_ENV, PARENT_ENV: str(os.getpid())})
 
     def start(self, name: str, *args: str, stage: int = 0) -> Child:
         """Start ``comets <args>``; ``stage``: when it stops (lower first)."""

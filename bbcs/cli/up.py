@@ -20,6 +20,7 @@ STATUS_EVERY_S.
 from __future__ import annotations
 
 import logging
+import os
 import signal
 import sys
 import threading
@@ -35,7 +36,7 @@ from bbcs.board import Blackboard
 from bbcs.cli import options
 from bbcs.endpoints import PortInUse, check_listen
 from bbcs.errors import BlackboardError
-from bbcs.cli.launch import Supervisor
+from bbcs.cli.launch import CORES_ENV, Supervisor
 from bbcs.cli.roles import SIGNAL_CHECK_S
 from bbcs.router import Router
 from bbcs.settings import ZenohSettings
@@ -127,8 +128,15 @@ def up(
     duration: Annotated[Optional[float], typer.Option(help="Simulated seconds to run.")] = None,
     ready_timeout: Annotated[float, typer.Option(help="Seconds to wait for each role to be present (one still busy "
                                                       "starting gets up to three times this).")] = 60.0,
-    workers: Annotated[int, typer.Option(help="Instances of each image service (they share the UAVs' streams).",
+    workers: Annotated[int, typer.Option(help="Instances of the image services (they share the UAVs' streams).",
                                          min=1, max=MAX_WORKERS)] = 1,
+    isolate: Annotated[bool, typer.Option("--isolate/--co-host", help="One process per image service and per "
+                                          "consumer (default: the image services in one process, the consumers "
+                                          "in the station's, each frame decoded once).")] = False,
+    cores: Annotated[Optional[int], typer.Option(help="Cores the mission may use on this host (default: all; "
+                                                      "COMETS_CORES): the image services' workers and every "
+                                                      "process's native pools are sized from it.", min=1,
+                                                 max=256)] = None,
     connect: options.Connect = None,
     listen: options.Listen = None,
     mode: options.Mode = None,
@@ -157,6 +165,8 @@ def up(
             check_listen("127.0.0.1", dashboard_port, flag="--dashboard-port (or run headless with --no-dashboard)")
         except PortInUse as exc:
             raise options.fail(str(exc), 2) from None
+    if cores is not None:                                # the children read it: their workers and pools
+        os.environ[CORES_ENV] = str(cores)
     wake = threading.Event()
     interrupted = threading.Event()
 
@@ -173,7 +183,7 @@ def up(
                                    settings.mission, "-e", endpoint, stage=STORE_STAGE)
             common = ["--mission", settings.mission, "-e", endpoint]
             choices = {"scenario": scenario, "speed": speed, "duration": duration, "workers": workers,
-                       "dashboard_port": dashboard_port if dashboard else None}
+                       "isolate": isolate, "dashboard_port": dashboard_port if dashboard else None}
             for label, argv in preparations(choices):
                 typer.echo(f"{label} ...", err=True)
                 if children.run_once(*argv, interrupted=interrupted) is None:

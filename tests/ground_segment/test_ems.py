@@ -76,7 +76,7 @@ def test_one_observation_a_camera_every_interval_goes_on_the_map(board):
         ems.handle(key, observation(float(t), seq))
     ems.handle(key, observation(1.0, 99, camera="ir", channel="ir"))    # another camera has its own interval
     ems.handle(key, observation(3.0, 100, H_ground_from_image=None))   # bad input is refused, never thinned
-    assert ems.observations == 7 + 1 and ems.thinned == 31 - 7 and ems.refused == 1
+    assert ems.observations == 7 + 1 and ems.thinning.thinned == 31 - 7 and ems.refused == 1
 
 
 def test_the_ems_holds_out_what_dacle_has_not_confirmed_and_says_so_until_it_does(board_factory):

@@ -194,7 +194,7 @@ def test_three_workers_on_a_mesh_serve_each_uav_once_through_a_join_and_a_kill()
             assert "listening on" in router.stderr.readline()
 
         def worker(endpoint: str) -> subprocess.Popen:
-            process = subprocess.Popen([sys.executable, "-m", "bbcs", "aiip", "stabilise-service", "--mission", "demo",
+            process = subprocess.Popen([sys.executable, "-m", "bbcs", "services", "run", "stabiliser", "--mission", "demo",
                                         "-e", endpoint], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
             workers.append(process)
             return process
