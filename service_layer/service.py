@@ -29,7 +29,8 @@ A service is a :class:`StreamService` subclass with
   :meth:`teardown`. The ``on_`` hooks run on the subscription's thread: they keep or hand over, quickly.
 
 Frame-driven and paired work has a **deadline**: the frame's exposure plus ``deadline_s`` (default: two
-of the stream's frame intervals, at least half a second; ``COMETS_DEADLINE_S`` sets it for a process). Work
+of the stream's frame intervals, at least half a second; ``COMETS_DEADLINE_S`` sets it for a process); a
+frame whose stamp is already older than that when it arrives (a replay's) is timed from its arrival. Work
 whose deadline has passed when its turn comes is dropped before it starts, and counted (``skipped``).
 
 Instances share the UAVs (:mod:`service_layer.sharing`): any number of instances of a service whose
@@ -51,6 +52,7 @@ from __future__ import annotations
 import logging
 import os
 import threading
+import time
 from collections import Counter
 from collections.abc import Callable
 from typing import ClassVar
@@ -238,15 +240,22 @@ class StreamService:
         else:
             self.on_frame(frame)
 
-    def deadline(self, frame: m.Frame) -> int:
-        """When the work of a frame is too late to start (UTC ns): its exposure plus ``deadline_s``, else two
-        of its stream's frame intervals, at least :data:`MIN_DEADLINE_S`."""
+    def allowance_ns(self, frame: m.Frame) -> int:
+        """How long after its exposure a frame's work may start: ``deadline_s``, else two of its stream's frame
+        intervals, at least :data:`MIN_DEADLINE_S`."""
         if self._deadline_ns is not None:
-            return frame.stamp_ns + self._deadline_ns
+            return self._deadline_ns
         if self.deadline_s is not None:
-            return frame.stamp_ns + int(self.deadline_s * 1e9)
-        interval = self._interval_ns.get((frame.uav, frame.camera), 0)
-        return frame.stamp_ns + max(2 * interval, int(MIN_DEADLINE_S * 1e9))
+            return int(self.deadline_s * 1e9)
+        return max(2 * self._interval_ns.get((frame.uav, frame.camera), 0), int(MIN_DEADLINE_S * 1e9))
+
+    def deadline(self, frame: m.Frame, arrival_ns: int | None = None) -> int:
+        """When the work of a frame is too late to start (UTC ns): its exposure plus the allowance. A frame whose
+        stamp is older than that on arrival (a replay's, a skewed clock's) is timed from half an allowance
+        before its arrival instead, so that it still gets a chance."""
+        allowance = self.allowance_ns(frame)
+        arrival = time.time_ns() if arrival_ns is None else arrival_ns
+        return max(frame.stamp_ns, arrival - allowance // 2) + allowance
 
     def _paired(self, results, frame: m.Frame | None) -> None:
         first = next(r for r in results if r is not None) if isinstance(results, tuple) else results

@@ -63,10 +63,11 @@ def test_the_ems_publishes_a_front_every_period_and_refuses_what_it_cannot_place
 
 
 @pytest.mark.parametrize("extent", ["1,2,3", "5,5,1,1", "a,b,c,d"])
-def test_comets_ems_refuses_an_extent_it_cannot_use_before_joining(extent):
-    done = subprocess.run([sys.executable, "-m", "bbcs", "ems", "--extent", extent, "-e", "tcp/127.0.0.1:1"],
-                          capture_output=True, text=True, timeout=60)
-    assert done.returncode == 2 and "maximum above its minimum" in " ".join(done.stderr.split())
+def test_the_station_refuses_an_extent_ems_cannot_use_before_joining(extent):
+    done = subprocess.run([sys.executable, "-m", "bbcs", "station", "--consumer", "ems", "--set",
+                           f"ems.extent_m={extent}", "-e", "tcp/127.0.0.1:1"], capture_output=True, text=True, timeout=60)
+    said = " ".join(done.stderr.split())
+    assert done.returncode == 2 and "--set ems.extent_m" in said and "router" not in said, said
 
 
 def test_one_observation_a_camera_every_interval_goes_on_the_map(board):
