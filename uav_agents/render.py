@@ -37,10 +37,60 @@ def image_from_texture(K: np.ndarray, pose: CameraPose, terrain: Terrain, ground
     return homography_image_from_ground(K, pose, ground.up_m, ground.slope) @ terrain.G_ground_from_texture
 
 
+class Mipmap:
+    """A ground layer (H, W[, C]) and its halvings (``cv2.pyrDown``, down to ``min_side_px``), so that each
+    band of a view reads the ground from the level nearest its pixels' footprint: a camera's pixel
+    integrates the ground it sees (a sparse sampling of the full layer aliases the far field into sparkle),
+    and reading a small level is a fraction of the time of striding across a 4000-pixel one."""
+
+    def __init__(self, layer: np.ndarray, min_side_px: int = 256) -> None:
+        self.levels = [layer]
+        while min(self.levels[-1].shape[:2]) >= 2 * min_side_px:
+            self.levels.append(cv2.pyrDown(self.levels[-1]))
+
+    def warp(self, H_image_from_layer: np.ndarray, size_px: tuple[int, int], *, border_mode: int,
+             border_value, band_px: int = 60, flags: int = cv2.INTER_LINEAR) -> np.ndarray:
+        """The layer seen through ``H_image_from_layer`` (3×3, pixels of level 0 to image pixels) in an image
+        of ``size_px`` (width, height), band by band of ``band_px`` rows."""
+        width, height = size_px
+        level_of = self._band_levels(np.linalg.inv(H_image_from_layer), width, height, band_px)
+        if not level_of.any():                           # all of it at full resolution: one warp
+            return cv2.warpPerspective(self.levels[0], H_image_from_layer, size_px, flags=flags,
+                                       borderMode=border_mode, borderValue=border_value)
+        view = np.empty((height, width, *self.levels[0].shape[2:]), self.levels[0].dtype)
+        for band, level in enumerate(level_of):
+            y0, y1 = band * band_px, min(height, (band + 1) * band_px)
+            f = 0.5 ** level                             # level pixel centres: (u + 0.5) * f - 0.5
+            S = np.array([[f, 0, 0.5 * f - 0.5], [0, f, 0.5 * f - 0.5], [0, 0, 1.0]])
+            T = np.array([[1.0, 0, 0], [0, 1, -y0], [0, 0, 1]])
+            view[y0:y1] = cv2.warpPerspective(self.levels[level], T @ H_image_from_layer @ np.linalg.inv(S),
+                                              (width, y1 - y0), flags=flags, borderMode=border_mode,
+                                              borderValue=border_value)
+        return view
+
+    def _band_levels(self, H_layer_from_image: np.ndarray, width: int, height: int, band_px: int) -> np.ndarray:
+        """Each band's level: one finer than log2 of the least layer pixels an image pixel spans at its rows'
+        ends (the band's finest footprint: a level texel at most half a pixel, so that a marker keeps its
+        edges), down to 0."""
+        bands = -(-height // band_px)
+        rows = np.repeat(np.arange(bands) * band_px, 2).astype(np.float64)
+        rows[1::2] = np.minimum(rows[1::2] + band_px - 1, height - 1)
+        here = np.column_stack([np.full(len(rows), width / 2), rows, np.ones(len(rows))])
+        spans = []
+        for step in ([1.0, 0, 0], [0, 1.0, 0]):
+            with np.errstate(divide="ignore", invalid="ignore"):
+                a, b = here @ H_layer_from_image.T, (here + step) @ H_layer_from_image.T
+                spans.append(np.hypot(*(a[:, :2] / a[:, 2:] - b[:, :2] / b[:, 2:]).T))
+        span = np.fmax(*spans).reshape(bands, 2).min(axis=1)
+        span = np.where(np.isfinite(span) & (span > 0), span, 1.0)
+        return np.clip(np.floor(np.log2(np.maximum(span, 1.0))) - 1, 0, len(self.levels) - 1).astype(int)
+
+
 def render_ground(K: np.ndarray, pose: CameraPose, terrain: Terrain, size_px: tuple[int, int],
-                  layer: np.ndarray | None = None, border_value=SKY_BGR,
+                  layer: np.ndarray | Mipmap | None = None, border_value=SKY_BGR,
                   border_mode: int = cv2.BORDER_REFLECT_101, ground: Plane = Plane()) -> np.ndarray:
-    """Warp the terrain texture (or another layer of its size), lying on the ground plane, into the view.
+    """Warp the terrain texture (or another layer of its size, or its :class:`Mipmap`), lying on the ground
+    plane, into the view.
 
     ``size_px`` is (width, height). Ground beyond the texture's extent repeats it
     mirrored (``border_mode``); pixels whose ray misses the ground get
@@ -49,8 +99,11 @@ def render_ground(K: np.ndarray, pose: CameraPose, terrain: Terrain, size_px: tu
     width, height = size_px
     source = terrain.image_bgr if layer is None else layer
     H = image_from_texture(K, pose, terrain, ground)
-    view = cv2.warpPerspective(source, H, (width, height), flags=cv2.INTER_LINEAR, borderMode=border_mode,
-                               borderValue=border_value)
+    if isinstance(source, Mipmap):
+        view = source.warp(H, size_px, border_mode=border_mode, border_value=border_value)
+    else:
+        view = cv2.warpPerspective(source, H, (width, height), flags=cv2.INTER_LINEAR, borderMode=border_mode,
+                                   borderValue=border_value)
     visible = ground_visible_mask(K, pose, width, height, ground.up_m, ground.slope)
     if not visible.all():
         view[~visible] = border_value
@@ -118,11 +171,12 @@ def encode_jpeg(view_bgr: np.ndarray, quality: int) -> bytes:
 def encode_ir_png(temperature_k: np.ndarray, scale_k_per_count: float = 0.1, offset_k: float = 0.0) -> bytes:
     """Radiometric temperatures (H, W) in kelvin as a 16-bit PNG of counts.
 
-    Run-length deflate: on noisy 16-bit counts as small as zlib's level 1 (~200 kB at 640x480) and a
-    third of its time to encode, half to decode (every service that reads the frame decodes it)."""
+    zlib's level 1 without PNG's row filters: on noisy 16-bit counts as small as with them (~210 kB at
+    640x480), in half the time to encode (6.5 against 12.7 ms here) and three quarters of it to decode
+    (every service that reads the frame decodes it)."""
     counts = np.clip(np.rint((temperature_k - offset_k) / scale_k_per_count), 0, 65535).astype(np.uint16)
     ok, buffer = cv2.imencode(".png", counts, [cv2.IMWRITE_PNG_COMPRESSION, 1,
-                                               cv2.IMWRITE_PNG_STRATEGY, cv2.IMWRITE_PNG_STRATEGY_RLE])
+                                               cv2.IMWRITE_PNG_FILTER, cv2.IMWRITE_PNG_FILTER_NONE])
     if not ok:
         raise RuntimeError("OpenCV could not encode a PNG")
     return buffer.tobytes()

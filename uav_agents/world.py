@@ -59,6 +59,8 @@ class World:
         terrain_mod.paint_markers(self.terrain, scenario.landmarks)
         self.ground_temperature_k = render.ground_temperature(self.terrain, spec.ground_k, spec.ground_contrast_k)
         terrain_mod.paint_decoys(self.terrain, self.ground_temperature_k, scenario.decoys)
+        self.texture_levels = render.Mipmap(self.terrain.image_bgr)
+        self.temperature_levels = render.Mipmap(self.ground_temperature_k)
         self.noise_pool = render.NoisePool(stream(scenario.seed, "sensor-noise"))
         self.ground = Plane(0.0, tuple(spec.slope))
         self.fire = Fire(scenario.fire, scenario.duration_s, slope=spec.slope) if scenario.fire is not None else None
@@ -152,7 +154,7 @@ class World:
         bodies = self.bodies(uav)
         flames = self._flames(seq, uav, camera)
         if spec.channel == "visual":
-            view = render.render_ground(K, pose, self.terrain, size, ground=self.ground)
+            view = render.render_ground(K, pose, self.terrain, size, layer=self.texture_levels, ground=self.ground)
             if self.fire is not None:
                 arrival = render.warp_grid(K, pose, self.fire.G_ground_from_grid, self.fire.arrival_s, size, np.inf,
                                            self.ground)
@@ -163,7 +165,7 @@ class World:
                                            stream(self.scenario.seed, uav, camera, seq))
             data, encoding = render.encode_jpeg(view, spec.jpeg_quality), m.ImageEncoding.JPEG
         else:
-            temps = render.render_ground(K, pose, self.terrain, size, layer=self.ground_temperature_k,
+            temps = render.render_ground(K, pose, self.terrain, size, layer=self.temperature_levels,
                                          border_value=render.SKY_TEMPERATURE_K, ground=self.ground)
             if self.fire is not None:
                 fire_k = render.warp_grid(K, pose, self.fire.G_ground_from_grid,
