@@ -12,11 +12,13 @@ geo-reference pairs for the fire service, a consumer's messages. A slot holds
 
 A slot's items run one at a time and in order (a stream's state, its stabiliser or its filter, is never
 stepped twice at once). Among the slots with an item waiting and none running, a free worker takes the
-one whose item's deadline comes first (the earliest exposure, so downstream work on an older frame goes
-before upstream work on a newer one), ties to the slot served longest ago: under overload every stream is
-served in turn at a lower, even rate, and none starves because another's frames cost more. An item whose
-deadline has passed when its turn comes is dropped before any work (``stale``): the time saved goes to
-the frames that can still be on time. What each slot ran and dropped, and why, is counted.
+one whose item is the oldest (the earliest exposure, so downstream work on an older frame goes before
+upstream work on a newer one), ties to the slot served longest ago: under overload every stream is
+served in turn at a lower, even rate, and none starves because another's frames cost more. The order is the
+items' age (``since_ns``, their frame's exposure): not their deadline, or a slow camera's frames, which
+may wait longer, would always come last and be replaced before their turn. An item whose deadline has
+passed when its turn comes is dropped before any work (``stale``): the time saved goes to the frames that
+can still be on time. What each slot ran and dropped, and why, is counted.
 
 Time is the wall clock in UTC ns (the frames' exposure stamps), given as ``clock_ns`` (a fake in tests).
 """
@@ -37,13 +39,19 @@ NEVER = 2**63
 
 @dataclass
 class Work:
-    """One piece of work: ``run()`` on a worker; ``deadline_ns`` (UTC ns) orders it and, when ``droppable``,
-    drops it once passed (``on_drop(reason)`` is told)."""
+    """One piece of work: ``run()`` on a worker; ``since_ns`` (UTC ns: its frame's exposure) orders it, oldest
+    first, and when ``droppable`` it is dropped once ``deadline_ns`` has passed (``on_drop(reason)`` is told)."""
 
     run: Callable[[], object]
     deadline_ns: int = NEVER
     droppable: bool = True
     on_drop: Callable[[str], None] | None = None
+    since_ns: int | None = None
+    """Its age's origin (default: its deadline's)."""
+
+    def __post_init__(self) -> None:
+        if self.since_ns is None:
+            self.since_ns = self.deadline_ns
 
 
 @dataclass
@@ -122,13 +130,13 @@ class Executor:
     # -- working ---------------------------------------------------------------------
 
     def _next(self, stale: list[Work]) -> tuple[Slot, Work] | None:
-        """The next work to run (under the lock): the earliest deadline among the slots ready; the stale
-        ones met on the way are dropped into ``stale``. None when there is none."""
+        """The next work to run (under the lock): the oldest among the slots ready; the stale ones met on the
+        way are dropped into ``stale``. None when there is none."""
         while True:
             ready = [s for s in self.slots.values() if s.items and not s.running]
             if not ready:
                 return None
-            slot = min(ready, key=lambda s: (s.items[0].deadline_ns, s.served_at))
+            slot = min(ready, key=lambda s: (s.items[0].since_ns, s.served_at))
             work = slot.items.popleft()
             self._cond.notify_all()                          # an ordered slot's writer may go on
             if work.droppable and work.deadline_ns < self.clock_ns():

@@ -236,7 +236,8 @@ class StreamService:
             if not self.board.admit_stream(frame.uav, frame.camera):
                 self.skipped["refused: too many camera streams for its UAV"] += 1
             elif self.wants(frame.uav, frame.camera, frame):
-                self._submit(stream, Work(lambda: self._run(self.process_frame, frame), self.deadline(frame)))
+                self._submit(stream, Work(lambda: self._run(self.process_frame, frame), self.deadline(frame),
+                                          since_ns=self.since(frame)))
         else:
             self.on_frame(frame)
 
@@ -249,18 +250,23 @@ class StreamService:
             return int(self.deadline_s * 1e9)
         return max(2 * self._interval_ns.get((frame.uav, frame.camera), 0), int(MIN_DEADLINE_S * 1e9))
 
-    def deadline(self, frame: m.Frame, arrival_ns: int | None = None) -> int:
-        """When the work of a frame is too late to start (UTC ns): its exposure plus the allowance. A frame whose
-        stamp is older than that on arrival (a replay's, a skewed clock's) is timed from half an allowance
-        before its arrival instead, so that it still gets a chance."""
-        allowance = self.allowance_ns(frame)
+    def since(self, frame: m.Frame, arrival_ns: int | None = None) -> int:
+        """Where a frame's age counts from (UTC ns): its exposure, or, for a frame whose stamp is older than its
+        allowance on arrival (a replay's, a skewed clock's), half an allowance before its arrival."""
         arrival = time.time_ns() if arrival_ns is None else arrival_ns
-        return max(frame.stamp_ns, arrival - allowance // 2) + allowance
+        return max(frame.stamp_ns, arrival - self.allowance_ns(frame) // 2)
+
+    def deadline(self, frame: m.Frame, arrival_ns: int | None = None) -> int:
+        """When the work of a frame is too late to start (UTC ns): its age's origin (:meth:`since`: its
+        exposure) plus the allowance."""
+        return self.since(frame, arrival_ns) + self.allowance_ns(frame)
 
     def _paired(self, results, frame: m.Frame | None) -> None:
         first = next(r for r in results if r is not None) if isinstance(results, tuple) else results
         deadline = self.deadline(frame) if frame is not None else first.stamp_ns + int(MIN_DEADLINE_S * 1e9)
-        self._submit((first.uav, first.camera), Work(lambda: self._run(self.process, results, frame), deadline),
+        self._submit((first.uav, first.camera), Work(lambda: self._run(self.process, results, frame), deadline,
+                                                     since_ns=deadline - (self.allowance_ns(frame) if frame is not None
+                                                                          else int(MIN_DEADLINE_S * 1e9))),
                      "fifo", self.backlog)
 
     def _submit(self, stream: tuple[str, str], work: Work, mode: str = "latest", capacity: int = 1) -> None:

@@ -129,3 +129,38 @@ def test_stopping_lets_go_of_the_work_in_hand_within_a_second():
     begun = time.monotonic()
     assert executor.stop(timeout=1.0)
     assert time.monotonic() - begun < 1.0 and executor.counts["stopped"] >= 90
+
+
+def test_a_slower_camera_whose_frames_may_wait_longer_is_not_served_last():
+    """Three 10-Hz cameras (a frame may wait 0.5 s) and a 2-Hz one (1 s: two of its intervals), 1.5 times what
+    one worker can do: the slow camera's frames are taken in their turn by age, not left to the end of
+    every queue by their later deadline (and replaced by the next before their turn)."""
+    clock = FakeClock()
+    executor = Executor(1, clock_ns=clock)
+    served: Counter[str] = Counter()
+    offered: Counter[str] = Counter()
+    ticks = {"a": 0, "b": 0, "c": 0, "slow": 0}
+    period = {"a": 100_000_000, "b": 100_000_000, "c": 100_000_000, "slow": 500_000_000}
+    allowance = {"a": 500_000_000, "b": 500_000_000, "c": 500_000_000, "slow": 1_000_000_000}
+
+    def offer_due() -> None:
+        for stream in ticks:
+            while ticks[stream] <= min(clock(), 20_000_000_000):
+                t = ticks[stream]
+                executor.submit(stream, Work(frame(stream), deadline_ns=t + allowance[stream], since_ns=t))
+                offered[stream] += 1
+                ticks[stream] += period[stream]
+
+    def frame(stream: str):
+        def run() -> None:
+            clock.advance(50_000_000)                      # 50 ms a frame, whatever the camera
+            served[stream] += 1
+            offer_due()
+        return run
+    offer_due()
+    executor.start()
+    assert executor.idle(60)
+    executor.stop()
+    shares = {stream: served[stream] / offered[stream] for stream in ticks}
+    print(f"shares served: {shares}")
+    assert shares["slow"] >= 0.9 and min(shares.values()) >= 0.5
