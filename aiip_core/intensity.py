@@ -7,6 +7,14 @@ gives every temperature band as many grey levels as it has pixels, so the ground
 tracks, the cooler burnt strips) survives; normalised correlation only needs the order of the values,
 and ranking keeps it. A non-linear change of the tone between frames (auto-gain, a thermal palette)
 keeps the order too.
+
+Ranking also spreads the detector's noise: a thermal camera is noise-limited at its finest scale (its
+NETD against a ground that varies a degree or two across a patch of grass), and once ranked that noise
+fills as many grey levels as the texture. A radiometric frame is therefore smoothed by a Gaussian of
+:data:`DENOISE_SIGMA_PX` before it is ranked: white noise falls by the kernel's area while the ground's
+texture, correlated over several pixels (bushes, tracks, burnt strips), stays. On the simulator's
+infrared (0.2 K of noise against 12 K of ground contrast) the stabiliser's inliers went from about 20 to
+about 45 a frame and its time from 59 to 9 ms (docs/BENCHMARKS.md).
 """
 
 from __future__ import annotations
@@ -36,9 +44,18 @@ def equalised(counts: np.ndarray) -> np.ndarray:
     return equalised(steps)
 
 
+DENOISE_SIGMA_PX = 1.0
+"""The Gaussian a radiometric frame is smoothed by before it is ranked (its detector's noise down by its
+area, the ground's texture kept)."""
+
+
 def matchable(image: np.ndarray) -> np.ndarray:
     """A decoded image (H, W), (H, W, 3) or (H, W, 4) as the matcher's grey (H, W) uint8: colour to grey
-    (luminance), 8-bit grey as it is, 16-bit and float (radiometric infrared) equalised."""
+    (luminance), 8-bit grey as it is, 16-bit and float (radiometric infrared) smoothed by
+    :data:`DENOISE_SIGMA_PX`, then equalised."""
     if image.ndim == 3:
         image = cv2.cvtColor(image[..., :3], cv2.COLOR_BGR2GRAY) if image.shape[2] >= 3 else image[..., 0]
-    return image if image.dtype == np.uint8 else equalised(image)
+    if image.dtype == np.uint8:
+        return image
+    return equalised(cv2.GaussianBlur(image, (0, 0), DENOISE_SIGMA_PX) if image.dtype in (np.uint16, np.float32)
+                     else image)

@@ -14,7 +14,7 @@ import cv2
 import numpy as np
 
 from bbcs import messages as m
-from aiip_core.intensity import equalised
+from aiip_core.intensity import matchable
 from service_layer.errors import FrameRefused
 
 KEPT = 8
@@ -36,12 +36,10 @@ class Picture:
 
     @cached_property
     def grey(self) -> np.ndarray:
-        """(H, W) uint8 for matching: visual as luminance, 16-bit infrared equalised per frame
-        (:func:`aiip_core.intensity.equalised`: normalised correlation needs only the order)."""
-        image = self.pixels
-        if image.ndim == 3:
-            return cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
-        return image if image.dtype == np.uint8 else equalised(image)
+        """(H, W) uint8 for matching: visual as luminance, 16-bit infrared smoothed of its detector's noise and
+        equalised per frame (:func:`aiip_core.intensity.matchable`: normalised correlation needs only the
+        order)."""
+        return matchable(self.pixels)
 
     @cached_property
     def kelvin(self) -> np.ndarray | None:
