@@ -5,7 +5,8 @@ UAV's telemetry interpolated to the frame's exposure, the camera's intrinsics
 (``uav/<uav>/camera/<cam>/info``) and gimbal angles (from the frame), runs the
 camera's :class:`~aiip_core.geofilter.GeoFilter` (predict with the
 motion, update with telemetry, and with the mission's landmarks found in the
-frame), and publishes ``aiip/<uav>/<cam>/georef``. It answers
+frame: at once in the first frame of a filter, then at most every ``landmark_interval_s``, the filter
+tracking the frames in between), and publishes ``aiip/<uav>/<cam>/georef``. It answers
 ``aiip/<uav>/<cam>/geolocate?x=..;y=..[;seq=..|;stamp=..]`` with a GeoPoint (ENU,
 WGS84, covariance, 1-σ ellipse) for a pixel of the latest frame or of a recent one
 (by sequence number, or the one exposed nearest a time in nanoseconds).
@@ -85,6 +86,7 @@ class Stream:
         self.filter: GeoFilter | None = None
         self.filtered_seq: int | None = None        # the frame the filter's state is of
         self.history: OrderedDict[int, Located] = OrderedDict()
+        self.searched_ns = -2**62                   # the exposure of the last frame searched for landmarks
         self.lock = threading.Lock()
         self.board = self.queryable = None
 
@@ -106,6 +108,9 @@ class Params(BaseModel):
     vertical_offset_m: float = Field(0.0, description="with dem: the geoid's height above the ellipsoid, m, "
                                                       "added to the file's heights")
     max_range_m: float = Field(DEFAULT_RANGE_M, ge=1.0, description="the farthest ground point, m from the camera")
+    landmark_interval_s: float = Field(0.3, ge=0.0, description="the least time between two searches of a camera's "
+                                                                "frames for the landmarks (the filter tracks the "
+                                                                "frames in between)")
 
 
 class GeorefService(StreamService):
@@ -128,12 +133,13 @@ class GeorefService(StreamService):
         reader = None if params.dem is None else (
             lambda frame: read_elevation(params.dem, frame, vertical_offset_m=params.vertical_offset_m))
         ground = None if params.ground_alt_m is None else Plane(params.ground_alt_m)
-        return cls(board, **streams, landmarks=given, ground=ground, dem=reader, max_range_m=params.max_range_m)
+        return cls(board, **streams, landmarks=given, ground=ground, dem=reader, max_range_m=params.max_range_m,
+                   landmark_interval_s=params.landmark_interval_s)
 
     def __init__(self, board: Blackboard, *, uav: str = "*", camera: str = "*",
                  landmarks: list[m.Landmark] | None = None, params: GeoFilterParams = GeoFilterParams(),
                  ground: Ground | None = None, dem=None, pixel_sigma_px: float = 1.0,
-                 max_range_m: float = DEFAULT_RANGE_M) -> None:
+                 max_range_m: float = DEFAULT_RANGE_M, landmark_interval_s: float = 0.3) -> None:
         """``ground``: the ground, if given (else ``mission/terrain``, else the plane up = 0); ``dem``: a
         callable that reads it once the mission's origin is known (``LocalFrame -> Ground``)."""
         super().__init__(board, uav=uav, camera=camera)
@@ -142,6 +148,7 @@ class GeorefService(StreamService):
         self.ground: Ground = ground or Plane()
         self._dem = dem
         self.max_range_m = max_range_m
+        self.landmark_interval_ns = int(landmark_interval_s * 1e9)
         self.pixel_sigma_px = pixel_sigma_px
         self.given_landmarks = landmarks
         self.landmarks: list[m.Landmark] = list(landmarks or [])
@@ -245,7 +252,9 @@ class GeorefService(StreamService):
             return None
         stream.filtered_seq = motion.seq
         source = "telemetry+tracking" if tracked else "telemetry"
-        if self.landmarks and frame is not None and self.origin is not None:
+        due = not tracked or frame is not None and frame.stamp_ns - stream.searched_ns >= self.landmark_interval_ns
+        if self.landmarks and frame is not None and self.origin is not None and due:   # a new filter: at once
+            stream.searched_ns = frame.stamp_ns
             if self._use_landmarks(filt, frame):
                 source += "+landmarks"
         H = filt.H_ground_from_image

@@ -72,16 +72,20 @@ class TmsConsumer(StreamService):
         self._lock = threading.Lock()
 
     def wants(self, uav: str, camera: str, frame: m.Frame | None) -> bool:
-        return frame is None or frame.channel == m.Channel.VISUAL
+        """A visual frame due on the map (one a camera every ``min_interval_s``: the others are passed over
+        before they are paired or decoded), and every geo-reference."""
+        if frame is None:
+            return True
+        if frame.channel != m.Channel.VISUAL or not self.thinning.due((uav, camera), frame.stamp_ns):
+            return False
+        self.thinning.took((uav, camera), frame.stamp_ns)
+        return True
 
     def process(self, georef: m.GeoReference, frame: m.Frame | None) -> bool:
         """Put one geo-referenced frame on the map (at most one a camera every ``min_interval_s``);
         publish the map when a period has passed. Whether the frame was used."""
         if frame is None:
-            return False                 # an infrared stream's geo-reference, or a frame that did not arrive
-        stream = (frame.uav, frame.camera)
-        if not self.thinning.due(stream, frame.stamp_ns):
-            return False
+            return False                 # an infrared stream's geo-reference, a frame passed over or that did not come
         picture = self.picture(frame)
         if picture is None:
             return False
@@ -91,7 +95,6 @@ class TmsConsumer(StreamService):
             return False
         with self._lock:
             self.mosaic.add(picture.pixels, np.asarray(georef.H_ground_from_image), sigma)
-        self.thinning.took(stream, frame.stamp_ns)
         if self.periods.ended(frame.stamp_ns):      # a map at the frame that ends a period, the missed ones skipped
             self.publish(frame.stamp_ns)
         return True
