@@ -36,12 +36,13 @@ def cores() -> int:
 
 
 def workers(role: str, available: int | None = None) -> int:
-    """The executor workers of a process of ``role``: the image services' all cores but one for the rest of
-    the mission (one on a host of one or two cores: the simulator, the store and the ground station need the
-    other), every other role one."""
+    """The executor workers of a process of ``role``: the image services' as many as the cores up to two, then
+    all but one (the simulator, the store and the ground station run beside them: on two cores the default
+    mission keeps the load average under three with two workers, and serves every stream), every other role
+    one."""
     available = available or cores()
     if role == "aiip":
-        return max(1, available - 1) if available >= 3 else 1
+        return available if available <= 2 else available - 1
     return 1
 
 
