@@ -28,9 +28,10 @@ A service is a :class:`StreamService` subclass with
   (everything else it reads, as it arrives), :meth:`on_telemetry`, :meth:`release`, :meth:`setup`,
   :meth:`teardown`. The ``on_`` hooks run on the subscription's thread: they keep or hand over, quickly.
 
-Frame-driven and paired work has a **deadline**: the frame's exposure plus ``deadline_s`` (default: two
-of the stream's frame intervals, at least half a second; ``COMETS_DEADLINE_S`` sets it for a process); a
-frame whose stamp is already older than that when it arrives (a replay's) is timed from its arrival. Work
+Frame-driven and paired work has a **deadline**: the frame's exposure plus ``deadline_s`` (default
+:data:`DEADLINE_S`, half a second, the same for every stream so that under overload each loses the same
+share; ``COMETS_DEADLINE_S`` sets it for a process); a frame whose stamp is already older than that when
+it arrives (a replay's) is timed from its arrival. Work
 whose deadline has passed when its turn comes is dropped before it starts, and counted (``skipped``).
 
 Instances share the UAVs (:mod:`service_layer.sharing`): any number of instances of a service whose
@@ -63,7 +64,7 @@ from bbcs import keys, messages as m
 from bbcs.board import Entry
 from bbcs.durable import Outbox
 from service_layer.errors import FrameRefused
-from service_layer.executor import NEVER, Executor, Work
+from service_layer.executor import Executor, Work
 from service_layer.mission_frame import MissionFrame
 from service_layer.pairing import FramePairing, refuse_frame
 from service_layer.pictures import Picture, picture_of
@@ -72,8 +73,8 @@ from service_layer.sharing import Share
 log = logging.getLogger(__name__)
 API_VERSION = 1
 DEADLINE_ENV = "COMETS_DEADLINE_S"
-MIN_DEADLINE_S = 0.5
-"""The least time a frame's work may take from its exposure (two frame intervals when they are longer)."""
+DEADLINE_S = 0.5
+"""How long after a frame's exposure its work may still start, by default."""
 
 
 class NoParams(BaseModel):
@@ -120,7 +121,7 @@ class StreamService:
     ordered: ClassVar[bool] = False
     backlog: ClassVar[int] = 64
     deadline_s: ClassVar[float | None] = None
-    """How long after a frame's exposure its work may still start (None: two frame intervals, at least 0.5 s)."""
+    """How long after a frame's exposure its work may still start (None: :data:`DEADLINE_S`)."""
     needs_mission_frame: ClassVar[bool] = False
     schemas: ClassVar[tuple[type, ...]] = ()
     """The :class:`~bbcs.extensions.ExtensionMessage` schemas it publishes under ``ext/<name>/``."""
@@ -146,8 +147,6 @@ class StreamService:
         """Where its work runs (the host's, attached before :meth:`setup`)."""
         self.failed: Callable[[BaseException], None] | None = None
         """Told when an ordered service's work raises (the host marks it failed)."""
-        self._frame_seen: dict[tuple[str, str], int] = {}
-        self._interval_ns: dict[tuple[str, str], int] = {}
         self._deadline_ns = int(float(os.environ[DEADLINE_ENV]) * 1e9) if os.environ.get(DEADLINE_ENV) else None
         self._stop = threading.Event()
         self._outbox: Outbox | None = None
@@ -224,11 +223,6 @@ class StreamService:
         if self.share is not None and frame.uav not in self.served:
             self.served.add(frame.uav)
             log.info("%s: serving %s", self.name, frame.uav)
-        last = self._frame_seen.get(stream)
-        self._frame_seen[stream] = frame.stamp_ns
-        if last is not None and 0 < frame.stamp_ns - last < 60 * 10**9:   # the stream's interval, smoothed
-            previous = self._interval_ns.get(stream, frame.stamp_ns - last)
-            self._interval_ns[stream] = (3 * previous + frame.stamp_ns - last) // 4
         if self.pairing is not None:
             if self.wants(frame.uav, frame.camera, frame):
                 self.pairing.frame(frame)
@@ -242,13 +236,13 @@ class StreamService:
             self.on_frame(frame)
 
     def allowance_ns(self, frame: m.Frame) -> int:
-        """How long after its exposure a frame's work may start: ``deadline_s``, else two of its stream's frame
-        intervals, at least :data:`MIN_DEADLINE_S`."""
+        """How long after its exposure a frame's work may start: ``deadline_s``, else :data:`DEADLINE_S`, the
+        same for every stream of the process (so that under overload every stream loses the same share:
+        two of a slow camera's intervals would keep its frames longer than a fast one's, which would then
+        lose more)."""
         if self._deadline_ns is not None:
             return self._deadline_ns
-        if self.deadline_s is not None:
-            return int(self.deadline_s * 1e9)
-        return max(2 * self._interval_ns.get((frame.uav, frame.camera), 0), int(MIN_DEADLINE_S * 1e9))
+        return int((self.deadline_s if self.deadline_s is not None else DEADLINE_S) * 1e9)
 
     def since(self, frame: m.Frame, arrival_ns: int | None = None) -> int:
         """Where a frame's age counts from (UTC ns): its exposure, or, for a frame whose stamp is older than its
@@ -263,10 +257,10 @@ class StreamService:
 
     def _paired(self, results, frame: m.Frame | None) -> None:
         first = next(r for r in results if r is not None) if isinstance(results, tuple) else results
-        deadline = self.deadline(frame) if frame is not None else first.stamp_ns + int(MIN_DEADLINE_S * 1e9)
+        deadline = self.deadline(frame) if frame is not None else first.stamp_ns + int(DEADLINE_S * 1e9)
         self._submit((first.uav, first.camera), Work(lambda: self._run(self.process, results, frame), deadline,
                                                      since_ns=deadline - (self.allowance_ns(frame) if frame is not None
-                                                                          else int(MIN_DEADLINE_S * 1e9))),
+                                                                          else int(DEADLINE_S * 1e9))),
                      "fifo", self.backlog)
 
     def _submit(self, stream: tuple[str, str], work: Work, mode: str = "latest", capacity: int = 1) -> None:
@@ -401,5 +395,3 @@ class StreamService:
         if host is not None:
             host.stop()
 
-
-NEVER_LATE = NEVER
