@@ -28,10 +28,12 @@ A service is a :class:`StreamService` subclass with
   (everything else it reads, as it arrives), :meth:`on_telemetry`, :meth:`release`, :meth:`setup`,
   :meth:`teardown`. The ``on_`` hooks run on the subscription's thread: they keep or hand over, quickly.
 
-Frame-driven and paired work has a **deadline**: the frame's exposure plus ``deadline_s`` (default
+Frame-driven and paired work has a **deadline**: a frame may wait ``deadline_s`` (default
 :data:`DEADLINE_S`, half a second, the same for every stream so that under overload each loses the same
-share; ``COMETS_DEADLINE_S`` sets it for a process); a frame whose stamp is already older than that when
-it arrives (a replay's) is timed from its arrival. Work
+share; ``COMETS_DEADLINE_S`` sets it for a process) from its exposure (a frame whose stamp is already
+older than that when it arrives, a replay's, from its arrival), and a paired frame that long from the
+moment its results came (the earlier stages' work is not thrown away because they were slow); work is
+taken by the age of its frame. Work
 whose deadline has passed when its turn comes is dropped before it starts, and counted (``skipped``).
 
 Instances share the UAVs (:mod:`service_layer.sharing`): any number of instances of a service whose
@@ -235,7 +237,7 @@ class StreamService:
         else:
             self.on_frame(frame)
 
-    def allowance_ns(self, frame: m.Frame) -> int:
+    def allowance_ns(self, frame: m.Frame | None = None) -> int:
         """How long after its exposure a frame's work may start: ``deadline_s``, else :data:`DEADLINE_S`, the
         same for every stream of the process (so that under overload every stream loses the same share:
         two of a slow camera's intervals would keep its frames longer than a fast one's, which would then
@@ -256,12 +258,14 @@ class StreamService:
         return self.since(frame, arrival_ns) + self.allowance_ns(frame)
 
     def _paired(self, results, frame: m.Frame | None) -> None:
+        """A frame with its results, to be processed: taken in its turn by its frame's age, and dropped when it
+        has waited here longer than the allowance (its results came: an earlier stage's work is not thrown
+        away because that stage was slow)."""
         first = next(r for r in results if r is not None) if isinstance(results, tuple) else results
-        deadline = self.deadline(frame) if frame is not None else first.stamp_ns + int(DEADLINE_S * 1e9)
-        self._submit((first.uav, first.camera), Work(lambda: self._run(self.process, results, frame), deadline,
-                                                     since_ns=deadline - (self.allowance_ns(frame) if frame is not None
-                                                                          else int(DEADLINE_S * 1e9))),
-                     "fifo", self.backlog)
+        allowance = self.allowance_ns()
+        since = self.since(frame) if frame is not None else first.stamp_ns
+        self._submit((first.uav, first.camera), Work(lambda: self._run(self.process, results, frame),
+                                                     time.time_ns() + allowance, since_ns=since), "fifo", self.backlog)
 
     def _submit(self, stream: tuple[str, str], work: Work, mode: str = "latest", capacity: int = 1) -> None:
         if self.executor is None:                       # offline (tests, evaluation): at once
