@@ -28,6 +28,7 @@ from service_layer import budget
 from service_layer.confined import ConfinedBoard
 from service_layer.executor import Executor
 from service_layer.intake import Intake
+from service_layer.pictures import Pictures
 from service_layer.plugins import Discovered
 from service_layer.service import StreamService
 from service_layer.sharing import Share
@@ -69,6 +70,8 @@ class Host:
         self.failures = 0
         role = "aiip" if what == "service" else "ground"
         self.executor = Executor(workers or budget.workers(role), name=f"{what}s")
+        self.pictures = Pictures()
+        """The process's decoded frames: one decode per frame for all its services."""
         self.intake: Intake | None = None
         self._stop = threading.Event()
         self._started = False
@@ -136,7 +139,7 @@ class Host:
         services = [h for h in self.hosted.values() if isinstance(h.plugin, StreamService)]
         for hosted in services:
             service = hosted.plugin
-            service.executor, service._host = self.executor, self
+            service.executor, service.pictures, service._host = self.executor, self.pictures, self
             service.failed = lambda exc, hosted=hosted: self._fail(hosted, self._where(exc))
         self.intake = Intake(self.board, [h.plugin for h in services])
         self.intake.start()

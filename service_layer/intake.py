@@ -1,6 +1,6 @@
 """A process's subscriptions: one per key expression, whatever the number of its services that read it; each
-sample decoded once (its message, and a frame's image through :func:`~service_layer.pictures.picture_of`)
-and handed to every service that reads it.
+sample decoded once (its message, and a frame's image through the host's
+:class:`~service_layer.pictures.Pictures`) and handed to every service that reads it.
 
 Reads that carry a UAV's frames or per-frame results, of services whose instances share the UAVs, are
 subscribed per UAV this process serves (every UAV's while its instances are alone, so that a UAV that

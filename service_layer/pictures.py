@@ -1,7 +1,8 @@
 """A frame decoded once: its pixels, and what the services derive from them (grey levels, kelvin).
 
-Every service that needs a frame's image takes it from :func:`picture_of`; within a process, a frame
-shared by several stages is decoded once (the last few are kept by stream and sequence number).
+Every service that needs a frame's image takes it from its host's :class:`Pictures` (``service.picture``):
+within a process, a frame read by several services is decoded once (the last few are kept by stream and
+sequence number), and ``decodes`` counts how often an image was decoded.
 """
 
 from __future__ import annotations
@@ -17,8 +18,9 @@ from bbcs import messages as m
 from aiip_core.intensity import matchable
 from service_layer.errors import FrameRefused
 
-KEPT = 8
-"""Decoded frames kept per process (a frame is used by its stages within a few frames' time)."""
+KEPT = 16
+"""Decoded frames kept per process (a frame is used by its stages within a few frames' time: a few per
+camera)."""
 
 
 class Picture:
@@ -77,20 +79,28 @@ def decode(frame: m.Frame, *, grey_only: bool = False) -> Picture:
     return picture
 
 
-_kept: OrderedDict[tuple, Picture] = OrderedDict()
-_lock = threading.Lock()
+class Pictures:
+    """The decoded frames of a process: the last ``kept`` by (uav, camera, seq, stamp); ``decodes`` counts the
+    images decoded (a frame read by several services once)."""
 
+    def __init__(self, kept: int = KEPT) -> None:
+        self.kept = kept
+        self.decodes = 0
+        self._pictures: OrderedDict[tuple, Picture] = OrderedDict()
+        self._lock = threading.Lock()
 
-def picture_of(frame: m.Frame, *, grey_only: bool = False) -> Picture:
-    """The frame decoded, once in this process for the last :data:`KEPT` frames; FrameRefused as :func:`decode`."""
-    identity = (frame.uav, frame.camera, frame.seq, frame.stamp_ns)
-    with _lock:
-        kept = _kept.get(identity)
-        if kept is not None and kept.frame is frame and (grey_only or "pixels" in kept.__dict__):
-            return kept
-    picture = decode(frame, grey_only=grey_only)
-    with _lock:
-        _kept[identity] = picture
-        while len(_kept) > KEPT:
-            _kept.popitem(last=False)
-    return picture
+    def of(self, frame: m.Frame, *, grey_only: bool = False) -> Picture:
+        """The frame decoded, once for the last ``kept`` frames; FrameRefused as :func:`decode`."""
+        identity = (frame.uav, frame.camera, frame.seq, frame.stamp_ns)
+        with self._lock:
+            kept = self._pictures.get(identity)
+            if kept is not None and (kept.frame is frame or kept.frame.data == frame.data) \
+                    and (grey_only or "pixels" in kept.__dict__):
+                return kept
+        picture = decode(frame, grey_only=grey_only)
+        with self._lock:
+            self.decodes += 1
+            self._pictures[identity] = picture
+            while len(self._pictures) > self.kept:
+                self._pictures.popitem(last=False)
+        return picture

@@ -69,7 +69,7 @@ from service_layer.errors import FrameRefused
 from service_layer.executor import Executor, Work
 from service_layer.mission_frame import MissionFrame
 from service_layer.pairing import FramePairing, refuse_frame
-from service_layer.pictures import Picture, picture_of
+from service_layer.pictures import Picture, Pictures
 from service_layer.sharing import Share
 
 log = logging.getLogger(__name__)
@@ -147,6 +147,8 @@ class StreamService:
         """The UAVs whose frames this instance takes now, when its instances share them."""
         self.executor: Executor | None = None
         """Where its work runs (the host's, attached before :meth:`setup`)."""
+        self.pictures = Pictures()
+        """Its frames decoded (the host's, shared by the services of the process)."""
         self.failed: Callable[[BaseException], None] | None = None
         """Told when an ordered service's work raises (the host marks it failed)."""
         self._deadline_ns = int(float(os.environ[DEADLINE_ENV]) * 1e9) if os.environ.get(DEADLINE_ENV) else None
@@ -350,7 +352,7 @@ class StreamService:
         """The frame decoded (once in this process; ``grey_only``: its grey levels are all that is needed); None
         when it cannot be (counted and reported)."""
         try:
-            return picture_of(frame, grey_only=grey_only)
+            return self.pictures.of(frame, grey_only=grey_only)
         except FrameRefused as exc:
             refuse_frame(self.board, self.skipped, frame, str(exc))
             return None

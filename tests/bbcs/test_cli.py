@@ -89,8 +89,8 @@ def test_up_starts_everything_and_stops_cleanly(tmp_path):
         assert endpoint in text, (tmp_path / "up.log").read_text()[-3000:]
         assert "dashboard" not in text                   # headless
         pids = [int(p) for p in re.findall(r"pid (\d+)", text)]
-        assert len(pids) == 12            # store, world, the three UAVs of gestosa_g520, stabiliser, georef, tracker,
-        #                                   fire service, EMS, DACLE, TMS
+        assert len(pids) == 7             # store, world, the three UAVs of gestosa_g520, the image services (stabiliser,
+        #                                   georef, tracker, fire service) in one process, the station (EMS, DACLE, TMS)
         with Blackboard(testing.client_settings(endpoint), component="tester") as board:
             present = board.presence()
             assert {("store", "store"), ("world", "gestosa_g520"), ("agent", "karma"), ("agent", "marvin"),
@@ -178,8 +178,8 @@ def test_a_sigterm_to_the_whole_group_stops_everything_in_order_and_loses_no_rec
             if "Ctrl-C stops everything" in line:
                 break
         pids = [int(p) for p in re.findall(r"pid (\d+)", text)]
-        assert len(pids) == 16, log_path.read_text()[-3000:]                  # four more image services
-        assert "aiip fire 2" in text
+        assert len(pids) == 8, log_path.read_text()[-3000:]                   # a second image services' process
+        assert "aiip services 2" in text
         with Blackboard(testing.client_settings(endpoint), component="tester") as board:
             shared = instances(board)
             assert {name: len(ids) for (role, name), ids in shared.items()} == \
@@ -191,19 +191,19 @@ def test_a_sigterm_to_the_whole_group_stops_everything_in_order_and_loses_no_rec
             served = assign(shared[("aiip", "stabiliser")], ["karma", "marvin", "heron"])
             assert {uav: {served[uav]} for uav in writers} == writers         # 2 + 1: both instances at work
 
-            victim = int(re.search(r"aiip stabiliser 1\s+pid (\d+)", text).group(1))
+            victim = int(re.search(r"aiip services 1\s+pid (\d+)", text).group(1))
             os.kill(victim, signal.SIGKILL)                  # an instance dies: the mission goes on
             deadline = time.monotonic() + 90
             while len(again := instances(board).get(("aiip", "stabiliser"), {})) < 2 or \
                     set(again) == set(shared[("aiip", "stabiliser")]):
                 assert proc.poll() is None and time.monotonic() < deadline, log_path.read_text()[-3000:]
-            assert "aiip stabiliser 1 stopped (code -9); started again" in log_path.read_text()
+            assert "aiip services 1 stopped (code -9); started again" in log_path.read_text()
             writers = {}                                     # the restarted instance and the survivor
             while len(writers) < 3 and (entry := stabilised.recv(timeout=60)) is not None:
                 if entry.writer in again:
                     writers.setdefault(entry.message.uav, set()).add(entry.writer)
             assert set(writers) == {"karma", "marvin", "heron"}                # every UAV still served
-            pids.append(int(re.findall(r"started aiip stabiliser 1 again \(pid (\d+)", log_path.read_text())[0]))
+            pids.append(int(re.findall(r"started aiip services 1 again \(pid (\d+)", log_path.read_text())[0]))
             fronts = board.subscribe(keys.front("demo"), m.FireFront, Fifo(4))
             assert fronts.recv(timeout=120) is not None        # EMS has put records that must reach the disk
             alarms = board.subscribe(keys.alarm("demo", "*"), m.Alarm, Fifo(64))

@@ -114,21 +114,29 @@ def test_a_slot_runs_one_item_at_a_time_and_in_order_with_several_workers():
     assert most[0] == 1 and order == list(range(50))
 
 
-def test_stopping_lets_go_of_the_work_in_hand_within_a_second():
+def test_stopping_waits_for_the_work_in_hand_only_and_drops_what_waits():
+    """A stop waits for the items in hand (each worker's one), never for the queue: however much work waits,
+    stopping takes the time of one item (a frame's work: a fraction of a second; the bench times it)."""
     executor = Executor(2).start()
-    started = threading.Event()
+    in_hand = threading.Semaphore(0)
     release = threading.Event()
+    ran: list[int] = []
 
-    def slow():
-        started.set()
-        release.wait(0.3)                                    # a frame's work: a fraction of a second
-    executor.submit("a", Work(slow))
+    def work(seq: int):
+        def run():
+            ran.append(seq)
+            in_hand.release()
+            release.wait()
+        return run
     for seq in range(100):
-        executor.submit(("b", seq), Work(lambda: time.sleep(0.3)))
-    assert started.wait(10)
-    begun = time.monotonic()
-    assert executor.stop(timeout=1.0)
-    assert time.monotonic() - begun < 1.0 and executor.counts["stopped"] >= 90
+        executor.submit(("stream", seq % 10), Work(work(seq)), mode="fifo", capacity=20)
+    assert in_hand.acquire(timeout=10) and in_hand.acquire(timeout=10)     # both workers busy
+    stopped = []
+    stopper = threading.Thread(target=lambda: stopped.append(executor.stop(timeout=30)))
+    stopper.start()
+    release.set()                                         # the items in hand end
+    stopper.join(30)
+    assert stopped == [True] and len(ran) == 2 and executor.counts["stopped"] == 98
 
 
 def test_a_slower_camera_whose_frames_may_wait_longer_is_not_served_last():
