@@ -84,7 +84,7 @@ def test_the_dashboard_of_a_running_system_in_chromium(tmp_path):
         url = welcome.group(1)
         assert url == f"http://127.0.0.1:{port}/"
         pids = [int(p) for p in re.findall(r"pid (\d+)", up.text)]
-        assert len(pids) == 13                               # the 12 of test_up and the dashboard
+        assert len(pids) == 8                                # the 7 of test_up and the dashboard
         table = up.wait_for(r"uav\s+link\s+east.*(heron|karma|marvin)\s+ok", 60)
         assert table is not None, up.text[-2000:]            # the live status table, redrawn in the terminal
 

@@ -80,8 +80,8 @@ def test_the_compose_file_runs_each_service_as_the_user_of_its_role():
     assert env_files(COMPOSE["services"]["dashboard"])[1] == "dashboard.env"        # its command token
     assert {name: u for name, u in users.items() if name.startswith("agent-")} == {
         "agent-karma": "uav-karma.env", "agent-marvin": "uav-marvin.env", "agent-heron": "uav-heron.env"}
-    assert {users[s] for s in ("stabiliser", "georef", "tracker", "fire")} == {"aiip.env"}
-    assert {users[s] for s in ("ems", "dacle", "tms", "dashboard")} == {"ground.env"}
+    assert users["aiip"] == "aiip.env"                                                # the image services
+    assert {users[s] for s in ("station", "dashboard")} == {"ground.env"}              # EMS, DACLE, TMS
     assert users["store"] == "store.env" and users["world"] == "world.env"
     router = COMPOSE["services"]["router"]
     assert router["command"] == ["-c", "/secrets/router.json5"] and "env_file" not in router
