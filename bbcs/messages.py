@@ -723,10 +723,12 @@ class WorkerBeat(Message):
 class StoreStats(Message):
     """What a store holds and has made durable: samples ``accepted`` (in its memory), ``durable`` (on its
     disk), ``unwritten`` (accepted but never written: its disk failed or was too far behind), ``waiting``
-    for the disk now, and ``disk_error`` while its disk fails ("" when it works)."""
+    for the disk now, ``disk_error`` while its disk fails ("" when it works), and ``thinned``: camera
+    stream samples kept as their key's latest value only (its frame interval)."""
 
-    schema_version: ClassVar[int] = 2
-    migrations: ClassVar[dict] = {1: lambda body: body}     # 2 added unwritten, waiting, disk_error
+    schema_version: ClassVar[int] = 3
+    migrations: ClassVar[dict] = {1: lambda body: body,     # 2 added unwritten, waiting, disk_error
+                                  2: lambda body: body}     # 3 added thinned
 
     name: Segment
     keys: Annotated[int, Field(ge=0)]
@@ -737,6 +739,7 @@ class StoreStats(Message):
     unwritten: Annotated[int, Field(ge=0)] = 0
     waiting: Annotated[int, Field(ge=0)] = 0
     disk_error: Annotated[str, Field(max_length=500)] = ""
+    thinned: Annotated[int, Field(ge=0)] = 0
 
 
 class DurableReceipt(Message):

@@ -20,12 +20,15 @@ class Qos:
     express: bool = False
     bulky: bool = False
     """Bulky payloads (images) get their own, shorter history bound in the store."""
+    stream: bool = False
+    """A camera's stream at its frame rate: the store keeps on disk at most one sample of a key per its
+    ``frame_interval_s`` (the latest value is always the newest)."""
 
 
 COMMAND = Qos(zenoh.Priority.REAL_TIME, zenoh.CongestionControl.BLOCK, express=True)
 TELEMETRY = Qos(zenoh.Priority.INTERACTIVE_HIGH, zenoh.CongestionControl.BLOCK, express=True)
 RESULT = Qos(zenoh.Priority.DATA, zenoh.CongestionControl.BLOCK)
-IMAGE_STREAM = Qos(zenoh.Priority.DATA_LOW, zenoh.CongestionControl.DROP, bulky=True)
+IMAGE_STREAM = Qos(zenoh.Priority.DATA_LOW, zenoh.CongestionControl.DROP, bulky=True, stream=True)
 IMAGE_RESULT = Qos(zenoh.Priority.DATA_LOW, zenoh.CongestionControl.BLOCK, bulky=True)
 
 BY_SCHEMA: dict[str, Qos] = {

@@ -14,6 +14,11 @@ durability query that carries a record is answered, never stored from (it is rep
 ``max_missions`` missions, at most ``max_error_keys`` keys under ``errors/`` (each with ``error_history``
 samples) and ``max_cameras_per_uav`` camera streams per UAV (:mod:`bbcs.streams`).
 
+Of a camera's streams (frames, stabilised frames: :data:`bbcs.qos.IMAGE_STREAM`) it writes to disk at most one
+sample a key every ``frame_interval_s`` of the samples' timestamps (a frame a second by default: the history a
+user browses, not every frame at 10 Hz); the others update the key's latest value in memory only and are
+counted (``thinned``). ``frame_interval_s=0`` writes every frame.
+
 Its disk may fail (full, read-only): the writer then keeps the batch in hand and tries it again every few
 seconds until it goes in, reports the failure under ``errors/<name>`` (kind ``disk_full`` or
 ``write_failed``) and in its stats, and acknowledges nothing as durable that is not on disk. Samples
@@ -57,6 +62,8 @@ BATCH = 1000
 """Samples written in one transaction at most."""
 
 
+FRAME_INTERVAL_S = 1.0
+"""Of a camera's stream, one sample a key a second goes to disk by default."""
 RECENT_COMMITTED = 100_000
 """Identities of the latest committed samples kept in memory, to answer durability queries and recognise
 re-sent samples without the disk; older ones are looked up on disk."""
@@ -98,13 +105,21 @@ class Store:
         max_keys: int = 20_000,
         max_missions: int = 64,
         queue_bytes: int = QUEUE_BYTES,
+        frame_interval_s: float = FRAME_INTERVAL_S,
     ) -> None:
+        if not (frame_interval_s >= 0 and math.isfinite(frame_interval_s)):
+            raise ValueError(f"frame_interval_s must be a finite number of seconds >= 0, not {frame_interval_s}")
         self.board = board
         self.name = keys.validate_segment(name, what="store name")
         self.db = Database(Path(data_dir) / "store.sqlite3", history=history,
                            bulky_history=bulky_history, fsync=fsync)
         self.max_error_keys, self.error_history = max_error_keys, error_history
         self.max_keys, self.max_missions = max_keys, max_missions
+        self.frame_interval_ns = int(frame_interval_s * 1e9)
+        self._written_ns: dict[str, int] = {}
+        """A stream key's last sample sent to the disk (its Zenoh time, ns): what ``frame_interval_s`` thins by."""
+        self.thinned = 0
+        """Stream samples kept as their key's latest value only (``frame_interval_s``)."""
         self._error_keys: set[str] = set()
         self._keys_of: dict[str, set[str]] = {}
         """Every key kept, by mission (what ``max_keys`` and ``max_missions`` bound)."""
@@ -199,9 +214,19 @@ class Store:
                     self._queued.discard(identity)
                 return False
             error_key = self.board.parse_key(key).kind is keys.KeyKind.ERRORS
+            delivery = qos.for_schema(message.schema_name)
             stored = StoredSample(key, time_ns, ts_id, encoding or codec.encoding_of(type(message)),
-                                  payload, bulky=qos.for_schema(message.schema_name).bulky,
-                                  history=self.error_history if error_key else None)
+                                  payload, bulky=delivery.bulky, history=self.error_history if error_key else None)
+            if delivery.stream and self._thinned(key, time_ns):
+                with self._latest_lock:
+                    current = self._latest.get(key)
+                    if current is None or time_ns >= current.time_ns:
+                        self._latest[key] = stored
+                    self.accepted += 1
+                    self.thinned += 1
+                with self._identity_lock:
+                    self._queued.discard(identity)
+                return True
         with self._latest_lock:
             current = self._latest.get(key)
             if current is None or time_ns >= current.time_ns:
@@ -215,6 +240,16 @@ class Store:
                               + (f"(the disk fails: {self.disk_error})" if self.disk_error else
                                  f"({len(self._pending)} samples, {self._pending.bytes / 2**20:.0f} MiB wait)"))
         return True
+
+    def _thinned(self, key: str, time_ns: int) -> bool:
+        """Whether a stream's sample stays in memory only: its key's last one sent to disk is less than
+        ``frame_interval_s`` older (else this one is the key's last sent now)."""
+        with self._latest_lock:
+            last = self._written_ns.get(key)
+            if last is not None and 0 <= time_ns - last < self.frame_interval_ns:
+                return True
+            self._written_ns[key] = time_ns
+            return False
 
     def _not_written(self, samples: list[StoredSample], why: str) -> None:
         """Samples accepted into memory that will not reach the disk: counted and reported."""
@@ -418,7 +453,7 @@ class Store:
         return StoreStats(stamp_ns=now_ns(), name=self.name, keys=len(self._latest), accepted=self.accepted,
                           durable=self.durable, rejected=self.board.rejections.total,
                           samples_on_disk=self.db.count(), unwritten=self.unwritten, waiting=len(self._pending),
-                          disk_error=self.disk_error[:500])
+                          disk_error=self.disk_error[:500], thinned=self.thinned)
 
     def _on_stats_query(self, query: zenoh.Query) -> None:
         try:

@@ -72,7 +72,8 @@ def local_router(*, mission: str = "demo") -> Iterator[str]:
 
 
 def wait_durable(board, store: str, count: int, *, timeout: float = 20.0) -> m.StoreStats:
-    """Block until store ``store`` reports ``count`` samples committed to disk.
+    """Block until store ``store`` has settled ``count`` samples: committed them to disk, or (a camera
+    stream's between two it writes, ``--frame-interval``) kept them as their key's latest value only.
 
     Asks the store's own stats queryable, so it synchronises on the store's
     state, not on time. Raises TimeoutError past ``timeout`` seconds.
@@ -80,7 +81,7 @@ def wait_durable(board, store: str, count: int, *, timeout: float = 20.0) -> m.S
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         stats = board.latest(keys.store_stats(board.mission, store), m.StoreStats, timeout=5)
-        if stats is not None and stats.message.durable >= count:
+        if stats is not None and stats.message.durable + stats.message.thinned >= count:
             return stats.message
     raise TimeoutError(f"store {store} did not make {count} samples durable within {timeout} s")
 

@@ -94,7 +94,8 @@ def test_a_full_disk_is_reported_nothing_unwritten_is_durable_memory_stays_bound
     board = board_factory("writer")
     reports = board.subscribe(keys.errors("demo", "store"), m.ErrorReport, Fifo(256))
     log = tmp_path / "store.log"
-    store = comets_process("store", "--data", str(small_disk / "store"), "--queue-mb", "16", "-e", endpoint, log=log)
+    store = comets_process("store", "--data", str(small_disk / "store"), "--queue-mb", "16", "--frame-interval", "0",
+                           "-e", endpoint, log=log)
     try:
         assert board.wait_for_presence("store", "store", 60), log.read_text()[-2000:]
         assert put_durable(board, keys.status("demo"), m.MissionStatus(stamp_ns=time.time_ns(), mission="demo",

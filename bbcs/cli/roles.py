@@ -105,6 +105,9 @@ def store(
     name: Annotated[str, typer.Option(help="Name of this store (several may run).")] = "store",
     history: Annotated[int, typer.Option(help="Samples kept per key.", min=1)] = 1000,
     frame_history: Annotated[int, typer.Option(help="Samples kept per image key.", min=1)] = 50,
+    frame_interval: Annotated[float, typer.Option(help="Seconds between two samples of a camera's stream written "
+                                                  "to disk (0: every frame); the latest is always kept.",
+                                                  min=0.0, max=3600.0)] = 1.0,
     fsync: Annotated[bool, typer.Option(help="Commit with fsync: survives power loss, slower.")] = False,
     max_error_keys: Annotated[int, typer.Option(help="Components whose error reports it keeps (errors/<component>); "
                                                 "reports of more are refused.", min=1)] = 256,
@@ -128,7 +131,8 @@ def store(
         with Blackboard(settings, component=name) as board, \
                 Store(board, settings.data_dir, name=name, history=history, bulky_history=frame_history,
                       fsync=fsync, max_error_keys=max_error_keys, error_history=error_history, max_keys=max_keys,
-                      max_missions=max_missions, queue_bytes=queue_mb * 2**20) as memory:
+                      max_missions=max_missions, queue_bytes=queue_mb * 2**20,
+                      frame_interval_s=frame_interval) as memory:
             typer.echo(f"store {name}: {len(memory.db.known_keys())} keys in {memory.db.path} (Ctrl-C to stop)",
                        err=True)
             wait_for_stop_signal()

@@ -52,7 +52,7 @@ def test_wildcards_return_one_latest_per_key(board, store_factory):
 
 
 def test_history_is_bounded_per_key_and_frames_separately(board, store_factory):
-    store_factory(board, "store", None, "--history", "20", "--frame-history", "5")
+    store_factory(board, "store", None, "--history", "20", "--frame-history", "5", "--frame-interval", "0")
     key = put_series(board, 60)
     frame_key = keys.frame(MISSION, "karma", "visual")
     for seq in range(30):
@@ -63,6 +63,19 @@ def test_history_is_bounded_per_key_and_frames_separately(board, store_factory):
     assert history[-1].message.position_enu_m[0] == 59.0  # the newest are kept
     frames = board.get(f"{frame_key}?_time=[..]", m.Frame)
     assert 5 <= len(frames) <= 6 and frames[-1].message.seq == 29
+
+
+def test_a_camera_stream_goes_to_disk_at_its_frame_interval_and_its_latest_frame_is_the_newest(board, store_factory):
+    store_factory(board, "store", None, "--frame-interval", "3600")    # an hour: one frame of the burst on disk
+    frame_key = keys.frame(MISSION, "karma", "visual")
+    key = put_series(board, 10)
+    for seq in range(30):
+        board.put(frame_key, testing.frame(seq=seq))
+    stats = wait_durable(board, "store", 40)
+    assert stats.thinned == 29 and stats.durable == 11             # telemetry is never thinned
+    assert [e.message.seq for e in board.get(f"{frame_key}?_time=[..]", m.Frame)] == [0]
+    assert board.latest(frame_key, m.Frame).message.seq == 29       # the latest value: the newest frame
+    assert len(board.get(f"{key}?_time=[..]", m.Telemetry)) == 10
 
 
 def test_restart_and_kill9_recovery(board, store_factory, tmp_path):
