@@ -5,7 +5,7 @@ Over a steady window (``--seconds`` after ``--warm-up``), per camera: frames pub
 its scenario configures; per stream: the share of its frames that got a motion, a geo-reference and a fire
 observation; from each frame's exposure stamp to its arrival here, the median and p95 of the raw frame
 (the baseline: what publishing costs before any processing) and of each result; the CPU each role used
-(from /proc, per process of `comets up`'s tree, % of one core), the load average, and the CPU time per
+(from /proc, per process of `comets up`'s tree, % of one core) and what it wrote to disk, the load average, and the CPU time per
 published frame of everything but the simulator (its agents and world). With ``--busy``, the same with a
 busy loop taking one core beside it (the shared machine a user may have).
 
@@ -41,6 +41,17 @@ def cpu_s(pid: int) -> float | None:
         return (int(fields[11]) + int(fields[12])) / TICK
     except (OSError, IndexError, ValueError):
         return None
+
+
+def written_bytes(pid: int) -> int | None:
+    """Bytes a process has caused to be written to storage (/proc/<pid>/io's write_bytes)."""
+    try:
+        for line in Path(f"/proc/{pid}/io").read_text().splitlines():
+            if line.startswith("write_bytes:"):
+                return int(line.split()[1])
+    except (OSError, ValueError):
+        return None
+    return None
 
 
 def tree(root: int) -> list[int]:
@@ -132,6 +143,7 @@ def main() -> int:
             pids = tree(system.pid)
             roles = {pid: role_of(pid) for pid in pids}
             before = {pid: cpu_s(pid) for pid in pids}
+            written_before = {pid: written_bytes(pid) for pid in pids}
             loads = []
             watch.measuring = True
             started = time.monotonic()
@@ -141,14 +153,19 @@ def main() -> int:
             watch.measuring = False
             elapsed = time.monotonic() - started
             after = {pid: cpu_s(pid) for pid in pids}
+            written_after = {pid: written_bytes(pid) for pid in pids}
             watch.close()
     finally:
         if busy is not None:
             busy.kill()
     by_role: dict[str, float] = defaultdict(float)
+    disk_by_role: dict[str, float] = defaultdict(float)
     for pid, role in roles.items():
+        role = re.sub(r"^python3?(\.\d+)? -m$", "?", role)
         if before.get(pid) is not None and after.get(pid) is not None:
-            by_role[re.sub(r"^python3?(\.\d+)? -m$", "?", role)] += after[pid] - before[pid]
+            by_role[role] += after[pid] - before[pid]
+        if written_before.get(pid) is not None and written_after.get(pid) is not None:
+            disk_by_role[role] += written_after[pid] - written_before[pid]
     total_cpu = sum(by_role.values())
     simulator = sum(v for r, v in by_role.items() if r.startswith(("agent", "world")))
     frames = {stream: seqs for stream, seqs in watch.seqs["frame"].items()}
@@ -175,9 +192,9 @@ def main() -> int:
             print(f"{kind} | {values.size} | {np.median(values):.0f} | {p95:.0f} | {p95 / raw_p95:.1f}")
         else:
             print(f"{kind} | 0 | - | - | -")
-    print("role | CPU % of one core")
+    print("role | CPU % of one core | written to disk, MB/s")
     for role, used in sorted(by_role.items(), key=lambda item: -item[1]):
-        print(f"{role} | {100 * used / elapsed:.0f}")
+        print(f"{role} | {100 * used / elapsed:.0f} | {disk_by_role.get(role, 0.0) / elapsed / 1e6:.2f}")
     print(f"all | {100 * total_cpu / elapsed:.0f}")
     print(f"load average (1 min) over the window: mean {np.mean(loads):.1f}, max {np.max(loads):.1f} "
           f"({os.cpu_count()} cores)")
