@@ -25,6 +25,13 @@ seconds until it goes in, reports the failure under ``errors/<name>`` (kind ``di
 accepted meanwhile wait in a queue bounded by count and bytes (:mod:`bbcs.write_queue`); once it is full
 they are kept in memory only (the latest value of their key), counted as ``unwritten`` and reported
 (kind ``not_stored``): the store never stalls the blackboard's writers behind its disk.
+
+Samples are checked and accepted on a thread of the store's own (``intake``), in arrival order: Zenoh's
+receiving thread only hands each over (into a queue of at most :data:`INTAKE_CAPACITY` samples and
+:data:`INTAKE_BYTES`; when it is full, that thread waits for room), so that a query that arrives behind a
+flood of puts is answered at once rather than after the flood has been checked. A query still sees what
+was put before it: it waits (at most :data:`SETTLE_WAIT_S`) for the samples of its keys received before it,
+and only for those.
 """
 
 from __future__ import annotations
@@ -64,6 +71,11 @@ BATCH = 1000
 
 FRAME_INTERVAL_S = 1.0
 """Of a camera's stream, one sample a key a second goes to disk by default."""
+INTAKE_CAPACITY = 20_000
+INTAKE_BYTES = 64 * 1024 * 1024
+"""Samples received and not yet checked: at most this many, and this many bytes."""
+SETTLE_WAIT_S = 5.0
+"""How long a query waits for the samples of its keys that arrived before it to be taken."""
 RECENT_COMMITTED = 100_000
 """Identities of the latest committed samples kept in memory, to answer durability queries and recognise
 re-sent samples without the disk; older ones are looked up on disk."""
@@ -72,6 +84,20 @@ MAX_AWAITING = 10_000
 """Durability queries that may wait at once for their sample; more are refused at once."""
 
 Identity = tuple[str, int, bytes]       # key, Zenoh time (ns), Zenoh timestamp id
+
+
+@dataclass(frozen=True)
+class _Arrival:
+    """A sample as Zenoh delivered it, waiting for the intake thread (``payload`` None: a deletion)."""
+
+    identity: Identity
+    payload: bytes | None
+    encoding: str
+    number: int
+    """Its place in the order of arrival."""
+
+    def __len__(self) -> int:
+        return len(self.payload or b"") + len(self.identity[0]) + 100
 
 
 @dataclass
@@ -135,6 +161,12 @@ class Store:
         self._pending: WriteQueue[StoredSample] = WriteQueue(QUEUE_CAPACITY, queue_bytes)
         self._durable_cond = threading.Condition()
         self._writer: threading.Thread | None = None
+        self._arrivals: WriteQueue[_Arrival] = WriteQueue(INTAKE_CAPACITY, INTAKE_BYTES)
+        self._intake: threading.Thread | None = None
+        self._received = self._taken = 0       # arrivals numbered in order; the last one the intake has taken
+        self._unsettled: dict[str, int] = {}
+        """Keys with a sample received and not yet taken: the number of the newest such arrival."""
+        self._taken_cond = threading.Condition()
         self._stopping = threading.Event()
         self._committed: OrderedDict[Identity, None] = OrderedDict()
         self._queued: set[Identity] = set()
@@ -154,6 +186,8 @@ class Store:
         self.durable = self.accepted = 0
         self._writer = threading.Thread(target=self._write_loop, name=f"store-{self.name}-writer", daemon=True)
         self._writer.start()
+        self._intake = threading.Thread(target=self._intake_loop, name=f"store-{self.name}-intake", daemon=True)
+        self._intake.start()
         session = self.board.session
         self._declared = [
             session.declare_subscriber(f"{keys.ROOT}/**", self._on_sample),
@@ -174,6 +208,10 @@ class Store:
             except Exception:
                 log.debug("undeclare failed", exc_info=True)
         self._declared = []
+        if self._intake is not None:             # what was received is still checked and accepted
+            self._arrivals.close()
+            self._intake.join()
+            self._intake = None
         if self._writer is not None:
             self._stopping.set()
             self._pending.close()
@@ -191,10 +229,50 @@ class Store:
     # -- accepting ------------------------------------------------------------
 
     def _on_sample(self, sample: zenoh.Sample) -> None:
+        """On Zenoh's receiving thread: hand the sample to the intake, waiting while its queue is full."""
         ts = sample.timestamp or self.board.session.new_timestamp()
         deleted = sample.kind == zenoh.SampleKind.DELETE
-        self._accept((str(sample.key_expr), ts.get_time_as_ntp64().as_nanos(), bytes(ts.get_id())),
-                     None if deleted else sample.payload.to_bytes(), str(sample.encoding))
+        with self._taken_cond:
+            self._received += 1
+            number = self._received
+            key = str(sample.key_expr)
+            self._unsettled[key] = number
+        arrival = _Arrival((key, ts.get_time_as_ntp64().as_nanos(), bytes(ts.get_id())),
+                           None if deleted else sample.payload.to_bytes(), str(sample.encoding), number)
+        while not self._arrivals.offer(arrival, 1.0):
+            if self._arrivals.closed:
+                self._settled(arrival)
+                return
+
+    def _settled(self, arrival: _Arrival) -> None:
+        with self._taken_cond:
+            if self._unsettled.get(arrival.identity[0]) == arrival.number:
+                del self._unsettled[arrival.identity[0]]
+            self._taken = max(self._taken, arrival.number)
+            self._taken_cond.notify_all()
+
+    def _settle(self, selector: zenoh.KeyExpr) -> None:
+        """Wait (at most :data:`SETTLE_WAIT_S`) until the samples of the keys ``selector`` names that arrived
+        before now have been taken: a query sees what was put before it, without waiting for other keys'."""
+        text = str(selector)
+        with self._taken_cond:
+            if keys.is_concrete(text):
+                numbers = [self._unsettled[text]] if text in self._unsettled else []
+            else:                                  # not through the key cache: these keys may yet be refused
+                numbers = [n for k, n in self._unsettled.items() if selector.intersects(zenoh.KeyExpr(k))]
+            if numbers:
+                target = max(numbers)
+                self._taken_cond.wait_for(lambda: self._taken >= target, SETTLE_WAIT_S)
+
+    def _intake_loop(self) -> None:
+        while (arrivals := self._arrivals.take(BATCH, 0.25)) is not None:
+            for arrival in arrivals:
+                try:
+                    self._accept(arrival.identity, arrival.payload, arrival.encoding)
+                except Exception:                  # one sample must never end the intake
+                    log.exception("store %s could not take a sample of %s", self.name, arrival.identity[0])
+                finally:
+                    self._settled(arrival)
 
     def _accept(self, identity: Identity, payload: bytes | None, encoding: str) -> bool:
         """Take one sample (``payload`` None: a deletion) for memory and disk unless it is already here or
@@ -344,7 +422,7 @@ class Store:
         """Wait until every sample accepted so far is committed to disk (or known never to be)."""
         target = self.accepted
         with self._durable_cond:
-            return self._durable_cond.wait_for(lambda: self.durable + self.unwritten >= target, timeout)
+            return self._durable_cond.wait_for(lambda: self.durable + self.unwritten + self.thinned >= target, timeout)
 
     # -- answering ------------------------------------------------------------
 
@@ -362,6 +440,7 @@ class Store:
 
     def _on_query(self, query: zenoh.Query) -> None:
         try:
+            self._settle(query.key_expr)
             time_param = time_parameter(str(query.parameters))
             if time_param:
                 window = parse_time_range(time_param)

@@ -67,6 +67,10 @@ class WriteQueue(Generic[T]):
     def __len__(self) -> int:
         return len(self._items)
 
+    @property
+    def closed(self) -> bool:
+        return self._closed
+
     def close(self) -> None:
         """No more offers; what is queued can still be taken."""
         with self._cond:

@@ -156,10 +156,9 @@ def test_a_flood_of_new_keys_is_bounded_counted_and_gets_are_still_answered(boar
         answer = asker.latest(key, m.MissionStatus, timeout=5)
         waits.append(time.monotonic() - started)
         assert answer is not None and answer.message.state == m.MissionState.RUNNING
-    deadline = time.monotonic() + 60
-    while (stats := store_stats(asker)).accepted + stats.rejected - before.accepted - before.rejected < sent:
-        assert time.monotonic() < deadline, f"{sent} sent, the store accounts for {stats.accepted + stats.rejected}"
-    refused = stats.rejected - before.rejected
+    deadline = time.monotonic() + 60                  # every new key past the bound refused (the store's own
+    while (refused := (stats := store_stats(asker)).rejected - before.rejected) < sent - 3000:    # reports count
+        assert time.monotonic() < deadline, f"{sent} sent, {refused} refused"                  # as accepted)
     print(f"key flood: {sent} new keys, {stats.accepted - before.accepted} kept, {refused} refused; {len(waits)} gets "
           f"answered, the slowest in {max(waits):.2f} s (median {sorted(waits)[len(waits) // 2]:.3f} s)")
     assert stats.keys <= 3000 + 5 and refused >= sent - 3000
