@@ -38,7 +38,17 @@ def fire_regions(fire: np.ndarray, H_ground_from_image: np.ndarray, h_cov: np.nd
     (H, W) bool, when given, marks the fire pixels that are the ground itself (not flames standing above
     it, whose pixels the homography would carry beyond the fire): a region with enough of them is placed
     and outlined by those alone. Regions whose centroid lies beyond the horizon are left out."""
-    count, labels, stats, centroids = cv2.connectedComponentsWithStats(fire.astype(np.uint8), connectivity=8)
+    mask = fire.astype(np.uint8)
+    x0, y0, w0, h0 = cv2.boundingRect(mask)      # the fire's box: most of a frame holds none
+    if w0 == 0 or h0 == 0:
+        return []
+    x0, y0 = x0 - x0 % 2, y0 - y0 % 2             # on the labelling's 2×2 blocks: the same labels, in the same order
+    box = np.s_[y0:y0 + h0 + 2, x0:x0 + w0 + 2]
+    count, labels, stats, centroids = cv2.connectedComponentsWithStats(mask[box], connectivity=8)
+    stats[:, 0] += x0
+    stats[:, 1] += y0
+    centroids += (x0, y0)
+    labels = _Framed(labels, x0, y0)
     areas = stats[1:, cv2.CC_STAT_AREA]
     order = [i + 1 for i in np.argsort(-areas, kind="stable") if areas[i] >= min_area_px][:max_regions]
     if not order:
@@ -54,7 +64,7 @@ def fire_regions(fire: np.ndarray, H_ground_from_image: np.ndarray, h_cov: np.nd
         if not valid[k] or not np.isfinite(cov[k]).all():
             continue
         x, y, w, h = stats[label, :4]
-        inside = labels[y:y + h, x:x + w] == label
+        inside = labels.window(x, y, w, h) == label
         reach, seen = to_ground(H, placed[k][::max(1, len(placed[k]) // reach_samples)])
         outline = convex_outline(np.vstack([reach[seen], ground[k][None]]), max_outline)
         radius = float(np.linalg.norm(outline - ground[k], axis=1).max())
@@ -64,11 +74,22 @@ def fire_regions(fire: np.ndarray, H_ground_from_image: np.ndarray, h_cov: np.nd
     return regions
 
 
-def _pixels_of(labels: np.ndarray, stats: np.ndarray, label: int, on_ground: np.ndarray | None,
+class _Framed:
+    """Labels of a window of the frame whose top-left pixel is (x0, y0): read in the frame's coordinates."""
+
+    def __init__(self, labels: np.ndarray, x0: int, y0: int) -> None:
+        self.labels, self.x0, self.y0 = labels, x0, y0
+
+    def window(self, x: int, y: int, w: int, h: int) -> np.ndarray:
+        """(h, w) labels of the frame's pixels x..x+w, y..y+h (inside the window)."""
+        return self.labels[y - self.y0:y - self.y0 + h, x - self.x0:x - self.x0 + w]
+
+
+def _pixels_of(labels: _Framed, stats: np.ndarray, label: int, on_ground: np.ndarray | None,
                min_area_px: int) -> np.ndarray:
     """(N, 2) x, y of the region's pixels on the ground when it has ``min_area_px`` of them, else all."""
     x, y, w, h = stats[label, :4]
-    inside = labels[y:y + h, x:x + w] == label
+    inside = labels.window(x, y, w, h) == label
     if on_ground is not None:
         grounded = inside & on_ground[y:y + h, x:x + w]
         if grounded.sum() >= min_area_px:

@@ -62,3 +62,15 @@ def test_a_region_with_flames_is_placed_by_the_ground_they_stand_on():
     speck = np.zeros_like(fire)
     speck[199, 150] = True                          # fewer ground pixels than a region needs: all of it
     assert fire_regions(fire, H_NADIR, np.eye(9) * 1e-14, on_ground=speck)[0].ground_m == pytest.approx(loose.ground_m)
+
+
+def test_regions_keep_the_frame_s_coordinates_wherever_the_fire_lies_and_an_empty_mask_raises_nothing():
+    assert fire_regions(np.zeros((400, 300), bool), H_NADIR, np.eye(9) * 1e-14) == []
+    fire = np.zeros((400, 300), bool)
+    fire[390:400, 290:300] = True                   # the bottom-right corner
+    fire[0:5, 0:8] = True                           # the top-left corner
+    kelvin = np.full(fire.shape, 300.0)
+    kelvin[399, 299], kelvin[0, 0] = 900.0, 700.0
+    corner, top = fire_regions(fire, H_NADIR, np.eye(9) * 1e-14, kelvin)
+    assert corner.centre_px == pytest.approx([294.5, 394.5]) and top.centre_px == pytest.approx([3.5, 2.0])
+    assert corner.ground_m == pytest.approx([29.45, 40.0 - 39.45]) and corner.peak == 900.0 and top.peak == 700.0
