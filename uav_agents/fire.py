@@ -12,6 +12,7 @@ channel.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import cv2
@@ -27,6 +28,8 @@ FUEL_INDEX = {"shrub": 141, "grass": 111, "litter": 121}
 
 HEAT_CONTENT_KJ_KG = 18_000.0
 FUEL_LOAD_KG_M2 = {"shrub": 1.8, "grass": 0.5, "litter": 1.0}
+FRONT_BAND_S = 4.0
+"""The front is the cells reached in this long before now, s."""
 RESIDENCE_S = 40.0
 FLAME_K = 1200.0
 EMBER_K = 700.0
@@ -159,9 +162,21 @@ class Fire:
         return distance[cells[:, 1], cells[:, 0]]
 
     def front_cells(self, t_s: float) -> np.ndarray:
-        """Grid indices (N, 2) as (row, col) of the cells the front crossed in the last step."""
-        band = (self.arrival_s <= t_s) & (self.arrival_s > t_s - 4.0)
-        return np.argwhere(band)
+        """Grid indices (N, 2) as (row, col), in row-major order, of the cells the front crossed in the last
+        step (arrival in (t − 4 s, t]): read from the cells sorted by arrival (the map is fixed once made), not
+        from a pass over the whole grid for every frame rendered."""
+        order, arrivals = self._by_arrival
+        first, last = np.searchsorted(arrivals, [t_s - FRONT_BAND_S, t_s], side="right")
+        flat = np.sort(order[first:last])
+        return np.column_stack(np.unravel_index(flat, self.arrival_s.shape))
+
+    @functools.cached_property
+    def _by_arrival(self) -> tuple[np.ndarray, np.ndarray]:
+        """(flat indices of the cells that burn, sorted by arrival; their arrival times, s)."""
+        flat = self.arrival_s.ravel()
+        burning = np.flatnonzero(np.isfinite(flat))
+        order = burning[np.argsort(flat[burning], kind="stable")]
+        return order, flat[order]
 
     # -- behaviour ------------------------------------------------------------
 
