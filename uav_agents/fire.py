@@ -166,8 +166,9 @@ class Fire:
         step (arrival in (t − 4 s, t]): read from the cells sorted by arrival (the map is fixed once made), not
         from a pass over the whole grid for every frame rendered."""
         order, arrivals = self._by_arrival
-        first, last = np.searchsorted(arrivals, [t_s - FRONT_BAND_S, t_s], side="right")
-        flat = np.sort(order[first:last])
+        first, last = np.searchsorted(arrivals, [t_s - FRONT_BAND_S - 0.01, t_s + 0.01], side="right")
+        times = arrivals[first:last]                # then the band's own test, in the map's precision
+        flat = np.sort(order[first:last][(times <= t_s) & (times > t_s - FRONT_BAND_S)])
         return np.column_stack(np.unravel_index(flat, self.arrival_s.shape))
 
     @functools.cached_property
