@@ -287,6 +287,7 @@ class Store:
                 self.resent += 1                  # a writer re-sent it, not sure we had it: we do
                 return True
             self._queued.add(identity)
+        thinned = False
         if payload is None:
             stored = StoredSample(key, time_ns, ts_id, "", b"", deleted=True)
         else:
@@ -299,16 +300,7 @@ class Store:
             delivery = qos.for_schema(message.schema_name)
             stored = StoredSample(key, time_ns, ts_id, encoding or codec.encoding_of(type(message)),
                                   payload, bulky=delivery.bulky, history=self.error_history if error_key else None)
-            if delivery.stream and self._thinned(key, time_ns):
-                with self._latest_lock:
-                    current = self._latest.get(key)
-                    if current is None or time_ns >= current.time_ns:
-                        self._latest[key] = stored
-                    self.accepted += 1
-                    self.thinned += 1
-                with self._identity_lock:
-                    self._queued.discard(identity)
-                return True
+            thinned = delivery.stream and self._thinned(key, time_ns)
         with self._latest_lock:
             current = self._latest.get(key)
             if current is None or time_ns >= current.time_ns:
@@ -317,6 +309,11 @@ class Store:
                 else:
                     self._latest[key] = stored
             self.accepted += 1
+            self.thinned += thinned
+        if thinned:                                  # its key's latest value only: never queued for the disk
+            with self._identity_lock:
+                self._queued.discard(identity)
+            return True
         if not self._pending.offer(stored, 0.0 if self.disk_error else ACCEPT_WAIT_S):
             self._not_written([stored], "no room in its queue for the disk "
                               + (f"(the disk fails: {self.disk_error})" if self.disk_error else
