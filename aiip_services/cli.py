@@ -537,12 +537,16 @@ def services_run(
 def up_roles(choices: dict) -> list[tuple[str, str, list[str]]]:
     """The AIIP services ``comets up`` starts: the stabiliser, the geo-reference, the tracker (which waits for
     track commands) and the fire service for every camera, in one process (``choices["isolate"]``: one each),
-    ``choices["workers"]`` instances of it (they share the UAVs, :mod:`service_layer.sharing`)."""
+    ``choices["workers"]`` instances of it (they share the UAVs, :mod:`service_layer.sharing`), each given the
+    ``choices["set"]`` parameters of its services."""
+    from service_layer.plugins import passed_on
+
     names = ["stabiliser", "georef", "tracker", "fire"]
+    settings = choices.get("set", [])
     if choices.get("isolate"):
-        hosts = [("aiip", name, ["services", "run", name]) for name in names]
+        hosts = [("aiip", name, ["services", "run", name, *passed_on(settings, [name])]) for name in names]
     else:
-        hosts = [("aiip", "services", ["services", "run", *names])]
+        hosts = [("aiip", "services", ["services", "run", *names, *passed_on(settings, names)])]
     return [host for host in hosts for _ in range(choices.get("workers", 1))]
 
 

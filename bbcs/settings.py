@@ -49,6 +49,11 @@ class ZenohSettings(BaseModel):
     """A folder of certificates (``comets certs``) for ``tls/`` endpoints, both sides verified (mutual TLS)."""
     tls_name: str | None = None
     """Whose certificate in ``tls`` is this process's (default: ``user``, or ``router`` for a router)."""
+    shared_memory: bool | None = None
+    """Whether large payloads (frames, masks, maps: above 3 kB) may travel through shared memory to the
+    sessions of this host (Zenoh's transport optimisation: a frame is written once into a pool in
+    ``/dev/shm`` and handed on by reference; a link to another host, or a session that cannot map the
+    pool, carries the bytes as before). None: as the Zenoh config file says, else Zenoh's default (on)."""
 
     def to_config(self, *, default_mode: Mode = "client") -> zenoh.Config:
         """Build the Zenoh configuration these settings describe."""
@@ -74,6 +79,8 @@ class ZenohSettings(BaseModel):
             if scouting is not None:
                 config.insert_json5("scouting/multicast/enabled", json.dumps(scouting))
             config.insert_json5("scouting/gossip/enabled", json.dumps(mode != "client"))
+            if self.shared_memory is not None:
+                config.insert_json5("transport/shared_memory/enabled", json.dumps(self.shared_memory))
             if self.user is not None:
                 config.insert_json5("transport/auth/usrpwd/user", json.dumps(self.user))
                 config.insert_json5("transport/auth/usrpwd/password", json.dumps(self.password or ""))

@@ -57,16 +57,19 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-def client_settings(endpoint: str, *, mission: str = "demo", **more) -> Settings:
-    """Settings of a client of the router at ``endpoint`` (multicast off)."""
-    return Settings(mission=mission, zenoh=ZenohSettings(mode="client", connect=[endpoint]), **more)
+def client_settings(endpoint: str, *, mission: str = "demo", shared_memory: bool | None = None, **more) -> Settings:
+    """Settings of a client of the router at ``endpoint`` (multicast off; ``shared_memory`` as
+    :class:`~bbcs.settings.ZenohSettings` has it)."""
+    return Settings(mission=mission, zenoh=ZenohSettings(mode="client", connect=[endpoint],
+                                                         shared_memory=shared_memory), **more)
 
 
 @contextmanager
-def local_router(*, mission: str = "demo") -> Iterator[str]:
+def local_router(*, mission: str = "demo", shared_memory: bool | None = None) -> Iterator[str]:
     """A router on a fresh loopback port; yields its endpoint."""
     endpoint = f"tcp/127.0.0.1:{free_port()}"
-    settings = Settings(mission=mission, zenoh=ZenohSettings(mode="router", listen=[endpoint]))
+    settings = Settings(mission=mission, zenoh=ZenohSettings(mode="router", listen=[endpoint],
+                                                           shared_memory=shared_memory))
     with Router(settings):
         yield endpoint
 

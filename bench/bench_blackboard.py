@@ -38,9 +38,9 @@ from bbcs.delivery import Callback
 MISSION = "bench"
 
 
-def subscriber_main(endpoint: str, key: str, typed: bool, n: int, ready, result) -> None:
+def subscriber_main(endpoint: str, key: str, typed: bool, n: int, ready, result, shared_memory: bool | None) -> None:
     """Count n messages; report (monotonic ns of the last, decoded count)."""
-    settings = testing.client_settings(endpoint, mission=MISSION)
+    settings = testing.client_settings(endpoint, mission=MISSION, shared_memory=shared_memory)
     arrivals = {"count": 0, "last_ns": 0}
     finished = threading.Event()
 
@@ -61,17 +61,20 @@ def subscriber_main(endpoint: str, key: str, typed: bool, n: int, ready, result)
         result.put((arrivals["last_ns"], arrivals["count"], board.rejections.total))
 
 
-def run_stream(endpoint: str, key: str, messages: list[m.Message], typed: bool, express: bool) -> float:
+def run_stream(endpoint: str, key: str, messages: list[m.Message], typed: bool, express: bool,
+               shared_memory: bool | None = None) -> float:
     """Messages per second from the first put to the last arrival."""
     ctx = mp.get_context("spawn")
     ready, result = ctx.Event(), ctx.Queue()
-    proc = ctx.Process(target=subscriber_main, args=(endpoint, key, typed, len(messages), ready, result))
+    proc = ctx.Process(target=subscriber_main,
+                       args=(endpoint, key, typed, len(messages), ready, result, shared_memory))
     proc.start()
     ready.wait(60)
     quality = qos.for_schema(messages[0].schema_name)
     blocking = dataclasses.replace(quality, congestion=zenoh.CongestionControl.BLOCK,  # nothing dropped
                                    express=express)
-    with Blackboard(testing.client_settings(endpoint, mission=MISSION), component="bench-pub") as board:
+    with Blackboard(testing.client_settings(endpoint, mission=MISSION, shared_memory=shared_memory),
+                    component="bench-pub") as board:
         if typed:
             pub = board.publisher(key, type(messages[0]), quality=blocking)
             assert board.wait_for_subscribers(key)
@@ -142,19 +145,24 @@ def main() -> None:
     frames = [m.Frame(stamp_ns=i + 1, uav="karma", camera="visual", channel="visual", seq=i, width_px=640,
                       height_px=480, encoding="jpeg", data=jpeg) for i in range(n_frames)]
     print(f"machine: {os.cpu_count()} cores, python {sys.version.split()[0]}")
-    with testing.local_router(mission=MISSION) as endpoint:
-        tel_key, frame_key = keys.telemetry(MISSION, "karma"), keys.frame(MISSION, "karma", "visual")
-        for label, key, batch, express in (
-                ("telemetry, express", tel_key, telemetry, True),      # as the blackboard sends telemetry
-                ("telemetry, batched", tel_key, telemetry, False),
-                ("frame 50 kB, batched", frame_key, frames, False)):   # as the blackboard sends frames
+    tel_key, frame_key = keys.telemetry(MISSION, "karma"), keys.frame(MISSION, "karma", "visual")
+    rows = (("telemetry, express", tel_key, telemetry, True, None),      # as the blackboard sends telemetry
+            ("telemetry, batched", tel_key, telemetry, False, None),
+            ("frame 50 kB, batched", frame_key, frames, False, None),    # as the blackboard sends frames
+            ("frame, no shared memory", frame_key, frames, False, False))  # as between hosts
+    rates = {}
+    for label, key, batch, express, shared_memory in rows:
+        with testing.local_router(mission=MISSION, shared_memory=shared_memory) as endpoint:
             raws, typeds = [], []
             for _ in range(args.repeat):   # alternate, so drifts of the machine hit both alike
-                raws.append(run_stream(endpoint, key, batch, typed=False, express=express))
-                typeds.append(run_stream(endpoint, key, batch, typed=True, express=express))
-            raw, typed = statistics.median(raws), statistics.median(typeds)
-            print(f"{label:26s} raw {raw:9.0f} msg/s  typed {typed:9.0f} msg/s  ratio typed/raw {typed / raw:.2f}"
-                  f"  (median of {args.repeat})")
+                raws.append(run_stream(endpoint, key, batch, False, express, shared_memory))
+                typeds.append(run_stream(endpoint, key, batch, True, express, shared_memory))
+        raw, typed = rates[label] = statistics.median(raws), statistics.median(typeds)
+        print(f"{label:26s} raw {raw:9.0f} msg/s  typed {typed:9.0f} msg/s  ratio typed/raw {typed / raw:.2f}"
+              f"  (median of {args.repeat})")
+    (raw_shm, typed_shm), (raw_link, typed_link) = rates["frame 50 kB, batched"], rates["frame, no shared memory"]
+    print(f"frames through shared memory / over the link: raw {raw_shm / raw_link:.2f}, typed {typed_shm / typed_link:.2f}")
+    with testing.local_router(mission=MISSION) as endpoint:
         ours, floor = store_latency(endpoint, n_keys, n_gets)
         print(f"store get, 1 key of {n_keys}: median {ours:.3f} ms   bare Zenoh queryable {floor:.3f} ms   "
               f"ratio {ours / floor:.2f}")

@@ -12,7 +12,7 @@ Starts `comets up` for ``--seconds`` (default 150) on a fresh port and data fold
   correlation, tiles on burnt ground left out), against the same measure of the map shifted by a
   known 1 m (the measure's own check).
 
-Run: ``.venv/bin/python bench/bench_dacle_tms_live.py [--seconds S]``
+Run: ``.venv/bin/python bench/bench_dacle_tms_live.py [--seconds S] [-- extra comets up flags]``
 """
 
 from __future__ import annotations
@@ -67,12 +67,13 @@ def map_alignment(terrain: m.TerrainMap, truth: m.TruthFire | None) -> tuple[np.
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=150.0, help="wall-clock seconds of the run")
+    parser.add_argument("up_flags", nargs="*", help="more `comets up` flags (after --), e.g. --set tms.min_interval_s=0")
     args = parser.parse_args()
     scenario = load_scenario(SCENARIO)
     alarms: dict[str, list[m.Alarm]] = {}
     truth: dict[int, m.TruthFire] = {}
     terrain = None
-    with comets_up(SCENARIO) as system:
+    with comets_up(SCENARIO, extra=args.up_flags) as system:
         with Blackboard(testing.client_settings(system.endpoint), component="bench") as board, \
                 board.subscribe(keys.alarm("demo", "*"), m.Alarm, Fifo(4096)) as alarm_sub, \
                 board.subscribe(keys.truth("demo", "fire"), m.TruthFire, Fifo(4096)) as truths, \

@@ -355,12 +355,18 @@ def foxglove(
 
 def up_roles(choices: dict) -> list[tuple[str, str, list[str]]]:
     """What of the ground segment ``comets up`` starts: EMS, DACLE and TMS in the station's process
-    (``choices["isolate"]``: one each), and the dashboard on ``choices["dashboard_port"]`` unless it is None."""
+    (``choices["isolate"]``: one each), with the ``choices["set"]`` parameters of its consumers, and the dashboard
+    on ``choices["dashboard_port"]`` unless it is None."""
+    from service_layer.plugins import CONSUMERS, passed_on
+
     names = ["ems", "dacle", "tms"]
+    settings = choices.get("set", [])
     if choices.get("isolate"):
-        roles = [("ground", name, ["station", "--consumer", name]) for name in names]
+        roles = [("ground", name, ["station", "--consumer", name, *passed_on(settings, [name], CONSUMERS, "consumer")])
+                 for name in names]
     else:
-        roles = [("station", "station", ["station", *(arg for name in names for arg in ("--consumer", name))])]
+        roles = [("station", "station", ["station", *(arg for name in names for arg in ("--consumer", name)),
+                                         *passed_on(settings, names, CONSUMERS, "consumer")])]
     if choices.get("dashboard_port") is not None:
         roles.append(("station", "dashboard", ["dashboard", "--port", str(choices["dashboard_port"])]))
     return roles

@@ -47,6 +47,8 @@ class Params(BaseModel):
                                                            "north max (m, mission frame)")
     resolution_m: float = Field(0.25, ge=0.05, description="the map's cell size, m")
     period_s: float = Field(5.0, ge=0.5, description="seconds of mission time between published maps")
+    min_interval_s: float = Field(1.0, ge=0.0, description="seconds of exposure time between a camera's frames "
+                                                           "put on the map (0: every frame)")
 
 
 class TmsConsumer(StreamService):

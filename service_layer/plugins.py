@@ -144,6 +144,21 @@ def parameters_of(settings: list[str], found: list[Discovered], names: list[str]
     return chosen
 
 
+def passed_on(settings: list[str], names: list[str], group: str = SERVICES, what: str = "service") -> list[str]:
+    """The command-line arguments (``--set NAME.FIELD=VALUE`` pairs) of those of ``settings`` that name one of
+    ``names``, checked against their ``Params`` (the plug-ins are loaded only when some do):
+    :class:`~bbcs.cli.options.SettingRefused` saying which is wrong."""
+    from bbcs.cli.options import SettingRefused
+
+    own = [setting for setting in settings if setting.partition(".")[0] in names]
+    if own:
+        try:
+            parameters_of(own, discover(group, what), names)
+        except ValueError as exc:
+            raise SettingRefused(str(exc)) from None
+    return [arg for setting in own for arg in ("--set", setting)]
+
+
 def _type_name(kind) -> str:
     """A parameter's type as a user reads it: ``float``, ``Path or none``, ``tuple of float``."""
     origin, args = get_origin(kind), get_args(kind)

@@ -34,6 +34,10 @@ def settings(*, mission: str | None, connect: list[str] | None, listen: list[str
         raise typer.BadParameter(str(exc)) from None
 
 
+class SettingRefused(ValueError):
+    """A ``--set NAME.FIELD=VALUE`` that names no declared parameter or gives it a value it does not take."""
+
+
 def fail(message: str, code: int = 1) -> typer.Exit:
     """Print an error for the user and return the Exit to raise."""
     typer.secho(f"error: {message}", err=True, fg=typer.colors.RED)

@@ -51,15 +51,24 @@ STATUS_EVERY_S = 2.0
 
 
 def contributed_roles(choices: dict) -> list[tuple[str, str, list[str]]]:
-    """Roles from the ``comets.up`` entry points; one that fails is logged and skipped."""
+    """Roles from the ``comets.up`` entry points; one that fails is logged and skipped, but a ``--set`` a
+    plug-in refuses (``options.SettingRefused``) is the user's to mend: said, and nothing starts."""
     roles = []
     for ep in entry_points(group="comets.up"):
         try:
             roles.extend(ep.load()(choices))
+        except options.SettingRefused as exc:
+            raise options.fail(str(exc), 2) from None
         except Exception as exc:
             log.error("comets.up plug-in %s failed: %s", ep.name, exc)
             typer.secho(f"warning: {ep.name} roles not started: {exc}", err=True, fg=typer.colors.YELLOW)
     return roles
+
+
+def unclaimed_settings(settings: list[str], roles: list[tuple[str, str, list[str]]]) -> list[str]:
+    """The ``--set`` values no role's command line carries (each plug-in passes on those of its own)."""
+    passed = {argv[i + 1] for _, _, argv in roles for i, arg in enumerate(argv[:-1]) if arg == "--set"}
+    return [setting for setting in settings if setting not in passed]
 
 
 def preparations(choices: dict) -> list[tuple[str, list[str]]]:
@@ -145,6 +154,9 @@ def up(
     dashboard: Annotated[bool, typer.Option("--dashboard/--no-dashboard",
                                             help="Serve the web dashboard (--no-dashboard runs headless).")] = True,
     dashboard_port: Annotated[int, typer.Option(help="The dashboard's port on 127.0.0.1.", min=1, max=65535)] = 8080,
+    set_: Annotated[Optional[list[str]], typer.Option(
+        "--set", help="A declared parameter of a service or consumer it runs, NAME.FIELD=VALUE, e.g. "
+                      "tms.min_interval_s=0.5 (repeatable; `comets services params` lists them).")] = None,
 ) -> None:
     """Start router, store, world, UAV agents, AIIP services, ground segment and dashboard on this machine;
     Ctrl-C stops them all.
@@ -165,6 +177,13 @@ def up(
             check_listen("127.0.0.1", dashboard_port, flag="--dashboard-port (or run headless with --no-dashboard)")
         except PortInUse as exc:
             raise options.fail(str(exc), 2) from None
+    choices = {"scenario": scenario, "speed": speed, "duration": duration, "workers": workers,
+               "isolate": isolate, "dashboard_port": dashboard_port if dashboard else None, "set": list(set_ or [])}
+    roles = contributed_roles(choices)                   # a --set they refuse is said before anything starts
+    unclaimed = unclaimed_settings(choices["set"], roles)
+    if unclaimed:
+        raise options.fail(f"--set {unclaimed[0]!r}: no role comets up starts runs "
+                           f"{unclaimed[0].partition('.')[0]!r} (`comets services list`)", 2)
     if cores is not None:                                # the children read it: their workers and pools
         os.environ[CORES_ENV] = str(cores)
     wake = threading.Event()
@@ -182,13 +201,10 @@ def up(
             store = children.start("store", "store", "--data", str(settings.data_dir), "--mission",
                                    settings.mission, "-e", endpoint, stage=STORE_STAGE)
             common = ["--mission", settings.mission, "-e", endpoint]
-            choices = {"scenario": scenario, "speed": speed, "duration": duration, "workers": workers,
-                       "isolate": isolate, "dashboard_port": dashboard_port if dashboard else None}
             for label, argv in preparations(choices):
                 typer.echo(f"{label} ...", err=True)
                 if children.run_once(*argv, interrupted=interrupted) is None:
                     raise options.fail("interrupted", 130)
-            roles = contributed_roles(choices)
             started = [(role, name, children.start(label, *argv, *common, stage=stop_stage(role)))
                        for label, (role, name, argv) in zip(labels(roles), roles)]
             with Blackboard(client, component="up") as board:

@@ -77,8 +77,8 @@ def test_sub_streams_json_lines(board, endpoint):
 def test_up_starts_everything_and_stops_cleanly(tmp_path):
     endpoint = f"tcp/127.0.0.1:{testing.free_port()}"
     log = (tmp_path / "up.log").open("w")
-    proc = subprocess.Popen([*COMETS, "up", "-l", endpoint, "--data", str(tmp_path / "store"), "--no-dashboard"],
-                            stdout=subprocess.PIPE, stderr=log, text=True)
+    proc = subprocess.Popen([*COMETS, "up", "-l", endpoint, "--data", str(tmp_path / "store"), "--no-dashboard",
+                             "--set", "tms.period_s=2"], stdout=subprocess.PIPE, stderr=log, text=True)
     try:
         lines = []
         for line in proc.stdout:
@@ -117,6 +117,8 @@ def test_up_starts_everything_and_stops_cleanly(tmp_path):
             assert front.uavs
             terrain = maps.recv(timeout=60)
             assert terrain is not None and terrain.message.frames > 0
+            later = maps.recv(timeout=60)                     # --set tms.period_s=2 reached the station (default 5)
+            assert later is not None and 2e9 <= later.message.stamp_ns - terrain.message.stamp_ns < 5e9
             confirmed = None                                  # the fire, ignited 10 s in, confirmed by a second UAV
             while confirmed is None and (entry := alarms.recv(timeout=60)) is not None:
                 if entry.message.state == "confirmed":
@@ -142,6 +144,20 @@ def test_up_starts_everything_and_stops_cleanly(tmp_path):
             proc.send_signal(signal.SIGINT)
             proc.wait(60)
     assert (tmp_path / "store" / "store.sqlite3").exists()
+
+
+@pytest.mark.parametrize("setting, said", [
+    ("nope.x=1", "no role comets up starts runs 'nope'"),
+    ("tms.min_interval_s=soon", "--set tms.min_interval_s: Input should be a valid number"),
+    ("fire.no_such_field=1", "--set fire.no_such_field: Extra inputs are not permitted"),
+])
+def test_up_refuses_a_setting_no_role_takes_before_starting_anything(tmp_path, setting, said):
+    endpoint = f"tcp/127.0.0.1:{testing.free_port()}"
+    done = subprocess.run([*COMETS, "up", "-l", endpoint, "--data", str(tmp_path / "store"), "--no-dashboard",
+                           "--set", setting], capture_output=True, text=True, timeout=60)
+    assert done.returncode == 2
+    assert said in done.stderr and len(done.stderr.strip().splitlines()) == 1, done.stderr
+    assert not (tmp_path / "store").exists()          # nothing started
 
 
 def test_a_wildcard_listing_passes_over_queryables_that_need_parameters_quietly(board, store_factory, endpoint):
