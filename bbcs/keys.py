@@ -40,6 +40,7 @@ class KeyKind(StrEnum):
     STATE = "state"
     CAMERA_INFO = "camera_info"
     FRAME = "frame"
+    FRAME_HEADER = "frame_header"
     COMMAND = "command"
     ACK = "ack"
     MOTION = "motion"
@@ -86,6 +87,7 @@ PATTERNS: tuple[KeyPattern, ...] = (
     KeyPattern(KeyKind.STATE, ("uav", "{uav}", "state"), "UavState"),
     KeyPattern(KeyKind.CAMERA_INFO, ("uav", "{uav}", "camera", "{camera}", "info"), "CameraInfo"),
     KeyPattern(KeyKind.FRAME, ("uav", "{uav}", "camera", "{camera}", "frame"), "Frame"),
+    KeyPattern(KeyKind.FRAME_HEADER, ("uav", "{uav}", "camera", "{camera}", "header"), "FrameHeader"),
     KeyPattern(KeyKind.COMMAND, ("uav", "{uav}", "cmd", "{verb}"), "Command"),
     KeyPattern(KeyKind.ACK, ("uav", "{uav}", "ack"), "CommandAck"),
     KeyPattern(KeyKind.MOTION, ("aiip", "{uav}", "{camera}", "motion"), "FrameMotion"),
@@ -213,6 +215,11 @@ def camera_info(mission: str, uav: str, camera: str) -> str:
 
 def frame(mission: str, uav: str, camera: str) -> str:
     return _build(KeyKind.FRAME, mission, uav=uav, camera=camera)
+
+
+def frame_header(mission: str, uav: str, camera: str) -> str:
+    """Where each frame's header goes, beside the frame (``FrameHeader``: the frame without its pixels)."""
+    return _build(KeyKind.FRAME_HEADER, mission, uav=uav, camera=camera)
 
 
 def command(mission: str, uav: str, verb: str) -> str:

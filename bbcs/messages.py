@@ -217,6 +217,30 @@ class Frame(EncodedImage):
     pan_deg: FiniteFloat | None = None
     tilt_deg: FiniteFloat | None = None
 
+    def header(self) -> FrameHeader:
+        """What this frame says of itself without its pixels."""
+        fields = {name: value for name, value in self.__dict__.items() if name != "data"}
+        return FrameHeader(**fields, data_bytes=len(self.data))
+
+
+class FrameHeader(Message):
+    """A frame without its pixels, published beside it (``uav/<uav>/camera/<camera>/header``, the same
+    ``stamp_ns`` and ``seq``) for those who need only what it says of itself: its time, size, encoding, the
+    gimbal's angles. ``data_bytes``: the size of its encoded image. Its fields are the frame's but ``data``."""
+
+    uav: Segment
+    camera: Segment
+    channel: Channel
+    seq: Annotated[int, Field(ge=0)]
+    width_px: Annotated[int, Field(gt=0)]
+    height_px: Annotated[int, Field(gt=0)]
+    encoding: ImageEncoding
+    data_bytes: Annotated[int, Field(gt=0)]
+    ir_scale_k_per_count: PositiveFloat = 0.1
+    ir_offset_k: FiniteFloat = 0.0
+    pan_deg: FiniteFloat | None = None
+    tilt_deg: FiniteFloat | None = None
+
 
 class CommandVerb(StrEnum):
     GIMBAL = "gimbal"
@@ -799,7 +823,7 @@ class TruthFire(Message):
 
 
 ALL_MESSAGES: tuple[type[Message], ...] = (
-    Telemetry, UavState, CameraInfo, Frame, Command, CommandAck, FrameMotion, StabilisedFrame,
+    Telemetry, UavState, CameraInfo, Frame, FrameHeader, Command, CommandAck, FrameMotion, StabilisedFrame,
     TrackSet, GeoReference, GeoPoint, Landmarks, TerrainModel, MissionOrigin, FireObservation, Alarm, FireFront, TerrainMap,
     MissionPlan, MissionStatus, ErrorReport, WorkerBeat, StoreStats, DurableReceipt, TruthPose, TruthFrame,
     TruthFire,

@@ -30,6 +30,8 @@ TELEMETRY = Qos(zenoh.Priority.INTERACTIVE_HIGH, zenoh.CongestionControl.BLOCK, 
 RESULT = Qos(zenoh.Priority.DATA, zenoh.CongestionControl.BLOCK)
 IMAGE_STREAM = Qos(zenoh.Priority.DATA_LOW, zenoh.CongestionControl.DROP, bulky=True, stream=True)
 IMAGE_RESULT = Qos(zenoh.Priority.DATA_LOW, zenoh.CongestionControl.BLOCK, bulky=True)
+HEADER_STREAM = Qos(zenoh.Priority.DATA, zenoh.CongestionControl.DROP, express=True, stream=True)
+"""A frame's header: ahead of its frame (a higher priority, unbatched), thinned in the store as its frames."""
 
 BY_SCHEMA: dict[str, Qos] = {
     "Command": COMMAND,
@@ -38,6 +40,7 @@ BY_SCHEMA: dict[str, Qos] = {
     "UavState": TELEMETRY,
     "WorkerBeat": TELEMETRY,
     "Frame": IMAGE_STREAM,
+    "FrameHeader": HEADER_STREAM,
     "StabilisedFrame": IMAGE_STREAM,
     "TerrainMap": IMAGE_RESULT,
     "TerrainModel": IMAGE_RESULT,

@@ -63,6 +63,7 @@ STATE_TIMEOUT_S = 30.0
 """How long the recorder waits for the stores' latest values when it starts (a store busy taking every camera's
 frames answers late: 10 s was once too short in a full test run)."""
 SOURCES = frozenset({keys.KeyKind.TELEMETRY, keys.KeyKind.STATE, keys.KeyKind.CAMERA_INFO, keys.KeyKind.FRAME,
+                     keys.KeyKind.FRAME_HEADER,
                      keys.KeyKind.TRUTH, keys.KeyKind.ORIGIN, keys.KeyKind.TERRAIN, keys.KeyKind.LANDMARKS})
 """What :class:`Replayer` puts back by default: the kinds of key the mission's sources write."""
 RECORD_LIMIT = 256 * 1024 * 1024

@@ -130,6 +130,7 @@ def one_of_each(mission: str = "demo") -> list[tuple[str, m.Message]]:
                       camera_matrix_px=k, distortion=[0.01, -0.002, 0, 0, 0], has_pan_tilt=True,
                       pan_limits_deg=(-170, 170), tilt_limits_deg=(-90, 10), max_rate_dps=30)),
         (keys.frame(mission, "karma", "visual"), frame(stamp_ns=t, seq=7)),
+        (keys.frame_header(mission, "karma", "visual"), frame(stamp_ns=t, seq=7).header()),
         (keys.command(mission, "marvin", "gimbal"),
          m.Command(stamp_ns=t, uav="marvin", verb=m.CommandVerb.GIMBAL, command_id="c-1", issuer="station",
                    pan_deg=10.0, tilt_deg=-45.0)),

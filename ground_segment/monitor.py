@@ -16,8 +16,9 @@ from ground_segment.core.fleet import FleetMonitor, FleetParams, UavStatus, serv
 class FleetWatch:
     """Feeds a FleetMonitor from the blackboard until closed (``with FleetWatch(board) as watch: ...``).
 
-    ``frames=False``: it does not subscribe to the frames itself; whoever does hands each one to
-    :meth:`frame_seen` (the dashboard, which keeps them, so they are decoded once)."""
+    It follows the frames by their headers (``uav/*/camera/*/header``: their stamps without their pixels).
+    ``frames=False``: it does not subscribe to them itself; whoever reads the frames hands each one to
+    :meth:`frame_seen` (the dashboard, which keeps them)."""
 
     def __init__(self, board: Blackboard, params: FleetParams = FleetParams(), *, frames: bool = True) -> None:
         self.board = board
@@ -30,7 +31,8 @@ class FleetWatch:
         ]
         if frames:
             self._subscriptions.append(
-                board.subscribe(keys.frame(mission, "*", "*"), m.Frame, Callback(lambda e: self.frame_seen(e.message))))
+                board.subscribe(keys.frame_header(mission, "*", "*"), m.FrameHeader,
+                                Callback(lambda e: self.frame_seen(e.message))))
         self.participants: dict[tuple[str, str], bool] = {}       # (role, name): present now
         self._presence = board.watch_presence(self._on_presence)
 
@@ -42,8 +44,8 @@ class FleetWatch:
         with self._lock:
             self.monitor.state(entry.message)
 
-    def frame_seen(self, frame: m.Frame) -> None:
-        """A frame arrived now (its rate and latency)."""
+    def frame_seen(self, frame: m.Frame | m.FrameHeader) -> None:
+        """A frame (or its header) arrived now (its rate and latency)."""
         with self._lock:
             self.monitor.frame(frame.uav, frame.camera, frame.stamp_ns, time.time_ns())
 

@@ -34,6 +34,7 @@ from collections import deque
 
 from bbcs import keys, messages as m
 from bbcs.board import Blackboard, Entry
+from bbcs.camera_stream import CameraStream
 from bbcs.delivery import Callback
 from bbcs.vehicle_kinds import KINDS
 from uav_agents.scenario import Scenario
@@ -187,7 +188,7 @@ class Agent:
         board, mission, uav = self.board, self.board.mission, self.uav
         telemetry_pub = board.publisher(keys.telemetry(mission, uav), m.Telemetry)
         truth_pub = board.publisher(keys.truth(mission, "uav", uav, "pose"), m.TruthPose)
-        frame_pubs = {c.name: board.publisher(keys.frame(mission, uav, c.name), m.Frame) for c in self.spec.cameras}
+        frame_pubs = {c.name: CameraStream(board, uav, c.name) for c in self.spec.cameras}
         truth_frame_pubs = {c.name: board.publisher(keys.truth(mission, "uav", uav, "camera", c.name, "frame"),
                                                     m.TruthFrame) for c in self.spec.cameras}
         ack_pub = board.publisher(keys.ack(mission, uav), m.CommandAck)

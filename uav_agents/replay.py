@@ -104,9 +104,10 @@ class Replayer:
         else:
             data = recorded.path.read_bytes()
             encoding = m.ImageEncoding.PNG if data.startswith(m.PNG_MAGIC) else m.ImageEncoding.JPEG
-        board.put(keys.frame(mission, uav, camera), m.Frame(
-            stamp_ns=stamp, uav=uav, camera=camera, channel=recorded.channel, seq=seq, width_px=recorded.width_px,
-            height_px=recorded.height_px, encoding=encoding, data=data))
+        frame = m.Frame(stamp_ns=stamp, uav=uav, camera=camera, channel=recorded.channel, seq=seq,
+                        width_px=recorded.width_px, height_px=recorded.height_px, encoding=encoding, data=data)
+        board.put(keys.frame_header(mission, uav, camera), frame.header())
+        board.put(keys.frame(mission, uav, camera), frame)
         self.published += 1
 
     def stop(self) -> None:

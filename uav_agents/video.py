@@ -23,7 +23,8 @@ from collections.abc import Callable
 import av
 import cv2
 
-from bbcs import keys, messages as m
+from bbcs import messages as m
+from bbcs.camera_stream import CameraStream
 
 log = logging.getLogger(__name__)
 MAX_BACKOFF_S = 30.0
@@ -55,7 +56,7 @@ class VideoSource:
         self._thread = threading.Thread(target=self._run, name=f"video-{uav}-{camera}", daemon=True)
 
     def start(self) -> VideoSource:
-        self._publisher = self.board.publisher(keys.frame(self.board.mission, self.uav, self.camera), m.Frame)
+        self._publisher = CameraStream(self.board, self.uav, self.camera)
         self._thread.start()
         return self
 
