@@ -117,8 +117,12 @@ def test_up_starts_everything_and_stops_cleanly(tmp_path):
             assert front.uavs
             terrain = maps.recv(timeout=60)
             assert terrain is not None and terrain.message.frames > 0
-            later = maps.recv(timeout=60)                     # --set tms.period_s=2 reached the station (default 5)
-            assert later is not None and 2e9 <= later.message.stamp_ns - terrain.message.stamp_ns < 5e9
+            # --set tms.period_s=2 reached the station (default 5): a map at the first frame past each period's end,
+            # so three intervals in a row average about 2 s (with 5, over 4 s)
+            later = [maps.recv(timeout=60) for _ in range(3)]
+            assert all(entry is not None for entry in later)
+            mean_interval_ns = (later[-1].message.stamp_ns - terrain.message.stamp_ns) / 3
+            assert 1.5e9 <= mean_interval_ns < 3.5e9, mean_interval_ns
             confirmed = None                                  # the fire, ignited 10 s in, confirmed by a second UAV
             while confirmed is None and (entry := alarms.recv(timeout=60)) is not None:
                 if entry.message.state == "confirmed":
