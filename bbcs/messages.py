@@ -199,7 +199,21 @@ class CameraInfo(Message):
         return self
 
 
-class Frame(EncodedImage):
+class CameraExposure(Message):
+    """What a camera's frame says of its exposure, with or without the pixels (the fields :class:`Frame` and
+    :class:`FrameHeader` share; not a message of its own)."""
+
+    uav: Segment
+    camera: Segment
+    channel: Channel
+    seq: Annotated[int, Field(ge=0)]
+    ir_scale_k_per_count: PositiveFloat = 0.1
+    ir_offset_k: FiniteFloat = 0.0
+    pan_deg: FiniteFloat | None = None
+    tilt_deg: FiniteFloat | None = None
+
+
+class Frame(EncodedImage, CameraExposure):
     """One encoded image of a camera, stamped at exposure.
 
     Infrared frames are 16-bit PNG whose counts map to kelvin as
@@ -208,38 +222,21 @@ class Frame(EncodedImage):
     that reports them (CameraInfo's are only the latest, about once a second).
     """
 
-    uav: Segment
-    camera: Segment
-    channel: Channel
-    seq: Annotated[int, Field(ge=0)]
-    ir_scale_k_per_count: PositiveFloat = 0.1
-    ir_offset_k: FiniteFloat = 0.0
-    pan_deg: FiniteFloat | None = None
-    tilt_deg: FiniteFloat | None = None
-
     def header(self) -> FrameHeader:
         """What this frame says of itself without its pixels."""
         fields = {name: value for name, value in self.__dict__.items() if name != "data"}
         return FrameHeader(**fields, data_bytes=len(self.data))
 
 
-class FrameHeader(Message):
+class FrameHeader(CameraExposure):
     """A frame without its pixels, published beside it (``uav/<uav>/camera/<camera>/header``, the same
     ``stamp_ns`` and ``seq``) for those who need only what it says of itself: its time, size, encoding, the
     gimbal's angles. ``data_bytes``: the size of its encoded image. Its fields are the frame's but ``data``."""
 
-    uav: Segment
-    camera: Segment
-    channel: Channel
-    seq: Annotated[int, Field(ge=0)]
     width_px: Annotated[int, Field(gt=0)]
     height_px: Annotated[int, Field(gt=0)]
     encoding: ImageEncoding
     data_bytes: Annotated[int, Field(gt=0)]
-    ir_scale_k_per_count: PositiveFloat = 0.1
-    ir_offset_k: FiniteFloat = 0.0
-    pan_deg: FiniteFloat | None = None
-    tilt_deg: FiniteFloat | None = None
 
 
 class CommandVerb(StrEnum):
