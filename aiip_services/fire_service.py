@@ -6,8 +6,9 @@ for each other, :class:`~service_layer.pairing.FramePairing`), it segments the f
 visual fire confirmed by the same UAV's infrared view when it has one), finds the flame tips and their
 bases (:mod:`.core.fire_front`), places the bases on the ground with their covariance (through the
 geo-reference's homography and its uncertainty) and publishes ``aiip/<uav>/<cam>/fire``
-(:class:`~bbcs.messages.FireObservation`: a PNG mask, 1 fire on the ground, 2 flames, and the mask's
-connected regions located on the ground, infrared ones with their hottest temperature).
+(:class:`~bbcs.messages.FireObservation`: a PNG mask, 1 fire on the ground, 2 flames; the view and the
+fire on the ground outlined in the mission frame (:mod:`aiip_core.on_ground`); and the mask's connected
+regions located on the ground, infrared ones with their hottest temperature).
 """
 
 from __future__ import annotations
@@ -29,6 +30,7 @@ from aiip_core.fire_front import FrontParams, front_geometry, standing_edge, ver
 from aiip_core.fire_segmentation import (InfraredParams, VisualParams, confirmed_by_infrared,
                                                   Unit, flame_masks, infrared_mask, visual_mask)
 from aiip_core.georef import locate_by_homography
+from aiip_core.on_ground import outlines_on_ground, view_on_ground
 from geometry.ground import Plane
 
 log = logging.getLogger(__name__)
@@ -119,7 +121,10 @@ class FireService(StreamService):
             _, up, px_per_m = vertical_at(flames, K, H, ground)
             if px_per_m >= self.front.min_px_per_m:      # where flames show their base, it is burning ground
                 labels[standing_edge(flames, fire, up)] = m.MASK_GROUND_FIRE
-        fields: dict = {"mask_png": cv2.imencode(".png", labels)[1].tobytes()}     # a blank one is small
+        fields: dict = {"mask_png": cv2.imencode(".png", labels)[1].tobytes(),     # a blank one is small
+                        "view_enu_m": view_on_ground(H, size),
+                        "fire_outlines_enu_m": outlines_on_ground(labels == m.MASK_GROUND_FIRE, H,
+                                                                  m.MAX_OUTLINE_VERTICES)}
         height = length = None
         if flames is not None and yellow.any():
             geometry = front_geometry(fire, yellow, K, H, ground, self.front)

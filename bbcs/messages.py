@@ -515,6 +515,12 @@ class FireRegion(BaseModel):
     peak_k: FiniteFloat | None = None
 
 
+MAX_VIEW_VERTICES = 64
+MAX_OUTLINE_VERTICES = 20_000
+"""A fire observation's ground outlines hold at most this many vertices in all (the fire service simplifies
+a mask of speckles until they fit)."""
+
+
 class FireObservation(Message):
     """Fire seen in one frame: mask, flame bases and tips, geo-located.
 
@@ -525,11 +531,14 @@ class FireObservation(Message):
     height and length are the frame's medians over its tips (None when the view cannot size them).
     ``regions`` are the mask's connected regions on the ground (the alarms DACLE weighs). ``threshold``
     is what decided the fire: kelvin for infrared (the floor of burning), the red floor (grey level) for
-    visual.
+    visual. ``view_enu_m`` (K, 2) is the ground the frame shows (its image cut at the horizon, mapped by
+    the homography), ``fire_outlines_enu_m`` the outlines on the ground of the mask's fire on the ground
+    (value 1), holes among them (even-odd): what EMS puts on its raster without decoding the mask (both
+    None from a writer that gives only the mask).
     """
 
-    schema_version: ClassVar[int] = 2
-    migrations: ClassVar[dict] = {1: lambda body: body}     # 2 added regions
+    schema_version: ClassVar[int] = 3
+    migrations: ClassVar[dict] = {1: lambda body: body, 2: lambda body: body}   # 2 added regions, 3 the outlines
 
     uav: Segment
     camera: Segment
@@ -546,9 +555,15 @@ class FireObservation(Message):
     flame_height_m: Estimate | None = None
     flame_length_m: Estimate | None = None
     regions: list[FireRegion] = Field(default_factory=list, max_length=1024)
+    view_enu_m: Points2 | None = None
+    fire_outlines_enu_m: list[Points2] | None = Field(None, max_length=4096)
 
     @model_validator(mode="after")
     def _consistent(self, info: ValidationInfo) -> FireObservation:
+        if self.view_enu_m is not None and len(self.view_enu_m) > MAX_VIEW_VERTICES:
+            raise ValueError(f"view_enu_m has {len(self.view_enu_m)} vertices, more than {MAX_VIEW_VERTICES}")
+        if self.fire_outlines_enu_m is not None and sum(map(len, self.fire_outlines_enu_m)) > MAX_OUTLINE_VERTICES:
+            raise ValueError(f"fire_outlines_enu_m has more than {MAX_OUTLINE_VERTICES} vertices in all")
         if len(self.base_px) != len(self.top_px):
             raise ValueError("base_px and top_px must have one row per flame")
         if len(self.base_enu_m) != len(self.base_cov_m2):

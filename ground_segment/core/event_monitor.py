@@ -54,22 +54,28 @@ class EventMonitor:
     @staticmethod
     def check(observation: m.FireObservation) -> None:
         """Raise ValueError when the observation cannot be placed on the map."""
-        if observation.H_ground_from_image is None or observation.mask_png is None:
-            raise ValueError("a fire observation needs its mask and geo-reference to be placed")
+        on_ground = observation.view_enu_m is not None and observation.fire_outlines_enu_m is not None
+        if observation.H_ground_from_image is None or (observation.mask_png is None and not on_ground):
+            raise ValueError("a fire observation needs its geo-reference, and its mask or its outlines on the "
+                             "ground, to be placed")
 
     def add(self, observation: m.FireObservation) -> int:
-        """Put one observation on the map (its mask and geo-reference); how many cells it showed on fire."""
+        """Put one observation on the map: its view and fire outlines on the ground when it carries them
+        (nothing decoded), else its mask warped by its geo-reference; how many cells it showed on fire."""
         self.check(observation)
-        labels = cv2.imdecode(np.frombuffer(observation.mask_png, np.uint8), cv2.IMREAD_UNCHANGED)
-        if labels is None or labels.ndim != 2:
-            raise ValueError("the fire mask is not a one-channel PNG")
         t_s = self.seconds(observation.stamp_ns)
+        source = observation.uav      # a UAV's cameras share its viewpoint, and so their errors: one vote
+        kind = {"flaming": observation.channel == m.Channel.VISUAL, "infrared": observation.channel == m.Channel.IR}
+        if observation.view_enu_m is not None and observation.fire_outlines_enu_m is not None:
+            cells = self.map.add_outlines(observation.view_enu_m, observation.fire_outlines_enu_m,
+                                          observation.H_ground_from_image, t_s, source, **kind)
+        else:
+            labels = cv2.imdecode(np.frombuffer(observation.mask_png, np.uint8), cv2.IMREAD_UNCHANGED)
+            if labels is None or labels.ndim != 2:
+                raise ValueError("the fire mask is not a one-channel PNG")
+            cells = self.map.add(labels == m.MASK_GROUND_FIRE, observation.H_ground_from_image, t_s, source, **kind)
         if observation.flame_height_m is not None and observation.flame_length_m is not None:
             self.flames.append((t_s, observation.flame_height_m.value, observation.flame_length_m.value))
-        source = observation.uav      # a UAV's cameras share its viewpoint, and so their errors: one vote
-        cells = self.map.add(labels == m.MASK_GROUND_FIRE, observation.H_ground_from_image, t_s, source,
-                             flaming=observation.channel == m.Channel.VISUAL,
-                             infrared=observation.channel == m.Channel.IR)
         if len(observation.base_enu_m):
             cells += self.map.add_points(np.asarray(observation.base_enu_m)[:, :2], t_s, source)
         if cells:

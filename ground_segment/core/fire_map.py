@@ -1,8 +1,9 @@
 """The fire on a ground raster, from every observation: the burnt area, the active front and its rate
 of spread (the core of the Event Monitoring Service).
 
-Each observation (a fire mask and its frame's ground homography) is warped onto a raster of the
-ground (ENU metres, ``resolution_m`` cells), one layer per source (a UAV). A cell remembers, per
+Each observation (its view and fire outlined on the ground, or a fire mask and its frame's ground
+homography) is put on a raster of the ground (ENU metres, ``resolution_m`` cells), one layer per source
+(a UAV). A cell remembers, per
 source, when it was first seen on fire, when last seen flaming, when last seen in view without fire,
 when first seen at all, and how steeply it was last seen. The burnt area at t is a vote of the
 sources (:meth:`FireMap.burnt`); the active front is the burnt area's outline where the fire arrived
@@ -60,6 +61,17 @@ class GroundGrid:
         return np.round(uv1[:, 1::-1] / uv1[:, 2:]).astype(int)
 
 
+def _singular_ratio(J: np.ndarray) -> np.ndarray:
+    """(N,) the smaller singular value of each 2×2 of J (N, 2, 2) over the larger (0 for a null one), in
+    closed form: σ² = (S ± √(S² − 4 det²)) / 2 with S the sum of the squared entries."""
+    a, b, c, d = J[:, 0, 0], J[:, 0, 1], J[:, 1, 0], J[:, 1, 1]
+    total = a * a + b * b + c * c + d * d
+    det = np.abs(a * d - b * c)
+    spread = np.sqrt(np.maximum(total * total - 4 * det * det, 0.0))
+    larger = np.sqrt(0.5 * (total + spread))
+    return np.where(larger > 1e-12, det / np.maximum(larger * larger, 1e-24), 0.0)
+
+
 def view_steepness(H_ground_from_image: np.ndarray, shape: tuple[int, int], step_px: int = 16) -> np.ndarray:
     """(H, W) float32: the sine of the view's elevation over the ground at each pixel, from the
     homography alone: a pixel's ground footprint is stretched along the line of sight by
@@ -68,10 +80,104 @@ def view_steepness(H_ground_from_image: np.ndarray, shape: tuple[int, int], step
     xs, ys = np.meshgrid(np.arange(0, w + step_px, step_px, dtype=np.float64),
                          np.arange(0, h + step_px, step_px, dtype=np.float64))
     J = ground_per_pixel(np.asarray(H_ground_from_image, np.float64), np.column_stack([xs.ravel(), ys.ravel()]))
-    singular = np.linalg.svd(J, compute_uv=False)
-    coarse = (singular[:, 1] / np.maximum(singular[:, 0], 1e-12)).reshape(xs.shape).astype(np.float32)
+    coarse = _singular_ratio(J).reshape(xs.shape).astype(np.float32)
     fine = cv2.resize(coarse, (xs.shape[1] * step_px, xs.shape[0] * step_px), interpolation=cv2.INTER_LINEAR)
     return np.maximum(fine[:h, :w], 1e-3)
+
+
+STEEPNESS_STEP = 8
+"""Cells between the points where :func:`cell_steepness` evaluates the view's steepness (it is smooth)."""
+
+
+def cell_steepness(H_ground_from_image: np.ndarray, G_ground_from_raster: np.ndarray,
+                   box: tuple[int, int, int, int], step: int = STEEPNESS_STEP) -> np.ndarray:
+    """(rows, cols) float32 over the raster cells of ``box`` (u0, v0, u1, v1): the sine of the view's
+    elevation at each cell, as :func:`view_steepness` gives it at the pixel that sees the cell, from the
+    homography alone (evaluated every ``step`` cells, interpolated between); at least 1e-3."""
+    u0, v0, u1, v1 = box
+    # cv2.resize puts coarse sample k at fine k * step + (step - 1) / 2: the samples are taken there
+    centre = (step - 1) / 2
+    us = u0 + centre + np.arange(0, -(-(u1 - u0) // step), dtype=np.float64) * step
+    vs = v0 + centre + np.arange(0, -(-(v1 - v0) // step), dtype=np.float64) * step
+    uu, vv = np.meshgrid(us, vs)
+    ground = np.column_stack([uu.ravel(), vv.ravel(), np.ones(uu.size)]) @ G_ground_from_raster.T
+    pixels = ground @ np.linalg.inv(H_ground_from_image).T
+    with np.errstate(divide="ignore", invalid="ignore"):
+        pixels = pixels[:, :2] / pixels[:, 2:]
+        coarse = _singular_ratio(ground_per_pixel(H_ground_from_image, np.nan_to_num(pixels)))
+    coarse = np.nan_to_num(coarse, nan=1e-3).reshape(uu.shape).astype(np.float32)
+    fine = cv2.resize(coarse, (len(us) * step, len(vs) * step), interpolation=cv2.INTER_LINEAR)
+    return np.maximum(fine[:v1 - v0, :u1 - u0], 1e-3)
+
+
+def _to_raster(to_raster: np.ndarray, points_enu_m: np.ndarray) -> np.ndarray:
+    """(K, 2) raster (u, v) of ground points (K, 2), held within ±1e6 cells (a view that reaches the
+    horizon)."""
+    uv1 = np.column_stack([np.asarray(points_enu_m, np.float64), np.ones(len(points_enu_m))]) @ to_raster.T
+    return np.clip(uv1[:, :2] / uv1[:, 2:], -1e6, 1e6)
+
+
+FILL_SHIFT = 4
+"""Polygons are filled with vertices in sixteenths of a (fine) cell."""
+
+
+def _filled(rings: list[np.ndarray], shape: tuple[int, int]) -> np.ndarray:
+    """(rows, cols) bool: the cells near the rings (K, 2) (u, v), even-odd: OpenCV fills a cell whose centre is
+    inside or within half a cell of an edge (a view's edge, where half a cell does not matter)."""
+    out = np.zeros(shape, np.uint8)
+    polygons = [np.round(ring * (1 << FILL_SHIFT)).astype(np.int32) for ring in rings if len(ring) >= 3]
+    if polygons:
+        cv2.fillPoly(out, polygons, 1, lineType=cv2.LINE_8, shift=FILL_SHIFT)
+    return out.astype(bool)
+
+
+def _shrunk(convex: np.ndarray, by: float) -> np.ndarray:
+    """A convex polygon (K, 2) with every edge moved ``by`` inwards (its vertices where the moved edges meet);
+    (0, 2) when nothing is left."""
+    ring = convex if _signed_area(convex) > 0 else convex[::-1]
+    edges = np.roll(ring, -1, axis=0) - ring
+    lengths = np.linalg.norm(edges, axis=1)
+    keep = lengths > 1e-9
+    ring, edges, lengths = ring[keep], edges[keep], lengths[keep]
+    if len(ring) < 3:
+        return np.zeros((0, 2))
+    inward = np.column_stack([-edges[:, 1], edges[:, 0]]) / lengths[:, None]   # left of each edge (counter-clockwise)
+    starts = ring + by * inward
+    out = []
+    for i in range(len(ring)):
+        j = (i - 1) % len(ring)                      # the edge before i meets edge i at vertex i
+        a, da, b, db = starts[j], edges[j], starts[i], edges[i]
+        cross = da[0] * db[1] - da[1] * db[0]
+        if abs(cross) < 1e-12:
+            out.append(b)
+            continue
+        t = ((b - a)[0] * db[1] - (b - a)[1] * db[0]) / cross
+        out.append(a + t * da)
+    shrunk = np.array(out)
+    return shrunk if _signed_area(shrunk) > 0 else np.zeros((0, 2))
+
+
+def _signed_area(ring: np.ndarray) -> float:
+    x, y = ring[:, 0], ring[:, 1]
+    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
+
+
+def _centres_inside(rings: list[np.ndarray], shape: tuple[int, int]) -> np.ndarray:
+    """(rows, cols) bool: the cells whose centre lies inside the rings (K, 2) (u, v), even-odd, within a sixth
+    of a cell: filled three times finer over the rings' box, each cell read at its centre's fine cell (so a
+    speck smaller than a cell between the centres is not a cell on fire, as when a mask is sampled at them)."""
+    out = np.zeros(shape, bool)
+    rings = [ring for ring in rings if len(ring) >= 3]
+    if not rings:
+        return out
+    points = np.vstack(rings)
+    u0, v0 = np.maximum(np.floor(points.min(axis=0)).astype(int), 0)
+    u1, v1 = np.minimum(np.ceil(points.max(axis=0)).astype(int) + 1, (shape[1], shape[0]))
+    if u1 <= u0 or v1 <= v0:
+        return out
+    fine = _filled([(ring - (u0, v0)) * 3 + 1 for ring in rings], (3 * (v1 - v0), 3 * (u1 - u0)))
+    out[v0:v1, u0:u1] = fine[1::3, 1::3]
+    return out
 
 
 def footprint_box(H_raster_from_image: np.ndarray, image_shape: tuple[int, int],
@@ -197,6 +303,38 @@ class FireMap:
         on_fire = cv2.warpPerspective(fire.astype(np.uint8), H_box, size, flags=cv2.INTER_NEAREST) > 0
         steep = cv2.warpPerspective(view_steepness(H_ground_from_image, fire.shape), H_box, size,
                                     flags=cv2.INTER_LINEAR)
+        return self._take(box, on_fire, steep, t_s, source, flaming, infrared)
+
+    def add_outlines(self, view_enu_m: np.ndarray, fire_outlines_enu_m: list[np.ndarray],
+                     H_ground_from_image: np.ndarray, t_s: float, source: str = "", flaming: bool = True,
+                     infrared: bool = False) -> int:
+        """As :meth:`add`, from what the frame shows and its fire, already on the ground: ``view_enu_m``
+        (K, 2), the ground in view, and ``fire_outlines_enu_m`` the outlines of its fire (holes among them,
+        even-odd), both east, north m; nothing decoded or warped (the view's steepness at each cell comes
+        from the homography, on a grid of ``STEEPNESS_STEP`` cells)."""
+        if len(view_enu_m) < 3:
+            return 0
+        to_raster = np.linalg.inv(self.grid.G_ground_from_raster)
+        view = _to_raster(to_raster, view_enu_m)
+        rows, cols = self.grid.shape
+        u0, v0 = np.maximum(np.floor(view.min(axis=0)).astype(int), 0)
+        u1, v1 = np.minimum(np.ceil(view.max(axis=0)).astype(int) + 1, (cols, rows))
+        if u1 <= u0 or v1 <= v0:
+            return 0
+        origin = np.array([u0, v0], np.float64)
+        size = (v1 - v0, u1 - u0)
+        in_view = _filled([_shrunk(view - origin, 0.5)], size)    # OpenCV's half cell outside, taken back
+        on_fire = _centres_inside([_to_raster(to_raster, ring) - origin for ring in fire_outlines_enu_m], size) & in_view
+        steep = cell_steepness(np.asarray(H_ground_from_image, np.float64), self.grid.G_ground_from_raster,
+                               (u0, v0, u1, v1))
+        steep[~in_view] = 0.0
+        return self._take((u0, v0, u1, v1), on_fire, steep, t_s, source, flaming, infrared)
+
+    def _take(self, box: tuple[int, int, int, int], on_fire: np.ndarray, steep: np.ndarray, t_s: float,
+              source: str, flaming: bool, infrared: bool) -> int:
+        """Put one observation's cells of ``box`` (u0, v0, u1, v1) on the map: ``on_fire`` (rows, cols) bool
+        and ``steep`` (rows, cols) float32, the view's steepness where the cell is in view, else 0."""
+        u0, v0, u1, v1 = box
         in_view = steep > 0
         layer = self.layer(source)
         self._judged.clear()
