@@ -9,9 +9,10 @@ mask or warping it.
 
 Pixel (x, y) covers [x - 0.5, x + 0.5] × [y - 0.5, y + 0.5]. The outlines run along the pixels' edges: they
 are traced on the lattice of the mask's pixel centres, edges and corners (each edge and corner of a fire
-pixel set), whose outermost points are the edges, and simplified within a quarter of a pixel; so a ground
-cell is inside them when its centre falls in a fire pixel, as when the mask is warped to the cell with
-nearest-neighbour sampling. Pure numpy/OpenCV.
+pixel set), whose outermost points are the edges; so a ground cell is inside them exactly when its centre
+falls in a fire pixel, as when the mask is warped to the cell with nearest-neighbour sampling. (Only a
+mask whose outlines would pass the vertex bound is simplified, a quarter of a pixel at a time.) Pure
+numpy/OpenCV.
 """
 
 from __future__ import annotations
@@ -19,6 +20,9 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
+MAX_SIMPLIFY = 8.0
+"""Outlines are simplified at most within this many lattice steps (4 pixels) to fit their vertex bound; past
+it the smallest are left out."""
 HORIZON_MARGIN = 1e-3
 """The view is cut where a point's homogeneous weight falls to this fraction of the largest of the image's
 corners (about a thousand times as far as the nearest corner): beyond it lies the horizon."""
@@ -58,7 +62,8 @@ def _cut(polygon: np.ndarray, weights: np.ndarray, floor: float) -> np.ndarray:
 def outlines_on_ground(mask: np.ndarray, H_ground_from_image: np.ndarray, max_points: int = 20_000) -> list[np.ndarray]:
     """The outlines (each (K, 2) east, north m) of the regions of ``mask`` (H, W) bool on the ground under
     H, their holes among them (even-odd), with at most ``max_points`` vertices in all (a mask of speckles is
-    simplified further until they fit). Outlines beyond the horizon are left out. [] for an empty mask."""
+    simplified until they fit, and past ``MAX_SIMPLIFY`` its smallest outlines left out). Outlines beyond the
+    horizon are left out. [] for an empty mask."""
     rows, cols = np.nonzero(mask.any(axis=1))[0], np.nonzero(mask.any(axis=0))[0]
     if not len(rows):
         return []
@@ -68,12 +73,15 @@ def outlines_on_ground(mask: np.ndarray, H_ground_from_image: np.ndarray, max_po
     lattice[1::2, 1::2] = crop                        # pixel centres; then their edges and corners
     lattice = cv2.dilate(lattice, np.ones((3, 3), np.uint8))
     contours, _ = cv2.findContours(lattice, cv2.RETR_CCOMP, cv2.CHAIN_APPROX_SIMPLE)
-    tolerance = 0.5                                   # lattice steps: a quarter of a pixel
-    while True:
+    rings = [c.reshape(-1, 2) for c in contours]
+    tolerance = 0.5                                   # lattice steps: a quarter of a pixel, doubled until they fit
+    while sum(len(r) for r in rings) > max_points and tolerance <= MAX_SIMPLIFY:
         rings = [cv2.approxPolyDP(c, tolerance, True).reshape(-1, 2) for c in contours]
-        if sum(len(r) for r in rings) <= max_points:
-            break
         tolerance *= 2
+    if sum(len(r) for r in rings) > max_points:       # speckles beyond simplifying: the largest rings kept
+        rings.sort(key=lambda r: -abs(cv2.contourArea(r.astype(np.float32))))
+        counts = np.cumsum([len(r) for r in rings])
+        rings = rings[:int(np.searchsorted(counts, max_points, side="right"))]
     H = np.asarray(H_ground_from_image, np.float64)
     outlines = []
     for ring in rings:
