@@ -10,6 +10,7 @@ import pytest
 from aiip_core.on_ground import outlines_on_ground, view_on_ground
 from geometry.camera import CameraPose, homography_image_from_ground, intrinsics
 from ground_segment.core.fire_map import FireMap, GroundGrid, _centres_inside
+from tests.conftest import SHARED_DATA
 
 
 def _blobs(rng: np.random.Generator, shape=(120, 160)) -> np.ndarray:
@@ -109,3 +110,18 @@ def test_an_observation_of_before_the_outlines_is_still_placed_from_its_mask():
     grid = GroundGrid(-100, 0, 100, 200, 0.25)
     from_mask, from_outlines = EventMonitor(grid).add(older), EventMonitor(grid).add(current)
     assert from_mask > 500 and abs(from_outlines - from_mask) <= 0.03 * from_mask
+
+
+REAL_MASKS = sorted((SHARED_DATA / "flame3_wilamette" / "labels").glob("*.png")) \
+    + sorted((SHARED_DATA / "fire_rgb_yang2021" / "masks").glob("*.png"))
+
+
+@pytest.mark.skipif(not REAL_MASKS, reason=f"real fire masks not present under {SHARED_DATA}")
+@pytest.mark.parametrize("path", REAL_MASKS, ids=lambda p: f"{p.parent.parent.name}/{p.name}")
+def test_the_outlines_of_real_fire_masks_hold_exactly_their_pixels(path):
+    """FLAME 3's fire labels and fire_rgb_yang2021's masks (real burns and photos, nobody on the team drew them):
+    the cells whose centre lies inside their outlines are their pixels."""
+    mask = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE) > 0
+    rings = outlines_on_ground(mask, np.eye(3))
+    inside = _centres_inside(rings, mask.shape)
+    assert mask.any() and (inside == mask).all(), f"{(inside != mask).sum()} of {mask.sum()} pixels differ"
