@@ -6,9 +6,9 @@ for each other, :class:`~service_layer.pairing.FramePairing`), it segments the f
 visual fire confirmed by the same UAV's infrared view when it has one), finds the flame tips and their
 bases (:mod:`.core.fire_front`), places the bases on the ground with their covariance (through the
 geo-reference's homography and its uncertainty) and publishes ``aiip/<uav>/<cam>/fire``
-(:class:`~bbcs.messages.FireObservation`: a PNG mask, 1 fire on the ground, 2 flames; the view and the
-fire on the ground outlined in the mission frame (:mod:`aiip_core.on_ground`); and the mask's connected
-regions located on the ground, infrared ones with their hottest temperature).
+(:class:`~bbcs.messages.FireObservation`: a PNG mask, 1 fire on the ground, 2 flames; with ``outlines``, the
+view and the fire on the ground outlined in the mission frame (:mod:`aiip_core.on_ground`); and the mask's
+connected regions located on the ground, infrared ones with their hottest temperature).
 """
 
 from __future__ import annotations
@@ -42,6 +42,9 @@ class Params(BaseModel):
     model_config = ConfigDict(extra="forbid")
     flame_model: FilePath | None = Field(None, description="a visual flame classifier (comets aiip train-flames); "
                                                        "default: the colour rule")
+    outlines: bool = Field(False, description="also publish the view and the ground fire outlined on the ground, "
+                                              "which EMS adds without decoding the mask (on real masks 7-13 times "
+                                              "the mask's bytes: docs/fire.md)")
 
 
 class FireService(StreamService):
@@ -62,14 +65,17 @@ class FireService(StreamService):
     @classmethod
     def from_params(cls, board, params: Params, **streams: str) -> FireService:
         """The service of its declared parameters (the flame model read now: ValueError naming the file)."""
-        return cls(board, **streams, flames=FlameModel.load(params.flame_model) if params.flame_model is not None else None)
+        return cls(board, **streams, flames=FlameModel.load(params.flame_model) if params.flame_model is not None else None,
+                   outlines=params.outlines)
 
     def __init__(self, board: Blackboard, *, uav: str = "*", camera: str = "*",
                  infrared: InfraredParams = InfraredParams(), visual: VisualParams = VisualParams(),
-                 front: FrontParams = FrontParams(), flames: FlameModel | None = None) -> None:
-        """``flames``: a trained flame classifier for the visual frames (else the colour rule)."""
+                 front: FrontParams = FrontParams(), flames: FlameModel | None = None, outlines: bool = False) -> None:
+        """``flames``: a trained flame classifier for the visual frames (else the colour rule); ``outlines``: the
+        observations carry the view and the ground fire outlined on the ground too."""
         super().__init__(board, uav=uav, camera=camera)
         self.flames = flames
+        self.outlines = outlines
         self.infrared, self.visual, self.front = infrared, visual, front
         self.infrared_seen: dict[str, tuple[int, np.ndarray, np.ndarray]] = {}   # uav: stamp, mask, H_ground
         self.unconfirmed_px = 0
@@ -121,10 +127,10 @@ class FireService(StreamService):
             _, up, px_per_m = vertical_at(flames, K, H, ground)
             if px_per_m >= self.front.min_px_per_m:      # where flames show their base, it is burning ground
                 labels[standing_edge(flames, fire, up)] = m.MASK_GROUND_FIRE
-        fields: dict = {"mask_png": cv2.imencode(".png", labels)[1].tobytes(),     # a blank one is small
-                        "view_enu_m": view_on_ground(H, size),
-                        "fire_outlines_enu_m": outlines_on_ground(labels == m.MASK_GROUND_FIRE, H,
-                                                                  m.MAX_OUTLINE_VERTICES)}
+        fields: dict = {"mask_png": cv2.imencode(".png", labels)[1].tobytes()}     # a blank one is small
+        if self.outlines:
+            fields.update(view_enu_m=view_on_ground(H, size),
+                          fire_outlines_enu_m=outlines_on_ground(labels == m.MASK_GROUND_FIRE, H, m.MAX_OUTLINE_VERTICES))
         height = length = None
         if flames is not None and yellow.any():
             geometry = front_geometry(fire, yellow, K, H, ground, self.front)

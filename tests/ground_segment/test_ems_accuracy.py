@@ -19,12 +19,13 @@ from uav_agents.world import World
 CAMERAS = (("marvin", "ir"), ("marvin", "visual"), ("heron", "visual"), ("karma", "visual"))
 
 
-@pytest.fixture(scope="module")
-def fronts():
-    """(front, truth) every 20 s from 60 to 140 s, each camera at its frame rate."""
+@pytest.fixture(scope="module", params=[False, True], ids=["from-masks", "from-outlines"])
+def fronts(request):
+    """(front, truth) every 20 s from 60 to 140 s, each camera at its frame rate; the observations placed from
+    their masks (the default) or from their outlines on the ground (the fire service's ``outlines``)."""
     scenario = load_scenario("gestosa_g520")
     world = World(scenario)
-    service, params = FireService(board=None), MonitorParams()
+    service, params = FireService(board=None, outlines=request.param), MonitorParams()
     monitor = EventMonitor(GroundGrid(-20, -20, 120, 120, 0.25), params)
     origin = LocalFrame(scenario.origin.lat_deg, scenario.origin.lon_deg, scenario.origin.alt_m)
     out = []
