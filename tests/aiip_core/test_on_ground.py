@@ -125,3 +125,24 @@ def test_the_outlines_of_real_fire_masks_hold_exactly_their_pixels(path):
     rings = outlines_on_ground(mask, np.eye(3))
     inside = _centres_inside(rings, mask.shape)
     assert mask.any() and (inside == mask).all(), f"{(inside != mask).sum()} of {mask.sum()} pixels differ"
+
+
+def test_outlines_past_their_bound_are_refused_and_far_ones_cost_nothing():
+    """Bad input: more vertices than a fire observation may carry is a clear refusal; a view and fire a
+    thousand kilometres off (a wrong geo-reference, a hostile writer) put nothing on the raster."""
+    from bbcs import codec, messages as m
+    from bbcs.errors import InvalidMessage
+
+    H = _H_ground_from_image(-90.0)
+    base = dict(stamp_ns=1, uav="marvin", camera="ir", seq=1, channel="ir", threshold=500.0, fire_area_px=1,
+                H_ground_from_image=H, view_enu_m=view_on_ground(H, (640, 480)))
+    square = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])
+    circle = np.column_stack([np.cos(np.linspace(0, 6.28, m.MAX_OUTLINE_VERTICES // 2 + 1)),
+                              np.sin(np.linspace(0, 6.28, m.MAX_OUTLINE_VERTICES // 2 + 1))])
+    too_many = [circle, circle + 3.0]
+    payload = codec.encode(m.FireObservation.model_construct(**base, fire_outlines_enu_m=too_many))
+    with pytest.raises(InvalidMessage, match="fire_outlines_enu_m has more than 20000 vertices"):
+        codec.decode(payload, m.FireObservation)
+    far = FireMap(GroundGrid(-100, -100, 100, 100, 0.25))
+    assert far.add_outlines(square * 1e6 + 1e9, [square * 1e6 + 1e9], H, 1.0, "x") == 0
+    assert not far.layers or not np.isfinite(far.layers["x"].viewed_s).any()
