@@ -65,10 +65,16 @@ def contributed_roles(choices: dict) -> list[tuple[str, str, list[str]]]:
     return roles
 
 
-def unclaimed_settings(settings: list[str], roles: list[tuple[str, str, list[str]]]) -> list[str]:
-    """The ``--set`` values no role's command line carries (each plug-in passes on those of its own)."""
-    passed = {argv[i + 1] for _, _, argv in roles for i, arg in enumerate(argv[:-1]) if arg == "--set"}
-    return [setting for setting in settings if setting not in passed]
+def check_settings(choices: dict) -> None:
+    """Fail, before anything starts, on a ``--set`` that a plug-in refuses or that no role's command line
+    carries (each plug-in passes on those of its own). The roles made to see it are not started: those are
+    made after the preparations, when the world's epoch is taken."""
+    passed = {argv[i + 1] for _, _, argv in contributed_roles(choices) for i, arg in enumerate(argv[:-1])
+              if arg == "--set"}
+    unclaimed = [setting for setting in choices["set"] if setting not in passed]
+    if unclaimed:
+        raise options.fail(f"--set {unclaimed[0]!r}: no role comets up starts runs "
+                           f"{unclaimed[0].partition('.')[0]!r} (`comets services list`)", 2)
 
 
 def preparations(choices: dict) -> list[tuple[str, list[str]]]:
@@ -179,11 +185,8 @@ def up(
             raise options.fail(str(exc), 2) from None
     choices = {"scenario": scenario, "speed": speed, "duration": duration, "workers": workers,
                "isolate": isolate, "dashboard_port": dashboard_port if dashboard else None, "set": list(set_ or [])}
-    roles = contributed_roles(choices)                   # a --set they refuse is said before anything starts
-    unclaimed = unclaimed_settings(choices["set"], roles)
-    if unclaimed:
-        raise options.fail(f"--set {unclaimed[0]!r}: no role comets up starts runs "
-                           f"{unclaimed[0].partition('.')[0]!r} (`comets services list`)", 2)
+    if choices["set"]:
+        check_settings(choices)                          # said before anything starts
     if cores is not None:                                # the children read it: their workers and pools
         os.environ[CORES_ENV] = str(cores)
     wake = threading.Event()
@@ -205,6 +208,7 @@ def up(
                 typer.echo(f"{label} ...", err=True)
                 if children.run_once(*argv, interrupted=interrupted) is None:
                     raise options.fail("interrupted", 130)
+            roles = contributed_roles(choices)           # after the preparations: the world's epoch is taken now
             started = [(role, name, children.start(label, *argv, *common, stage=stop_stage(role)))
                        for label, (role, name, argv) in zip(labels(roles), roles)]
             with Blackboard(client, component="up") as board:
