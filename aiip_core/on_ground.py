@@ -35,10 +35,9 @@ def view_on_ground(H_ground_from_image: np.ndarray, size_px: tuple[int, int]) ->
     corners = np.array([[-0.5, -0.5], [w - 0.5, -0.5], [w - 0.5, h - 0.5], [-0.5, h - 0.5]], np.float64)
     H = np.asarray(H_ground_from_image, np.float64)
     weights = np.column_stack([corners, np.ones(4)]) @ H[2]
-    floor = HORIZON_MARGIN * weights.max()
     if weights.max() <= 0:
         return np.zeros((0, 2))
-    kept = _cut(corners, weights, floor)
+    kept = _cut(corners, weights, HORIZON_MARGIN * weights.max())
     if len(kept) < 3:
         return np.zeros((0, 2))
     ground = np.column_stack([kept, np.ones(len(kept))]) @ H.T

@@ -127,10 +127,11 @@ class FireService(StreamService):
             _, up, px_per_m = vertical_at(flames, K, H, ground)
             if px_per_m >= self.front.min_px_per_m:      # where flames show their base, it is burning ground
                 labels[standing_edge(flames, fire, up)] = m.MASK_GROUND_FIRE
+        on_ground = labels == m.MASK_GROUND_FIRE
         fields: dict = {"mask_png": cv2.imencode(".png", labels)[1].tobytes()}     # a blank one is small
         if self.outlines:
             fields.update(view_enu_m=view_on_ground(H, size),
-                          fire_outlines_enu_m=outlines_on_ground(labels == m.MASK_GROUND_FIRE, H, m.MAX_OUTLINE_VERTICES))
+                          fire_outlines_enu_m=outlines_on_ground(on_ground, H, m.MAX_OUTLINE_VERTICES))
         height = length = None
         if flames is not None and yellow.any():
             geometry = front_geometry(fire, yellow, K, H, ground, self.front)
@@ -145,7 +146,7 @@ class FireService(StreamService):
                                 outline_enu_m=r.outline_m,
                                 radius_m=r.radius_m,
                                 peak_k=r.peak if kelvin is not None else None)
-                   for r in fire_regions(fire, H, georef.h_cov, kelvin, on_ground=labels == m.MASK_GROUND_FIRE)]
+                   for r in fire_regions(fire, H, georef.h_cov, kelvin, on_ground=on_ground)]
         return m.FireObservation(
             stamp_ns=frame.stamp_ns, uav=frame.uav, camera=frame.camera, seq=frame.seq, channel=frame.channel,
             threshold=value, fire_area_px=area, H_ground_from_image=H,

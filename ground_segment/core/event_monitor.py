@@ -34,6 +34,11 @@ class MonitorParams:
     grow_from_evidence: bool = True  # fewer eyes suffice where the claim touches fire the evidence carries
 
 
+def _outlined(observation: m.FireObservation) -> bool:
+    """Whether an observation carries its view and fire outlined on the ground (the fire service's ``outlines``)."""
+    return observation.view_enu_m is not None and observation.fire_outlines_enu_m is not None
+
+
 class EventMonitor:
     """The fire as seen so far, on ``grid``; times are seconds after ``t0_ns``."""
 
@@ -54,8 +59,7 @@ class EventMonitor:
     @staticmethod
     def check(observation: m.FireObservation) -> None:
         """Raise ValueError when the observation cannot be placed on the map."""
-        on_ground = observation.view_enu_m is not None and observation.fire_outlines_enu_m is not None
-        if observation.H_ground_from_image is None or (observation.mask_png is None and not on_ground):
+        if observation.H_ground_from_image is None or (observation.mask_png is None and not _outlined(observation)):
             raise ValueError("a fire observation needs its geo-reference, and its mask or its outlines on the "
                              "ground, to be placed")
 
@@ -66,7 +70,7 @@ class EventMonitor:
         t_s = self.seconds(observation.stamp_ns)
         source = observation.uav      # a UAV's cameras share its viewpoint, and so their errors: one vote
         kind = {"flaming": observation.channel == m.Channel.VISUAL, "infrared": observation.channel == m.Channel.IR}
-        if observation.view_enu_m is not None and observation.fire_outlines_enu_m is not None:
+        if _outlined(observation):
             cells = self.map.add_outlines(observation.view_enu_m, observation.fire_outlines_enu_m,
                                           observation.H_ground_from_image, t_s, source, **kind)
         else:

@@ -55,10 +55,15 @@ class GroundGrid:
         uv1 = np.column_stack([cells_vu[:, 1], cells_vu[:, 0], np.ones(len(cells_vu))])
         return (uv1 @ self.G_ground_from_raster.T)[:, :2]
 
+    def to_raster(self, points_enu_m: np.ndarray) -> np.ndarray:
+        """(N, 2) raster (u, v), in cells, of ground points (N, 2) east, north (cell centres at integers)."""
+        uv1 = np.column_stack([np.asarray(points_enu_m, np.float64), np.ones(len(points_enu_m))]) \
+            @ np.linalg.inv(self.G_ground_from_raster).T
+        return uv1[:, :2] / uv1[:, 2:]
+
     def to_cells(self, points_enu_m: np.ndarray) -> np.ndarray:
         """(N, 2) (row, column) of the cells ground points (N, 2) east, north fall in (maybe off the raster)."""
-        uv1 = np.column_stack([points_enu_m, np.ones(len(points_enu_m))]) @ np.linalg.inv(self.G_ground_from_raster).T
-        return np.round(uv1[:, 1::-1] / uv1[:, 2:]).astype(int)
+        return np.round(self.to_raster(points_enu_m)[:, ::-1]).astype(int)
 
 
 def _singular_ratio(J: np.ndarray) -> np.ndarray:
@@ -108,13 +113,6 @@ def cell_steepness(H_ground_from_image: np.ndarray, G_ground_from_raster: np.nda
     coarse = np.nan_to_num(coarse, nan=1e-3).reshape(uu.shape).astype(np.float32)
     fine = cv2.resize(coarse, (len(us) * step, len(vs) * step), interpolation=cv2.INTER_LINEAR)
     return np.maximum(fine[:v1 - v0, :u1 - u0], 1e-3)
-
-
-def _to_raster(to_raster: np.ndarray, points_enu_m: np.ndarray) -> np.ndarray:
-    """(K, 2) raster (u, v) of ground points (K, 2), held within ±1e6 cells (a view that reaches the
-    horizon)."""
-    uv1 = np.column_stack([np.asarray(points_enu_m, np.float64), np.ones(len(points_enu_m))]) @ to_raster.T
-    return np.clip(uv1[:, :2] / uv1[:, 2:], -1e6, 1e6)
 
 
 FILL_SHIFT = 4
@@ -314,8 +312,10 @@ class FireMap:
         from the homography, on a grid of ``STEEPNESS_STEP`` cells)."""
         if len(view_enu_m) < 3:
             return 0
-        to_raster = np.linalg.inv(self.grid.G_ground_from_raster)
-        view = _to_raster(to_raster, view_enu_m)
+        def to_raster(points_enu_m: np.ndarray) -> np.ndarray:      # held within ±1e6 cells (the horizon)
+            return np.clip(self.grid.to_raster(points_enu_m), -1e6, 1e6)
+
+        view = to_raster(view_enu_m)
         rows, cols = self.grid.shape
         u0, v0 = np.maximum(np.floor(view.min(axis=0)).astype(int), 0)
         u1, v1 = np.minimum(np.ceil(view.max(axis=0)).astype(int) + 1, (cols, rows))
@@ -324,7 +324,7 @@ class FireMap:
         origin = np.array([u0, v0], np.float64)
         size = (v1 - v0, u1 - u0)
         in_view = _filled([_shrunk(view - origin, 0.5)], size)    # OpenCV's half cell outside, taken back
-        on_fire = _centres_inside([_to_raster(to_raster, ring) - origin for ring in fire_outlines_enu_m], size) & in_view
+        on_fire = _centres_inside([to_raster(ring) - origin for ring in fire_outlines_enu_m], size) & in_view
         steep = cell_steepness(np.asarray(H_ground_from_image, np.float64), self.grid.G_ground_from_raster,
                                (u0, v0, u1, v1))
         steep[~in_view] = 0.0
