@@ -1,7 +1,7 @@
 """The AIIP on real imagery: every real data set of ../shared/data, each function that applies, with the
 baselines in the same run, on one core (``cv2.setNumThreads(1)``).
 
-    .venv/bin/python bench/bench_real.py [--quick] [--section matching|pairs|unrelated|clips|tracking|georef|video]
+    .venv/bin/python bench/bench_real.py [--quick] [--section matching|pairs|unrelated|clips|tracking|georef|video|outlines]
 
 1. **matching**: known motions applied to real photographs (``evaluation.known_motions``): 640×480 pairs
    cut from DJI nadir photos, UAV123 frames, fire photos, graf, FLAME 3 (visual, the thermal JPEG, the
@@ -26,6 +26,8 @@ baselines in the same run, on one core (``cv2.setNumThreads(1)``).
    blackboard (decoded, re-encoded as the blackboard's JPEG): the frames' PSNR against the clip's own, and
    the stabiliser on them against SIFT's homographies of the clip's own frames, beside the stabiliser on
    the clip's own frames in the same run (the baseline).
+8. **outlines**: the fire service's outlines on the ground (``--set fire.outlines=true``) of every real fire
+   mask: exact or not, their bytes against the mask's PNG, outlining against decoding the PNG.
 
 A data set that is absent is skipped with the reason.
 """
@@ -404,8 +406,43 @@ class _Fix:
         self.state, self.centre = state, centre
 
 
+def section_outlines() -> None:
+    """The fire service's outlines on the ground (``aiip_core.on_ground``) of every real fire mask: exact (the
+    cells whose centre lies inside are the mask's pixels), their size as float64 and float32 against the
+    mask's own PNG, and the time to outline against the time to decode that PNG (the baseline)."""
+    from aiip_core.on_ground import outlines_on_ground
+    from ground_segment.core.fire_map import _centres_inside
+
+    for name, folder in (("FLAME 3 labels", DATA / "flame3_wilamette" / "labels"),
+                         ("fire_rgb_yang2021 masks", DATA / "fire_rgb_yang2021" / "masks")):
+        paths = sorted(folder.glob("*.png"))
+        if not paths:
+            print(f"outlines {name}: skipped, {folder} is absent")
+            continue
+        rows = []
+        for path in paths:
+            png = path.read_bytes()
+            mask = cv2.imdecode(np.frombuffer(png, np.uint8), cv2.IMREAD_GRAYSCALE) > 0
+            start = time.perf_counter()
+            rings = outlines_on_ground(mask, np.eye(3))
+            outline_ms = (time.perf_counter() - start) * 1e3
+            start = time.perf_counter()
+            cv2.imdecode(np.frombuffer(png, np.uint8), cv2.IMREAD_GRAYSCALE)
+            decode_ms = (time.perf_counter() - start) * 1e3
+            vertices = sum(len(r) for r in rings)
+            own_png = len(cv2.imencode(".png", mask.astype(np.uint8))[1])
+            rows.append((bool((_centres_inside(rings, mask.shape) == mask).all()), vertices, 16 * vertices / own_png,
+                         8 * vertices / own_png, outline_ms, decode_ms))
+        exact, vertices, ratio64, ratio32, outline_ms, decode_ms = zip(*rows)
+        print(f"outlines {name:24s} | {len(rows)} masks, exact {sum(exact)}/{len(rows)}, vertices median "
+              f"{statistics.median(vertices):.0f} (max {max(vertices)}) | bytes / the mask's PNG: float64 "
+              f"{statistics.median(ratio64):.1f} (max {max(ratio64):.1f}), float32 {statistics.median(ratio32):.1f} | "
+              f"outlining {statistics.median(outline_ms):.2f} ms against decoding the PNG "
+              f"{statistics.median(decode_ms):.2f} ms", flush=True)
+
+
 SECTIONS = {"matching": None, "pairs": section_pairs, "unrelated": section_unrelated, "clips": section_clips,
-            "tracking": section_tracking, "video": section_video}
+            "tracking": section_tracking, "video": section_video, "outlines": section_outlines}
 
 
 def main() -> None:
