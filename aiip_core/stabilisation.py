@@ -3,7 +3,14 @@
 Each frame is matched against the current reference (the motion predicted from
 the previous frames is the guess, so matching is guided from the start); when
 the support or the overlap with the reference falls too low, the previous frame
-becomes the reference. The reference's pyramid and its selected blocks are made
+becomes the reference (at once, without a search, when the guess already puts
+the frame mostly outside it). The predicted motion is the mean of the last
+motions, not the last one alone: a vibrating camera's jitter, random from frame
+to frame, enters one motion twice and the mean of three about half as much. The
+search around the guess is as wide as the prediction recently missed (at least
+the matching's own window, at most three times it), so a camera whose jitter
+outgrows the window is still found around its guess rather than searched for
+from scratch. The reference's pyramid and its selected blocks are made
 once (:func:`~aiip_core.homography.prepare`), and the reference's blocks
 are searched in each new frame. The chain of homographies is kept, so every frame still
 relates to the first frame of the sequence: ``H_first_from_cur =
@@ -18,20 +25,23 @@ frame): the chain cannot cross frames that relate to nothing before them.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from collections import deque
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from aiip_core.features import FeatureParams, select
 from aiip_core.homography import HomographyFailure, HomographyFit, estimate, prepare, reversed_fit
 from aiip_core.matching import MatchParams
-from aiip_core.pyramid import Pyramid
+from aiip_core.pyramid import Pyramid, coarse_levels
 
 
 @dataclass(frozen=True)
 class StabiliserParams:
     min_inliers: int = 40
     min_overlap: float = 0.5
+    motion_memory: int = 3       # the last motions whose mean predicts the next one
+    miss_margin: float = 1.25    # the search around the prediction: this times its largest recent miss
     match: MatchParams = MatchParams(fallback=None)   # a weak match renews the reference: no slow search first
     rescue: MatchParams = MatchParams()               # for a frame the previous one does not match on the coarse level
 
@@ -69,6 +79,14 @@ def overlap(H_ref_from_cur: np.ndarray, width: int, height: int, samples: int = 
     return float(inside.mean())
 
 
+def miss_px(predicted: np.ndarray, found: np.ndarray, width: int, height: int) -> float:
+    """Largest distance (px) between where two homographies put a 3×3 grid of the frame's inner points."""
+    xs, ys = np.meshgrid(np.linspace(width / 6, 5 * width / 6, 3), np.linspace(height / 6, 5 * height / 6, 3))
+    points = np.column_stack([xs.ravel(), ys.ravel(), np.ones(9)])
+    a, b = points @ predicted.T, points @ found.T
+    return float(np.max(np.linalg.norm(a[:, :2] / a[:, 2:] - b[:, :2] / b[:, 2:], axis=1)))
+
+
 class Stabiliser:
     """Feed grey frames in order with :meth:`step`; it owns the reference and the chain."""
 
@@ -77,7 +95,9 @@ class Stabiliser:
         self.rng = rng or np.random.default_rng(0)
         self._ref = None             # (index, pyramid, H_first_from_ref)
         self._prev = None            # (index, pyramid, H_first_from_prev, H_ref_from_prev)
-        self._last_motion = np.eye(3)  # H_prev_from_cur of the last frame (constant motion predicts the next)
+        self._motions: deque[np.ndarray] = deque(maxlen=params.motion_memory)  # H_prev_from_cur, last frames
+        self._misses_px: deque[float] = deque(maxlen=params.motion_memory)     # their prediction's misses
+        self._searches: dict[int, MatchParams] = {}
         self._count = 0
         self._segment = 0
         self._lost = False
@@ -88,12 +108,33 @@ class Stabiliser:
         found = estimate(ref, frame, params or self.params.match, guess=np.linalg.inv(guess), rng=self.rng)
         return reversed_fit(found) if found else found
 
+    def _predicted_motion(self) -> np.ndarray:
+        """H_prev_from_cur expected of the next frame: the mean of the last motions (a vibrating camera's jitter
+        enters the last motion twice, a mean of three of them about half as much; the element-wise mean of
+        homographies normalised to h33 = 1, near enough for motions between frames)."""
+        if not self._motions:
+            return np.eye(3)
+        mean = np.mean(self._motions, axis=0)
+        return mean / mean[2, 2]
+
+    def _search_params(self, shape: tuple[int, int]) -> MatchParams:
+        """The matching's params with the search around the guess wide enough for the last misses of the
+        prediction (a vibrating camera's), at least the params' own window, at most three times it."""
+        base = self.params.match
+        scale = 2.0 ** -coarse_levels(shape, base.coarse_min_side_px)
+        need = int(np.ceil(max(self._misses_px, default=0.0) * scale * self.params.miss_margin))
+        window = int(np.clip(need, base.guess_window_px, 3 * base.guess_window_px))
+        if window not in self._searches:
+            self._searches[window] = replace(base, guess_window_px=window)
+        return self._searches[window]
+
     def _start(self, index: int, frame: Pyramid) -> Step:
         """Make a frame the first of a (new) segment."""
         identity = np.eye(3)
         self._ref = (index, frame, identity)
         self._prev = (index, frame, identity, identity)
-        self._last_motion = identity
+        self._motions.clear()
+        self._misses_px.clear()
         return Step(index, "ok", index, identity, identity, None, 0, np.zeros((0, 2)), 0.0, segment=self._segment)
 
     def step(self, gray: np.ndarray) -> Step:
@@ -105,17 +146,22 @@ class Stabiliser:
         if self._ref is None:
             return self._start(index, frame)
         ref_index, ref, H_first_from_ref = self._ref
-        guess = self._prev[3] @ self._last_motion        # the camera keeps moving as it did
-        fit = self._match(frame, ref, guess)
+        motion = self._predicted_motion()
+        guess = self._prev[3] @ motion                   # the camera keeps moving as it did
+        search = self._search_params(gray.shape)
+        if self._prev[0] != ref_index and overlap(guess, w, h) < self.params.min_overlap:
+            fit = HomographyFailure("the guess leaves the reference")
+        else:
+            fit = self._match(frame, ref, guess, search)
         weak = (not fit) or fit.n_inliers < self.params.min_inliers or overlap(fit.H, w, h) < self.params.min_overlap
         if weak and self._prev[0] != ref_index:          # renew the reference with the previous frame
             prev_index, prev, H_first_from_prev, _ = self._prev
             self._ref = (prev_index, prev, H_first_from_prev)
             ref_index, ref, H_first_from_ref = self._ref
-            fit = self._match(frame, ref, self._last_motion)
+            fit = self._match(frame, ref, motion, search)
         if not fit or fit.n_inliers < self.params.min_inliers // 2:
             if self._prev[0] == ref_index:               # even the previous frame: search it thoroughly
-                rescued = self._match(frame, ref, self._last_motion, self.params.rescue)
+                rescued = self._match(frame, ref, motion, self.params.rescue)
                 if rescued and rescued.n_inliers >= self.params.min_inliers // 2:
                     fit = rescued
         if not fit or fit.n_inliers < self.params.min_inliers // 2:
@@ -133,7 +179,8 @@ class Stabiliser:
         H_prev_from_cur /= H_prev_from_cur[2, 2]
         prev_index = self._prev[0]
         self._prev = (index, frame, H_first_from_cur, fit.H)
-        self._last_motion = H_prev_from_cur
+        self._misses_px.append(miss_px(motion, H_prev_from_cur, w, h))
+        self._motions.append(H_prev_from_cur)
         self._lost = False
         return Step(index, "ok", ref_index, fit.H, H_first_from_cur, H_prev_from_cur, fit.n_inliers,
                     fit.outliers_a, fit.residual_px, fit.matches.a[fit.inliers], segment=self._segment,

@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 from aiip_core.homography import corner_error_px
+from aiip_core import homography, stabilisation
 from aiip_core.stabilisation import Stabiliser, overlap
 from uav_agents.scenario import load_scenario
 from uav_agents.world import World
@@ -60,3 +61,37 @@ def test_a_blank_frame_is_a_failure_step_and_the_next_recovers(marvin_sequence):
     recovered = stabiliser.step(frames[2])
     assert recovered.status == "ok"
     assert recovered.prev_index == 0                # its frame-to-frame motion is to frame 0, not the blank one
+
+
+def test_a_vibrating_camera_is_found_around_its_predicted_motion(monkeypatch):
+    """A camera drifting 30 px a frame with ±12 px of jitter: the last motion alone predicts it up to 72 px
+    wrong, beyond the ±16 px searched around a guess; the mean of the last motions, searched as widely as
+    it recently missed, finds nearly every frame in one search of one reference."""
+    rng = np.random.default_rng(11)
+    big = cv2.resize((rng.random((90, 300)) * 255).astype(np.uint8), (3000, 900), interpolation=cv2.INTER_CUBIC)
+    big = cv2.add(big, (rng.random((900, 3000)) * 60).astype(np.uint8))
+    jitter = rng.uniform(-12, 12, (40, 2)).round().astype(int)
+    offsets = [(30 * i + jx, 200 + jy) for i, (jx, jy) in enumerate(jitter)]
+    searches, unguided = [], []
+    real_estimate, real_match = stabilisation.estimate, homography.match
+    monkeypatch.setattr(stabilisation, "estimate", lambda *a, **k: searches.append(1) or real_estimate(*a, **k))
+    monkeypatch.setattr(homography, "match", lambda *a, **k: unguided.append(1) or real_match(*a, **k))
+    stabiliser = Stabiliser()
+    one_search = []
+    for x, y in offsets:
+        searches.clear()
+        unguided.clear()
+        step = stabiliser.step(np.ascontiguousarray(big[y:y + 480, x:x + 640]))
+        assert step.status == "ok"
+        if step.H_prev_from_cur is not None:
+            one_search.append(len(searches) == 1 and not unguided)
+        assert step.H_first_from_cur[:2, 2] == pytest.approx([x - offsets[0][0], y - offsets[0][1]], abs=1.0)
+    assert np.mean(one_search) >= 0.8, one_search
+
+
+def test_the_miss_is_the_largest_displacement_over_the_inner_grid():
+    shifted = np.array([[1.0, 0, 7], [0, 1, -24], [0, 0, 1]])
+    assert stabilisation.miss_px(np.eye(3), shifted, 640, 480) == pytest.approx(np.hypot(7, 24))
+    turned = cv2.getRotationMatrix2D((320, 240), 2.0, 1.0)
+    corner = np.hypot(320 * 2 / 3, 240 * 2 / 3) * 2 * np.sin(np.radians(1.0))   # the grid's outer points turn most
+    assert stabilisation.miss_px(np.eye(3), np.vstack([turned, [0, 0, 1]]), 640, 480) == pytest.approx(corner, rel=1e-6)
