@@ -7,8 +7,9 @@ becomes the reference (at once, without a search, when the guess already puts
 the frame mostly outside it). The predicted motion is the mean of the last
 motions, not the last one alone: a vibrating camera's jitter, random from frame
 to frame, enters one motion twice and the mean of three about half as much. The
-search around the guess is as wide as the prediction recently missed (at least
-the matching's own window, at most three times it), so a camera whose jitter
+search around the guess is as wide as the prediction typically missed over
+the last frames (their median; at least the matching's own window, at most
+three times it), so a camera whose jitter
 outgrows the window is still found around its guess rather than searched for
 from scratch. The reference's pyramid and its selected blocks are made
 once (:func:`~aiip_core.homography.prepare`), and the reference's blocks
@@ -25,8 +26,10 @@ frame): the chain cannot cross frames that relate to nothing before them.
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from dataclasses import dataclass, field, replace
+from functools import lru_cache
 
 import numpy as np
 
@@ -41,7 +44,7 @@ class StabiliserParams:
     min_inliers: int = 40
     min_overlap: float = 0.5
     motion_memory: int = 3       # the last motions whose mean predicts the next one
-    miss_margin: float = 1.25    # the search around the prediction: this times its largest recent miss
+    miss_margin: float = 1.25    # the search around the prediction: this times its median recent miss
     match: MatchParams = MatchParams(fallback=None)   # a weak match renews the reference: no slow search first
     rescue: MatchParams = MatchParams()               # for a frame the previous one does not match on the coarse level
 
@@ -69,10 +72,21 @@ def has_texture(gray: np.ndarray, min_blocks: int = 8) -> bool:
     return len(select(gray, FeatureParams(max_features=min_blocks, min_distance_px=8))) >= min_blocks
 
 
+@lru_cache(maxsize=8)
+def _grid(width: int, height: int, samples: int, inner: bool) -> np.ndarray:
+    """Homogeneous points (samples², 3) spread over a width × height frame: edge to edge, or (``inner``) over
+    its middle two thirds."""
+    (x0, x1), (y0, y1) = ((width / 6, 5 * width / 6), (height / 6, 5 * height / 6)) if inner else \
+        ((0, width - 1), (0, height - 1))
+    xs, ys = np.meshgrid(np.linspace(x0, x1, samples), np.linspace(y0, y1, samples))
+    points = np.column_stack([xs.ravel(), ys.ravel(), np.ones(xs.size)])
+    points.flags.writeable = False
+    return points
+
+
 def overlap(H_ref_from_cur: np.ndarray, width: int, height: int, samples: int = 16) -> float:
     """Fraction of the current frame that lands inside the reference frame."""
-    xs, ys = np.meshgrid(np.linspace(0, width - 1, samples), np.linspace(0, height - 1, samples))
-    pts = np.column_stack([xs.ravel(), ys.ravel(), np.ones(xs.size)]) @ H_ref_from_cur.T
+    pts = _grid(width, height, samples, False) @ H_ref_from_cur.T
     with np.errstate(divide="ignore", invalid="ignore"):
         xy = pts[:, :2] / pts[:, 2:]
     inside = (pts[:, 2] > 0) & (xy[:, 0] >= 0) & (xy[:, 0] < width) & (xy[:, 1] >= 0) & (xy[:, 1] < height)
@@ -81,8 +95,7 @@ def overlap(H_ref_from_cur: np.ndarray, width: int, height: int, samples: int = 
 
 def miss_px(predicted: np.ndarray, found: np.ndarray, width: int, height: int) -> float:
     """Largest distance (px) between where two homographies put a 3×3 grid of the frame's inner points."""
-    xs, ys = np.meshgrid(np.linspace(width / 6, 5 * width / 6, 3), np.linspace(height / 6, 5 * height / 6, 3))
-    points = np.column_stack([xs.ravel(), ys.ravel(), np.ones(9)])
+    points = _grid(width, height, 3, True)
     a, b = points @ predicted.T, points @ found.T
     return float(np.max(np.linalg.norm(a[:, :2] / a[:, 2:] - b[:, :2] / b[:, 2:], axis=1)))
 
@@ -114,16 +127,18 @@ class Stabiliser:
         homographies normalised to h33 = 1, near enough for motions between frames)."""
         if not self._motions:
             return np.eye(3)
-        mean = np.mean(self._motions, axis=0)
+        mean = sum(self._motions) / len(self._motions)
         return mean / mean[2, 2]
 
     def _search_params(self, shape: tuple[int, int]) -> MatchParams:
-        """The matching's params with the search around the guess wide enough for the last misses of the
-        prediction (a vibrating camera's), at least the params' own window, at most three times it."""
+        """The matching's params with the search around the guess wide enough for the prediction's
+        typical miss (the median of the last ones, a vibrating camera's), at least the params' own window, at
+        most three times it."""
         base = self.params.match
+        misses = sorted(self._misses_px) or [0.0]
         scale = 2.0 ** -coarse_levels(shape, base.coarse_min_side_px)
-        need = int(np.ceil(max(self._misses_px, default=0.0) * scale * self.params.miss_margin))
-        window = int(np.clip(need, base.guess_window_px, 3 * base.guess_window_px))
+        need = math.ceil(misses[len(misses) // 2] * scale * self.params.miss_margin)
+        window = min(max(need, base.guess_window_px), 3 * base.guess_window_px)
         if window not in self._searches:
             self._searches[window] = replace(base, guess_window_px=window)
         return self._searches[window]

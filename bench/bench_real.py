@@ -1,7 +1,7 @@
 """The AIIP on real imagery: every real data set of ../shared/data, each function that applies, with the
 baselines in the same run, on one core (``cv2.setNumThreads(1)``).
 
-    .venv/bin/python bench/bench_real.py [--quick] [--section matching|pairs|unrelated|clips|tracking|georef|video|outlines]
+    .venv/bin/python bench/bench_real.py [--quick] [--section matching|vibration|pairs|unrelated|clips|tracking|georef|video|outlines]
 
 1. **matching**: known motions applied to real photographs (``evaluation.known_motions``): 640×480 pairs
    cut from DJI nadir photos, UAV123 frames, fire photos, graf, FLAME 3 (visual, the thermal JPEG, the
@@ -11,22 +11,25 @@ baselines in the same run, on one core (``cv2.setNumThreads(1)``).
    Success: mean corner error under 2 px. "Solvable" pairs: those at least one method registers.
    The threshold ``MatchParams.enough_inliers`` (20) was chosen on these pairs: its leave-one-data-set-out
    check is printed.
-2. **pairs**: real pairs as they are: graf (truth), uav_pairs and every consecutive pair of the two
+2. **vibration**: a camera vibrating over each real photograph (MARVIN's 0.4° a frame, a slow pan, the
+   truth exact: a rotation about the optical centre): every consecutive pair by ours, LK and ORB, and the
+   stabiliser over each sequence, against LK per pair.
+3. **pairs**: real pairs as they are: graf (truth), uav_pairs and every consecutive pair of the two
    UAV123 clips, judged by the share of their scene correspondences (SIFT, ratio test, verified by the
    epipolar geometry alone) that the homography holds within 2 px.
-3. **unrelated**: 50 pairs of unrelated real images: homographies claimed (all false).
-4. **clips**: the stabiliser on the UAV123 clips at 1280×720, every consecutive pair against SIFT's
+4. **unrelated**: every two of ten unrelated real images (45 pairs): homographies claimed (all false).
+5. **clips**: the stabiliser on the UAV123 clips at 1280×720, every consecutive pair against SIFT's
    homography (4000 features); time a frame, decoding included, against decoding + LK.
-5. **tracking**: the template cut from the first frame's box followed through each clip (stabiliser +
+6. **tracking**: the template cut from the first frame's box followed through each clip (stabiliser +
    tracker, as ``comets aiip track``), against the same pipeline with NCC and against NCC alone over
    the whole frame (OpenCV's matchTemplate, the first template, 0.5 threshold).
-6. **georef**: geo-location of dji_brighton's overlapping photos (see :mod:`bench_georef_real`).
-7. **video**: each UAV123 clip as a drone's live video: encoded as H.264 in MPEG-TS (libx264 ``ultrafast``,
+7. **georef**: geo-location of dji_brighton's overlapping photos (see :mod:`bench_georef_real`).
+8. **video**: each UAV123 clip as a drone's live video: encoded as H.264 in MPEG-TS (libx264 ``ultrafast``,
    ``zerolatency``, its default quality), read back by ``uav_agents.video.VideoSource`` onto a real
    blackboard (decoded, re-encoded as the blackboard's JPEG): the frames' PSNR against the clip's own, and
    the stabiliser on them against SIFT's homographies of the clip's own frames, beside the stabiliser on
    the clip's own frames in the same run (the baseline).
-8. **outlines**: the fire service's outlines on the ground (``--set fire.outlines=true``) of every real fire
+9. **outlines**: the fire service's outlines on the ground (``--set fire.outlines=true``) of every real fire
    mask: exact or not, their bytes against the mask's PNG, outlining against decoding the PNG.
 
 A data set that is absent is skipped with the reason.
@@ -49,7 +52,7 @@ from aiip_core.intensity import matchable
 from aiip_core.matching import MatchParams
 from aiip_core.stabilisation import Stabiliser
 from aiip_core.tracker import Tracker, TrackerParams, score
-from evaluation.known_motions import Motion, scene_correspondences, warped_pair
+from evaluation.known_motions import Motion, scene_correspondences, vibrating_sequence, warped_pair
 from bench_matching import lk, orb
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
@@ -175,6 +178,68 @@ def section_matching(n: int) -> None:
     held_out_check([s for s in support if s[1] > 0])
 
 
+def section_vibration(frames: int) -> None:
+    """A camera vibrating over each real photograph (``evaluation.known_motions.vibrating_sequence``:
+    MARVIN's 0.4° a frame about each axis, a slow pan and tilt, 55° at 640×480, noise and JPEG; the
+    truth exact, a rotation about the optical centre): every consecutive pair matched by ours (pairwise,
+    no guess), LK and ORB; and the stabiliser over the sequence (its guesses), against LK per pair."""
+    photos = sources()
+    rng = np.random.default_rng(31)
+    methods = (("ours", ours), ("LK", lk), ("ORB", orb))
+    print(f"a camera vibrating over real photographs, {frames}-frame sequences, up to 4 photos a data set: per method "
+          "median ms a pair, share within 2 px (mean corner error of those); ratios on the pairs LK registers")
+    every = defaultdict(list)                   # method -> (ms, error) of every pair of every data set
+    for name, images in photos.items():
+        results = defaultdict(list)
+        for image in images[:4]:
+            sequence = vibrating_sequence(image, rng, frames=frames)
+            if sequence is None:
+                print(f"  {name}: a photo too small for the views")
+                continue
+            pairs = list(zip(sequence.frames, sequence.frames[1:], sequence.H_next_from_prev))
+            if not every and not results:        # the guided search's kernels compiled before anything is timed
+                warm = Stabiliser()
+                warm.step(sequence.frames[0])
+                warm.step(sequence.frames[1])
+            for a, b, truth in pairs:
+                for label, method in methods:
+                    start = time.perf_counter()
+                    H = method(a, b)
+                    results[label].append(((time.perf_counter() - start) * 1e3,
+                                           corner_error_px(H, truth, 640, 480) if H is not None else np.inf))
+            stabiliser = Stabiliser()
+            stabiliser.step(sequence.frames[0])
+            for _, b, truth in pairs:
+                start = time.perf_counter()
+                step = stabiliser.step(b)
+                ms = (time.perf_counter() - start) * 1e3
+                ok = step.status == "ok" and step.H_prev_from_cur is not None
+                results["stabiliser"].append((ms, corner_error_px(np.linalg.inv(step.H_prev_from_cur), truth, 640, 480)
+                                              if ok else np.inf))
+        if not results:
+            continue
+        for label, rows in results.items():
+            every[label].extend(rows)
+        print(f"{name:20s} {len(results['LK']):3d} | " + vibration_row(results), flush=True)
+    print(f"{'all':20s} {len(every['LK']):3d} | " + vibration_row(every), flush=True)
+
+
+def vibration_row(results: dict[str, list[tuple[float, float]]]) -> str:
+    """Per method: median ms, % within 2 px, mean error of those; ours and the stabiliser over LK's median ms
+    on the pairs LK registers."""
+    cells = []
+    for label, rows in results.items():
+        ms, err = np.array(rows).T
+        ok = err < 2.0
+        cells.append(f"{label} {np.median(ms):5.1f} ms {100 * ok.mean():5.1f} % "
+                     + (f"{err[ok].mean():.2f} px" if ok.any() else "-"))
+    lk_ms, lk_err = np.array(results["LK"]).T
+    lk_ok = lk_err < 2.0
+    ratios = [f"{label}/LK {np.median(np.array(results[label])[lk_ok, 0]) / np.median(lk_ms[lk_ok]):.2f}"
+              for label in ("ours", "stabiliser") if lk_ok.any()]
+    return " | ".join(cells + ratios)
+
+
 def held_out_check(support: list[tuple[str, int, bool]]) -> None:
     """``enough_inliers``: the smallest support above which every fit of the other data sets was right,
     and how right that threshold is on the data set left out."""
@@ -240,14 +305,15 @@ def section_pairs() -> None:
 def section_unrelated() -> None:
     names = ["graf/img1.png", "uav_pairs/A1.jpg", "uav_pairs/C2.jpg", "uav123/building4/000001.jpg",
              "uav123/person12/000001.jpg", "fire_rgb_yang2021/images/fire1.jpg", "fire_rgb_yang2021/images/fire5.jpg",
-             "flame3_wilamette/rgb/00001.jpg", "flame3_wilamette/tiff/00003.tiff", "dji_brighton/images/DJI_0018.JPG",
-             "fire_rgb_yang2021/images/fire7.jpg"]
+             "flame3_wilamette/rgb/00001.jpg", "dji_brighton/images/DJI_0018.JPG", "fire_rgb_yang2021/images/fire7.jpg"]
+    # not FLAME 3's radiometric frames beside its visual one: the same burn from the same hovering drone (a
+    # search around the identity registers visual frame 1 onto radiometric frame 3, rightly: field edge, trees)
     images = []
     for name in names:
         if (DATA / name).exists():
             grey = matchable(cv2.imread(str(DATA / name), cv2.IMREAD_UNCHANGED))
             images.append((name.split("/")[0], cv2.resize(grey, (640, 480), interpolation=cv2.INTER_AREA)))
-    pairs = [(a, b) for i, a in enumerate(images) for b in images[i + 1:]][:50]      # every two: unrelated scenes
+    pairs = [(a, b) for i, a in enumerate(images) for b in images[i + 1:]]      # every two: unrelated scenes
     claimed, times = defaultdict(int), defaultdict(list)
     methods = METHODS + (("ours live", ours_live),)
     for (_, a), (_, b) in pairs:
@@ -441,7 +507,7 @@ def section_outlines() -> None:
               f"{statistics.median(decode_ms):.2f} ms", flush=True)
 
 
-SECTIONS = {"matching": None, "pairs": section_pairs, "unrelated": section_unrelated, "clips": section_clips,
+SECTIONS = {"matching": None, "vibration": None, "pairs": section_pairs, "unrelated": section_unrelated, "clips": section_clips,
             "tracking": section_tracking, "video": section_video, "outlines": section_outlines}
 
 
@@ -459,6 +525,8 @@ def main() -> None:
         print(f"== {name}", flush=True)
         if name == "matching":
             section_matching(16 if args.quick else 48)
+        elif name == "vibration":
+            section_vibration(6 if args.quick else 12)
         elif name == "georef":
             from bench_georef_real import main as georef_main
             georef_main()

@@ -130,6 +130,63 @@ def warped_pair(source: np.ndarray, rng: np.random.Generator, *, size: tuple[int
     return None
 
 
+@dataclass(frozen=True)
+class VibratingSequence:
+    """Frames (H, W) uint8 of a camera vibrating over a real photograph and the true ``H_next_from_prev``
+    (3×3) of every consecutive pair (``len(frames) - 1`` of them)."""
+
+    frames: list[np.ndarray]
+    H_next_from_prev: list[np.ndarray]
+
+
+def _rotation(pan_deg: float, tilt_deg: float, roll_deg: float) -> np.ndarray:
+    """R (3×3) of a camera turned by pan (about its y axis), tilt (x) and roll (z, the optical axis)."""
+    p, t, r = np.radians([pan_deg, tilt_deg, roll_deg])
+    Ry = np.array([[np.cos(p), 0, np.sin(p)], [0, 1, 0], [-np.sin(p), 0, np.cos(p)]])
+    Rx = np.array([[1, 0, 0], [0, np.cos(t), -np.sin(t)], [0, np.sin(t), np.cos(t)]])
+    Rz = np.array([[np.cos(r), -np.sin(r), 0], [np.sin(r), np.cos(r), 0], [0, 0, 1]])
+    return Rz @ Rx @ Ry
+
+
+def vibrating_sequence(source: np.ndarray, rng: np.random.Generator, *, frames: int = 20,
+                       size: tuple[int, int] = (640, 480), hfov_deg: float = 55.0, jitter_deg: float = 0.4,
+                       drift_deg: float = 0.3, noise_sigma: float = 2.0, jpeg_quality: int = 85,
+                       tries: int = 20) -> VibratingSequence | None:
+    """A camera of ``size`` (width, height) and ``hfov_deg`` turning about its optical centre over
+    ``source`` (H, W) uint8 grey, taken as the image plane of the first frame's camera: a steady pan and
+    tilt of up to ``drift_deg`` a frame, and on top of it each frame's vibration, independent from frame to
+    frame, of ``jitter_deg`` (σ) about each axis (MARVIN's 0.4° by default; at 55° and 640 px, 0.4° is
+    about 4 px, so two frames differ by about 6 px on each axis). A pure rotation makes every frame a homography of the first, ``K R K⁻¹``, whatever the
+    scene's relief: the truth is exact. Each frame is degraded as a camera delivers it (noise, JPEG). None
+    when the views leave the source within ``tries`` placements."""
+    sh, sw = source.shape
+    w, h = size
+    f = (w / 2) / np.tan(np.radians(hfov_deg) / 2)
+    K = np.array([[f, 0, w / 2], [0, f, h / 2], [0, 0, 1.0]])
+    corners = np.float64([[0, 0], [w, 0], [w, h], [0, h]]).reshape(-1, 1, 2)
+    for _ in range(tries):
+        drift = rng.uniform(-drift_deg, drift_deg, 2)
+        jitter = rng.normal(0, jitter_deg, (frames, 3))
+        rotations = [_rotation(*(drift * i + jitter[i, :2]), jitter[i, 2]) for i in range(frames)]
+        # x_first = K R_i^T K^-1 x_i: where frame i's pixels lie on the first frame's image plane
+        first_from = [K @ R.T @ np.linalg.inv(K) for R in rotations]
+        footprints = np.vstack([cv2.perspectiveTransform(corners, M).reshape(-1, 2) for M in first_from])
+        low, high = footprints.min(axis=0), footprints.max(axis=0)
+        lo, hi = 2 - low, np.array([sw, sh]) - 2 - high
+        if (hi < lo).any():
+            continue
+        offset = rng.uniform(lo, hi)
+        T = np.array([[1, 0, offset[0]], [0, 1, offset[1]], [0, 0, 1.0]])
+        images = [degrade(cv2.warpPerspective(source, T @ M, size, flags=cv2.WARP_INVERSE_MAP | cv2.INTER_LINEAR),
+                          rng, noise_sigma=noise_sigma, jpeg_quality=jpeg_quality) for M in first_from]
+        truths = []
+        for prev, nxt in zip(first_from, first_from[1:]):
+            H = np.linalg.solve(nxt, prev)              # next-from-first @ first-from-prev
+            truths.append(H / H[2, 2])
+        return VibratingSequence(images, truths)
+    return None
+
+
 def scene_correspondences(a: np.ndarray, b: np.ndarray, ratio: float = 0.8) -> tuple[np.ndarray, np.ndarray]:
     """Correspondences (N, 2) px of two grey images whatever the scene's relief: SIFT (8000 features,
     Lowe's ``ratio`` test) verified by the epipolar geometry alone (MAGSAC, 1 px). The reference a

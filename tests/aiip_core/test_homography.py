@@ -195,3 +195,21 @@ def test_matching_on_a_small_image_stays_at_full_resolution():
     b = cv2.warpPerspective(a, H, (160, 120))
     fit = estimate(a, b)
     assert fit and corner_error_px(fit.H, H, 160, 120) < 1.0
+
+
+def test_a_vibrating_sequence_is_exactly_related_by_its_truth():
+    """Each frame of a camera vibrating over a photograph, mapped by the true H_next_from_prev, lands on the
+    next one (up to the noise and JPEG it was given); the vibration itself moves the view by pixels."""
+    from evaluation.known_motions import vibrating_sequence
+    sequence = vibrating_sequence(textured(9, (900, 1200)), np.random.default_rng(2), frames=6, noise_sigma=0.0,
+                                  jpeg_quality=100)
+    assert sequence is not None and len(sequence.frames) == 6 and len(sequence.H_next_from_prev) == 5
+    for prev, nxt, H in zip(sequence.frames, sequence.frames[1:], sequence.H_next_from_prev):
+        moved = cv2.warpPerspective(prev, H, (640, 480))
+        inner = (slice(40, 440), slice(40, 600))
+        held = np.abs(moved[inner].astype(int) - nxt[inner]).mean()
+        unmoved = np.abs(prev[inner].astype(int) - nxt[inner]).mean()
+        assert held < 2.0 < unmoved, (held, unmoved)
+        assert 0.5 < corner_error_px(H, np.eye(3), 640, 480) < 40
+    assert vibrating_sequence(textured(9, (400, 500)), np.random.default_rng(2)) is None    # smaller than a view
+

@@ -6,8 +6,9 @@ import pytest
 
 from aiip_core.homography import corner_error_px
 from aiip_core import homography, stabilisation
-from aiip_core.stabilisation import Stabiliser, overlap
+from aiip_core.stabilisation import Stabiliser, StabiliserParams, overlap
 from uav_agents.scenario import load_scenario
+from tests.conftest import SHARED_DATA
 from uav_agents.world import World
 
 
@@ -66,7 +67,8 @@ def test_a_blank_frame_is_a_failure_step_and_the_next_recovers(marvin_sequence):
 def test_a_vibrating_camera_is_found_around_its_predicted_motion(monkeypatch):
     """A camera drifting 30 px a frame with ±12 px of jitter: the last motion alone predicts it up to 72 px
     wrong, beyond the ±16 px searched around a guess; the mean of the last motions, searched as widely as
-    it recently missed, finds nearly every frame in one search of one reference."""
+    it typically missed, finds most frames in one search of one reference, several times as many as the
+    last motion alone within the fixed window (the same frames, both right to a pixel)."""
     rng = np.random.default_rng(11)
     big = cv2.resize((rng.random((90, 300)) * 255).astype(np.uint8), (3000, 900), interpolation=cv2.INTER_CUBIC)
     big = cv2.add(big, (rng.random((900, 3000)) * 60).astype(np.uint8))
@@ -76,17 +78,20 @@ def test_a_vibrating_camera_is_found_around_its_predicted_motion(monkeypatch):
     real_estimate, real_match = stabilisation.estimate, homography.match
     monkeypatch.setattr(stabilisation, "estimate", lambda *a, **k: searches.append(1) or real_estimate(*a, **k))
     monkeypatch.setattr(homography, "match", lambda *a, **k: unguided.append(1) or real_match(*a, **k))
-    stabiliser = Stabiliser()
-    one_search = []
-    for x, y in offsets:
-        searches.clear()
-        unguided.clear()
-        step = stabiliser.step(np.ascontiguousarray(big[y:y + 480, x:x + 640]))
-        assert step.status == "ok"
-        if step.H_prev_from_cur is not None:
-            one_search.append(len(searches) == 1 and not unguided)
-        assert step.H_first_from_cur[:2, 2] == pytest.approx([x - offsets[0][0], y - offsets[0][1]], abs=1.0)
-    assert np.mean(one_search) >= 0.8, one_search
+    one_search = {}
+    for label, params in (("mean, widened", StabiliserParams()),
+                          ("last motion, fixed window", StabiliserParams(motion_memory=1, miss_margin=0.0))):
+        stabiliser, found = Stabiliser(params), []
+        for x, y in offsets:
+            searches.clear()
+            unguided.clear()
+            step = stabiliser.step(np.ascontiguousarray(big[y:y + 480, x:x + 640]))
+            assert step.status == "ok"
+            if step.H_prev_from_cur is not None:
+                found.append(len(searches) == 1 and not unguided)
+            assert step.H_first_from_cur[:2, 2] == pytest.approx([x - offsets[0][0], y - offsets[0][1]], abs=1.0)
+        one_search[label] = np.mean(found)
+    assert one_search["mean, widened"] >= max(0.5, 3 * one_search["last motion, fixed window"]), one_search
 
 
 def test_the_miss_is_the_largest_displacement_over_the_inner_grid():
@@ -95,3 +100,27 @@ def test_the_miss_is_the_largest_displacement_over_the_inner_grid():
     turned = cv2.getRotationMatrix2D((320, 240), 2.0, 1.0)
     corner = np.hypot(320 * 2 / 3, 240 * 2 / 3) * 2 * np.sin(np.radians(1.0))   # the grid's outer points turn most
     assert stabilisation.miss_px(np.eye(3), np.vstack([turned, [0, 0, 1]]), 640, 480) == pytest.approx(corner, rel=1e-6)
+
+
+@pytest.mark.skipif(not (SHARED_DATA / "uav123").is_dir(), reason=f"{SHARED_DATA}/uav123 is absent (the real test data)")
+def test_a_camera_vibrating_over_a_real_photograph_is_stabilised_around_its_guesses(monkeypatch):
+    """MARVIN's vibration over a real drone frame (the truth exact: a rotation about the optical centre):
+    every frame-to-frame motion within a fifth of a pixel, found around the stabiliser's guesses (the
+    matcher's unguided hypotheses for at most one frame in ten)."""
+    from aiip_core.intensity import matchable
+    from evaluation.known_motions import vibrating_sequence
+    photo = matchable(cv2.imread(str(SHARED_DATA / "uav123/building4/000001.jpg"), cv2.IMREAD_UNCHANGED))
+    sequence = vibrating_sequence(photo, np.random.default_rng(7), frames=12)
+    assert sequence is not None
+    unguided = []
+    real_match = homography.match
+    monkeypatch.setattr(homography, "match", lambda *a, **k: unguided.append(1) or real_match(*a, **k))
+    stabiliser = Stabiliser()
+    stabiliser.step(sequence.frames[0])
+    errors = []
+    for frame, truth in zip(sequence.frames[1:], sequence.H_next_from_prev):
+        step = stabiliser.step(frame)
+        assert step.status == "ok"
+        errors.append(corner_error_px(np.linalg.inv(step.H_prev_from_cur), truth, 640, 480))
+    assert max(errors) < 0.2, errors
+    assert len(unguided) <= 1
