@@ -68,6 +68,63 @@ def fit(a: np.ndarray, b: np.ndarray, *, threshold_px: float = 2.0, min_inliers:
     return HomographyFit(H, inliers, m, residual)
 
 
+def precise_fit(matches: Matches, *, threshold_px: float, min_inliers: int,
+                tight_px: float = 0.5) -> HomographyFit | HomographyFailure:
+    """The homography of coarse-level correspondences that holds them closest: the fit within
+    ``threshold_px``, unless a fit within ``tight_px`` keeps at least half its support. A homography has
+    freedom enough to bend between the ground and a compact object moving a few pixels on it (a boat, a
+    vehicle), holding both within the loose threshold but neither exactly; the ground's own correspondences
+    agree to a fraction of a pixel, and the tight fit finds them alone. Where the loose fit's inliers already
+    agree that closely (RMS within half of ``tight_px``) it is kept as it is; where the tight fit keeps less
+    (blur, relief), the loose one stands."""
+    loose = fit(matches.a, matches.b, threshold_px=threshold_px, min_inliers=min_inliers, matches=matches)
+    if not loose or loose.residual_px <= tight_px / 2:
+        return loose
+    a, b = matches.a.astype(np.float64), matches.b.astype(np.float64)
+    H, mask = cv2.findHomography(a, b, cv2.USAC_ACCURATE, tight_px, maxIters=5000, confidence=0.9999)
+    if H is None or mask is None or abs(H[2, 2]) < 1e-12 or mask.sum() < max(min_inliers, loose.n_inliers / 2):
+        return loose
+    H = H / H[2, 2]
+    inliers = mask.ravel().astype(bool)
+    mapped = cv2.perspectiveTransform(a[inliers].reshape(-1, 1, 2), H).reshape(-1, 2)
+    residual = float(np.sqrt(np.mean(np.sum((mapped - b[inliers]) ** 2, axis=1))))
+    return HomographyFit(H, inliers, matches, residual)
+
+
+def widest_motion(found: HomographyFit, size: tuple[int, int], *, threshold_px: float, min_inliers: int,
+                  grid: tuple[int, int] = (8, 6), motions: int = 3) -> HomographyFit:
+    """Of the motions among a fit's correspondences, the one spread widest over A's frame of ``size``
+    (width, height) px: the fit, then fits of what each left out (up to ``motions`` in all), judged by the
+    cells of a ``grid`` their inliers reach, then by their inliers. The ground fills the view; what moves
+    on it (a boat, a vehicle, its shadow) is compact, and textured enough to hold more blocks than the
+    water or the plain ground around it."""
+    matches = found.matches
+    best, best_cells = found, _cells(matches.a[found.inliers], size, grid)
+    remaining = ~found.inliers
+    for _ in range(motions - 1):
+        if remaining.sum() < min_inliers:
+            break
+        index = np.flatnonzero(remaining)
+        other = precise_fit(Matches(matches.a[index], matches.b[index], matches.ncc[index]),
+                            threshold_px=threshold_px, min_inliers=min_inliers)
+        if not other:
+            break
+        inliers = np.zeros(len(matches.a), bool)
+        inliers[index[other.inliers]] = True
+        remaining &= ~inliers
+        cells = _cells(matches.a[inliers], size, grid)
+        if (cells, int(inliers.sum())) > (best_cells, best.n_inliers):
+            best, best_cells = HomographyFit(other.H, inliers, matches, other.residual_px), cells
+    return best
+
+
+def _cells(points: np.ndarray, size: tuple[int, int], grid: tuple[int, int]) -> int:
+    """How many cells of a ``grid`` (across, down) over a frame of ``size`` (width, height) hold a point."""
+    cols = np.clip((points[:, 0] * grid[0] / size[0]).astype(int), 0, grid[0] - 1)
+    rows = np.clip((points[:, 1] * grid[1] / size[1]).astype(int), 0, grid[1] - 1)
+    return len(np.unique(rows * grid[0] + cols))
+
+
 def prepare(gray: np.ndarray, params: MatchParams | None = None) -> Pyramid:
     """An image (H, W) uint8 ready to be matched many times (its pyramid and selections kept)."""
     params = params or MatchParams()
@@ -107,8 +164,15 @@ def estimate(gray_a: np.ndarray | Pyramid, gray_b: np.ndarray | Pyramid, params:
                           points_a=pyramid_a.selected(level, level_params.features_a))
         else:
             found = _search_around(pyramid_a, pyramid_b, level, rescale(level_guess, 2.0 ** -level), level_params)
-        result = fit(found.a, found.b, threshold_px=1.5, min_inliers=8, matches=found) if found \
-            else HomographyFailure(found.reason)
+        if not found:
+            result = HomographyFailure(found.reason)
+        elif level == levels and level > 0:      # the coarse level: ground and what moves on it told apart
+            h, w = pyramid_a[level].shape
+            result = precise_fit(found, threshold_px=1.5, min_inliers=8)
+            if result and result.n_inliers >= params.enough_inliers:     # two motions held well enough to weigh
+                result = widest_motion(result, (w, h), threshold_px=1.5, min_inliers=8)
+        else:                                    # finer levels, strong changes of view: matches less exact
+            result = fit(found.a, found.b, threshold_px=1.5, min_inliers=8, matches=found)
         if result:
             result = _refine_down(pyramid_a, pyramid_b, level, result, level_params)
         if result and (not best or result.n_inliers > best.n_inliers):

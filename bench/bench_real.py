@@ -1,7 +1,8 @@
 """The AIIP on real imagery: every real data set of ../shared/data, each function that applies, with the
 baselines in the same run, on one core (``cv2.setNumThreads(1)``).
 
-    .venv/bin/python bench/bench_real.py [--quick] [--section matching|vibration|pairs|unrelated|clips|tracking|georef|video|outlines]
+    .venv/bin/python bench/bench_real.py [--quick]
+        [--section matching|vibration|pairs|unrelated|clips|moving|tracking|georef|video|outlines]
 
 1. **matching**: known motions applied to real photographs (``evaluation.known_motions``): 640×480 pairs
    cut from DJI nadir photos, UAV123 frames, fire photos, graf, FLAME 3 (visual, the thermal JPEG, the
@@ -20,16 +21,19 @@ baselines in the same run, on one core (``cv2.setNumThreads(1)``).
 4. **unrelated**: every two of ten unrelated real images (45 pairs): homographies claimed (all false).
 5. **clips**: the stabiliser on the UAV123 clips at 1280×720, every consecutive pair against SIFT's
    homography (4000 features); time a frame, decoding included, against decoding + LK.
-6. **tracking**: the template cut from the first frame's box followed through each clip (stabiliser +
+6. **moving**: the stabiliser on each UAV123 clip with a moving object pasted in (10-30 % of the frame, 12-20
+   px a frame) and water over half the frame, against SIFT's homographies of the clip's own frames; LK on
+   the same frames.
+7. **tracking**: the template cut from the first frame's box followed through each clip (stabiliser +
    tracker, as ``comets aiip track``), against the same pipeline with NCC and against NCC alone over
    the whole frame (OpenCV's matchTemplate, the first template, 0.5 threshold).
-7. **georef**: geo-location of dji_brighton's overlapping photos (see :mod:`bench_georef_real`).
-8. **video**: each UAV123 clip as a drone's live video: encoded as H.264 in MPEG-TS (libx264 ``ultrafast``,
+8. **georef**: geo-location of dji_brighton's overlapping photos (see :mod:`bench_georef_real`).
+9. **video**: each UAV123 clip as a drone's live video: encoded as H.264 in MPEG-TS (libx264 ``ultrafast``,
    ``zerolatency``, its default quality), read back by ``uav_agents.video.VideoSource`` onto a real
    blackboard (decoded, re-encoded as the blackboard's JPEG): the frames' PSNR against the clip's own, and
    the stabiliser on them against SIFT's homographies of the clip's own frames, beside the stabiliser on
    the clip's own frames in the same run (the baseline).
-9. **outlines**: the fire service's outlines on the ground (``--set fire.outlines=true``) of every real fire
+10. **outlines**: the fire service's outlines on the ground (``--set fire.outlines=true``) of every real fire
    mask: exact or not, their bytes against the mask's PNG, outlining against decoding the PNG.
 
 A data set that is absent is skipped with the reason.
@@ -52,7 +56,8 @@ from aiip_core.intensity import matchable
 from aiip_core.matching import MatchParams
 from aiip_core.stabilisation import Stabiliser
 from aiip_core.tracker import Tracker, TrackerParams, score
-from evaluation.known_motions import Motion, scene_correspondences, vibrating_sequence, warped_pair
+from evaluation.known_motions import Motion, scene_correspondences, vibrating_sequence, warped_pair, \
+    with_moving_object
 from bench_matching import lk, orb
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
@@ -362,6 +367,39 @@ def section_clips() -> None:
               f"+ LK) {statistics.median(ours_ms) / statistics.median(lk_ms):.2f}", flush=True)
 
 
+MOVING = ((0.10, 12, 0.0), (0.20, 12, 0.0), (0.30, 20, 0.0), (0.10, 12, 0.5), (0.20, 20, 0.5))
+
+
+def section_moving() -> None:
+    """The stabiliser on each UAV123 clip with what moves on its own pasted in
+    (``evaluation.known_motions.with_moving_object``: a crop of a DJI photo, 10-30 % of the frame, crossing at
+    12-20 px a frame; and water over half the frame, its texture flattened under changing glints), judged
+    against SIFT's homographies of the clip's own frames; LK on the same frames, in the same run."""
+    photos = sorted(DATA.glob("dji_brighton/images/*.JPG"))
+    if not photos:
+        print(f"  skipped: no dji_brighton photo under {DATA} for the moving object")
+        return
+    thing = load(photos[0])
+    for clip, folder in present_clips():
+        frames = [cv2.imread(str(p), cv2.IMREAD_GRAYSCALE) for p in sorted(folder.glob("*.jpg"))]
+        references = [estimate_sift(frames[k], frames[k - 1]) for k in range(1, len(frames))]
+        clean = stabilised_errors(frames, references)
+        print(f"{clip:9s} as it is: ours {100 * np.mean(clean < 2):.0f} % within 2 px of SIFT", flush=True)
+        for area, speed, water in MOVING:
+            moved = with_moving_object(frames, thing, np.random.default_rng(5), area=area, speed_px=speed, water=water)
+            start = time.perf_counter()
+            ours_err = stabilised_errors(moved, references)
+            ours_ms = (time.perf_counter() - start) * 1e3 / (len(moved) - 1)
+            start = time.perf_counter()
+            lk_err = np.array([corner_error_px(H, reference, 1280, 720) if H is not None else np.inf
+                               for H, reference in ((lk(moved[k], moved[k - 1]), references[k - 1])
+                                                    for k in range(1, len(moved))) if reference is not None])
+            lk_ms = (time.perf_counter() - start) * 1e3 / (len(moved) - 1)
+            print(f"{clip:9s} object {100 * area:2.0f} % at {speed} px a frame, water {100 * water:2.0f} % | ours "
+                  f"{100 * np.mean(ours_err < 2):3.0f} % within 2 px (median {np.median(ours_err):.2f} px) {ours_ms:.1f} ms"
+                  f" | LK {100 * np.mean(lk_err < 2):3.0f} % {lk_ms:.1f} ms | ours / LK {ours_ms / lk_ms:.2f}", flush=True)
+
+
 def stabilised_errors(frames: list[np.ndarray], references: list[np.ndarray | None]) -> np.ndarray:
     """The stabiliser's corner error (px) on each consecutive pair of grey ``frames`` against ``references``
     (SIFT's H_prev_from_cur of pair k - 1, k; None: none), inf where it failed."""
@@ -507,8 +545,9 @@ def section_outlines() -> None:
               f"{statistics.median(decode_ms):.2f} ms", flush=True)
 
 
-SECTIONS = {"matching": None, "vibration": None, "pairs": section_pairs, "unrelated": section_unrelated, "clips": section_clips,
-            "tracking": section_tracking, "video": section_video, "outlines": section_outlines}
+SECTIONS = {"matching": None, "vibration": None, "pairs": section_pairs, "unrelated": section_unrelated,
+            "clips": section_clips, "moving": section_moving, "tracking": section_tracking, "video": section_video,
+            "outlines": section_outlines}
 
 
 def main() -> None:

@@ -199,3 +199,40 @@ def scene_correspondences(a: np.ndarray, b: np.ndarray, ratio: float = 0.8) -> t
     _, mask = cv2.findFundamentalMat(pa, pb, cv2.USAC_MAGSAC, 1.0, 0.9999, 10000)
     keep = mask.ravel() == 1
     return pa[keep], pb[keep]
+
+
+def with_moving_object(frames: list[np.ndarray], object_image: np.ndarray, rng: np.random.Generator, *,
+                       area: float = 0.15, speed_px: float = 12.0, water: float = 0.0) -> list[np.ndarray]:
+    """Real frames (H, W) uint8 with what moves on its own pasted in: a textured object (a crop of
+    ``object_image``, ``area`` of the frame, e.g. a boat or a vehicle) crossing the frames at ``speed_px`` a
+    frame in a random direction, bouncing off the edges; and, with ``water`` > 0, that fraction of the frame
+    (a band along its bottom) turned to water: the scene's texture flattened to a tenth of its contrast under
+    glints that change from frame to frame. The scene's own motion is untouched: the stabilisation judged on
+    these frames is judged against the reference made on the original ones."""
+    h, w = frames[0].shape
+    side_h = int(round(np.sqrt(area * w * h * 3 / 4)))
+    side_w = int(round(side_h * 4 / 3))
+    oh, ow = object_image.shape
+    y0, x0 = rng.integers(0, oh - side_h), rng.integers(0, ow - side_w)
+    patch = object_image[y0:y0 + side_h, x0:x0 + side_w]
+    position = np.array([rng.uniform(0, w - side_w), rng.uniform(0, h - side_h)])
+    angle = rng.uniform(0, 2 * np.pi)
+    velocity = speed_px * np.array([np.cos(angle), np.sin(angle)])
+    band = int(round(water * h))
+    out = []
+    for frame in frames:
+        image = frame.copy()
+        if band:
+            calm = image[h - band:].astype(np.float32)
+            calm = calm.mean() + 0.1 * (calm - calm.mean())
+            glints = cv2.GaussianBlur(rng.normal(0, 12, calm.shape).astype(np.float32), (0, 0), 1.5)
+            image[h - band:] = np.clip(calm + glints, 0, 255).astype(np.uint8)
+        x, y = np.round(position).astype(int)
+        image[y:y + side_h, x:x + side_w] = patch
+        out.append(image)
+        position += velocity
+        for axis, limit in ((0, w - side_w), (1, h - side_h)):
+            if not 0 <= position[axis] <= limit:
+                velocity[axis] = -velocity[axis]
+                position[axis] = np.clip(position[axis], 0, limit)
+    return out

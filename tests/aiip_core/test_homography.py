@@ -213,3 +213,77 @@ def test_a_vibrating_sequence_is_exactly_related_by_its_truth():
         assert 0.5 < corner_error_px(H, np.eye(3), 640, 480) < 40
     assert vibrating_sequence(textured(9, (400, 500)), np.random.default_rng(2)) is None    # smaller than a view
 
+
+
+def _ground_and_object(rng, ground_n, object_n, object_shift):
+    """Correspondences (a, b) of the ground (spread over a 640×480 frame, moved by a known homography) and of
+    a compact object (a 120×90 box) that moves by ``object_shift`` px on top of it; the ground's true H."""
+    H = homography_about_centre(1.5, 1.01, 6.0, -4.0, 1e-5, 0)
+    ground = rng.uniform([0, 0], [640, 480], (ground_n, 2))
+    thing = rng.uniform([300, 250], [420, 340], (object_n, 2))
+    a = np.vstack([ground, thing])
+    b = cv2.perspectiveTransform(a.reshape(-1, 1, 2), H).reshape(-1, 2)
+    b[ground_n:] += object_shift
+    b[:ground_n] += rng.normal(0, 0.1, (ground_n, 2))           # the ground's matches, to a tenth of a pixel
+    return a, b, H
+
+
+def test_the_tight_fit_keeps_the_ground_where_a_loose_one_bends_to_a_moving_object():
+    from aiip_core.homography import precise_fit
+    from aiip_core.refinement import Matches
+    rng = np.random.default_rng(3)
+    a, b, H = _ground_and_object(rng, 50, 25, np.array([2.5, 1.5]))
+    found = precise_fit(Matches(a, b, np.ones(len(a))), threshold_px=1.5, min_inliers=8)
+    assert found and corner_error_px(found.H, H, 640, 480) < 0.5
+    assert found.n_inliers >= 48 and not found.inliers[50:].any()      # the object's pairs are not the ground's
+
+
+def test_of_two_motions_the_one_spread_over_the_frame_is_the_ground():
+    """A compact, textured object holds more pairs than the plain ground around it: the ground is the motion
+    that reaches the most of the frame, not the one with the most pairs."""
+    from aiip_core.homography import precise_fit, widest_motion
+    from aiip_core.refinement import Matches
+    rng = np.random.default_rng(4)
+    a, b, H = _ground_and_object(rng, 30, 60, np.array([14.0, -9.0]))
+    matches = Matches(a, b, np.ones(len(a)))
+    largest = precise_fit(matches, threshold_px=1.5, min_inliers=8)
+    assert largest and largest.inliers[30:].sum() >= 55               # the most pairs: the object's
+    ground = widest_motion(largest, (640, 480), threshold_px=1.5, min_inliers=8)
+    assert corner_error_px(ground.H, H, 640, 480) < 0.5 and ground.inliers[:30].sum() >= 28
+
+
+@needs_data
+def test_a_real_clip_with_a_moving_object_pasted_in_is_stabilised_on_its_ground():
+    """person12 (a plain plaza seen from above) with a textured crop of a DJI photo, a tenth of the frame,
+    crossing it at 12 px a frame: every frame-to-frame motion against SIFT's on the clip's own frames."""
+    from aiip_core.intensity import matchable
+    from aiip_core.stabilisation import Stabiliser
+    from evaluation.known_motions import with_moving_object
+    frames = [cv2.imread(str(p), cv2.IMREAD_GRAYSCALE) for p in sorted((SHARED_DATA / "uav123/person12").glob("*.jpg"))][:24]
+    thing = matchable(cv2.imread(str(SHARED_DATA / "dji_brighton/images/DJI_0018.JPG"), cv2.IMREAD_UNCHANGED))
+    thing = cv2.resize(thing, None, fx=0.4, fy=0.4, interpolation=cv2.INTER_AREA)
+    moved = with_moving_object(frames, thing, np.random.default_rng(5), area=0.1, speed_px=12)
+    assert all((m != f).any() for m, f in zip(moved, frames))
+    stabiliser, errors = Stabiliser(), []
+    stabiliser.step(moved[0])
+    for k in range(1, len(moved)):
+        step = stabiliser.step(moved[k])
+        pa, pb = scene_correspondences(frames[k], frames[k - 1])
+        reference = fit(pa, pb, threshold_px=1.0)
+        errors.append(corner_error_px(step.H_prev_from_cur, reference.H, 1280, 720) if step.status == "ok" else np.inf)
+    assert np.mean(np.array(errors) < 2.0) >= 0.9, np.round(errors, 2).tolist()
+
+
+def test_a_pasted_object_crosses_the_frames_at_its_speed_over_calmed_water():
+    from evaluation.known_motions import with_moving_object
+    plain = [np.full((480, 640), 128, np.uint8)] * 4
+    moved = with_moving_object(plain, textured(99, (600, 800)), np.random.default_rng(1), area=0.1, speed_px=4.0)
+    boxes = [np.argwhere(m != 128) for m in moved]
+    corners = np.array([box.min(axis=0) for box in boxes], float)
+    sizes = np.array([box.max(axis=0) - box.min(axis=0) + 1 for box in boxes])
+    assert np.allclose(np.linalg.norm(np.diff(corners, axis=0), axis=1), 4.0, atol=1.0)   # 4 px a frame
+    assert np.prod(sizes[0]) == pytest.approx(0.1 * 640 * 480, rel=0.05)                 # a tenth of the frame
+    frames = [textured(k, (480, 640)) for k in range(2)]
+    calmed = with_moving_object(frames, textured(99, (600, 800)), np.random.default_rng(1), area=0.01, water=0.5)
+    assert calmed[0][300:].std() < 0.5 * frames[0][300:].std()                # the water's texture flattened
+    assert not np.array_equal(calmed[0][400:, :100], calmed[1][400:, :100])   # its glints change each frame
