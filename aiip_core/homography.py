@@ -85,6 +85,8 @@ def precise_fit(matches: Matches, *, threshold_px: float, min_inliers: int,
     if H is None or mask is None or abs(H[2, 2]) < 1e-12 or mask.sum() < max(min_inliers, loose.n_inliers / 2):
         return loose
     H = H / H[2, 2]
+    if abs(np.linalg.det(H)) < 1e-8:                # degenerate: the loose fit stands
+        return loose
     inliers = mask.ravel().astype(bool)
     mapped = cv2.perspectiveTransform(a[inliers].reshape(-1, 1, 2), H).reshape(-1, 2)
     residual = float(np.sqrt(np.mean(np.sum((mapped - b[inliers]) ** 2, axis=1))))
