@@ -48,14 +48,20 @@ def select(gray: np.ndarray, params: FeatureParams = FeatureParams()) -> np.ndar
         return np.zeros((0, 2), np.float32)
     order = np.argsort(-response[ys, xs], kind="stable")              # strongest first
     points = np.column_stack([xs[order], ys[order]]).astype(np.float32)
-    cols = np.minimum((points[:, 0] * params.grid[0] / w).astype(int), params.grid[0] - 1)
-    rows = np.minimum((points[:, 1] * params.grid[1] / h).astype(int), params.grid[1] - 1)
     per_cell = max(1, params.max_features // (params.grid[0] * params.grid[1]))
-    keep = rank_in_cell(rows * params.grid[0] + cols) < per_cell
+    keep = rank_in_cell(grid_cell(points, (w, h), params.grid)) < per_cell
     spare = params.max_features - int(keep.sum())      # cells short of features leave room for others
     if spare > 0:
         keep |= (~keep) & (np.cumsum(~keep) <= spare)
     return points[keep].astype(np.float32)
+
+
+def grid_cell(points: np.ndarray, size: tuple[int, int], grid: tuple[int, int]) -> np.ndarray:
+    """The cell (N,) int, numbered row by row, of each point (N, 2) (x, y) px of a frame of ``size`` (width,
+    height) cut into a ``grid`` (across, down); points on or past an edge count in the cell beside it."""
+    cols = np.clip((points[:, 0] * grid[0] / size[0]).astype(int), 0, grid[0] - 1)
+    rows = np.clip((points[:, 1] * grid[1] / size[1]).astype(int), 0, grid[1] - 1)
+    return rows * grid[0] + cols
 
 
 def rank_in_cell(cell: np.ndarray) -> np.ndarray:

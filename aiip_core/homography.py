@@ -8,11 +8,13 @@ objects (or parallax) show up.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import cv2
 import numpy as np
 
+from aiip_core.features import grid_cell
 from aiip_core.matching import MatchFailure, MatchParams, match
 from aiip_core.pyramid import Pyramid, coarse_levels, rescale
 from aiip_core.refinement import Matches, refine
@@ -48,11 +50,11 @@ class HomographyFailure:
 
 
 def fit(a: np.ndarray, b: np.ndarray, *, threshold_px: float = 2.0, min_inliers: int = 12,
-        matches: Matches | None = None) -> HomographyFit | HomographyFailure:
-    """Robust homography mapping a (N, 2) onto b (N, 2)."""
+        matches: Matches | None = None, method: int = cv2.USAC_MAGSAC) -> HomographyFit | HomographyFailure:
+    """Robust homography mapping a (N, 2) onto b (N, 2), by OpenCV's robust ``method``."""
     if len(a) < max(4, min_inliers):
         return HomographyFailure(f"too few correspondences ({len(a)} < {max(4, min_inliers)})")
-    H, mask = cv2.findHomography(a.astype(np.float64), b.astype(np.float64), cv2.USAC_MAGSAC, threshold_px,
+    H, mask = cv2.findHomography(a.astype(np.float64), b.astype(np.float64), method, threshold_px,
                                  maxIters=5000, confidence=0.9999)
     if H is None or mask is None:
         return HomographyFailure("no homography fits the correspondences")
@@ -80,17 +82,9 @@ def precise_fit(matches: Matches, *, threshold_px: float, min_inliers: int,
     loose = fit(matches.a, matches.b, threshold_px=threshold_px, min_inliers=min_inliers, matches=matches)
     if not loose or loose.residual_px <= tight_px / 2:
         return loose
-    a, b = matches.a.astype(np.float64), matches.b.astype(np.float64)
-    H, mask = cv2.findHomography(a, b, cv2.USAC_ACCURATE, tight_px, maxIters=5000, confidence=0.9999)
-    if H is None or mask is None or abs(H[2, 2]) < 1e-12 or mask.sum() < max(min_inliers, loose.n_inliers / 2):
-        return loose
-    H = H / H[2, 2]
-    if abs(np.linalg.det(H)) < 1e-8:                # degenerate: the loose fit stands
-        return loose
-    inliers = mask.ravel().astype(bool)
-    mapped = cv2.perspectiveTransform(a[inliers].reshape(-1, 1, 2), H).reshape(-1, 2)
-    residual = float(np.sqrt(np.mean(np.sum((mapped - b[inliers]) ** 2, axis=1))))
-    return HomographyFit(H, inliers, matches, residual)
+    half = max(min_inliers, math.ceil(loose.n_inliers / 2))
+    tight = fit(matches.a, matches.b, threshold_px=tight_px, min_inliers=half, matches=matches, method=cv2.USAC_ACCURATE)
+    return tight or loose
 
 
 def widest_motion(found: HomographyFit, size: tuple[int, int], *, threshold_px: float, min_inliers: int,
@@ -122,9 +116,7 @@ def widest_motion(found: HomographyFit, size: tuple[int, int], *, threshold_px: 
 
 def _cells(points: np.ndarray, size: tuple[int, int], grid: tuple[int, int]) -> int:
     """How many cells of a ``grid`` (across, down) over a frame of ``size`` (width, height) hold a point."""
-    cols = np.clip((points[:, 0] * grid[0] / size[0]).astype(int), 0, grid[0] - 1)
-    rows = np.clip((points[:, 1] * grid[1] / size[1]).astype(int), 0, grid[1] - 1)
-    return len(np.unique(rows * grid[0] + cols))
+    return len(np.unique(grid_cell(points, size, grid)))
 
 
 def prepare(gray: np.ndarray, params: MatchParams | None = None) -> Pyramid:

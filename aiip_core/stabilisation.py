@@ -110,7 +110,6 @@ class Stabiliser:
         self._prev = None            # (index, pyramid, H_first_from_prev, H_ref_from_prev)
         self._motions: deque[np.ndarray] = deque(maxlen=params.motion_memory)  # H_prev_from_cur, last frames
         self._misses_px: deque[float] = deque(maxlen=params.motion_memory)     # their prediction's misses
-        self._searches: dict[int, MatchParams] = {}
         self._count = 0
         self._segment = 0
         self._lost = False
@@ -139,9 +138,7 @@ class Stabiliser:
         scale = 2.0 ** -coarse_levels(shape, base.coarse_min_side_px)
         need = math.ceil(misses[len(misses) // 2] * scale * self.params.miss_margin)
         window = min(max(need, base.guess_window_px), 3 * base.guess_window_px)
-        if window not in self._searches:
-            self._searches[window] = replace(base, guess_window_px=window)
-        return self._searches[window]
+        return base if window == base.guess_window_px else replace(base, guess_window_px=window)
 
     def _start(self, index: int, frame: Pyramid) -> Step:
         """Make a frame the first of a (new) segment."""

@@ -6,7 +6,7 @@ zoomed, tilted), sampled from the same photograph, so that both are real texture
 black margins). The second view then gets what a real camera adds between two frames: a non-linear
 tone curve (auto-exposure, gamma, contrast), sensor noise, motion blur and JPEG compression.
 
-Pure numpy/OpenCV; every random draw comes from the ``rng`` given.
+numpy and OpenCV (the rotations of :mod:`geometry.camera`); every random draw comes from the ``rng`` given.
 """
 
 from __future__ import annotations
@@ -15,6 +15,8 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
+
+from geometry.camera import rot_x, rot_y, rot_z
 
 
 @dataclass(frozen=True)
@@ -139,15 +141,6 @@ class VibratingSequence:
     H_next_from_prev: list[np.ndarray]
 
 
-def _rotation(pan_deg: float, tilt_deg: float, roll_deg: float) -> np.ndarray:
-    """R (3×3) of a camera turned by pan (about its y axis), tilt (x) and roll (z, the optical axis)."""
-    p, t, r = np.radians([pan_deg, tilt_deg, roll_deg])
-    Ry = np.array([[np.cos(p), 0, np.sin(p)], [0, 1, 0], [-np.sin(p), 0, np.cos(p)]])
-    Rx = np.array([[1, 0, 0], [0, np.cos(t), -np.sin(t)], [0, np.sin(t), np.cos(t)]])
-    Rz = np.array([[np.cos(r), -np.sin(r), 0], [np.sin(r), np.cos(r), 0], [0, 0, 1]])
-    return Rz @ Rx @ Ry
-
-
 def vibrating_sequence(source: np.ndarray, rng: np.random.Generator, *, frames: int = 20,
                        size: tuple[int, int] = (640, 480), hfov_deg: float = 55.0, jitter_deg: float = 0.4,
                        drift_deg: float = 0.3, noise_sigma: float = 2.0, jpeg_quality: int = 85,
@@ -156,9 +149,10 @@ def vibrating_sequence(source: np.ndarray, rng: np.random.Generator, *, frames: 
     ``source`` (H, W) uint8 grey, taken as the image plane of the first frame's camera: a steady pan and
     tilt of up to ``drift_deg`` a frame, and on top of it each frame's vibration, independent from frame to
     frame, of ``jitter_deg`` (σ) about each axis (MARVIN's 0.4° by default; at 55° and 640 px, 0.4° is
-    about 4 px, so two frames differ by about 6 px on each axis). A pure rotation makes every frame a homography of the first, ``K R K⁻¹``, whatever the
-    scene's relief: the truth is exact. Each frame is degraded as a camera delivers it (noise, JPEG). None
-    when the views leave the source within ``tries`` placements."""
+    about 4 px, so two frames differ by about 6 px on each axis). A pure rotation makes every frame a
+    homography of the first, ``K R K⁻¹``, whatever the scene's relief: the truth is exact. Each frame is
+    degraded as a camera delivers it (noise, JPEG). None when the views leave the source within ``tries``
+    placements."""
     sh, sw = source.shape
     w, h = size
     f = (w / 2) / np.tan(np.radians(hfov_deg) / 2)
@@ -167,7 +161,8 @@ def vibrating_sequence(source: np.ndarray, rng: np.random.Generator, *, frames: 
     for _ in range(tries):
         drift = rng.uniform(-drift_deg, drift_deg, 2)
         jitter = rng.normal(0, jitter_deg, (frames, 3))
-        rotations = [_rotation(*(drift * i + jitter[i, :2]), jitter[i, 2]) for i in range(frames)]
+        pan_tilt = drift * np.arange(frames)[:, None] + jitter[:, :2]    # pan about y, tilt about x, roll about z
+        rotations = [rot_z(roll) @ rot_x(tilt) @ rot_y(pan) for (pan, tilt), roll in zip(pan_tilt, jitter[:, 2])]
         # x_first = K R_i^T K^-1 x_i: where frame i's pixels lie on the first frame's image plane
         first_from = [K @ R.T @ np.linalg.inv(K) for R in rotations]
         footprints = np.vstack([cv2.perspectiveTransform(corners, M).reshape(-1, 2) for M in first_from])
