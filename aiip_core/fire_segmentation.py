@@ -56,7 +56,7 @@ class InfraredParams:
     bins: int = 128                  # no temperature: the histogram of the image's range
     smooth_bins: int = 5             # the knee's log-histogram smoothed over this many bins
     background_share: float = 0.2    # the background: the warmest population with this share of the pixels
-    min_extent: float = 40.0         # fire's hottest pixels above the background, in background spreads
+    min_extent: float = 13.0         # fire's hottest pixels above the background, in background spreads
     min_contrast: float = 3.0        # the threshold at least this many spreads above the background
 
 

@@ -11,7 +11,9 @@ import pytest
 from aiip_core.fire_segmentation import Unit, infrared_mask, infrared_threshold, visual_mask
 from service_layer.pictures import Picture
 from aiip_services.flame_training import iou
-from evaluation.thermal_scenes import fire_free_crops, flame3_frames, palette_of, render_palette, with_sky, with_spot_fire
+from evaluation.thermal_scenes import (INFERNO, STRETCHES, WHITE_HOT, at_scale, band_radiance, fire_free_background,
+                                       fire_free_crops, flame3_frames, from_band_radiance, palette_of, render_palette,
+                                       rendered, with_fire_of, with_fire_scaled, with_sky, with_spot_fire)
 from tests.conftest import SHARED_DATA
 
 FLAME3 = SHARED_DATA / "flame3_wilamette"
@@ -225,3 +227,52 @@ def test_simulated_frames_give_fire_where_the_front_burns_and_none_before():
     for t_s in (160.0, 200.0):                                       # and flame colour where it burns
         mask, burning = seen[(t_s, "visual")]
         assert iou(mask, burning) > 0.8
+
+
+def test_a_farther_view_sums_the_radiance_its_pixels_see():
+    celsius = np.full((64, 64), 30.0, np.float32)
+    celsius[::2, ::2] = 500.0                                        # a quarter of the ground burning
+    far = at_scale(celsius, 0.5)
+    assert far.shape == (32, 32)
+    mixed = float(from_band_radiance(0.25 * band_radiance(np.float32(500.0)) + 0.75 * band_radiance(np.float32(30.0))))
+    assert np.allclose(far, mixed, atol=0.5) and mixed > 0.25 * 500 + 0.75 * 30 + 50   # far above the mean temperature
+    assert abs(float(band_radiance(far).mean()) / float(band_radiance(celsius).mean()) - 1) < 1e-3
+
+
+@needs_flame3
+def test_fires_of_every_size_are_made_of_the_frames_own_fire():
+    rng = np.random.default_rng(3)
+    frames = flame3_frames(FLAME3)
+    frame = frames[1]
+    for pixels in (150, 1600):
+        piece = with_fire_of(frame, pixels, rng, palette_of(frames))
+        assert pixels // 2 <= piece.label.sum() <= 3 * pixels
+        assert np.array_equal(piece.label, piece.celsius >= 100.0) and piece.palette_bgr.shape == (512, 640, 3)
+        assert piece.celsius.max() <= frame.celsius.max() and piece.celsius.min() >= frame.celsius.min() - 1e-3
+    ground = fire_free_background(frame, rng)
+    assert ground.max() < 100.0 and np.percentile(ground, 50) == pytest.approx(np.percentile(frame.celsius, 50), abs=3.0)
+    for factor in (0.5, 1.5):
+        scaled = with_fire_scaled(frame, factor, rng, palette_of(frames))
+        assert scaled.celsius.shape == frame.celsius.shape
+        assert 0.5 * factor ** 2 <= scaled.label.mean() / frame.label.mean() <= 1.5 * factor ** 2
+
+
+@needs_flame3
+def test_palette_jpgs_hold_fires_of_every_size_held_out_by_frame():
+    rng = np.random.default_rng(5)
+    frames = flame3_frames(FLAME3)
+    scores = {"below 0.5 %": [], "0.5 % and above": []}
+    for frame in frames:
+        palette = palette_of([other for other in frames if other is not frame])   # the camera's, from the others
+        scenes = ([with_fire_of(frame, pixels, rng, palette) for pixels in (400, 2500)]
+                  + [with_fire_scaled(frame, factor, rng, palette) for factor in (0.35, 0.7)])
+        for scene in scenes:
+            assert iou(infrared_mask(scene.celsius, unit=Unit.celsius)[0], scene.label) >= 0.98
+            score = iou(infrared_mask(cv2.cvtColor(scene.palette_bgr, cv2.COLOR_BGR2GRAY))[0], scene.label)
+            scores["below 0.5 %" if scene.label.mean() < 0.005 else "0.5 % and above"].append(score)
+        ground = fire_free_background(frame, rng)
+        for stretch in STRETCHES:
+            for colours in (palette, WHITE_HOT, INFERNO):
+                assert not infrared_mask(cv2.cvtColor(rendered(ground, colours, stretch, rng), cv2.COLOR_BGR2GRAY))[0].any()
+    assert len(scores["below 0.5 %"]) >= 6 and len(scores["0.5 % and above"]) >= 6
+    assert np.mean(scores["below 0.5 %"]) >= 0.65 and np.mean(scores["0.5 % and above"]) >= 0.85
