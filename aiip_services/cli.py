@@ -346,31 +346,37 @@ def train_flames(
     out: Annotated[Path, typer.Option("--out", help="The model file to write (.npz).")],
     loio: Annotated[bool, typer.Option("--loio", help="Also judge it: leave each image out, train on the rest, "
                                        "report its IoU against the colour rules.")] = False,
+    fire_free: Annotated[Optional[Path], typer.Option(
+        "--fire-free", help="A folder of photos without fire (red and orange things that are not flames) to "
+        "train on as well.", exists=True, file_okay=False)] = None,
 ) -> None:
     """Train the flame classifier for visual images from photos with fire masks."""
     from aiip_core.fire_segmentation import visual_mask
-    from aiip_services.flame_training import chen_mask, iou, leave_one_image_out, read_samples, train
+    from aiip_services.flame_training import chen_mask, iou, leave_one_image_out, read_fire_free, read_samples, train
 
     out = _output(output_file, out)
     try:
         samples = read_samples(data)
+        negatives = read_fire_free(fire_free) if fire_free is not None else []
     except ValueError as exc:
         raise options.fail(str(exc), 2) from None
     if loio:
         rows = []
-        for name, model in leave_one_image_out(samples, progress=lambda text: typer.echo(text, err=True)):
+        for name, model in leave_one_image_out(samples, progress=lambda text: typer.echo(text, err=True),
+                                               fire_free=negatives):
             sample = next(s for s in samples if s.name == name)
             rows.append((iou(model.mask(sample.bgr), sample.fire), iou(visual_mask(sample.bgr), sample.fire),
                          iou(chen_mask(sample.bgr), sample.fire)))
             typer.echo(f"{name}: IoU model {rows[-1][0]:.3f}, colour rule {rows[-1][1]:.3f}, Chen {rows[-1][2]:.3f}")
         mean = np.mean(rows, axis=0)
         typer.echo(f"left one image out, mean IoU: model {mean[0]:.3f}, colour rule {mean[1]:.3f}, Chen {mean[2]:.3f}")
-    typer.echo(f"training on {len(samples)} images", err=True)
+    typer.echo(f"training on {len(samples)} images and {len(negatives)} without fire", err=True)
     try:
-        train(samples).save(out)
+        train(samples + negatives).save(out)
     except ValueError as exc:
         raise options.fail(str(exc), 2) from None
-    typer.echo(f"flame model of {len(samples)} images -> {out}")
+    typer.echo(f"flame model of {len(samples)} images" + (f" and {len(negatives)} without fire" if negatives else "")
+               + f" -> {out}")
 
 
 def _vector(text: str, n: int, what: str) -> list[float]:

@@ -3,7 +3,8 @@ by leaving one image out.
 
 The trees are grown by scikit-learn's histogram gradient boosting on every pixel of the training images
 at working scale, each image weighing the same and, within it, fire and the rest weighing half each (so
-that a photo with a small fire counts as much as one full of flames); they are then flattened into a
+that a photo with a small fire counts as much as one full of flames; a photo without fire weighs half an
+image, all of it "not fire"); they are then flattened into a
 :class:`~.core.flame_classifier.FlameModel`. The data a user trains on is theirs: the project ships no
 model, since the fire photos it is judged on may not be redistributed.
 """
@@ -42,6 +43,27 @@ def read_samples(folder: Path) -> list[Sample]:
         samples.append(Sample(path.stem, bgr, mask > 127))
     if not samples:
         raise ValueError(f"no images under {folder / 'images'}")
+    return samples
+
+
+IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".tif", ".tiff", ".bmp")
+
+
+def read_fire_free(folder: Path, limit: int = 500) -> list[Sample]:
+    """Every image of ``folder`` (at most ``limit``) as a sample without fire: photos of what is not fire
+    (red cars, orange roofs, sunsets, sunlit soil) for the trees to learn from. ValueError when it holds
+    none, more than ``limit`` or one that cannot be read."""
+    paths = sorted(p for p in folder.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
+    if not paths:
+        raise ValueError(f"no images in {folder}")
+    if len(paths) > limit:
+        raise ValueError(f"{folder} holds {len(paths)} images, more than {limit}")
+    samples = []
+    for path in paths:
+        bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
+        if bgr is None:
+            raise ValueError(f"cannot read the image {path}")
+        samples.append(Sample(path.stem, bgr, np.zeros(bgr.shape[:2], bool)))
     return samples
 
 
@@ -97,11 +119,13 @@ def iou(a: np.ndarray, b: np.ndarray) -> float:
     return float((a & b).sum() / max((a | b).sum(), 1))
 
 
-def leave_one_image_out(samples: list[Sample], progress=None, **train_args) -> list[tuple[str, FlameModel]]:
-    """(the left-out image's name, the model trained on all the others) for each sample."""
+def leave_one_image_out(samples: list[Sample], progress=None, fire_free: list[Sample] = (),
+                        **train_args) -> list[tuple[str, FlameModel]]:
+    """(the left-out image's name, the model trained on all the others and on ``fire_free``) for each
+    sample."""
     models = []
     for k, sample in enumerate(samples):
         if progress:
             progress(f"training without {sample.name} ({k + 1} of {len(samples)})")
-        models.append((sample.name, train(samples[:k] + samples[k + 1:], **train_args)))
+        models.append((sample.name, train(samples[:k] + samples[k + 1:] + list(fire_free), **train_args)))
     return models

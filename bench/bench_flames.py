@@ -1,10 +1,13 @@
 """Flames in visual images: the trained classifier against the colour rule and Chen's, in the same run.
 
 1. ``fire_rgb_yang2021``, leaving one image out: a model trained on the other seven, judged on the eighth
-   by IoU against its mask; the colour rule (`visual_mask`) and Chen et al. (2004) on the same image.
+   by IoU against its mask, and one trained on them and on fire-free photos (dji_brighton's four, the six
+   uav_pairs frames: ``--fire-free``); the colour rule (`visual_mask`) and Chen et al. (2004) on the same
+   image.
 2. False fire on scenes without fire, as a share of the frame: the real fire-free photos (dji_brighton's
    beach park, the UAV123 clips) and the simulator's decoys before the fire is lit (gestosa_g520_decoys,
-   every UAV's visual camera), with the model trained on all eight fire photos (none of these scenes).
+   every UAV's visual camera), with the models trained on all eight fire photos (the second also on
+   dji_brighton: its row there is not held out).
 3. Time a 640×480 frame on one core (a frame without fire, two with), against the colour rule, and
    against the same trees evaluated at every pixel (no coarse to fine); and the fire service's whole
    observation of the simulator's burning gestosa_g520 (heron's visual camera, 640×480, at 60 s) with
@@ -24,7 +27,7 @@ import numpy as np
 
 from aiip_core import flame_classifier
 from aiip_core.fire_segmentation import visual_mask
-from aiip_services.flame_training import chen_mask, iou, leave_one_image_out, read_samples, train
+from aiip_services.flame_training import Sample, chen_mask, iou, leave_one_image_out, read_fire_free, read_samples, train
 from bench_fire_segmentation import timed_ms
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
@@ -49,6 +52,13 @@ def fire_free_scenes():
                 continue
             rendered = world.render(vehicle.name, "visual", seq, seq)
             yield "simulator decoys", cv2.imdecode(np.frombuffer(rendered.frame.data, np.uint8), cv2.IMREAD_COLOR)
+
+
+def fire_free_training() -> list[Sample]:
+    """The fire-free photos trained on with ``--fire-free``: dji_brighton's (at 1000 px) and uav_pairs'."""
+    photos = [Sample(s.name, cv2.resize(s.bgr, (1000, 562), interpolation=cv2.INTER_AREA), np.zeros((562, 1000), bool))
+              for s in read_fire_free(DATA / "dji_brighton" / "images")]
+    return photos + read_fire_free(DATA / "uav_pairs")
 
 
 def features_alone(bgr: np.ndarray) -> np.ndarray:
@@ -98,25 +108,30 @@ def main() -> int:
         return 0
     cv2.setNumThreads(1)
     samples = read_samples(folder)
-    print("leave one image out: IoU model | colour rule | Chen")
+    negatives = fire_free_training()
+    print("leave one image out: IoU model | model with fire-free photos | colour rule | Chen")
     rows = []
-    for name, model in leave_one_image_out(samples, progress=lambda text: print(text, file=sys.stderr)):
+    plain = leave_one_image_out(samples, progress=lambda text: print(text, file=sys.stderr))
+    widened = leave_one_image_out(samples, fire_free=negatives)
+    for (name, model), (_, with_free) in zip(plain, widened):
         sample = next(s for s in samples if s.name == name)
-        rows.append((iou(model.mask(sample.bgr), sample.fire), iou(visual_mask(sample.bgr), sample.fire),
-                     iou(chen_mask(sample.bgr), sample.fire)))
-        print(f"{name:6s} | {rows[-1][0]:.3f} | {rows[-1][1]:.3f} | {rows[-1][2]:.3f}")
+        rows.append(tuple(iou(mask, sample.fire) for mask in (model.mask(sample.bgr), with_free.mask(sample.bgr),
+                                                               visual_mask(sample.bgr), chen_mask(sample.bgr))))
+        print(f"{name:6s} | " + " | ".join(f"{v:.3f}" for v in rows[-1]))
     mean = np.mean(rows, axis=0)
-    print(f"mean   | {mean[0]:.3f} | {mean[1]:.3f} | {mean[2]:.3f}   model - Chen {mean[0] - mean[2]:+.3f}")
-    model = train(samples)
-    print("false fire on fire-free scenes (share of the frame): mean, max | model | colour rule | Chen")
-    shares: dict[str, list[tuple[float, float, float]]] = {}
+    print(f"mean   | " + " | ".join(f"{v:.3f}" for v in mean) + f"   model - Chen {mean[0] - mean[3]:+.3f}")
+    model, with_free = train(samples), train(samples + negatives)
+    print("false fire on fire-free scenes (share of the frame): mean, max | model | model with fire-free photos "
+          "(dji_brighton trained on) | colour rule | Chen")
+    shares: dict[str, list[tuple[float, ...]]] = {}
     for name, image in fire_free_scenes():
         shares.setdefault(name, []).append(tuple(float(mask.mean()) for mask in
-                                                 (model.mask(image), visual_mask(image), chen_mask(image))))
+                                                 (model.mask(image), with_free.mask(image), visual_mask(image),
+                                                  chen_mask(image))))
     for name, values in shares.items():
         v = np.array(values) * 100
         print(f"{name:18s} ({len(v):2d}) | " + " | ".join(f"{v[:, i].mean():.2f} %, {v[:, i].max():.2f} %"
-                                                      for i in range(3)))
+                                                      for i in range(4)))
     frames = {"UAV123 person12 (no fire)": sorted((DATA / "uav123" / "person12").glob("*.jpg"))[0],
               "fire1 (a hillside front)": folder / "images" / "fire1.jpg",
               "fire5 (night, crews)": folder / "images" / "fire5.jpg"}

@@ -12,7 +12,7 @@ import pytest
 from aiip_core.fire_segmentation import visual_mask
 from aiip_core import flame_classifier
 from aiip_core.flame_classifier import FEATURES, FlameModel, feature_planes, features, working_size
-from aiip_services.flame_training import chen_mask, iou, read_samples, train
+from aiip_services.flame_training import chen_mask, iou, read_fire_free, read_samples, train
 from tests.conftest import SHARED_DATA
 
 YANG = SHARED_DATA / "fire_rgb_yang2021"
@@ -103,6 +103,11 @@ def test_train_flames_writes_a_model_that_fire_mask_uses(tmp_path):
     done = subprocess.run([sys.executable, "-m", "bbcs", "aiip", "fire-mask", str(YANG / "images" / "fire4.jpg"),
                            "--flame-model", str(bad), "--out", str(out)], capture_output=True, text=True, timeout=120)
     assert done.returncode == 2 and "is not a flame model" in done.stderr and "Traceback" not in done.stderr
+    empty = tmp_path / "nothing"
+    empty.mkdir()
+    done = subprocess.run([sys.executable, "-m", "bbcs", "aiip", "train-flames", "--data", str(YANG), "--out", str(model),
+                           "--fire-free", str(empty)], capture_output=True, text=True, timeout=600)
+    assert done.returncode == 2 and f"no images in {empty}" in done.stderr and "Traceback" not in done.stderr
 
 
 @needs_yang
@@ -119,3 +124,33 @@ def test_coarse_to_fine_calls_the_pixels_what_evaluating_every_one_calls_them(sa
         assert ((fast > 0) != (every > 0)).sum() <= 0.005 * (every > 0).sum()
     for shape in ((1, 9, 3), (9, 1, 3), (2, 2, 3)):                     # no pixel left out of tiny images
         assert np.isfinite(model.probability(np.full(shape, 200, np.uint8))).all()
+
+
+def _with_an_orange_roof(bgr: np.ndarray, x: int, y: int) -> np.ndarray:
+    """A copy of ``bgr`` with a fire-coloured object (an orange roof with a red vehicle on it) at (x, y)."""
+    out = bgr.copy()
+    out[y:y + 80, x:x + 140] = (30, 120, 235)
+    cv2.rectangle(out, (x + 10, y + 10), (x + 60, y + 40), (40, 40, 200), -1)
+    return out
+
+
+@needs_yang
+@pytest.mark.skipif(not (SHARED_DATA / "uav_pairs").exists(), reason="the uav_pairs frames are not present")
+def test_photos_without_fire_teach_the_trees_what_is_not_flame(samples, tmp_path):
+    frames = {name: cv2.imread(str(SHARED_DATA / "uav_pairs" / f"{name}.jpg")) for name in ("A1", "B1", "C2")}
+    for k, name in enumerate(("A1", "B1")):
+        cv2.imwrite(str(tmp_path / f"{name}.png"), _with_an_orange_roof(frames[name], 100 + 50 * k, 100))
+    fire_free = read_fire_free(tmp_path)
+    assert [s.name for s in fire_free] == ["A1", "B1"] and not any(s.fire.any() for s in fire_free)
+    unseen = _with_an_orange_roof(frames["C2"], 300, 250)              # another frame, the roof elsewhere
+    plain, taught = train(samples), train(samples + fire_free)
+    assert plain.mask(unseen)[250:330, 300:440].mean() > 0.5           # fire-coloured: fire to the plain model
+    assert taught.mask(unseen)[250:330, 300:440].mean() < 0.1 and taught.mask(unseen).mean() < 0.005
+
+
+def test_a_folder_of_fire_free_photos_is_refused_when_it_holds_none_or_an_unreadable_one(tmp_path):
+    with pytest.raises(ValueError, match="no images"):
+        read_fire_free(tmp_path)
+    (tmp_path / "broken.jpg").write_bytes(b"not a photo")
+    with pytest.raises(ValueError, match="cannot read the image"):
+        read_fire_free(tmp_path)
