@@ -27,6 +27,7 @@ import numpy as np
 
 from aiip_core.georef import ground_per_pixel
 from geometry.outline import outline_runs, smooth_polyline
+from ground_segment.core.masked import copy_where, set_where
 
 
 @dataclass(frozen=True)
@@ -341,24 +342,24 @@ class FireMap:
         window = np.s_[v0:v1, u0:u1]
         clear, first, flaming_s, viewed, steepness = (a[window] for a in (
             layer.clear_s, layer.first_s, layer.flaming_s, layer.viewed_s, layer.steepness))
-        steepness[in_view] = steep[in_view]
-        clear[in_view & ~on_fire] = t_s
-        viewed[in_view] = np.minimum(viewed[in_view], t_s)
-        first[on_fire] = np.minimum(first[on_fire], t_s)
+        copy_where(steep, in_view, steepness)
+        set_where(clear, t_s, in_view & ~on_fire)
+        copy_where(np.minimum(viewed, t_s), in_view, viewed)
+        copy_where(np.minimum(first, t_s), on_fire, first)
         if flaming:
-            flaming_s[on_fire] = t_s
+            set_where(flaming_s, t_s, on_fire)
         visual_first, hot_first, hot_last, vetoed = (a[window] for a in (
             self.visual_first_s, self.hot_first_s, self.hot_last_s, self.vetoed))
         if infrared:
-            hot_first[on_fire] = np.minimum(hot_first[on_fire], t_s)
-            hot_last[on_fire] = np.maximum(hot_last[on_fire], t_s)
-            vetoed[on_fire] = False
+            copy_where(np.minimum(hot_first, t_s), on_fire, hot_first)
+            copy_where(np.maximum(hot_last, t_s), on_fire, hot_last)
+            set_where(vetoed.view(np.uint8), 0, on_fire)
             cold = in_view & ~on_fire & (visual_first <= t_s) & (t_s <= visual_first + self.veto_s)
             if self.veto_s > 0:
-                vetoed[cold & ~(hot_first <= t_s)] = True
+                set_where(vetoed.view(np.uint8), 1, cold & ~(hot_first <= t_s))
         else:
-            visual_first[on_fire] = np.minimum(visual_first[on_fire], t_s)
-        return int(on_fire.sum())
+            copy_where(np.minimum(visual_first, t_s), on_fire, visual_first)
+        return int(np.count_nonzero(on_fire))
 
     def add_points(self, points_enu_m: np.ndarray, t_s: float, source: str = "") -> int:
         """Put ground points (N, 2) on fire at ``t_s`` (flame bases: the front itself, which the flames

@@ -17,6 +17,7 @@ import cv2
 import numpy as np
 
 from aiip_core.georef import ground_per_pixel, to_ground
+from ground_segment.core.masked import copy_where
 
 
 @dataclass(frozen=True)
@@ -107,8 +108,8 @@ class Mosaic:
             columns = np.arange(c0, c1, dtype=np.float32)[None, :]
             rows = np.arange(r0, r1, dtype=np.float32)[:, None]
             better &= back[0] * columns + back[1] * rows + back[2] > 0
-        np.copyto(self.image[r0:r1, c0:c1], warped, where=better[..., None])
-        np.copyto(old, new_detail, where=better)
+        copy_where(warped, better, self.image[r0:r1, c0:c1])
+        copy_where(new_detail, better, old)
         self.frames += 1
         return int(better.sum())
 
