@@ -356,8 +356,9 @@ def train_flames(
 
     out = _output(output_file, out)
     try:
-        samples = read_samples(data)
-        negatives = read_fire_free(fire_free) if fire_free is not None else []
+        max_pixels = load_settings().max_image_pixels
+        samples = read_samples(data, max_pixels)
+        negatives = read_fire_free(fire_free, max_pixels=max_pixels) if fire_free is not None else []
     except ValueError as exc:
         raise options.fail(str(exc), 2) from None
     if loio:

@@ -18,6 +18,7 @@ import cv2
 import numpy as np
 
 from aiip_core.flame_classifier import FlameModel, features, working_size
+from bbcs.images import DEFAULT_MAX_IMAGE_PIXELS, check_file
 
 
 @dataclass(frozen=True)
@@ -29,11 +30,13 @@ class Sample:
     fire: np.ndarray
 
 
-def read_samples(folder: Path) -> list[Sample]:
+def read_samples(folder: Path, max_pixels: int = DEFAULT_MAX_IMAGE_PIXELS) -> list[Sample]:
     """The photos of ``folder/images`` with their masks ``folder/masks/<stem>_mask.png`` (255 = fire), as in
-    ``fire_rgb_yang2021``; ValueError when there are none or a mask is missing or of another size."""
+    ``fire_rgb_yang2021``; ValueError when there are none, a photo is larger than ``max_pixels`` (its header
+    read before decoding) or a mask is missing or of another size."""
     samples = []
     for path in sorted((folder / "images").glob("*")):
+        check_file(path, max_pixels=max_pixels)
         bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
         mask = cv2.imread(str(folder / "masks" / f"{path.stem}_mask.png"), cv2.IMREAD_GRAYSCALE)
         if bgr is None:
@@ -49,10 +52,11 @@ def read_samples(folder: Path) -> list[Sample]:
 IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".tif", ".tiff", ".bmp")
 
 
-def read_fire_free(folder: Path, limit: int = 500) -> list[Sample]:
+def read_fire_free(folder: Path, limit: int = 500, max_pixels: int = DEFAULT_MAX_IMAGE_PIXELS) -> list[Sample]:
     """Every image of ``folder`` (at most ``limit``) as a sample without fire: photos of what is not fire
     (red cars, orange roofs, sunsets, sunlit soil) for the trees to learn from. ValueError when it holds
-    none, more than ``limit`` or one that cannot be read."""
+    none, more than ``limit``, one larger than ``max_pixels`` (its header read before decoding) or one
+    that cannot be read."""
     paths = sorted(p for p in folder.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
     if not paths:
         raise ValueError(f"no images in {folder}")
@@ -60,6 +64,7 @@ def read_fire_free(folder: Path, limit: int = 500) -> list[Sample]:
         raise ValueError(f"{folder} holds {len(paths)} images, more than {limit}")
     samples = []
     for path in paths:
+        check_file(path, max_pixels=max_pixels)
         bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
         if bgr is None:
             raise ValueError(f"cannot read the image {path}")

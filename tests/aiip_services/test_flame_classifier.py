@@ -151,6 +151,9 @@ def test_photos_without_fire_teach_the_trees_what_is_not_flame(samples, tmp_path
 def test_a_folder_of_fire_free_photos_is_refused_when_it_holds_none_or_an_unreadable_one(tmp_path):
     with pytest.raises(ValueError, match="no images"):
         read_fire_free(tmp_path)
+    cv2.imwrite(str(tmp_path / "large.png"), np.zeros((300, 400, 3), np.uint8))
+    with pytest.raises(ValueError, match="over the 0.1 MP limit"):            # its header read, not decoded
+        read_fire_free(tmp_path, max_pixels=100_000)
     (tmp_path / "broken.jpg").write_bytes(b"not a photo")
-    with pytest.raises(ValueError, match="cannot read the image"):
+    with pytest.raises(ValueError, match="broken.jpg"):
         read_fire_free(tmp_path)
