@@ -36,17 +36,24 @@ def read_samples(folder: Path, max_pixels: int = DEFAULT_MAX_IMAGE_PIXELS) -> li
     read before decoding) or a mask is missing or of another size."""
     samples = []
     for path in sorted((folder / "images").glob("*")):
-        check_file(path, max_pixels=max_pixels)
-        bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
+        bgr = _read_photo(path, max_pixels)
         mask = cv2.imread(str(folder / "masks" / f"{path.stem}_mask.png"), cv2.IMREAD_GRAYSCALE)
-        if bgr is None:
-            raise ValueError(f"cannot read the image {path}")
         if mask is None or mask.shape != bgr.shape[:2]:
             raise ValueError(f"{path} has no mask of its size at {folder / 'masks' / (path.stem + '_mask.png')}")
         samples.append(Sample(path.stem, bgr, mask > 127))
     if not samples:
         raise ValueError(f"no images under {folder / 'images'}")
     return samples
+
+
+def _read_photo(path: Path, max_pixels: int) -> np.ndarray:
+    """The colour photo (H, W, 3) BGR uint8 at ``path``, its header checked against ``max_pixels`` before it
+    is decoded; ValueError when it is too large or cannot be read."""
+    check_file(path, max_pixels=max_pixels)
+    bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
+    if bgr is None:
+        raise ValueError(f"cannot read the image {path}")
+    return bgr
 
 
 IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".tif", ".tiff", ".bmp")
@@ -64,10 +71,7 @@ def read_fire_free(folder: Path, limit: int = 500, max_pixels: int = DEFAULT_MAX
         raise ValueError(f"{folder} holds {len(paths)} images, more than {limit}")
     samples = []
     for path in paths:
-        check_file(path, max_pixels=max_pixels)
-        bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
-        if bgr is None:
-            raise ValueError(f"cannot read the image {path}")
+        bgr = _read_photo(path, max_pixels)
         samples.append(Sample(path.stem, bgr, np.zeros(bgr.shape[:2], bool)))
     return samples
 

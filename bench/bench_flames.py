@@ -35,8 +35,8 @@ DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
 
 def fire_free_scenes():
     """(set, BGR image) of real photos and simulator frames without fire."""
-    for path in sorted((DATA / "dji_brighton" / "images").glob("*.JPG")):
-        yield "dji_brighton", cv2.resize(cv2.imread(str(path)), (1000, 562), interpolation=cv2.INTER_AREA)
+    for sample in dji_photos():
+        yield "dji_brighton", sample.bgr
     for clip in ("person12", "building4"):
         for path in sorted((DATA / "uav123" / clip).glob("*.jpg"))[::10]:
             yield f"uav123 {clip}", cv2.imread(str(path))
@@ -54,11 +54,15 @@ def fire_free_scenes():
             yield "simulator decoys", cv2.imdecode(np.frombuffer(rendered.frame.data, np.uint8), cv2.IMREAD_COLOR)
 
 
+def dji_photos() -> list[Sample]:
+    """dji_brighton's photos without fire, at 1000 × 562 px."""
+    return [Sample(s.name, cv2.resize(s.bgr, (1000, 562), interpolation=cv2.INTER_AREA), np.zeros((562, 1000), bool))
+            for s in read_fire_free(DATA / "dji_brighton" / "images")]
+
+
 def fire_free_training() -> list[Sample]:
-    """The fire-free photos trained on with ``--fire-free``: dji_brighton's (at 1000 px) and uav_pairs'."""
-    photos = [Sample(s.name, cv2.resize(s.bgr, (1000, 562), interpolation=cv2.INTER_AREA), np.zeros((562, 1000), bool))
-              for s in read_fire_free(DATA / "dji_brighton" / "images")]
-    return photos + read_fire_free(DATA / "uav_pairs")
+    """The fire-free photos trained on with ``--fire-free``: dji_brighton's (:func:`dji_photos`) and uav_pairs'."""
+    return dji_photos() + read_fire_free(DATA / "uav_pairs")
 
 
 def features_alone(bgr: np.ndarray) -> np.ndarray:

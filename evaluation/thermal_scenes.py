@@ -212,8 +212,7 @@ def with_fire_of(frame: ThermalFrame, pixels: int, rng: np.random.Generator, pal
     window = frame.celsius[y0:y1, x0:x1]
     x, y = int(rng.integers(0, width - window.shape[1] + 1)), int(rng.integers(0, height - window.shape[0] + 1))
     celsius = pasted(fire_free_background(frame, rng), window, x, y)
-    return ThermalFrame(f"{frame.name}, {pixels} px of its fire", celsius, render_palette(celsius, palette, rng),
-                        celsius >= BURNING_C)
+    return _derived(f"{frame.name}, {pixels} px of its fire", celsius, palette, rng)
 
 
 def with_fire_scaled(frame: ThermalFrame, factor: float, rng: np.random.Generator, palette: np.ndarray) -> ThermalFrame:
@@ -232,8 +231,13 @@ def with_fire_scaled(frame: ThermalFrame, factor: float, rng: np.random.Generato
         y0 = int(np.clip(np.median(ys) - height // 2, 0, scaled.shape[0] - height))
         x0 = int(np.clip(np.median(xs) - width // 2, 0, scaled.shape[1] - width))
         celsius = np.ascontiguousarray(scaled[y0:y0 + height, x0:x0 + width])
-    return ThermalFrame(f"{frame.name} at {factor:g}×", celsius, render_palette(celsius, palette, rng),
-                        celsius >= BURNING_C)
+    return _derived(f"{frame.name} at {factor:g}×", celsius, palette, rng)
+
+
+def _derived(name: str, celsius: np.ndarray, palette: np.ndarray, rng: np.random.Generator) -> ThermalFrame:
+    """A derived frame of temperatures ``celsius`` (H, W): its JPG on ``palette`` between its extremes, its
+    label the 100 °C floor."""
+    return ThermalFrame(name, celsius, render_palette(celsius, palette, rng), celsius >= BURNING_C)
 
 
 WHITE_HOT = np.repeat(np.arange(256, dtype=np.uint8)[:, None], 3, axis=1)
