@@ -7,10 +7,12 @@ observation; from each frame's exposure stamp to its arrival here, the median an
 (the baseline: what publishing costs before any processing) and of each result; the CPU each role used
 (from /proc, per process of `comets up`'s tree, % of one core) and what it wrote to disk, the load average, and the CPU time per
 published frame of everything but the simulator (its agents and world). With ``--busy``, the same with a
-busy loop taking one core beside it (the shared machine a user may have).
+busy loop taking one core beside it (the shared machine a user may have). With ``--watch``, a page's worth of
+video watched: every camera's raw and stabilised image asked of the dashboard twice a second, as its page
+does (the images served are counted).
 
 Run: ``.venv/bin/python bench/bench_cpu_budget.py [--seconds 60] [--warm-up 30] [--scenario gestosa_g520]
-[--busy] [-- extra comets up flags]``
+[--busy] [--watch] [-- extra comets up flags]``
 """
 
 from __future__ import annotations
@@ -22,6 +24,8 @@ import subprocess
 import sys
 import threading
 import time
+import urllib.error
+import urllib.request
 from collections import defaultdict
 from pathlib import Path
 
@@ -125,12 +129,40 @@ class Watch:
         self.session.close()
 
 
+class Viewer:
+    """What the dashboard's page asks: each camera's raw and stabilised image, every half second."""
+
+    def __init__(self, url: str, cameras: list[tuple[str, str]]) -> None:
+        self.urls = [f"{url}/api/frame/{uav}/{camera}/{kind}.jpg" for uav, camera in cameras
+                     for kind in ("raw", "stabilised")]
+        self.asked = self.served = 0
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        while not self._stop.wait(0.5):
+            for url in self.urls:
+                self.asked += 1
+                try:
+                    with urllib.request.urlopen(url, timeout=5) as answer:
+                        self.served += answer.status == 200
+                except (urllib.error.URLError, OSError):
+                    pass
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(10)
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=60.0)
     parser.add_argument("--warm-up", type=float, default=30.0)
     parser.add_argument("--scenario", default="gestosa_g520")
     parser.add_argument("--busy", action="store_true", help="with a busy loop taking one core")
+    parser.add_argument("--watch", action="store_true",
+                        help="ask the dashboard for every camera's images twice a second, as its page does")
     parser.add_argument("up_flags", nargs="*", help="more `comets up` flags (after --)")
     args = parser.parse_args()
     scenario = load_scenario(args.scenario)
@@ -139,6 +171,7 @@ def main() -> int:
     try:
         with comets_up(args.scenario, extra=args.up_flags) as system:
             watch = Watch(system.endpoint)
+            viewer = Viewer(system.dashboard_url, sorted(configured)) if args.watch else None
             time.sleep(args.warm_up)                     # pacing the benchmark, not synchronising
             pids = tree(system.pid)
             roles = {pid: role_of(pid) for pid in pids}
@@ -155,6 +188,8 @@ def main() -> int:
             after = {pid: cpu_s(pid) for pid in pids}
             written_after = {pid: written_bytes(pid) for pid in pids}
             watch.close()
+            if viewer is not None:
+                viewer.close()
     finally:
         if busy is not None:
             busy.kill()
@@ -172,6 +207,8 @@ def main() -> int:
     published = sum(len(s) for s in frames.values())
     print(f"{args.scenario}, comets up {' '.join(args.up_flags)} with its dashboard, {elapsed:.0f} s after "
           f"{args.warm_up:g} s{', a busy loop taking one core beside it' if args.busy else ''}")
+    if viewer is not None:
+        print(f"the dashboard watched: {viewer.served} images served of {viewer.asked} asked")
     print("camera | frames/s published | configured | share of the rate")
     for stream, hz in sorted(configured.items()):
         rate = len(frames.get(stream, ())) / elapsed

@@ -3,7 +3,9 @@
     GroundError
     ├── PlanError            a mission that cannot be planned, and why (a ValueError)
     ├── NobodyListens        a command no agent subscribes to: that UAV's agent is not running (a RuntimeError)
-    └── UndisplayableImage   bytes that are not an image OpenCV can decode (a ValueError)
+    ├── UndisplayableImage   bytes that are not an image OpenCV can decode (a ValueError)
+    └── NotWatchable         an image stream the dashboard will not watch: no such kind or camera (a ValueError)
+        └── TooManyWatched   it watches as many image streams as it may already
 """
 
 from __future__ import annotations
@@ -23,3 +25,11 @@ class NobodyListens(GroundError, RuntimeError):
 
 class UndisplayableImage(GroundError, ValueError):
     """The bytes are not an image OpenCV can decode."""
+
+
+class NotWatchable(GroundError, ValueError):
+    """An image stream the dashboard will not watch: an unknown kind or camera."""
+
+
+class TooManyWatched(NotWatchable):
+    """The dashboard watches as many image streams as it may already."""

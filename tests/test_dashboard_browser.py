@@ -116,7 +116,7 @@ def test_the_dashboard_of_a_running_system_in_chromium(tmp_path):
                 `#video img.${kind}`)].some((img) => Number(img.dataset.loaded || 0) >= 2 && img.naturalWidth > 0))""",
                                    timeout=60_000)
             page.wait_for_function("document.querySelectorAll('#alarms .alarm').length > 0", timeout=60_000)
-            assert re.search(r"stabilised \d+/\d+ ms", page.inner_text("#latency"))
+            assert re.search(r"motion \d+/\d+ ms", page.inner_text("#latency"))
 
             page.select_option("#command [name=uav]", "heron")
             page.select_option("#command [name=verb]", "look_at")

@@ -5,7 +5,7 @@
   at most every ``push_s`` seconds.
 - ``GET /api/state``: every section once, as JSON.
 - ``GET /api/frame/{uav}/{camera}/{raw|stabilised}.jpg``: the camera's latest image as a JPEG
-  (infrared in colour); ``GET /api/map.png``: the terrain map, unseen cells transparent.
+  (infrared in colour), received from the first ask until nobody has asked for a while (:mod:`.watched`); ``GET /api/map.png``: the terrain map, unseen cells transparent.
 - ``POST /api/command``: a Command for a UAV (JSON: uav, verb, camera, pan_deg, tilt_deg, target_enu_m,
   dwell_s, wait_s), answered with the agent's acknowledgement and the stores that have the command on
   disk. Refused commands are counted under errors/dashboard.
@@ -33,7 +33,7 @@ from bbcs import messages as m
 from bbcs.codec import validation_summary
 from ground_segment.control import send_command
 from ground_segment.core.display import infrared_jpeg, map_png
-from ground_segment.errors import NobodyListens, UndisplayableImage
+from ground_segment.errors import NobodyListens, NotWatchable, TooManyWatched, UndisplayableImage
 from ground_segment.dashboard.guard import Guard, allowed_hosts
 from ground_segment.dashboard.live import LiveView
 
@@ -103,7 +103,11 @@ def create_app(view: LiveView, *, push_s: float = 0.5, hosts: frozenset[str] | N
 
     @app.get("/api/frame/{uav}/{camera}/{kind}.jpg")
     def frame(uav: str, camera: str, kind: Literal["raw", "stabilised"]) -> Response:
-        image = (view.frames if kind == "raw" else view.stabilised).get((uav, camera))
+        try:
+            image = view.images.latest(uav, camera, kind)
+        except NotWatchable as exc:
+            board.report_problem("dashboard images", "not_watched", str(exc))
+            raise HTTPException(503 if isinstance(exc, TooManyWatched) else 404, str(exc)) from None
         if image is None:
             raise HTTPException(404, f"no {kind} frame of {uav}/{camera} yet")
         data = image.data

@@ -1,8 +1,8 @@
 """What the dashboard shows, kept live from the blackboard: the dashboard's model.
 
 :class:`LiveView` subscribes to the mission's keys and keeps, in sections the page draws separately,
-the fleet (status, trails), the cameras (latest raw and stabilised frame), the terrain map, the tracks
-on the ground, the alarms, the fire front with its history, the latency from exposure to each result,
+the fleet (status, trails), the cameras (from their frames' headers; their images only while a page
+watches them, :mod:`.watched`), the terrain map, the tracks on the ground, the alarms, the fire front with its history, the latency from exposure to each result,
 the commands' acknowledgements, the errors reported and the plug-ins' result streams (``ext/``). Every
 position is ENU metres of the mission frame (``mission/origin``, :class:`~service_layer.mission_frame.MissionFrame`),
 rounded to 0.1 m. Each section carries a version that grows
@@ -23,6 +23,7 @@ from bbcs.board import Blackboard, Entry
 from bbcs.delivery import Callback
 from bbcs.extensions import UndeclaredExtension
 from geometry.geodesy import LocalFrame
+from ground_segment.dashboard.watched import WatchedImages
 from ground_segment.monitor import FleetWatch
 from service_layer.mission_frame import MissionFrame
 
@@ -68,20 +69,21 @@ class LiveView:
 
     def __init__(self, board: Blackboard) -> None:
         self.board = board
-        self.fleet = FleetWatch(board, frames=False)        # the frames come through here, decoded once
+        self.fleet = FleetWatch(board, frames=False)        # the frames' headers come through here
         self._lock = threading.Lock()
         self._versions = dict.fromkeys(SECTIONS, 0)
         self.mission_frame = MissionFrame(board)
         self._trails: dict[str, deque] = {}
         self._trail_stamp: dict[str, int] = {}
-        self.frames: dict[tuple[str, str], m.Frame] = {}
-        self.stabilised: dict[tuple[str, str], m.StabilisedFrame] = {}
+        self._cameras: dict[tuple[str, str], dict] = {}
+        """(uav, camera): its channel and whether it has been stabilised, from headers and motions."""
+        self.images = WatchedImages(board, known=self.has_camera)
         self.terrain: m.TerrainMap | None = None
         self._tracks: dict[tuple[str, str], tuple[float, list[dict]]] = {}
         self._alarms: dict[str, m.Alarm] = {}
         self._front: m.FireFront | None = None
         self._front_history: list[m.FireFront] = []
-        self._latency = {kind: deque(maxlen=LATENCY_WINDOW) for kind in ("frame", "stabilised", "tracks", "fire")}
+        self._latency = {kind: deque(maxlen=LATENCY_WINDOW) for kind in ("frame", "motion", "tracks", "fire")}
         self._acks: deque = deque(maxlen=ACKS_KEPT)
         self._errors: dict[str, dict] = {}
         self._extensions: dict[str, dict] = {}
@@ -89,8 +91,8 @@ class LiveView:
         mission = board.mission
         self._subscriptions = [board.subscribe(selector, model, Callback(handler)) for selector, model, handler in (
             (keys.telemetry(mission, "*"), m.Telemetry, self._on_telemetry),
-            (keys.frame(mission, "*", "*"), m.Frame, self._on_frame),
-            (keys.stabilised(mission, "*", "*"), m.StabilisedFrame, self._on_stabilised),
+            (keys.frame_header(mission, "*", "*"), m.FrameHeader, self._on_header),
+            (keys.motion(mission, "*", "*"), m.FrameMotion, self._on_motion),
             (keys.tracks(mission, "*", "*"), m.TrackSet, self._on_tracks),
             (keys.fire(mission, "*", "*"), m.FireObservation, self._on_fire),
             (keys.alarm(mission, "*"), m.Alarm, self._on_alarm),
@@ -126,21 +128,32 @@ class LiveView:
                 self._trails.setdefault(sample.uav, deque(maxlen=TRAIL_POINTS)).append(
                     _en([sample.position_enu_m[:2]])[0])
 
-    def _on_frame(self, entry: Entry[m.Frame]) -> None:
-        self.fleet.frame_seen(entry.message)
-        self._keep_image(self.frames, "frame", entry.message)
-
-    def _on_stabilised(self, entry: Entry[m.StabilisedFrame]) -> None:
-        self._keep_image(self.stabilised, "stabilised", entry.message)
-
-    def _keep_image(self, latest: dict, kind: str, image: m.Frame | m.StabilisedFrame) -> None:
-        if not self.board.admit_stream(image.uav, image.camera):
+    def _on_header(self, entry: Entry[m.FrameHeader]) -> None:
+        header = entry.message
+        if not self.board.admit_stream(header.uav, header.camera):
             return
+        self.fleet.frame_seen(header)
         with self._lock:
-            self._latency_sample(kind, image.stamp_ns)
-            if (image.uav, image.camera) not in latest:
+            self._latency_sample("frame", header.stamp_ns)
+            if (header.uav, header.camera) not in self._cameras:
+                self._cameras[(header.uav, header.camera)] = {"channel": header.channel.value, "stabilised": False}
                 self._changed("cameras")
-            latest[(image.uav, image.camera)] = image
+
+    def _on_motion(self, entry: Entry[m.FrameMotion]) -> None:
+        motion = entry.message
+        with self._lock:
+            camera = self._cameras.get((motion.uav, motion.camera))
+            if camera is None:                   # a motion of a camera whose frames were never announced
+                return
+            self._latency_sample("motion", motion.stamp_ns)
+            if motion.status == "ok" and not camera["stabilised"]:
+                camera["stabilised"] = True
+                self._changed("cameras")
+
+    def has_camera(self, uav: str, camera: str) -> bool:
+        """Whether a frame's header of this camera has come (only those can be watched)."""
+        with self._lock:
+            return (uav, camera) in self._cameras
 
     def _on_tracks(self, entry: Entry[m.TrackSet]) -> None:
         found = entry.message
@@ -239,11 +252,7 @@ class LiveView:
         return {"uavs": uavs, "services": services}
 
     def _cameras_data(self) -> list[dict]:
-        cameras = sorted(set(self.frames) | set(self.stabilised))
-        return [{"uav": uav, "camera": cam,
-                 "channel": self.frames[(uav, cam)].channel.value if (uav, cam) in self.frames else None,
-                 "raw": (uav, cam) in self.frames, "stabilised": (uav, cam) in self.stabilised}
-                for uav, cam in cameras]
+        return [{"uav": uav, "camera": cam, **known} for (uav, cam), known in sorted(self._cameras.items())]
 
     def _map_data(self) -> dict | None:
         t = self.terrain
@@ -302,6 +311,7 @@ class LiveView:
     def close(self) -> None:
         for subscription in self._subscriptions:
             subscription.close()
+        self.images.close()
         self.fleet.close()
 
     def __enter__(self) -> LiveView:

@@ -16,6 +16,7 @@ import pytest
 from websockets.sync.client import connect as ws_connect
 
 from bbcs import keys, messages as m, testing
+from bbcs.camera_stream import CameraStream
 from bbcs.delivery import Fifo
 from bbcs.extensions import ExtensionMessage
 from geometry.geodesy import LocalFrame, origin_from
@@ -115,8 +116,9 @@ def test_the_live_view_puts_everything_on_the_mission_ground(board_factory):
             stamp_ns=time.time_ns(), uav="heron", camera="visual", seq=4, tracks=[m.Track(
                 track_id=7, box_px=(1, 2, 10, 12), centre_px=(5, 7), score=0.9, state=m.TrackState.FOUND,
                 ground_enu_m=(-31.25, 8.0, 0.0))]))
+        camera = CameraStream(writer, "karma", "visual")
         for seq in range(5):
-            writer.put(keys.frame("demo", "karma", "visual"), testing.frame("karma", seq=seq))
+            camera.put(testing.frame("karma", seq=seq))
 
         seen: dict[str, int] = {}
         got: dict = {}
@@ -144,8 +146,13 @@ def test_the_live_view_puts_everything_on_the_mission_ground(board_factory):
         assert got["map"]["data"]["east_max"] == 20.0 and got["map"]["data"]["north_max"] == 10.0
         assert got["tracks"]["data"] == [{"uav": "heron", "camera": "visual", "track_id": 7, "state": "found",
                                           "enu": [-31.2, 8.0]}]
-        assert got["cameras"]["data"] == [{"uav": "karma", "camera": "visual", "channel": "visual", "raw": True,
+        assert got["cameras"]["data"] == [{"uav": "karma", "camera": "visual", "channel": "visual",
                                            "stabilised": False}]
+        assert view.images.received == 0                  # nobody watched its pixels: none came
+        pixels = writer.publisher(keys.frame("demo", "karma", "visual"), m.Frame)
+        headers = writer.publisher(keys.frame_header("demo", "karma", "visual"), m.FrameHeader)
+        assert wait_until(lambda: headers.has_subscribers)      # the dashboard's subscriptions are known here,
+        assert not pixels.has_subscribers                        # and none of them takes the pixels
         karma = got["fleet"]["data"]["uavs"][0]
         assert karma["uav"] == "karma" and karma["enu"][0] == 12.0 and karma["trail"] == [[12.0, 20.0]]
         assert set(view.changes(seen)) == {"fleet"}         # nothing new since: only the fleet, which ages
@@ -163,7 +170,7 @@ def test_the_front_history_thins_to_span_the_whole_fire(board_factory):
             writer.put(keys.front("demo"), m.FireFront(stamp_ns=1000 + k, front_lonlat_deg=[lonlat(origin, [(0, k), (5, k)])],
                                                       burnt_lonlat_deg=np.zeros((0, 2))))
         got = {}
-        assert wait_until(lambda: (got.update(view.changes({})) or got["front"]["data"]["stamp_ns"] == 1000 + fronts - 1))
+        assert wait_until(lambda: (got.update(view.changes({})) or (got["front"]["data"] or {}).get("stamp_ns") == 1000 + fronts - 1))
         stamps = [past["stamp_ns"] for past in got["front"]["data"]["history"]]
         assert len(stamps) <= FRONT_HISTORY and stamps == sorted(stamps)
         assert stamps[0] <= 1002 and stamps[-1] == 1000 + fronts - 2      # from the start to the one before now
@@ -243,11 +250,20 @@ def test_the_page_and_its_assets_are_served_locally(dashboard):
 def test_frames_and_map_are_served_as_the_browser_shows_them(dashboard, board_factory):
     url, server = dashboard
     writer = board_factory("writer")
-    assert http(url + "/api/frame/marvin/ir/raw.jpg")[0] == 404
-    writer.put(keys.frame("demo", "marvin", "ir"), m.Frame(
-        stamp_ns=time.time_ns(), uav="marvin", camera="ir", channel=m.Channel.IR, seq=9, width_px=64, height_px=48,
-        encoding=m.ImageEncoding.PNG, data=ir_png()))
-    assert wait_until(lambda: ("marvin", "ir") in server.view.frames)
+    status, said, _ = http(url + "/api/frame/marvin/ir/raw.jpg")
+    assert status == 404 and b"no camera marvin/ir has announced a frame" in said
+    camera = CameraStream(writer, "marvin", "ir")
+
+    def frame(seq: int) -> m.Frame:
+        return m.Frame(stamp_ns=time.time_ns(), uav="marvin", camera="ir", channel=m.Channel.IR, seq=seq,
+                       width_px=64, height_px=48, encoding=m.ImageEncoding.PNG, data=ir_png())
+    camera.put(frame(8))
+    assert wait_until(lambda: server.view.has_camera("marvin", "ir"))
+    status, said, _ = http(url + "/api/frame/marvin/ir/raw.jpg")     # watched from now; no store kept frame 8
+    assert status == 404 and b"no raw frame of marvin/ir yet" in said
+    assert writer.wait_for_subscribers(keys.frame("demo", "marvin", "ir"), 10.0)
+    camera.put(frame(9))
+    assert wait_until(lambda: http(url + "/api/frame/marvin/ir/raw.jpg")[0] == 200)
     status, data, headers = http(url + "/api/frame/marvin/ir/raw.jpg")
     assert status == 200 and headers["content-type"] == "image/jpeg" and headers["x-seq"] == "9"
     shown = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)

@@ -132,11 +132,16 @@ function updateCameraChoice() {
 $("#command [name=uav]").addEventListener("change", updateCameraChoice);
 
 function refreshImage(img) {
-  // The next image once this one has loaded (or failed), at most every FRAME_REFRESH_MS.
-  const next = () => setTimeout(() => { img.src = `${img.dataset.src}?t=${Date.now()}`; }, FRAME_REFRESH_MS);
+  // The next image once this one has loaded (or failed), at most every FRAME_REFRESH_MS; none while the tab
+  // is hidden (the dashboard then stops receiving the camera's pixels, and takes them again when shown).
+  const load = () => { img.src = `${img.dataset.src}?t=${Date.now()}`; };
+  const next = () => setTimeout(() => {
+    if (!document.hidden) { load(); return; }
+    document.addEventListener("visibilitychange", load, { once: true });
+  }, FRAME_REFRESH_MS);
   img.onload = () => { img.dataset.loaded = String(Number(img.dataset.loaded || 0) + 1); next(); };
   img.onerror = next;
-  img.src = `${img.dataset.src}?t=${Date.now()}`;
+  load();
 }
 
 function drawCameras(data) {
@@ -219,7 +224,7 @@ function drawFront(data) {
 }
 
 function drawLatency(data) {
-  const parts = [["frame", "raw frame"], ["stabilised", "stabilised"], ["tracks", "tracks"], ["fire", "fire"]]
+  const parts = [["frame", "raw frame"], ["motion", "motion"], ["tracks", "tracks"], ["fire", "fire"]]
     .map(([k, label]) => (data[k] ? `${label} ${fmt(data[k].median_ms)}/${fmt(data[k].p95_ms)} ms` : `${label} -`));
   $("#latency").textContent = "exposure → " + parts.join(" · ");
 }
