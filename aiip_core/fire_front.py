@@ -78,6 +78,15 @@ def projection_from_homography(H_image_from_ground: np.ndarray, K: np.ndarray, g
     return np.asarray(K, np.float64) @ np.column_stack([R, t])
 
 
+def _set_pixels(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(ys, xs) of the set pixels of a mask (H, W) bool, in np.nonzero's order, looked for in their box
+    only (a frame's fire covers little of it)."""
+    mask = np.asarray(mask, bool)
+    x, y, w, h = cv2.boundingRect(mask.view(np.uint8))
+    ys, xs = np.nonzero(mask[y:y + h, x:x + w])
+    return ys + y, xs + x
+
+
 def vertical_in_image(P: np.ndarray, ground_enu_m: np.ndarray, ground: Plane = Plane()) -> tuple[np.ndarray, float]:
     """Unit image direction (2,) in which the world's vertical rises at a ground point (2,) (east, north,
     on ``ground``), and how many pixels a metre of height spans there."""
@@ -93,7 +102,7 @@ def vertical_at(mask: np.ndarray, K: np.ndarray, H_ground_from_image: np.ndarray
                 ) -> tuple[np.ndarray, np.ndarray, float]:
     """(P, up, px_per_m) at the centre of ``mask`` (H, W) bool, not empty: the camera's projection (3×4),
     the image direction (2,) of the world's vertical there and the pixels a metre of height spans."""
-    ys, xs = np.nonzero(mask)
+    ys, xs = _set_pixels(mask)
     H = np.asarray(H_ground_from_image, np.float64)
     P = projection_from_homography(np.linalg.inv(H), K, ground, visible_px=(xs.mean(), ys.max()))
     centre = np.array([[xs.mean(), ys.mean()]])
@@ -118,7 +127,7 @@ def flame_runs(fire: np.ndarray, flames: np.ndarray, up: np.ndarray, params: Fro
     """Runs of fire pixels in the slices of ``fire`` (H, W) bool along the image direction ``up`` (2,)
     that hold flames (``flames`` (H, W) bool): (base_px (N, 2): the run's lowest fire pixel, top_px
     (N, 2): its highest flame pixel, slice index (N,))."""
-    ys, xs = np.nonzero(fire)
+    ys, xs = _set_pixels(fire)
     if len(xs) == 0:
         return np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0, int)
     points = np.column_stack([xs, ys]).astype(np.float64)
@@ -152,16 +161,20 @@ def tips(rise_px: np.ndarray, slices: np.ndarray, window_slices: int) -> np.ndar
 def flame_bases(flames: np.ndarray, up: np.ndarray, tops_px: np.ndarray, bottom_px: float = 1.5) -> np.ndarray:
     """The base (N, 2) of the flame whose tip is each of ``tops_px`` (N, 2): the centre of the bottom
     edge (within ``bottom_px`` of its lowest pixel along ``up``) of its connected flame region."""
-    count, labels = cv2.connectedComponents(flames.astype(np.uint8), connectivity=8)
-    ys, xs = np.nonzero(flames)
+    flames = np.asarray(flames, bool)
+    x0, y0, w, h = cv2.boundingRect(flames.view(np.uint8))          # labelled in the flames' box only
+    box = np.s_[y0:y0 + h, x0:x0 + w]
+    count, labels = cv2.connectedComponents(flames[box].astype(np.uint8), connectivity=8)
+    ys, xs = np.nonzero(flames[box])
     label = labels[ys, xs]
+    ys, xs = ys + y0, xs + x0
     along = xs * up[0] + ys * up[1]
     lowest = np.full(count, np.inf)
     np.minimum.at(lowest, label, along)
     bottom = along <= lowest[label] + bottom_px
     sums = np.zeros((count, 3))
     np.add.at(sums, label[bottom], np.column_stack([xs[bottom], ys[bottom], np.ones(bottom.sum())]))
-    of_tip = labels[tops_px[:, 1].astype(int), tops_px[:, 0].astype(int)]
+    of_tip = labels[tops_px[:, 1].astype(int) - y0, tops_px[:, 0].astype(int) - x0]
     return sums[of_tip, :2] / sums[of_tip, 2:]
 
 

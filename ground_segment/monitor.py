@@ -17,18 +17,20 @@ class FleetWatch:
     """Feeds a FleetMonitor from the blackboard until closed (``with FleetWatch(board) as watch: ...``).
 
     It follows the frames by their headers (``uav/*/camera/*/header``: their stamps without their pixels).
-    ``frames=False``: it does not subscribe to them itself; whoever reads the frames hands each one to
-    :meth:`frame_seen` (the dashboard, which keeps them)."""
+    ``frames=False`` / ``telemetry=False``: it does not subscribe to those itself; whoever reads them hands
+    each one to :meth:`frame_seen` / :meth:`telemetry_seen` (the dashboard, which reads both anyway:
+    each sample decoded once)."""
 
-    def __init__(self, board: Blackboard, params: FleetParams = FleetParams(), *, frames: bool = True) -> None:
+    def __init__(self, board: Blackboard, params: FleetParams = FleetParams(), *, frames: bool = True,
+                 telemetry: bool = True) -> None:
         self.board = board
         self.monitor = FleetMonitor(params)
         self._lock = threading.Lock()
         mission = board.mission
-        self._subscriptions = [
-            board.subscribe(keys.telemetry(mission, "*"), m.Telemetry, Callback(self._on_telemetry)),
-            board.subscribe(keys.state(mission, "*"), m.UavState, Callback(self._on_state)),
-        ]
+        self._subscriptions = [board.subscribe(keys.state(mission, "*"), m.UavState, Callback(self._on_state))]
+        if telemetry:
+            self._subscriptions.append(board.subscribe(keys.telemetry(mission, "*"), m.Telemetry,
+                                                       Callback(lambda e: self.telemetry_seen(e.message))))
         if frames:
             self._subscriptions.append(
                 board.subscribe(keys.frame_header(mission, "*", "*"), m.FrameHeader,
@@ -36,9 +38,10 @@ class FleetWatch:
         self.participants: dict[tuple[str, str], bool] = {}       # (role, name): present now
         self._presence = board.watch_presence(self._on_presence)
 
-    def _on_telemetry(self, entry) -> None:
+    def telemetry_seen(self, sample: m.Telemetry) -> None:
+        """A telemetry sample arrived now."""
         with self._lock:
-            self.monitor.telemetry(entry.message, time.time_ns())
+            self.monitor.telemetry(sample, time.time_ns())
 
     def _on_state(self, entry) -> None:
         with self._lock:

@@ -69,7 +69,7 @@ class LiveView:
 
     def __init__(self, board: Blackboard) -> None:
         self.board = board
-        self.fleet = FleetWatch(board, frames=False)        # the frames' headers come through here
+        self.fleet = FleetWatch(board, frames=False, telemetry=False)   # both come through here, decoded once
         self._lock = threading.Lock()
         self._versions = dict.fromkeys(SECTIONS, 0)
         self.mission_frame = MissionFrame(board)
@@ -120,6 +120,7 @@ class LiveView:
 
     def _on_telemetry(self, entry: Entry[m.Telemetry]) -> None:
         sample = entry.message
+        self.fleet.telemetry_seen(sample)
         self.mission_frame.offer(sample)
         with self._lock:
             last = self._trail_stamp.get(sample.uav)
