@@ -99,17 +99,23 @@ class WatchedImages:
             stored = self.board.latest(key, model, timeout=self.first_wait_s)
             if stored is not None:
                 self._keep(stream, stored.message)
+        except Exception:                    # not watched after all: the next ask starts it again
+            with self._lock:
+                if self._streams.get(name) is stream:
+                    del self._streams[name]
+            self._close([stream])
+            raise
         finally:
             stream.started.set()
 
     def _arrived(self, stream: _Stream, entry: Entry[Image]) -> None:
         image = entry.message
         if self.board.admit_stream(image.uav, image.camera):
-            self.received += 1
-            self._keep(stream, image)
+            self._keep(stream, image, arrived=True)
 
-    def _keep(self, stream: _Stream, image: Image) -> None:
+    def _keep(self, stream: _Stream, image: Image, *, arrived: bool = False) -> None:
         with self._lock:
+            self.received += arrived
             if stream.image is None or image.stamp_ns >= stream.image.stamp_ns:
                 stream.image = image
 
