@@ -81,7 +81,7 @@ def projection_from_homography(H_image_from_ground: np.ndarray, K: np.ndarray, g
 def _set_pixels(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(ys, xs) of the set pixels of a mask (H, W) bool, in np.nonzero's order, looked for in their box
     only (a frame's fire covers little of it)."""
-    mask = np.asarray(mask, bool)
+    mask = np.ascontiguousarray(mask, bool)
     x, y, w, h = cv2.boundingRect(mask.view(np.uint8))
     ys, xs = np.nonzero(mask[y:y + h, x:x + w])
     return ys + y, xs + x
@@ -161,7 +161,7 @@ def tips(rise_px: np.ndarray, slices: np.ndarray, window_slices: int) -> np.ndar
 def flame_bases(flames: np.ndarray, up: np.ndarray, tops_px: np.ndarray, bottom_px: float = 1.5) -> np.ndarray:
     """The base (N, 2) of the flame whose tip is each of ``tops_px`` (N, 2): the centre of the bottom
     edge (within ``bottom_px`` of its lowest pixel along ``up``) of its connected flame region."""
-    flames = np.asarray(flames, bool)
+    flames = np.ascontiguousarray(flames, bool)
     x0, y0, w, h = cv2.boundingRect(flames.view(np.uint8))          # labelled in the flames' box only
     box = np.s_[y0:y0 + h, x0:x0 + w]
     count, labels = cv2.connectedComponents(flames[box].astype(np.uint8), connectivity=8)

@@ -2,8 +2,10 @@
 
 :class:`LiveView` subscribes to the mission's keys and keeps, in sections the page draws separately,
 the fleet (status, trails), the cameras (from their frames' headers; their images only while a page
-watches them, :mod:`.watched`), the terrain map, the tracks on the ground, the alarms, the fire front with its history, the latency from exposure to each result,
-the commands' acknowledgements, the errors reported and the plug-ins' result streams (``ext/``). Every
+watches them, :mod:`.watched`), the terrain map, the tracks on the ground, the alarms, the fire front
+with its history, the latency from exposure to each result (the raw frame's header, the stabiliser's
+motion, the tracks, the fire observation), the commands' acknowledgements, the errors reported and the
+plug-ins' result streams (``ext/``). Every
 position is ENU metres of the mission frame (``mission/origin``, :class:`~service_layer.mission_frame.MissionFrame`),
 rounded to 0.1 m. Each section carries a version that grows
 when it changes; :meth:`LiveView.changes` gives the sections newer than a reader's versions.

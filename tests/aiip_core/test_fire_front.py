@@ -5,8 +5,8 @@ import cv2
 import numpy as np
 import pytest
 
-from aiip_core.fire_front import (front_geometry, lean_and_heights, projection_from_homography,
-                                           standing_edge)
+from aiip_core.fire_front import (_set_pixels, flame_bases, flame_runs, front_geometry, lean_and_heights,
+                                  projection_from_homography, standing_edge)
 from aiip_core.fire_segmentation import flame_masks, visual_mask
 from geometry.camera import project
 
@@ -93,3 +93,33 @@ def test_flames_whose_centre_lies_beyond_the_horizon_have_no_geometry_and_raise_
         warnings.simplefilter("error")
         geometry = front_geometry(fire, fire.copy(), intrinsics(640, 480, 60.0), H)
     assert len(geometry.base_px) == 0 and len(geometry.base_enu_m) == 0
+
+
+def test_flame_runs_and_bases_found_in_the_fire_s_box_are_those_of_the_whole_frame():
+    """The pixels are looked for in the masks' box only: the same runs and bases as a whole-frame search
+    would give (np.nonzero's order kept), on fires of 1-5 ellipses anywhere, the frame's edges included."""
+    rng = np.random.default_rng(3)
+    compared = 0
+    for _ in range(40):
+        fire = np.zeros((120, 160), np.uint8)
+        for _ in range(rng.integers(1, 6)):
+            cv2.ellipse(fire, (int(rng.integers(0, 160)), int(rng.integers(0, 120))),
+                        (int(rng.integers(2, 30)), int(rng.integers(2, 20))), float(rng.uniform(0, 180)), 0, 360, 1, -1)
+        fire = fire.astype(bool)
+        flames = fire & (rng.random(fire.shape) < 0.7)
+        up = np.array([rng.uniform(-0.5, 0.5), -1.0])
+        up /= np.linalg.norm(up)
+        ys, xs = np.nonzero(fire)
+        assert [a.tolist() for a in _set_pixels(fire)] == [ys.tolist(), xs.tolist()]
+        base_px, top_px, _ = flame_runs(fire, flames, up)
+        if len(top_px) == 0:
+            continue
+        count, labels = cv2.connectedComponents(flames.astype(np.uint8), connectivity=8)
+        for top, base in zip(top_px, flame_bases(flames, up, top_px)):      # each against its whole-frame region
+            region = labels == labels[int(top[1]), int(top[0])]
+            ry, rx = np.nonzero(region)
+            along = rx * up[0] + ry * up[1]
+            bottom = along <= along.min() + 1.5
+            assert np.allclose(base, [rx[bottom].mean(), ry[bottom].mean()])
+            compared += 1
+    assert compared > 100
