@@ -48,6 +48,13 @@ from aiip_core.features import (FeatureParams, Features, describe, describe_orie
 from aiip_core.refinement import Matches, refine
 
 
+REFINE_QUALITY = 0.0
+"""The refinement's blocks are not held to a share of the frame's most stable block: a textured object in view
+(a vehicle, a boat) would set that bar and leave the plainer ground around it no block, and the fit to the
+object. Each cell of the grid gives its own most stable blocks; the correlation's tests (stability, contrast,
+the peak's height) judge each one."""
+
+
 @dataclass(frozen=True)
 class MatchParams:
     coarse_min_side_px: int = 120    # the pyramid level matched on: smaller side halved down to this
@@ -65,8 +72,8 @@ class MatchParams:
     min_ncc: float = 0.7
     cluster_k: int = 6               # neighbours of the shape check (stage 5)
     cluster_tol: float = 0.25        # relative change of distance ratios tolerated
-    refine_features: FeatureParams = field(    # blocks re-located at full resolution, chosen at half
-        default_factory=lambda: FeatureParams(max_features=100, min_distance_px=4, block_px=7))
+    refine_features: FeatureParams = field(    # blocks re-located at full resolution, chosen at half (REFINE_QUALITY)
+        default_factory=lambda: FeatureParams(max_features=100, min_distance_px=4, block_px=7, quality=REFINE_QUALITY))
     refine_block_px: int = 11
     well_supported: int = 30         # coarse inliers for which a ±2 px first refinement search is enough
     enough_inliers: int = 20         # a refined fit this well supported ends the search (homography.estimate)
@@ -78,7 +85,8 @@ class MatchParams:
 
 FULL_RESOLUTION = MatchParams(features_a=FeatureParams(max_features=200), features_b=FeatureParams(max_features=400),
                               hypothesis_tol_px=6.0, guided_radius_px=8, fallback=None,
-                              refine_features=FeatureParams(max_features=200, min_distance_px=4, block_px=7))
+                              refine_features=FeatureParams(max_features=200, min_distance_px=4, block_px=7,
+                                                            quality=REFINE_QUALITY))
 """Matching at full resolution: more blocks, further apart, wider tolerances."""
 
 

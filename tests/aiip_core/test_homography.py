@@ -253,16 +253,19 @@ def test_of_two_motions_the_one_spread_over_the_frame_is_the_ground():
 
 
 @needs_data
-def test_a_real_clip_with_a_moving_object_pasted_in_is_stabilised_on_its_ground():
+@pytest.mark.parametrize("water, share", [(0.0, 0.9), (0.5, 0.8)])
+def test_a_real_clip_with_a_moving_object_pasted_in_is_stabilised_on_its_ground(water, share):
     """person12 (a plain plaza seen from above) with a textured crop of a DJI photo, a tenth of the frame,
-    crossing it at 12 px a frame: every frame-to-frame motion against SIFT's on the clip's own frames."""
+    crossing it at 12 px a frame, and (``water``) the bottom half of the plaza turned to water: every
+    frame-to-frame motion against the one fitted on the clip's own frames. The plaza's plain texture must
+    keep its refinement blocks beside the object's strong one (no bar set by the frame's most stable block)."""
     from aiip_core.intensity import matchable
     from aiip_core.stabilisation import Stabiliser
     from evaluation.known_motions import with_moving_object
     frames = [cv2.imread(str(p), cv2.IMREAD_GRAYSCALE) for p in sorted((SHARED_DATA / "uav123/person12").glob("*.jpg"))][:24]
     thing = matchable(cv2.imread(str(SHARED_DATA / "dji_brighton/images/DJI_0018.JPG"), cv2.IMREAD_UNCHANGED))
     thing = cv2.resize(thing, None, fx=0.4, fy=0.4, interpolation=cv2.INTER_AREA)
-    moved = with_moving_object(frames, thing, np.random.default_rng(5), area=0.1, speed_px=12)
+    moved = with_moving_object(frames, thing, np.random.default_rng(5), area=0.1, speed_px=12, water=water)
     assert all((m != f).any() for m, f in zip(moved, frames))
     stabiliser, errors = Stabiliser(), []
     stabiliser.step(moved[0])
@@ -271,7 +274,7 @@ def test_a_real_clip_with_a_moving_object_pasted_in_is_stabilised_on_its_ground(
         pa, pb = scene_correspondences(frames[k], frames[k - 1])
         reference = fit(pa, pb, threshold_px=1.0)
         errors.append(corner_error_px(step.H_prev_from_cur, reference.H, 1280, 720) if step.status == "ok" else np.inf)
-    assert np.mean(np.array(errors) < 2.0) >= 0.9, np.round(errors, 2).tolist()
+    assert np.mean(np.array(errors) < 2.0) >= share, np.round(errors, 2).tolist()
 
 
 def test_a_pasted_object_crosses_the_frames_at_its_speed_over_calmed_water():
