@@ -157,8 +157,10 @@ def publish_frames(board: Blackboard, stop: threading.Event) -> None:
         stop.wait(max(0.0, next_at - time.monotonic()))       # pacing the publisher, not synchronising
 
 
-def served_by_rule(motions: Motions, members: set[str], start: float, timeout: float = 30.0) -> dict[str, set[str]]:
-    """Wait until every UAV's motions after ``start`` come from the rule's owner alone; what was seen."""
+def served_by_rule(motions: Motions, members: set[str], start: float, timeout: float = 60.0) -> dict[str, set[str]]:
+    """Wait until every UAV's motions after ``start`` come from the rule's owner alone; what was seen. (A
+    newcomer's first motion of a UAV waits for its stabiliser's start: 30 s were once too few with the whole
+    suite beside it.)"""
     deadline = time.monotonic() + timeout
     table = assign(members, FLEET)
     expected = {uav: {table[uav]} for uav in FLEET}
