@@ -78,13 +78,19 @@ def projection_from_homography(H_image_from_ground: np.ndarray, K: np.ndarray, g
     return np.asarray(K, np.float64) @ np.column_stack([R, t])
 
 
-def _set_pixels(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(ys, xs) of the set pixels of a mask (H, W) bool, in np.nonzero's order, looked for in their box
-    only (a frame's fire covers little of it)."""
+def _boxed(mask: np.ndarray) -> tuple[np.ndarray, int, int]:
+    """A mask (H, W) bool cut to the box of its set pixels (a frame's fire covers little of it), and the
+    box's corner (x0, y0) in the frame."""
     mask = np.ascontiguousarray(mask, bool)
     x, y, w, h = cv2.boundingRect(mask.view(np.uint8))
-    ys, xs = np.nonzero(mask[y:y + h, x:x + w])
-    return ys + y, xs + x
+    return mask[y:y + h, x:x + w], x, y
+
+
+def _set_pixels(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(ys, xs) of the set pixels of a mask (H, W) bool, in np.nonzero's order, looked for in their box."""
+    box, x0, y0 = _boxed(mask)
+    ys, xs = np.nonzero(box)
+    return ys + y0, xs + x0
 
 
 def vertical_in_image(P: np.ndarray, ground_enu_m: np.ndarray, ground: Plane = Plane()) -> tuple[np.ndarray, float]:
@@ -161,11 +167,9 @@ def tips(rise_px: np.ndarray, slices: np.ndarray, window_slices: int) -> np.ndar
 def flame_bases(flames: np.ndarray, up: np.ndarray, tops_px: np.ndarray, bottom_px: float = 1.5) -> np.ndarray:
     """The base (N, 2) of the flame whose tip is each of ``tops_px`` (N, 2): the centre of the bottom
     edge (within ``bottom_px`` of its lowest pixel along ``up``) of its connected flame region."""
-    flames = np.ascontiguousarray(flames, bool)
-    x0, y0, w, h = cv2.boundingRect(flames.view(np.uint8))          # labelled in the flames' box only
-    box = np.s_[y0:y0 + h, x0:x0 + w]
-    count, labels = cv2.connectedComponents(flames[box].astype(np.uint8), connectivity=8)
-    ys, xs = np.nonzero(flames[box])
+    box, x0, y0 = _boxed(flames)                                      # labelled in the flames' box only
+    count, labels = cv2.connectedComponents(box.view(np.uint8), connectivity=8)
+    ys, xs = np.nonzero(box)
     label = labels[ys, xs]
     ys, xs = ys + y0, xs + x0
     along = xs * up[0] + ys * up[1]

@@ -5,7 +5,8 @@
   at most every ``push_s`` seconds.
 - ``GET /api/state``: every section once, as JSON.
 - ``GET /api/frame/{uav}/{camera}/{raw|stabilised}.jpg``: the camera's latest image as a JPEG
-  (infrared in colour), received from the first ask until nobody has asked for a while (:mod:`.watched`); ``GET /api/map.png``: the terrain map, unseen cells transparent.
+  (infrared in colour), received from the first ask until nobody has asked for a while (:mod:`.watched`);
+  ``GET /api/map.png``: the terrain map, unseen cells transparent.
 - ``POST /api/command``: a Command for a UAV (JSON: uav, verb, camera, pan_deg, tilt_deg, target_enu_m,
   dwell_s, wait_s), answered with the agent's acknowledgement and the stores that have the command on
   disk. Refused commands are counted under errors/dashboard.

@@ -73,7 +73,7 @@ class WatchedImages:
         TooManyWatched when ``max_streams`` others are watched already."""
         if kind not in KINDS:
             raise NotWatchable(f"no image kind {kind!r} (raw or stabilised)")
-        name = (uav, camera, kind)
+        name, now = (uav, camera, kind), self._clock()
         with self._lock:
             stream = self._streams.get(name)
             new = stream is None
@@ -82,8 +82,8 @@ class WatchedImages:
                     raise NotWatchable(f"no camera {uav}/{camera} has announced a frame")
                 if len(self._streams) >= self.max_streams:
                     raise TooManyWatched(f"{self.max_streams} image streams are watched already")
-                stream = self._streams[name] = _Stream(asked=self._clock())
-            stream.asked = self._clock()
+                stream = self._streams[name] = _Stream(asked=now)
+            stream.asked = now
         if new:
             self._start(name, stream)
         else:
