@@ -36,10 +36,13 @@ class Features:
         return len(self.points)
 
 
-def select(gray: np.ndarray, params: FeatureParams = FeatureParams()) -> np.ndarray:
-    """Centres (N, 2) of up to ``max_features`` stable blocks, spread over the grid; (x, y) pixels."""
+def select(gray: np.ndarray, params: FeatureParams = FeatureParams(), exclude: np.ndarray | None = None) -> np.ndarray:
+    """Centres (N, 2) of up to ``max_features`` stable blocks, spread over the grid; (x, y) pixels. Pixels of
+    ``exclude`` (H, W) bool hold no block and do not set the quality bar (what moves on its own)."""
     h, w = gray.shape
     response = cv2.cornerMinEigenVal(gray, params.block_px)           # the criterion at every pixel
+    if exclude is not None:
+        response[exclude] = -1.0
     reach = 2 * int(params.min_distance_px) + 1
     peak = (response == cv2.dilate(response, np.ones((reach, reach), np.uint8))) \
         & (response > params.quality * float(response.max()))        # strongest within min_distance

@@ -72,6 +72,16 @@ def difference_mask(previous: np.ndarray, current: np.ndarray, H_cur_from_prev: 
     return mask > 0
 
 
+def solid(mask: np.ndarray) -> np.ndarray:
+    """A mask (H, W) bool with each of its regions filled to its convex hull: a moving body differs from the
+    frame before at its edges and its texture, not where it is plain inside, yet all of it moves."""
+    filled = mask.astype(np.uint8)
+    contours, _ = cv2.findContours(filled, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+    for contour in contours:
+        cv2.fillConvexPoly(filled, cv2.convexHull(contour), 1)
+    return filled > 0
+
+
 def outlier_clusters(points: np.ndarray, link_px: float, min_points: int) -> list[np.ndarray]:
     """Groups of points (each (n, 2)) linked by distances under ``link_px`` (single linkage)."""
     points = np.asarray(points, np.float64).reshape(-1, 2)

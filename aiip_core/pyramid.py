@@ -43,6 +43,13 @@ class Pyramid:
     def __init__(self, gray: np.ndarray, levels: int) -> None:
         self.levels = pyramid(gray, levels)
         self._selected: dict[tuple[int, FeatureParams], np.ndarray] = {}
+        self._moving: np.ndarray | None = None
+
+    def exclude_moving(self, moving: np.ndarray) -> None:
+        """Pixels (h, w) bool, of any level, that move on their own: no block is selected within a block of
+        them from now on (a reference's blocks on a boat or a vehicle would pull the next frames' fits)."""
+        self._moving = moving
+        self._selected.clear()
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -58,5 +65,16 @@ class Pyramid:
         """The stable blocks (N, 2) of a level, as :func:`~aiip_core.features.select` finds them."""
         key = (level, params)
         if key not in self._selected:
-            self._selected[key] = select(self.levels[level], params)
+            self._selected[key] = select(self.levels[level], params, self._excluded(level, params.block_px))
         return self._selected[key]
+
+    def _excluded(self, level: int, block_px: int) -> np.ndarray | None:
+        """The moving pixels on ``level``, grown by half a block (no block may straddle them)."""
+        if self._moving is None:
+            return None
+        h, w = self.levels[level].shape
+        moving = self._moving.astype(np.uint8) * 255
+        if moving.shape != (h, w):                     # any moving pixel marks what it falls in
+            moving = cv2.resize(moving, (w, h), interpolation=cv2.INTER_AREA if moving.shape[0] > h else cv2.INTER_NEAREST)
+        reach = 2 * (block_px // 2) + 1
+        return cv2.dilate((moving > 0).astype(np.uint8), np.ones((reach, reach), np.uint8)) > 0

@@ -17,6 +17,11 @@ are searched in each new frame. The chain of homographies is kept, so every fram
 relates to the first frame of the sequence: ``H_first_from_cur =
 H_first_from_ref @ H_ref_from_cur``.
 
+What moves on its own (a boat, a vehicle, glinting water) is kept out of a
+reference: before a frame becomes one, its pixels that the frame before it,
+warped by the ground's motion, does not explain hold none of its blocks, so a
+textured moving thing cannot take the fit from the plainer ground around it.
+
 Matching is on the coarse level only (fast); a frame that even the previous
 frame does not match that way (a fast turn) gets the slow full-resolution
 search. A frame that nothing matches is a failure step; when the next frame does
@@ -35,14 +40,16 @@ import numpy as np
 
 from aiip_core.features import FeatureParams, select
 from aiip_core.homography import HomographyFailure, HomographyFit, estimate, prepare, reversed_fit
+from aiip_core.independent_motion import difference_mask, solid
 from aiip_core.matching import MatchParams
-from aiip_core.pyramid import Pyramid, coarse_levels
+from aiip_core.pyramid import Pyramid, coarse_levels, rescale
 
 
 @dataclass(frozen=True)
 class StabiliserParams:
     min_inliers: int = 40
     min_overlap: float = 0.5
+    max_moving: float = 0.5      # a reference's pixels that moved on their own, above this share: not trusted
     motion_memory: int = 3       # the last motions whose mean predicts the next one
     miss_margin: float = 1.25    # the search around the prediction: this times its median recent miss
     match: MatchParams = MatchParams(fallback=None)   # a weak match renews the reference: no slow search first
@@ -108,6 +115,7 @@ class Stabiliser:
         self.rng = rng or np.random.default_rng(0)
         self._ref = None             # (index, pyramid, H_first_from_ref)
         self._prev = None            # (index, pyramid, H_first_from_prev, H_ref_from_prev)
+        self._before_prev = None     # (pyramid of the frame before prev, H_before_from_prev)
         self._motions: deque[np.ndarray] = deque(maxlen=params.motion_memory)  # H_prev_from_cur, last frames
         self._misses_px: deque[float] = deque(maxlen=params.motion_memory)     # their prediction's misses
         self._count = 0
@@ -140,11 +148,28 @@ class Stabiliser:
         window = min(max(need, base.guess_window_px), 3 * base.guess_window_px)
         return base if window == base.guess_window_px else replace(base, guess_window_px=window)
 
+    def _exclude_moving(self, prev: Pyramid) -> None:
+        """Before the previous frame becomes the reference: its pixels that the frame before it, warped by
+        the ground's motion, does not explain (:func:`~aiip_core.independent_motion.difference_mask` on the
+        half-resolution level, each region filled to its convex hull) hold none of its blocks. A reference's
+        blocks on a boat, a vehicle or glinting water would otherwise be matched in every frame after it,
+        and where they reach more of the frame than the plain ground left around them, they take the fit.
+        Not when they are more than ``max_moving`` of the frame: the ground fills the view, so the motion
+        was not the ground's."""
+        if self._before_prev is None:
+            return
+        before, H_before_from_prev = self._before_prev
+        level = min(1, len(prev) - 1)
+        moving = solid(difference_mask(before[level], prev[level], rescale(np.linalg.inv(H_before_from_prev), 2.0 ** -level)))
+        if moving.mean() <= self.params.max_moving:
+            prev.exclude_moving(moving)
+
     def _start(self, index: int, frame: Pyramid) -> Step:
         """Make a frame the first of a (new) segment."""
         identity = np.eye(3)
         self._ref = (index, frame, identity)
         self._prev = (index, frame, identity, identity)
+        self._before_prev = None
         self._motions.clear()
         self._misses_px.clear()
         return Step(index, "ok", index, identity, identity, None, 0, np.zeros((0, 2)), 0.0, segment=self._segment)
@@ -168,6 +193,7 @@ class Stabiliser:
         weak = (not fit) or fit.n_inliers < self.params.min_inliers or overlap(fit.H, w, h) < self.params.min_overlap
         if weak and self._prev[0] != ref_index:          # renew the reference with the previous frame
             prev_index, prev, H_first_from_prev, _ = self._prev
+            self._exclude_moving(prev)
             self._ref = (prev_index, prev, H_first_from_prev)
             ref_index, ref, H_first_from_ref = self._ref
             fit = self._match(frame, ref, motion, search)
@@ -190,6 +216,7 @@ class Stabiliser:
         H_prev_from_cur = np.linalg.solve(self._prev[2], H_first_from_cur)
         H_prev_from_cur /= H_prev_from_cur[2, 2]
         prev_index = self._prev[0]
+        self._before_prev = (self._prev[1], H_prev_from_cur)
         self._prev = (index, frame, H_first_from_cur, fit.H)
         self._misses_px.append(miss_px(motion, H_prev_from_cur, w, h))
         self._motions.append(H_prev_from_cur)

@@ -253,19 +253,21 @@ def test_of_two_motions_the_one_spread_over_the_frame_is_the_ground():
 
 
 @needs_data
-@pytest.mark.parametrize("water, share", [(0.0, 0.9), (0.5, 0.8)])
-def test_a_real_clip_with_a_moving_object_pasted_in_is_stabilised_on_its_ground(water, share):
-    """person12 (a plain plaza seen from above) with a textured crop of a DJI photo, a tenth of the frame,
-    crossing it at 12 px a frame, and (``water``) the bottom half of the plaza turned to water: every
+@pytest.mark.parametrize("area, speed, water, share", [(0.1, 12, 0.0, 0.9), (0.1, 12, 0.5, 0.95), (0.3, 20, 0.0, 0.95)])
+def test_a_real_clip_with_a_moving_object_pasted_in_is_stabilised_on_its_ground(area, speed, water, share):
+    """person12 (a plain plaza seen from above) with a textured crop of a DJI photo (``area`` of the frame,
+    crossing it at ``speed`` px a frame) and (``water``) the bottom half of the plaza turned to water: every
     frame-to-frame motion against the one fitted on the clip's own frames. The plaza's plain texture must
-    keep its refinement blocks beside the object's strong one (no bar set by the frame's most stable block)."""
+    keep its refinement blocks beside the object's strong one (no bar set by the frame's most stable block),
+    and a reference must hold no block on the object (a third of the frame took the fit from frame 18 on, 0.74
+    of these motions, before references left out what moved; with water, 0.87)."""
     from aiip_core.intensity import matchable
     from aiip_core.stabilisation import Stabiliser
     from evaluation.known_motions import with_moving_object
     frames = [cv2.imread(str(p), cv2.IMREAD_GRAYSCALE) for p in sorted((SHARED_DATA / "uav123/person12").glob("*.jpg"))][:24]
     thing = matchable(cv2.imread(str(SHARED_DATA / "dji_brighton/images/DJI_0018.JPG"), cv2.IMREAD_UNCHANGED))
     thing = cv2.resize(thing, None, fx=0.4, fy=0.4, interpolation=cv2.INTER_AREA)
-    moved = with_moving_object(frames, thing, np.random.default_rng(5), area=0.1, speed_px=12, water=water)
+    moved = with_moving_object(frames, thing, np.random.default_rng(5), area=area, speed_px=speed, water=water)
     assert all((m != f).any() for m, f in zip(moved, frames))
     stabiliser, errors = Stabiliser(), []
     stabiliser.step(moved[0])

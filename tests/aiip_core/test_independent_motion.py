@@ -4,7 +4,7 @@ import cv2
 import numpy as np
 import pytest
 
-from aiip_core.independent_motion import candidates, outlier_clusters
+from aiip_core.independent_motion import candidates, outlier_clusters, solid
 from aiip_core.stabilisation import Stabiliser
 from uav_agents.scenario import load_scenario
 from uav_agents.world import World
@@ -53,3 +53,15 @@ def test_outliers_close_together_form_one_cluster_and_strays_none():
     clusters = outlier_clusters(np.vstack([blob, strays]), link_px=20, min_points=3)
     assert len(clusters) == 1 and len(clusters[0]) == 12
     assert clusters[0].mean(axis=0) == pytest.approx(blob.mean(axis=0))
+
+
+def test_a_moving_body_is_filled_to_its_hull_and_separate_bodies_stay_apart():
+    """What differs of a moving body is its outline and texture; solid() fills each region to its hull."""
+    mask = np.zeros((200, 300), np.uint8)
+    cv2.rectangle(mask, (20, 30), (120, 130), 1, 3)         # a body's outline only
+    cv2.circle(mask, (230, 100), 30, 1, 2)                  # another, a ring
+    filled = solid(mask > 0)
+    assert filled[80, 70] and filled[100, 230]             # their plain insides are filled
+    assert not filled[80, 175]                             # the ground between them is not
+    assert filled.sum() == pytest.approx(103 * 103 + np.pi * 32 ** 2, rel=0.05)   # to their outlines' outer edges
+    assert not solid(np.zeros((10, 10), bool)).any()

@@ -124,3 +124,30 @@ def test_a_camera_vibrating_over_a_real_photograph_is_stabilised_around_its_gues
         errors.append(corner_error_px(np.linalg.inv(step.H_prev_from_cur), truth, 640, 480))
     assert max(errors) < 0.2, errors
     assert len(unguided) <= 1
+
+
+def test_a_reference_holds_no_block_on_what_moves_on_its_own():
+    """A textured object a third of the frame crossing it at 16 px a frame over ground moving 3-4 px: every
+    frame renewed as the reference (``min_overlap`` out of reach), each holds none of its blocks on the
+    object where it was in that frame, and every motion is the ground's."""
+    from evaluation.known_motions import with_moving_object
+    from tests.aiip_core.test_homography import textured
+    world = textured(7, (900, 1200))
+    shifts = np.cumsum(np.random.default_rng(2).normal([3, 2], 1.0, (12, 2)), axis=0)
+    frames = [cv2.warpAffine(world, np.float32([[1, 0, -100 - dx], [0, 1, -100 - dy]]), (640, 480)) for dx, dy in shifts]
+    moved = with_moving_object(frames, textured(99, (600, 800)), np.random.default_rng(1), area=0.3, speed_px=16)
+    stabiliser = Stabiliser(StabiliserParams(min_overlap=0.999))
+    stabiliser.step(moved[0])
+    on_object = []
+    for k in range(1, len(moved)):
+        step = stabiliser.step(moved[k])
+        dx, dy = shifts[k] - shifts[k - 1]
+        assert corner_error_px(step.H_prev_from_cur, np.array([[1, 0, dx], [0, 1, dy], [0, 0, 1.0]]), 640, 480) < 0.5
+        ref_index, ref, _ = stabiliser._ref
+        ys, xs = np.nonzero(moved[ref_index] != frames[ref_index])      # the object where the reference saw it
+        for level, params in ((len(ref) - 1, stabiliser.params.match.features_a), (1, stabiliser.params.match.refine_features)):
+            points = ref.selected(level, params) * 2 ** level
+            on_it = (points[:, 0] >= xs.min()) & (points[:, 0] <= xs.max()) & (points[:, 1] >= ys.min()) & (points[:, 1] <= ys.max())
+            if ref_index > 0:
+                on_object.append(on_it.mean())
+    assert len(on_object) == 2 * 10 and max(on_object) < 0.02    # every renewed reference, both levels
