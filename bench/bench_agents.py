@@ -5,8 +5,11 @@
    work: OpenCV warping the same terrain texture into the same view (the ratio
    says what noise, fire, flames and encoding cost on top).
 2. Real-time factor: the three UAVs of gestosa_g520 running as ``comets up``
-   runs them, each its own process, as fast as the machine allows, on a real
-   router and store; simulated seconds per wall second.
+   runs them, each its own process, on a real router and store, at 1-4 × the
+   wall clock: the share of each camera's configured frames that reach the
+   blackboard (an agent late by a frame period drops that frame, as a camera
+   would) and the agents' CPU per frame; the factor is the fastest speed at
+   which every camera keeps 0.99 of its frames.
 
 Run: ``.venv/bin/python bench/bench_agents.py [--quick]``
 """
@@ -18,12 +21,15 @@ import os
 import subprocess
 import sys
 import tempfile
+import threading
 import time
+from collections import Counter
 
 import cv2
 
-from bbcs import keys, testing
+from bbcs import keys, messages as m, testing
 from bbcs.board import Blackboard
+from bbcs.delivery import Callback
 from uav_agents.render import image_from_texture
 from uav_agents.scenario import load_scenario
 from uav_agents.world import World
@@ -54,9 +60,22 @@ def render_rates(n: int) -> list[tuple[str, float, float]]:
     return rows
 
 
-def real_time_factor(sim_s: float) -> tuple[float, int]:
-    """Simulated s per wall s of gestosa_g520's world and 3 agents at full speed, and frames seen."""
+SPEEDS = (1.0, 2.0, 3.0, 4.0)
+
+
+def at_speed(speed: float, sim_s: float) -> tuple[dict[tuple[str, str], float], float]:
+    """gestosa_g520's three UAVs as ``comets up`` runs them (each its own process, on a real router and
+    store) for ``sim_s`` simulated s at ``speed`` × the wall clock: each camera's share of the frames its
+    rate configures that reached the blackboard (an agent drops a frame it is a frame period late for,
+    as a camera would), and the agents' CPU-ms per frame published (their own rusage)."""
     scenario = load_scenario("gestosa_g520")
+    configured = {(v.name, c.name): c.frame_hz * sim_s for v in scenario.vehicles for c in v.cameras}
+    seen: Counter = Counter()
+    arrived = threading.Event()
+
+    def count(header: m.FrameHeader) -> None:
+        seen.update([(header.uav, header.camera)])
+        arrived.set()
     with testing.local_router(mission="bench") as endpoint:
         data = tempfile.mkdtemp(prefix="comets-bench-")
         common = ["--mission", "bench", "-e", endpoint]
@@ -64,21 +83,23 @@ def real_time_factor(sim_s: float) -> tuple[float, int]:
                                  stderr=subprocess.DEVNULL)
         with Blackboard(testing.client_settings(endpoint, mission="bench"), component="bench") as board:
             board.wait_for_presence("store", "store", 60)
+            board.subscribe(keys.frame_header("bench", "*", "*"), m.FrameHeader,
+                            Callback(count, direct=True))
             epoch = time.time_ns() + 4_000_000_000
-            procs = [subprocess.Popen([sys.executable, "-m", "bbcs", "agent", "--uav", v.name, "--speed", "1000",
+            procs = [subprocess.Popen([sys.executable, "-m", "bbcs", "agent", "--uav", v.name, "--speed", str(speed),
                                        "--duration", str(sim_s), "--epoch-ns", str(epoch), *common],
                                       stderr=subprocess.DEVNULL) for v in scenario.vehicles]
-            frames = board.subscribe(keys.frame("bench", "*", "*"))
-            for v in scenario.vehicles:
-                board.wait_for_presence("agent", v.name, 60)
-            start = max(time.time_ns(), epoch)
+            cpu_s = 0.0
             for proc in procs:
-                proc.wait(3600)
-            wall = (time.time_ns() - start) / 1e9
-            seen = frames.arrived
+                _, _, usage = os.wait4(proc.pid, 0)
+                cpu_s += usage.ru_utime + usage.ru_stime
+            arrived.clear()
+            while arrived.wait(1.0):                     # the last frames still on their way
+                arrived.clear()
         store.send_signal(2)
         store.wait(30)
-    return sim_s / wall, seen
+    shares = {camera: seen[camera] / frames for camera, frames in configured.items()}
+    return shares, 1e3 * cpu_s / max(1, sum(seen.values()))
 
 
 def main() -> None:
@@ -89,9 +110,17 @@ def main() -> None:
     print(f"machine: {os.cpu_count()} cores; rendering on one core (cv2.setNumThreads(1))")
     for label, ours, floor in render_rates(n):
         print(f"{label:26s} {ours:7.1f} frames/s   bare texture warp {floor:7.1f}/s   ratio {ours / floor:.2f}")
-    factor, seen = real_time_factor(sim_s)
-    print(f"gestosa_g520, 3 agents at full speed: real-time factor {factor:.2f} ({seen} frames on the blackboard "
-          f"in {sim_s:.0f} simulated s)")
+    print(f"gestosa_g520's 3 agents, {sim_s:.0f} simulated s at each speed: each camera's share of its configured "
+          "frames on the blackboard; the agents' CPU-ms a frame")
+    factor = 0.0
+    for speed in SPEEDS:
+        shares, cpu_ms = at_speed(speed, sim_s)
+        cells = "  ".join(f"{uav}/{camera} {share:.2f}" for (uav, camera), share in sorted(shares.items()))
+        print(f"  speed {speed:g}x: {cells}  | {cpu_ms:.1f} CPU-ms a frame")
+        if min(shares.values()) >= 0.99:
+            factor = speed
+    print(f"real-time factor (the fastest speed at which every camera publishes 0.99 of its frames): {factor:g}"
+          + (f" or more (the fastest tried)" if factor == SPEEDS[-1] else ""))
 
 
 if __name__ == "__main__":
