@@ -5,7 +5,7 @@
    work: OpenCV warping the same terrain texture into the same view (the ratio
    says what noise, fire, flames and encoding cost on top).
 2. Real-time factor: the three UAVs of gestosa_g520 running as ``comets up``
-   runs them, each its own process, on a real router and store, at 1-4 × the
+   runs them, each its own process, on a real router and store, at 1-8 × the
    wall clock: the share of each camera's configured frames that reach the
    blackboard (an agent late by a frame period drops that frame, as a camera
    would) and the agents' CPU per frame; the factor is the fastest speed at
@@ -60,21 +60,31 @@ def render_rates(n: int) -> list[tuple[str, float, float]]:
     return rows
 
 
-SPEEDS = (1.0, 2.0, 3.0, 4.0)
+SPEEDS = (1.0, 2.0, 4.0, 8.0)
+STARTUP_S = 15.0
+"""The agents start this long before the run's epoch (imports, the world, the fire's arrival map)."""
+
+
+def cpu_seconds(pid: int) -> float:
+    """User + system CPU seconds a running process has used (``/proc/<pid>/stat``)."""
+    with open(f"/proc/{pid}/stat") as stat:
+        fields = stat.read().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
 def at_speed(speed: float, sim_s: float) -> tuple[dict[tuple[str, str], float], float]:
     """gestosa_g520's three UAVs as ``comets up`` runs them (each its own process, on a real router and
     store) for ``sim_s`` simulated s at ``speed`` × the wall clock: each camera's share of the frames its
     rate configures that reached the blackboard (an agent drops a frame it is a frame period late for,
-    as a camera would), and the agents' CPU-ms per frame published (their own rusage)."""
+    as a camera would), and the agents' CPU-ms per frame published from the epoch on (their start
+    before it not counted)."""
     scenario = load_scenario("gestosa_g520")
     configured = {(v.name, c.name): c.frame_hz * sim_s for v in scenario.vehicles for c in v.cameras}
     seen: Counter = Counter()
     arrived = threading.Event()
 
-    def count(header: m.FrameHeader) -> None:
-        seen.update([(header.uav, header.camera)])
+    def count(entry) -> None:
+        seen.update([(entry.message.uav, entry.message.camera)])
         arrived.set()
     with testing.local_router(mission="bench") as endpoint:
         data = tempfile.mkdtemp(prefix="comets-bench-")
@@ -85,14 +95,20 @@ def at_speed(speed: float, sim_s: float) -> tuple[dict[tuple[str, str], float], 
             board.wait_for_presence("store", "store", 60)
             board.subscribe(keys.frame_header("bench", "*", "*"), m.FrameHeader,
                             Callback(count, direct=True))
-            epoch = time.time_ns() + 4_000_000_000
+            epoch = time.time_ns() + int(STARTUP_S * 1e9)
             procs = [subprocess.Popen([sys.executable, "-m", "bbcs", "agent", "--uav", v.name, "--speed", str(speed),
                                        "--duration", str(sim_s), "--epoch-ns", str(epoch), *common],
                                       stderr=subprocess.DEVNULL) for v in scenario.vehicles]
+            for v in scenario.vehicles:
+                board.wait_for_presence("agent", v.name, 60)
+            if time.time_ns() > epoch:
+                print(f"  (an agent was not ready {STARTUP_S:g} s after it started: its first frames are late)")
+            time.sleep(max(0.0, (epoch - time.time_ns()) / 1e9))      # the run starts at the epoch
+            started = [cpu_seconds(proc.pid) for proc in procs]
             cpu_s = 0.0
-            for proc in procs:
+            for proc, before in zip(procs, started):
                 _, _, usage = os.wait4(proc.pid, 0)
-                cpu_s += usage.ru_utime + usage.ru_stime
+                cpu_s += usage.ru_utime + usage.ru_stime - before
             arrived.clear()
             while arrived.wait(1.0):                     # the last frames still on their way
                 arrived.clear()
