@@ -252,9 +252,19 @@ def test_of_two_motions_the_one_spread_over_the_frame_is_the_ground():
     assert corner_error_px(ground.H, H, 640, 480) < 0.5 and ground.inliers[:30].sum() >= 28
 
 
+@pytest.fixture(scope="module")
+def person12_with_references():
+    """person12's first 24 frames (grey) and, for each consecutive pair, the homography fitted on the clip's
+    own frames (H_prev_from_cur): computed once for every moving-object case."""
+    frames = [cv2.imread(str(p), cv2.IMREAD_GRAYSCALE) for p in sorted((SHARED_DATA / "uav123/person12").glob("*.jpg"))][:24]
+    references = [fit(*scene_correspondences(frames[k], frames[k - 1]), threshold_px=1.0).H for k in range(1, len(frames))]
+    return frames, references
+
+
 @needs_data
 @pytest.mark.parametrize("area, speed, water, share", [(0.1, 12, 0.0, 0.9), (0.1, 12, 0.5, 0.95), (0.3, 20, 0.0, 0.95)])
-def test_a_real_clip_with_a_moving_object_pasted_in_is_stabilised_on_its_ground(area, speed, water, share):
+def test_a_real_clip_with_a_moving_object_pasted_in_is_stabilised_on_its_ground(person12_with_references, area, speed,
+                                                                              water, share):
     """person12 (a plain plaza seen from above) with a textured crop of a DJI photo (``area`` of the frame,
     crossing it at ``speed`` px a frame) and (``water``) the bottom half of the plaza turned to water: every
     frame-to-frame motion against the one fitted on the clip's own frames. The plaza's plain texture must
@@ -264,7 +274,7 @@ def test_a_real_clip_with_a_moving_object_pasted_in_is_stabilised_on_its_ground(
     from aiip_core.intensity import matchable
     from aiip_core.stabilisation import Stabiliser
     from evaluation.known_motions import with_moving_object
-    frames = [cv2.imread(str(p), cv2.IMREAD_GRAYSCALE) for p in sorted((SHARED_DATA / "uav123/person12").glob("*.jpg"))][:24]
+    frames, references = person12_with_references
     thing = matchable(cv2.imread(str(SHARED_DATA / "dji_brighton/images/DJI_0018.JPG"), cv2.IMREAD_UNCHANGED))
     thing = cv2.resize(thing, None, fx=0.4, fy=0.4, interpolation=cv2.INTER_AREA)
     moved = with_moving_object(frames, thing, np.random.default_rng(5), area=area, speed_px=speed, water=water)
@@ -273,9 +283,7 @@ def test_a_real_clip_with_a_moving_object_pasted_in_is_stabilised_on_its_ground(
     stabiliser.step(moved[0])
     for k in range(1, len(moved)):
         step = stabiliser.step(moved[k])
-        pa, pb = scene_correspondences(frames[k], frames[k - 1])
-        reference = fit(pa, pb, threshold_px=1.0)
-        errors.append(corner_error_px(step.H_prev_from_cur, reference.H, 1280, 720) if step.status == "ok" else np.inf)
+        errors.append(corner_error_px(step.H_prev_from_cur, references[k - 1], 1280, 720) if step.status == "ok" else np.inf)
     assert np.mean(np.array(errors) < 2.0) >= share, np.round(errors, 2).tolist()
 
 
