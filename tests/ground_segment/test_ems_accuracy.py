@@ -19,32 +19,42 @@ from uav_agents.world import World
 CAMERAS = (("marvin", "ir"), ("marvin", "visual"), ("heron", "visual"), ("karma", "visual"))
 
 
-@pytest.fixture(scope="module", params=[False, True], ids=["from-masks", "from-outlines"])
-def fronts(request):
-    """(front, truth) every 20 s from 60 to 140 s, each camera at its frame rate; the observations placed from
-    their masks (the default) or from their outlines on the ground (the fire service's ``outlines``)."""
+@pytest.fixture(scope="module")
+def fronts_both_ways():
+    """{outlines: [(front, truth)]}: every 20 s from 60 to 140 s, each camera at its frame rate; the
+    observations placed from their masks (the default, ``False``) or from their outlines on the ground
+    (the fire service's ``outlines``, ``True``), both from the same frames, rendered once."""
     scenario = load_scenario("gestosa_g520")
     world = World(scenario)
-    service, params = FireService(board=None, outlines=request.param), MonitorParams()
-    monitor = EventMonitor(GroundGrid(-20, -20, 120, 120, 0.25), params)
+    params = MonitorParams()
+    ways = {outlines: (FireService(board=None, outlines=outlines), EventMonitor(GroundGrid(-20, -20, 120, 120, 0.25), params))
+            for outlines in (False, True)}
     origin = LocalFrame(scenario.origin.lat_deg, scenario.origin.lon_deg, scenario.origin.alt_m)
-    out = []
+    out = {outlines: [] for outlines in ways}
     for stamp, frames in world.frames_at_rates(list(CAMERAS), 140.0, epoch_ns=10**12):
         for uav, camera, rendered in frames:
             georef = true_georef(rendered, uav, camera, stamp, world.ground)
             image = cv2.imdecode(np.frombuffer(rendered.frame.data, np.uint8), cv2.IMREAD_UNCHANGED)
-            monitor.add(service.observe(Picture(rendered.frame, image), world.intrinsics[(uav, camera)], georef))
+            for service, monitor in ways.values():
+                monitor.add(service.observe(Picture(rendered.frame, image), world.intrinsics[(uav, camera)], georef))
         if world.t_s >= 60 - 1e-9 and abs((world.t_s + 1e-9) % 20) < 0.05 - 2e-9:
-            front = monitor.front(stamp, origin)
-            ours = monitor.map.front_enu_m(monitor.seconds(stamp))
             true_front = world.fire.active_front(world.t_s, params.active_s)
-            distance = np.linalg.norm(ours[:, None] - true_front[None], axis=2)
-            nearest = true_front[distance.argmin(axis=1)]
-            advance = world.fire.advance(nearest, world.t_s, params.ros_window_s) / params.ros_window_s
             period = [world.fire.metrics(t) for t in np.arange(world.t_s - 20, world.t_s, 1.0)]
-            out.append((front, dict(distance=distance.min(axis=1), ros=np.median(advance),
-                                    height=np.median([p.flame_height_m for p in period if p is not None]))))
+            height = np.median([p.flame_height_m for p in period if p is not None])
+            for outlines, (_, monitor) in ways.items():
+                front = monitor.front(stamp, origin)
+                ours = monitor.map.front_enu_m(monitor.seconds(stamp))
+                distance = np.linalg.norm(ours[:, None] - true_front[None], axis=2)
+                nearest = true_front[distance.argmin(axis=1)]
+                advance = world.fire.advance(nearest, world.t_s, params.ros_window_s) / params.ros_window_s
+                out[outlines].append((front, dict(distance=distance.min(axis=1), ros=np.median(advance), height=height)))
     return out
+
+
+@pytest.fixture(params=[False, True], ids=["from-masks", "from-outlines"])
+def fronts(request, fronts_both_ways):
+    """(front, truth) every 20 s from 60 to 140 s, the observations placed from their masks or their outlines."""
+    return fronts_both_ways[request.param]
 
 
 def test_the_front_lies_within_a_metre_of_the_true_front(fronts):
