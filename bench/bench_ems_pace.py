@@ -33,6 +33,11 @@ from uav_agents.world import World
 from bench_fire_front import CAMERAS, STEP_S, nearest
 
 
+def worst(errors: np.ndarray) -> float:
+    """The error (N,) farthest from zero, signed; NaN when none is finite."""
+    return float(errors[np.nanargmax(np.abs(errors))]) if np.isfinite(errors).any() else float("nan")
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--until", type=float, default=160.0, help="seconds of simulated time")
@@ -89,7 +94,6 @@ def main() -> int:
     for k in intervals:
         r = rows[k]
         d, ros, height = (np.array([x[f] for x in r]) for f in ("distance", "ros", "height"))
-        worst = lambda e: e[np.nanargmax(np.abs(e))] if np.isfinite(e).any() else np.nan   # noqa: E731
         print(f"{k:14g} | {taken[k]:5d} | {d.mean():.2f} ({d.max():.2f}) | {np.nanmean(np.abs(ros)):.1%} ({worst(ros):+.1%}) | "
               f"{np.nanmean(np.abs(height)):.1%} ({worst(height):+.1%}) | {add_s[k] / args.until:.3f} | "
               f"{add_s[k] / base:.2f}")
