@@ -115,7 +115,7 @@ class Stabiliser:
         self.rng = rng or np.random.default_rng(0)
         self._ref = None             # (index, pyramid, H_first_from_ref)
         self._prev = None            # (index, pyramid, H_first_from_prev, H_ref_from_prev)
-        self._before_prev = None     # (pyramid of the frame before prev, H_before_from_prev)
+        self._before_prev: Pyramid | None = None   # the frame before prev (prev from it: the last motion)
         self._motions: deque[np.ndarray] = deque(maxlen=params.motion_memory)  # H_prev_from_cur, last frames
         self._misses_px: deque[float] = deque(maxlen=params.motion_memory)     # their prediction's misses
         self._count = 0
@@ -158,9 +158,10 @@ class Stabiliser:
         was not the ground's."""
         if self._before_prev is None:
             return
-        before, H_before_from_prev = self._before_prev
+        H_before_from_prev = self._motions[-1]           # the motion of the step that made prev the last frame
         level = min(1, len(prev) - 1)
-        moving = solid(difference_mask(before[level], prev[level], rescale(np.linalg.inv(H_before_from_prev), 2.0 ** -level)))
+        moving = solid(difference_mask(self._before_prev[level], prev[level],
+                                       rescale(np.linalg.inv(H_before_from_prev), 2.0 ** -level)))
         if moving.mean() <= self.params.max_moving:
             prev.exclude_moving(moving)
 
@@ -216,7 +217,7 @@ class Stabiliser:
         H_prev_from_cur = np.linalg.solve(self._prev[2], H_first_from_cur)
         H_prev_from_cur /= H_prev_from_cur[2, 2]
         prev_index = self._prev[0]
-        self._before_prev = (self._prev[1], H_prev_from_cur)
+        self._before_prev = self._prev[1]
         self._prev = (index, frame, H_first_from_cur, fit.H)
         self._misses_px.append(miss_px(motion, H_prev_from_cur, w, h))
         self._motions.append(H_prev_from_cur)

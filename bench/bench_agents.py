@@ -29,6 +29,7 @@ import cv2
 
 from bbcs import keys, messages as m, testing
 from bbcs.board import Blackboard
+from bbcs.cli.launch import process_cpu_s
 from bbcs.delivery import Callback
 from uav_agents.render import image_from_texture
 from uav_agents.scenario import load_scenario
@@ -65,13 +66,6 @@ STARTUP_S = 15.0
 """The agents start this long before the run's epoch (imports, the world, the fire's arrival map)."""
 
 
-def cpu_seconds(pid: int) -> float:
-    """User + system CPU seconds a running process has used (``/proc/<pid>/stat``)."""
-    with open(f"/proc/{pid}/stat") as stat:
-        fields = stat.read().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
-
-
 def at_speed(speed: float, sim_s: float) -> tuple[dict[tuple[str, str], float], float]:
     """gestosa_g520's three UAVs as ``comets up`` runs them (each its own process, on a real router and
     store) for ``sim_s`` simulated s at ``speed`` × the wall clock: each camera's share of the frames its
@@ -104,7 +98,7 @@ def at_speed(speed: float, sim_s: float) -> tuple[dict[tuple[str, str], float], 
             if time.time_ns() > epoch:
                 print(f"  (an agent was not ready {STARTUP_S:g} s after it started: its first frames are late)")
             time.sleep(max(0.0, (epoch - time.time_ns()) / 1e9))      # the run starts at the epoch
-            started = [cpu_seconds(proc.pid) for proc in procs]
+            started = [process_cpu_s(proc.pid) for proc in procs]
             cpu_s = 0.0
             for proc, before in zip(procs, started):
                 _, _, usage = os.wait4(proc.pid, 0)

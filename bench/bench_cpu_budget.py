@@ -33,19 +33,9 @@ import msgpack
 import numpy as np
 import zenoh
 
+from bbcs.cli.launch import process_cpu_s
 from live_system import comets_up
 from uav_agents.scenario import load_scenario
-
-TICK = os.sysconf("SC_CLK_TCK")
-
-
-def cpu_s(pid: int) -> float | None:
-    try:
-        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-        return (int(fields[11]) + int(fields[12])) / TICK
-    except (OSError, IndexError, ValueError):
-        return None
-
 
 def written_bytes(pid: int) -> int | None:
     """Bytes a process has caused to be written to storage (/proc/<pid>/io's write_bytes)."""
@@ -175,7 +165,7 @@ def main() -> int:
             time.sleep(args.warm_up)                     # pacing the benchmark, not synchronising
             pids = tree(system.pid)
             roles = {pid: role_of(pid) for pid in pids}
-            before = {pid: cpu_s(pid) for pid in pids}
+            before = {pid: process_cpu_s(pid) for pid in pids}
             written_before = {pid: written_bytes(pid) for pid in pids}
             loads = []
             watch.measuring = True
@@ -185,7 +175,7 @@ def main() -> int:
                 loads.append(float(Path("/proc/loadavg").read_text().split()[0]))
             watch.measuring = False
             elapsed = time.monotonic() - started
-            after = {pid: cpu_s(pid) for pid in pids}
+            after = {pid: process_cpu_s(pid) for pid in pids}
             written_after = {pid: written_bytes(pid) for pid in pids}
             watch.close()
             if viewer is not None:

@@ -52,7 +52,7 @@ def main() -> int:
     monitors = {k: EventMonitor(GroundGrid(-20, -20, 120, 120, 0.25), params) for k in intervals}
     thinning = {k: Thinning(k) for k in intervals}
     add_s = {k: 0.0 for k in intervals}
-    taken = {k: 0 for k in intervals}
+    observations = 0
     rows: dict[float, list[dict]] = {k: [] for k in intervals}
     next_report = scenario.fire.report_period_s
     for stamp, frames in world.frames_at_rates(CAMERAS, args.until, step_s=STEP_S, epoch_ns=10**12):
@@ -60,6 +60,7 @@ def main() -> int:
             georef = true_georef(rendered, uav, camera, rendered.frame.stamp_ns, world.ground)
             image = cv2.imdecode(np.frombuffer(rendered.frame.data, np.uint8), cv2.IMREAD_UNCHANGED)
             observation = service.observe(Picture(rendered.frame, image), world.intrinsics[(uav, camera)], georef)
+            observations += 1
             for k, monitor in monitors.items():
                 if not thinning[k].due((uav, camera), observation.stamp_ns):
                     continue
@@ -67,7 +68,6 @@ def main() -> int:
                 monitor.add(observation)
                 add_s[k] += time.process_time() - start
                 thinning[k].took((uav, camera), observation.stamp_ns)
-                taken[k] += 1
         if world.t_s + 1e-9 < next_report:
             continue
         next_report += scenario.fire.report_period_s
@@ -94,7 +94,7 @@ def main() -> int:
     for k in intervals:
         r = rows[k]
         d, ros, height = (np.array([x[f] for x in r]) for f in ("distance", "ros", "height"))
-        print(f"{k:14g} | {taken[k]:5d} | {d.mean():.2f} ({d.max():.2f}) | {np.nanmean(np.abs(ros)):.1%} ({worst(ros):+.1%}) | "
+        print(f"{k:14g} | {observations - thinning[k].thinned:5d} | {d.mean():.2f} ({d.max():.2f}) | {np.nanmean(np.abs(ros)):.1%} ({worst(ros):+.1%}) | "
               f"{np.nanmean(np.abs(height)):.1%} ({worst(height):+.1%}) | {add_s[k] / args.until:.3f} | "
               f"{add_s[k] / base:.2f}")
     return 0
