@@ -17,6 +17,7 @@ Run: ``.venv/bin/python bench/bench_agents.py [--quick]``
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import subprocess
 import sys
@@ -73,7 +74,8 @@ def at_speed(speed: float, sim_s: float) -> tuple[dict[tuple[str, str], float], 
     as a camera would), and the agents' CPU-ms per frame published from the epoch on (their start
     before it not counted)."""
     scenario = load_scenario("gestosa_g520")
-    configured = {(v.name, c.name): c.frame_hz * sim_s for v in scenario.vehicles for c in v.cameras}
+    configured = {(v.name, c.name): math.floor(c.frame_hz * sim_s + 1e-9) + 1   # at 0, 1/rate, ... sim_s
+                  for v in scenario.vehicles for c in v.cameras}
     seen: Counter = Counter()
     arrived = threading.Event()
 
